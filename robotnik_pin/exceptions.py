@@ -1,0 +1,139 @@
+"""The project's exceptions: one root type, subclasses that carry their context.
+
+Callers catch :class:`RobotnikError` and still get the details of what went wrong and where.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+class RobotnikError(Exception):
+    """Root of every error raised on purpose by robotnik_pin."""
+
+
+class ParameterError(RobotnikError):
+    """A robot parameter file or value is malformed.
+
+    Attributes:
+        key: Dotted name of the offending key (e.g. ``"wheel.radius"``), or ``None``.
+        source: File the value came from, if any.
+    """
+
+    def __init__(self, message: str, *, key: str | None = None, source: Any = None) -> None:
+        where = []
+        if source is not None:
+            where.append(str(source))
+        if key is not None:
+            where.append(f"key '{key}'")
+        prefix = ": ".join(where)
+        super().__init__(f"{prefix}: {message}" if prefix else message)
+        self.key = key
+        self.source = source
+
+
+class URDFError(RobotnikError):
+    """A URDF file cannot be read, or does not describe the expected robot."""
+
+    def __init__(self, message: str, *, path: Any = None) -> None:
+        super().__init__(f"{path}: {message}" if path is not None else message)
+        self.path = path
+
+
+class InputError(RobotnikError):
+    """An input value is invalid (non-finite, out of range, wrong shape).
+
+    Attributes:
+        name: Name of the offending input.
+    """
+
+    def __init__(self, message: str, *, name: str | None = None) -> None:
+        super().__init__(f"{name}: {message}" if name else message)
+        self.name = name
+
+
+class ModeError(InputError):
+    """Inputs contradict the driving mode (e.g. theta6 != theta8 in a straight mode).
+
+    Attributes:
+        mode: The paper's code of the mode, e.g. ``"a.1.2.2"``.
+        time: Time (s) at which the contradiction was found, if known.
+    """
+
+    def __init__(
+        self, message: str, *, mode: str | None = None, time: float | None = None
+    ) -> None:
+        parts = []
+        if mode is not None:
+            parts.append(f"mode {mode}")
+        if time is not None:
+            parts.append(f"t = {time:.6g} s")
+        prefix = ", ".join(parts)
+        super().__init__(f"{prefix}: {message}" if prefix else message)
+        self.mode = mode
+        self.time = time
+
+
+class SolverError(RobotnikError):
+    """A solver failed. Carries the configuration and the offending constraint rows.
+
+    Attributes:
+        q: Configuration at which the solver stopped.
+        rows: Names of the constraint rows with the largest residual or the singular ones.
+        history: Residual norms of the Newton iterations, if any.
+        time: Time (s) of the configuration, if known.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        q: Any = None,
+        rows: list[str] | None = None,
+        history: list[float] | None = None,
+        time: float | None = None,
+    ) -> None:
+        detail = message
+        if time is not None:
+            detail = f"t = {time:.6g} s: {detail}"
+        if rows:
+            detail += f" (rows: {', '.join(rows)})"
+        super().__init__(detail)
+        self.q = q
+        self.rows = rows or []
+        self.history = history or []
+        self.time = time
+
+
+class ConvergenceError(SolverError):
+    """Newton-Raphson did not reach the tolerance within the iteration limit, or diverged."""
+
+
+class SingularJacobianError(SolverError):
+    """The constraint Jacobian is singular (e.g. a rocker at its reach limit)."""
+
+
+class GroundReachError(SolverError):
+    """A wheel cannot reach the ground (its rocker would have to leave its range)."""
+
+
+class PathError(InputError):
+    """A path section or a chain of sections is invalid (bad length, discontinuous joint...).
+
+    Attributes:
+        section: Index (0-based) of the offending section, or ``None``.
+        key: The offending key or quantity (e.g. ``"curvature"``), or ``None``.
+    """
+
+    def __init__(
+        self, message: str, *, section: int | None = None, key: str | None = None
+    ) -> None:
+        parts = []
+        if section is not None:
+            parts.append(f"section {section}")
+        if key is not None:
+            parts.append(f"'{key}'")
+        prefix = " ".join(parts)
+        super().__init__(f"{prefix}: {message}" if prefix else message)
+        self.section = section
+        self.key = key
