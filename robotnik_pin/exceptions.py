@@ -28,6 +28,7 @@ class ParameterError(RobotnikError):
             where.append(f"key '{key}'")
         prefix = ": ".join(where)
         super().__init__(f"{prefix}: {message}" if prefix else message)
+        self.detail = message
         self.key = key
         self.source = source
 

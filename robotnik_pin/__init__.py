@@ -1,0 +1,1 @@
+"""robotnik_pin."""

@@ -1,0 +1,266 @@
+"""Constraint objects and the constraint groups of the paper, on the Pinocchio model.
+
+A constraint maps (q, t) to residual rows Φ(q, t). It gives
+
+- ``residual``  Φ(q, t);
+- ``jacobian``  Φ_q, rows × nv, in the tangent space (``pin.integrate`` convention);
+- ``phi_t``     ∂Φ/∂t;
+- ``gamma``     γ such that Φ_q·a = γ, i.e. γ = −(Φ̇_q·v) − 2Φ_qt·v − Φ_tt.
+
+The groups mirror the paper (docs/kinematics.md derives every row):
+
+- :class:`ContactConstraint` — tyre–ground contact: the lowest point of each tyre on the terrain (4).
+- :class:`RollingConstraint` — the free front wheels roll with the rear wheel of their side (2).
+- :class:`ChassisConstraint` — the driving mode's chassis equations: CM position and Z-Y-X angles
+  (eqs. 9–18) (6).
+- :class:`DriverConstraint` — the prescribed rear-wheel angles θ6(t), θ8(t) (2).
+
+4 + 2 + 6 + 2 = 14 = nv: the position, velocity and acceleration problems are square.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+
+import numpy as np
+
+from .kinematics import Kinematics
+from .model import RobotModel
+from .modes import MotionSample
+from .rotations import rate_matrix, rate_matrix_dot_rates, angles_from_matrix, wrap_to_pi
+from .terrain import Terrain
+
+__all__ = [
+    "ChassisConstraint",
+    "Constraint",
+    "ConstraintSet",
+    "ContactConstraint",
+    "DriverConstraint",
+    "RollingConstraint",
+    "standard_constraints",
+]
+
+
+class Constraint(ABC):
+    """A group of holonomic constraint rows Φ(q, t) = 0."""
+
+    name: str = "constraint"
+    row_names: tuple[str, ...] = ()
+
+    @property
+    def size(self) -> int:
+        """Number of rows."""
+        return len(self.row_names)
+
+    @abstractmethod
+    def residual(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """Φ(q, t), (size,)."""
+
+    @abstractmethod
+    def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """Φ_q (size, nv)."""
+
+    @abstractmethod
+    def phi_t(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """∂Φ/∂t (size,)."""
+
+    @abstractmethod
+    def gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """γ (size,); needs :meth:`Kinematics.update_velocity`."""
+
+
+class ContactConstraint(Constraint):
+    """Tyre–ground contact: Φ_i = gap(B_i, a) for the four wheels (rows 'contact_10'…'contact_13').
+
+    Φ̇ = g_B·Ḃ + g_a·ȧ with ȧ = ω₁ × a, so the Jacobian row is g_Bᵀ·J_B + (a × g_a)ᵀ·J_ω.
+    """
+
+    name = "contact"
+
+    def __init__(self, robot: RobotModel, terrain: Terrain) -> None:
+        self.terrain = terrain
+        self.radius = robot.wheel_radius
+        self.row_names = tuple(f"contact_{c.corner.contact}" for c in robot.corners)
+
+    def _geometry(self, k: Kinematics):
+        return self.terrain.disc_contact(k.B, np.broadcast_to(k.axis, k.B.shape), self.radius)
+
+    def residual(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """Signed gaps of the four tyres (m)."""
+        return self._geometry(k).gap
+
+    def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """Rows g_Bᵀ·J_B + (a × g_a)ᵀ·J_ω."""
+        g = self._geometry(k)
+        Jw = k.J1[3:]
+        return (np.einsum("ki,kij->kj", g.g_B, k.JB)
+                + np.cross(k.axis[None, :], g.g_a) @ Jw)
+
+    def phi_t(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """Zero: the terrain does not move."""
+        return np.zeros(self.size)
+
+    def gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """−(g_B·B̈₀ + g_a·ä₀ + quadratic velocity terms)."""
+        g = self._geometry(k)
+        ad = np.broadcast_to(k.axis_rate, k.B.shape)
+        add0 = k.axis_drift_acceleration
+        return -(np.einsum("ki,ki->k", g.g_B, k.Bdd0) + g.g_a @ add0
+                 + g.second_order(k.Bd, ad))
+
+
+def _spin_selector(robot: RobotModel, wheel: int) -> np.ndarray:
+    """Row vector selecting q_rocker + q_wheel (rotation of the wheel relative to the chassis)."""
+    row = np.zeros(robot.nv)
+    c = robot.corner(wheel)
+    row[c.rocker_v] = 1.0
+    row[c.wheel_v] = 1.0
+    return row
+
+
+class _LinearConstraint(Constraint):
+    """Rows Φ = C·(q_joints) + f(t) with a constant selector C on joint coordinates."""
+
+    def __init__(self, robot: RobotModel, rows: np.ndarray, row_names: Sequence[str]) -> None:
+        self.C = rows
+        self.row_names = tuple(row_names)
+        # Joint coordinates of q sit at idx_q = idx_v + 1 (after the 7-entry free-flyer).
+        self._qsel = np.zeros((rows.shape[0], robot.nq))
+        self._qsel[:, 7:] = rows[:, 6:]
+
+    def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """The constant selector."""
+        return self.C
+
+
+class RollingConstraint(_LinearConstraint):
+    """Front wheels roll with the rear wheel of their side: ρ7 = ρ6, ρ9 = ρ8.
+
+    ρ = q_rocker + q_wheel is the wheel's rotation relative to the chassis. In skid-steer motion the
+    contacts on one side share their longitudinal speed, so the free front wheel turns with the
+    driven rear one (rows 'rolling_7', 'rolling_9').
+    """
+
+    name = "rolling"
+
+    def __init__(self, robot: RobotModel) -> None:
+        rows = np.array([_spin_selector(robot, 7) - _spin_selector(robot, 6),
+                         _spin_selector(robot, 9) - _spin_selector(robot, 8)])
+        super().__init__(robot, rows, ("rolling_7", "rolling_9"))
+
+    def residual(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """ρ7 − ρ6, ρ9 − ρ8 (rad)."""
+        return self._qsel @ k.q
+
+    def phi_t(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """Zero."""
+        return np.zeros(2)
+
+    def gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """Zero (linear rows)."""
+        return np.zeros(2)
+
+
+class DriverConstraint(_LinearConstraint):
+    """The two DOF: θ1*(t) + q_rocker + q_wheel = θ_w(t) for the rear wheels w = 6, 8.
+
+    θ1* is the mode's chassis pitch, so that θ_w is the wheel's angle about its axle in the chassis'
+    yaw–roll frame: the paper's θ6, θ8 (rows 'driver_6', 'driver_8').
+    """
+
+    name = "driver"
+
+    def __init__(self, robot: RobotModel) -> None:
+        rows = np.array([_spin_selector(robot, 6), _spin_selector(robot, 8)])
+        super().__init__(robot, rows, ("driver_6", "driver_8"))
+
+    def residual(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """q_r + q_w + θ1* − θ_w (rad)."""
+        return self._qsel @ k.q + s.euler[1] - s.wheel_angles
+
+    def phi_t(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """θ̇1* − θ̇_w."""
+        return s.euler_rate[1] - s.wheel_rates
+
+    def gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """θ̈_w − θ̈1*."""
+        return s.wheel_accelerations - s.euler_acceleration[1]
+
+
+class ChassisConstraint(Constraint):
+    """The driving mode's chassis equations: p₁ − p*(t) and (φ₁, θ₁, ψ₁) − e*(t) (Z-Y-X).
+
+    Rows 'chassis_x', 'chassis_y', 'chassis_z', 'chassis_phi', 'chassis_theta', 'chassis_psi'.
+    Angle rows: ė₁ = E(e₁)⁻¹·ω₁, so their Jacobian is E⁻¹·J_ω and γ = ë* − E⁻¹·(α₀ − Ė·ė₁).
+    """
+
+    name = "chassis"
+    row_names = ("chassis_x", "chassis_y", "chassis_z", "chassis_phi", "chassis_theta",
+                 "chassis_psi")
+
+    def __init__(self, robot: RobotModel) -> None:
+        del robot
+
+    def residual(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """Position (m) and wrapped angle (rad) errors."""
+        e1 = angles_from_matrix(k.R1, "zyx")
+        return np.concatenate([k.p1 - s.position, wrap_to_pi(e1 - s.euler)])
+
+    def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """[J_lin; E⁻¹·J_ω]."""
+        e1 = angles_from_matrix(k.R1, "zyx")
+        E = rate_matrix(e1, "zyx")
+        return np.vstack([k.J1[:3], np.linalg.solve(E, k.J1[3:])])
+
+    def phi_t(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """−(ṗ*, ė*)."""
+        return -np.concatenate([s.velocity, s.euler_rate])
+
+    def gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """(p̈* − p̈₀, ë* − E⁻¹(α₀ − Ė·ė₁))."""
+        e1 = angles_from_matrix(k.R1, "zyx")
+        E = rate_matrix(e1, "zyx")
+        ed1 = np.linalg.solve(E, k.omega1)
+        ang = np.linalg.solve(E, k.alpha1_0 - rate_matrix_dot_rates(e1, ed1, "zyx"))
+        return np.concatenate([s.acceleration - k.p1dd0, s.euler_acceleration - ang])
+
+
+class ConstraintSet:
+    """Stacked constraint groups with named rows.
+
+    Args:
+        constraints: The groups, stacked in order.
+    """
+
+    def __init__(self, constraints: Sequence[Constraint]) -> None:
+        self.constraints = tuple(constraints)
+        self.row_names = tuple(n for c in self.constraints for n in c.row_names)
+        self.groups = tuple((c.name, c.size) for c in self.constraints)
+
+    @property
+    def size(self) -> int:
+        """Total number of rows."""
+        return len(self.row_names)
+
+    def residual(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """Stacked Φ."""
+        return np.concatenate([c.residual(k, s) for c in self.constraints])
+
+    def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """Stacked Φ_q."""
+        return np.vstack([c.jacobian(k, s) for c in self.constraints])
+
+    def phi_t(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """Stacked Φ_t."""
+        return np.concatenate([c.phi_t(k, s) for c in self.constraints])
+
+    def gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """Stacked γ."""
+        return np.concatenate([c.gamma(k, s) for c in self.constraints])
+
+
+def standard_constraints(robot: RobotModel, terrain: Terrain) -> ConstraintSet:
+    """The 14 rows of the flat-ground driving modes: contact, rolling, chassis, drivers."""
+    return ConstraintSet([ContactConstraint(robot, terrain), RollingConstraint(robot),
+                          ChassisConstraint(robot), DriverConstraint(robot)])

@@ -1,0 +1,93 @@
+"""Frame kinematics of one configuration, computed once and shared by every constraint.
+
+The call order is explicit (DESIGN §9: Jacobian getters on stale data return old values silently):
+
+1. :meth:`Kinematics.update` — ``computeJointJacobians`` (which runs forward kinematics) then
+   ``updateFramePlacements``; copies the chassis pose, the axle points B and their Jacobians
+   (``LOCAL_WORLD_ALIGNED``).
+2. :meth:`Kinematics.update_velocity` — ``forwardKinematics(q, v, 0)``; copies the velocities and the
+   *drift* accelerations (classical accelerations at zero generalised acceleration), the terms that
+   make up γ.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from .model import RobotModel
+
+__all__ = ["Kinematics"]
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+class Kinematics:
+    """Cached kinematic quantities of the robot at (q, v).
+
+    Attributes (after :meth:`update`):
+        q: Configuration (15,).
+        p1: Chassis CM position (3,), world.
+        R1: Chassis rotation matrix (3, 3), world ← chassis.
+        axis: Common wheel axis a = chassis y axis in world (3,).
+        B: Axle points of wheels 6..9 (4, 3), world.
+        JB: Their translational Jacobians (4, 3, nv), LOCAL_WORLD_ALIGNED.
+        J1: Chassis frame Jacobian (6, nv), LOCAL_WORLD_ALIGNED (linear; angular = world ω).
+
+    Attributes (after :meth:`update_velocity`):
+        v: Velocity (14,).
+        omega1: Chassis world angular velocity (3,).
+        p1d: Chassis CM velocity (3,).
+        Bd: Axle point velocities (4, 3).
+        p1dd0, alpha1_0: Chassis drift linear / angular acceleration at zero joint acceleration.
+        Bdd0: Axle point drift accelerations (4, 3).
+    """
+
+    def __init__(self, robot: RobotModel) -> None:
+        self.robot = robot
+        self.model = robot.model
+        self.data = robot.data
+        self.wheel_frames = tuple(c.wheel_frame for c in robot.corners)
+        self.chassis_frame = robot.chassis_frame
+        self._zero_v = np.zeros(robot.nv)
+
+    def update(self, q: np.ndarray) -> Kinematics:
+        """Compute placements and Jacobians at ``q``."""
+        m, d = self.model, self.data
+        pin.computeJointJacobians(m, d, q)
+        pin.updateFramePlacements(m, d)
+        self.q = np.array(q, dtype=float)
+        M1 = d.oMf[self.chassis_frame]
+        self.p1 = M1.translation.copy()
+        self.R1 = M1.rotation.copy()
+        self.axis = self.R1[:, 1].copy()
+        self.B = np.array([d.oMf[f].translation for f in self.wheel_frames])
+        self.JB = np.array([pin.getFrameJacobian(m, d, f, _LWA)[:3] for f in self.wheel_frames])
+        self.J1 = pin.getFrameJacobian(m, d, self.chassis_frame, _LWA)
+        return self
+
+    def update_velocity(self, v: np.ndarray) -> Kinematics:
+        """Velocities and drift accelerations at (q, v); call :meth:`update` first."""
+        m, d = self.model, self.data
+        self.v = np.array(v, dtype=float)
+        pin.forwardKinematics(m, d, self.q, self.v, self._zero_v)
+        self.omega1 = self.J1[3:] @ self.v
+        self.p1d = self.J1[:3] @ self.v
+        self.Bd = np.einsum("kij,j->ki", self.JB, self.v)
+        acc = pin.getFrameClassicalAcceleration(m, d, self.chassis_frame, _LWA)
+        self.p1dd0 = acc.linear.copy()
+        self.alpha1_0 = acc.angular.copy()
+        self.Bdd0 = np.array([
+            pin.getFrameClassicalAcceleration(m, d, f, _LWA).linear for f in self.wheel_frames
+        ])
+        return self
+
+    @property
+    def axis_rate(self) -> np.ndarray:
+        """ȧ = ω₁ × a (3,)."""
+        return np.cross(self.omega1, self.axis)
+
+    @property
+    def axis_drift_acceleration(self) -> np.ndarray:
+        """Part of ä at zero generalised acceleration: α₀ × a + ω₁ × (ω₁ × a)."""
+        return np.cross(self.alpha1_0, self.axis) + np.cross(self.omega1, self.axis_rate)

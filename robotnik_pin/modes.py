@@ -1,0 +1,342 @@
+"""Driving modes (the paper's table) and the chassis motion they prescribe.
+
+A driving mode = surface × trajectory × motion, coded as in the paper:
+
+- surface ``a`` smooth flat (horizontal or sloping), ``b`` smooth curved, ``c`` flat rough, ``d`` rough
+  curved;
+- trajectory ``1`` straight — ``1.1`` X = cte, ``1.2`` Y = cte, ``1.3`` bX + cY = cte — or ``2`` curve;
+- motion ``1`` traction (positive acceleration), ``2`` constant velocity, ``3`` braking.
+
+Straight codes have four fields (``a.1.2.2``), curve codes three (``a.2.2``).
+
+:class:`PathMotion` is the kinematic closure of the flat-ground modes (docs/kinematics.md): from the
+rear-wheel inputs θ6(t), θ8(t) it computes the arc length travelled s = R·(θ6 + θ8)/2, the point G(s)
+of the path on the ground, and the chassis target
+
+    p₁* = G(s) + h·R₁(e*)·e_z,   e* = (φ*, θ*, ψ*) = (heading(s), −K_pitch·s̈, K_bal·ṡ²·κ(s)),
+
+with every time derivative up to the second, exactly. It checks the inputs against the mode: the
+differential-drive yaw R·(θ6 − θ8)/a must equal the path's heading change (so θ6 = θ8 on a straight
+line), the acceleration must have the mode's sign, and |κ| < 2/a (R_c > a/2).
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from .exceptions import InputError, ModeError
+from .parameters import RobotParameters
+from .paths import CompositePath, Section
+from .rotations import matrix_from_angles, omega_from_rates
+from .terrain import FlatTerrain, Terrain
+
+__all__ = [
+    "MODES",
+    "DrivingMode",
+    "MotionSample",
+    "PathMotion",
+    "PolynomialInputs",
+    "WheelInputs",
+    "mode_code",
+]
+
+_SURFACES = {
+    "a": "smooth flat surface (horizontal or sloping)",
+    "b": "smooth curved surface Z = F(X, Y)",
+    "c": "flat rough and/or uneven surface",
+    "d": "rough and/or irregular curved surface",
+}
+_LINES = {"1": "straight, X = cte", "2": "straight, Y = cte", "3": "straight, bX + cY = cte"}
+_MOTIONS = {"1": "traction (positive acceleration)", "2": "constant velocity",
+            "3": "braking (negative acceleration)"}
+#: Modes this package solves.
+IMPLEMENTED_SURFACES = ("a",)
+
+
+@dataclass(frozen=True)
+class DrivingMode:
+    """A driving mode of the paper's table.
+
+    Attributes:
+        surface: ``a``, ``b``, ``c`` or ``d``.
+        trajectory: ``1`` (straight) or ``2`` (curve).
+        line: For straight modes, ``1`` (X = cte), ``2`` (Y = cte) or ``3`` (bX + cY = cte).
+        motion: ``1`` traction, ``2`` constant velocity, ``3`` braking.
+    """
+
+    surface: str
+    trajectory: str
+    line: str | None
+    motion: str
+
+    @property
+    def code(self) -> str:
+        """The paper's code, e.g. ``a.1.2.2`` or ``a.2.2``."""
+        if self.trajectory == "1":
+            return f"{self.surface}.1.{self.line}.{self.motion}"
+        return f"{self.surface}.2.{self.motion}"
+
+    @property
+    def straight(self) -> bool:
+        """True for straight-line modes."""
+        return self.trajectory == "1"
+
+    @property
+    def implemented(self) -> bool:
+        """True when this package solves the mode."""
+        return self.surface in IMPLEMENTED_SURFACES
+
+    @property
+    def description(self) -> str:
+        """Human-readable description."""
+        traj = _LINES[self.line] if self.straight else "curve F(X, Y) = 0"
+        return f"{_SURFACES[self.surface]}; {traj}; {_MOTIONS[self.motion]}"
+
+    @classmethod
+    def parse(cls, code: str) -> DrivingMode:
+        """Parse a code such as ``a.1.2.2`` or ``a.2.2``.
+
+        Raises:
+            ModeError: unknown code.
+        """
+        parts = str(code).strip().split(".")
+        ok = (len(parts) in (3, 4) and parts[0] in _SURFACES
+              and ((parts[1] == "1" and len(parts) == 4 and parts[2] in _LINES
+                    and parts[3] in _MOTIONS)
+                   or (parts[1] == "2" and len(parts) == 3 and parts[2] in _MOTIONS)))
+        if not ok:
+            raise ModeError(f"unknown driving-mode code {code!r}; known codes: "
+                            + ", ".join(m.code for m in MODES))
+        if parts[1] == "1":
+            return cls(parts[0], "1", parts[2], parts[3])
+        return cls(parts[0], "2", None, parts[2])
+
+
+MODES: tuple[DrivingMode, ...] = tuple(
+    [DrivingMode(s, "1", ln, m) for s in _SURFACES for ln in _LINES for m in _MOTIONS]
+    + [DrivingMode(s, "2", None, m) for s in _SURFACES for m in _MOTIONS]
+)
+
+_ACC_TOL = 1e-9  # m/s², |s̈| below this is "constant velocity"
+_HEADING_TOL = 1e-12
+
+
+def mode_code(straight: bool, heading: float, acceleration: float, surface: str = "a") -> str:
+    """The code of the mode for a path section and a longitudinal acceleration."""
+    motion = "1" if acceleration > _ACC_TOL else "3" if acceleration < -_ACC_TOL else "2"
+    if not straight:
+        return f"{surface}.2.{motion}"
+    if abs(math.sin(heading)) < _HEADING_TOL:
+        line = "2"
+    elif abs(math.cos(heading)) < _HEADING_TOL:
+        line = "1"
+    else:
+        line = "3"
+    return f"{surface}.1.{line}.{motion}"
+
+
+class WheelInputs(ABC):
+    """Prescribed rear-wheel angles θ6(t), θ8(t) (rad) and their derivatives."""
+
+    @abstractmethod
+    def derivatives(self, t: float) -> np.ndarray:
+        """(5, 2): row k is the k-th time derivative of (θ6, θ8), k = 0..4."""
+
+
+class PolynomialInputs(WheelInputs):
+    """θ6(t), θ8(t) as polynomials in t, coefficients in ascending powers.
+
+    Example: case B, ``PolynomialInputs([0, 0, 0.14], [0, 0, 0.14])`` for θ = 0.14·t².
+    """
+
+    def __init__(self, theta6: list[float], theta8: list[float]) -> None:
+        polys = []
+        for name, c in (("theta6", theta6), ("theta8", theta8)):
+            arr = np.asarray(c, dtype=float)
+            if arr.ndim != 1 or arr.size == 0 or not np.all(np.isfinite(arr)):
+                raise InputError(f"coefficients must be a non-empty list of finite numbers, "
+                                 f"got {c!r}", name=name)
+            polys.append(np.polynomial.Polynomial(arr))
+        self._derivs = [[p.deriv(k) for k in range(5)] for p in polys]
+
+    def derivatives(self, t: float) -> np.ndarray:
+        """Derivatives 0..4 of (θ6, θ8) at t."""
+        return np.array([[d[k](t) for d in self._derivs] for k in range(5)])
+
+
+@dataclass(frozen=True)
+class MotionSample:
+    """Everything the constraints need at one instant.
+
+    Attributes:
+        t: Time (s).
+        mode: Code of the driving mode at t, e.g. ``a.2.2``.
+        section: Index of the path section.
+        s: Arc length travelled by G (m); ``s_derivs`` holds (s, ṡ, s̈, s⃛, s⁗).
+        curvature: Path curvature at s (1/m).
+        wheel_angles, wheel_rates, wheel_accelerations: (θ6, θ8) and derivatives.
+        position, velocity, acceleration: Chassis CM target p₁* and derivatives (3,), world.
+        euler, euler_rate, euler_acceleration: Target (φ*, θ*, ψ*) Z-Y-X and derivatives.
+    """
+
+    t: float
+    mode: str
+    section: int
+    s_derivs: np.ndarray
+    curvature: float
+    wheel_angles: np.ndarray
+    wheel_rates: np.ndarray
+    wheel_accelerations: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    euler: np.ndarray
+    euler_rate: np.ndarray
+    euler_acceleration: np.ndarray
+
+    @property
+    def s(self) -> float:
+        """Arc length (m)."""
+        return float(self.s_derivs[0])
+
+    @property
+    def speed(self) -> float:
+        """ṡ (m/s)."""
+        return float(self.s_derivs[1])
+
+
+class PathMotion:
+    """Flat-ground driving along a path, closed by the driving modes (see module docstring).
+
+    Args:
+        params: Robot parameters (R, a, h, K_bal, K_pitch).
+        path: A path section or a composite path, starting where G is at t = ``t0``.
+        inputs: Rear-wheel angles.
+        terrain: Horizontal flat ground (the surface of modes a).
+        mode: Optional declared mode code; every sample must then be in this mode.
+        t0: Time at which G is at the start of the path.
+
+    Raises:
+        ModeError: unknown or unimplemented mode, R_c ≤ a/2, inputs contradicting the mode.
+    """
+
+    def __init__(self, params: RobotParameters, path: Section | CompositePath,
+                 inputs: WheelInputs,
+                 terrain: Terrain | None = None, mode: str | None = None,
+                 t0: float = 0.0) -> None:
+        self.params = params
+        self.path = path if isinstance(path, CompositePath) else CompositePath([path])
+        path = self.path
+        self.inputs = inputs
+        self.terrain = terrain if terrain is not None else FlatTerrain()
+        if not isinstance(self.terrain, FlatTerrain):
+            raise ModeError("the flat-ground modes need a FlatTerrain (horizontal plane)")
+        self.declared = DrivingMode.parse(mode) if mode is not None else None
+        if self.declared is not None and not self.declared.implemented:
+            raise ModeError(f"surface '{self.declared.surface}' "
+                            f"({_SURFACES[self.declared.surface]}) is not implemented",
+                            mode=self.declared.code)
+        kmax = float(path.max_abs_curvature())
+        if kmax * params.half_track >= 1.0:
+            raise ModeError(
+                f"curve radius R_c = {1 / kmax:.6g} m is not larger than a/2 = "
+                f"{params.half_track:.6g} m: the inner wheel would stop or turn backwards",
+                mode=self.declared.code if self.declared else None)
+        self.t0 = float(t0)
+        if not math.isfinite(self.t0):
+            raise InputError("must be finite", name="t0")
+        d0 = inputs.derivatives(self.t0)
+        self._check_finite(d0, self.t0)
+        R = params.wheel_radius
+        self._s_offset = R * (d0[0, 0] + d0[0, 1]) / 2
+        self._yaw_offset = R * (d0[0, 0] - d0[0, 1]) / params.track
+        p0 = path.evaluate(0.0)
+        self._h0 = float(p0.heading)
+
+    @staticmethod
+    def _check_finite(d: np.ndarray, t: float) -> None:
+        if not np.all(np.isfinite(d)):
+            raise InputError(f"wheel inputs are not finite at t = {t:.6g} s: {d[0]}",
+                             name="theta6/theta8")
+
+    def sample(self, t: float) -> MotionSample:
+        """Targets and checks at time ``t``.
+
+        Raises:
+            InputError: non-finite input or time.
+            ModeError: inputs contradict the mode, or drive off the path.
+        """
+        if not math.isfinite(t):
+            raise InputError(f"must be finite, got {t}", name="t")
+        p = self.params
+        R, a, h = p.wheel_radius, p.track, p.cm_height
+        D = self.inputs.derivatives(t)
+        self._check_finite(D, t)
+        sd = R * (D[:, 0] + D[:, 1]) / 2
+        sd[0] -= self._s_offset
+        s, v, acc, jerk, snap = sd
+        length = float(self.path.length)
+        if s < -1e-9 or s > length + 1e-9:
+            raise ModeError(f"the wheel inputs drive G to s = {s:.6g} m, outside the path "
+                            f"[0, {length:.6g}] m", time=t)
+        P = self.path.evaluate(min(max(s, 0.0), length))
+        sec = int(np.asarray(P.section))
+        kind = self._kind(sec)
+        kappa = float(P.curvature)
+        dk = float(P.dcurvature)
+        ddk = float(P.ddcurvature)
+        heading = float(P.heading)
+        T = np.asarray(P.tangent, float)
+        N = np.asarray(P.normal, float)
+        code = mode_code(kind == "line", heading, acc)
+        if self.declared is not None and code != self.declared.code:
+            raise ModeError(self._mismatch(code, D, acc), mode=self.declared.code, time=t)
+        # Differential-drive consistency: yaw from the wheels equals the path's heading change.
+        yaw_w = R * (D[0, 0] - D[0, 1]) / a - self._yaw_offset
+        rate_w = R * (D[1, 0] - D[1, 1]) / a
+        tol = 1e-9 * (1.0 + abs(heading - self._h0))
+        if abs(yaw_w - (heading - self._h0)) > tol or abs(rate_w - kappa * v) > 1e-9 * (
+                1.0 + abs(kappa * v)):
+            what = ("θ6 ≠ θ8 in a straight mode" if kind == "line" else
+                    "the wheel inputs do not turn with the path's curvature")
+            raise ModeError(
+                f"{what}: R·(θ6 − θ8)/a = {yaw_w:.9g} rad (rate {rate_w:.9g} rad/s) but the "
+                f"path turns by {heading - self._h0:.9g} rad (rate {kappa * v:.9g} rad/s); "
+                f"θ6 = {D[0, 0]:.9g}, θ8 = {D[0, 1]:.9g} rad",
+                mode=self.declared.code if self.declared else code, time=t)
+
+        kb, kp = p.roll_gain, p.pitch_gain
+        e = np.array([heading, -kp * acc, kb * v * v * kappa])
+        ed = np.array([kappa * v, -kp * jerk, kb * (2 * v * acc * kappa + v**3 * dk)])
+        edd = np.array([
+            dk * v * v + kappa * acc,
+            -kp * snap,
+            kb * (2 * acc * acc * kappa + 2 * v * jerk * kappa + 5 * v * v * acc * dk
+                  + v**4 * ddk),
+        ])
+        zg = self.terrain.ground_height
+        G = np.array([P.position[0], P.position[1], zg], dtype=float)
+        Gd = np.array([T[0], T[1], 0.0]) * v
+        Gdd = np.array([T[0], T[1], 0.0]) * acc + np.array([N[0], N[1], 0.0]) * kappa * v * v
+        c = matrix_from_angles(e, "zyx")[:, 2]
+        w, al = omega_from_rates(e, ed, edd, "zyx")
+        cd = np.cross(w, c)
+        cdd = np.cross(al, c) + np.cross(w, cd)
+        return MotionSample(
+            t=float(t), mode=code, section=sec, s_derivs=np.array(sd), curvature=kappa,
+            wheel_angles=D[0].copy(), wheel_rates=D[1].copy(), wheel_accelerations=D[2].copy(),
+            position=G + h * c, velocity=Gd + h * cd, acceleration=Gdd + h * cdd,
+            euler=e, euler_rate=ed, euler_acceleration=edd,
+        )
+
+    def _kind(self, sec: int) -> str:
+        return self.path.sections[sec].kind
+
+    @staticmethod
+    def _mismatch(code: str, D: np.ndarray, acc: float) -> str:
+        return (f"the inputs give mode {code} (θ̈6, θ̈8 = {D[2, 0]:.6g}, {D[2, 1]:.6g} rad/s², "
+                f"longitudinal acceleration {acc:.6g} m/s²)")

@@ -1,0 +1,112 @@
+"""The paper's table: 17 significant points × (x, y, z, φ, θ, ψ), with first and second derivatives.
+
+Points (DESIGN §1): 1 chassis CM; 2–5 rocker CMs; 6–9 wheel centres (axles B, the wheels' CMs);
+10–13 the contact points A, H, J, N on the tyres of wheels 6–9 (orientation of their wheel);
+14–17 the matching points on the ground (orientation: the ground's, zero angles).
+
+Positions and their derivatives are exact: Pinocchio frame velocities and classical accelerations
+(``LOCAL_WORLD_ALIGNED``) for points 1–9, and the time derivatives of the geometric contact point
+(:meth:`Terrain.contact_point_rates`) for 10–17. Angles are Z-Y-X for points 1–5 and 14–17, Z-X-Y
+(yaw, spin θ, camber ψ) for 6–13; see :mod:`robotnik_pin.rotations`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .model import POINT_ANGLE_SEQUENCE, RobotModel
+from .rotations import angle_rates, angles_from_matrix, unwrap_angles
+from .terrain import Terrain
+
+__all__ = ["COORDINATES", "NUM_POINTS", "PointKinematics", "point_kinematics", "points_table"]
+
+NUM_POINTS = 17
+COORDINATES = ("x", "y", "z", "phi", "theta", "psi")
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+@dataclass
+class PointKinematics:
+    """Raw kinematics of the 17 points at one or many configurations (leading axes ...).
+
+    Attributes:
+        position: (..., 17, 3) m.
+        rotation: (..., 17, 3, 3).
+        velocity: (..., 17, 3) m/s.
+        omega: (..., 17, 3) world angular velocity, rad/s.
+        acceleration: (..., 17, 3) m/s².
+        alpha: (..., 17, 3) world angular acceleration, rad/s².
+    """
+
+    position: np.ndarray
+    rotation: np.ndarray
+    velocity: np.ndarray
+    omega: np.ndarray
+    acceleration: np.ndarray
+    alpha: np.ndarray
+
+
+def point_kinematics(robot: RobotModel, terrain: Terrain, q: np.ndarray, v: np.ndarray,
+                     a: np.ndarray) -> PointKinematics:
+    """Kinematics of the 17 points at (q, v, a). Overwrites ``robot.data``."""
+    m, d = robot.model, robot.data
+    pin.forwardKinematics(m, d, q, v, a)
+    pin.updateFramePlacements(m, d)
+    pos = np.zeros((NUM_POINTS, 3))
+    rot = np.zeros((NUM_POINTS, 3, 3))
+    vel = np.zeros((NUM_POINTS, 3))
+    omg = np.zeros((NUM_POINTS, 3))
+    acc = np.zeros((NUM_POINTS, 3))
+    alp = np.zeros((NUM_POINTS, 3))
+    for i, fid in enumerate(robot.point_frames):
+        M = d.oMf[fid]
+        pos[i] = M.translation
+        rot[i] = M.rotation
+        fv = pin.getFrameVelocity(m, d, fid, _LWA)
+        fa = pin.getFrameClassicalAcceleration(m, d, fid, _LWA)
+        vel[i], omg[i] = fv.linear, fv.angular
+        acc[i], alp[i] = fa.linear, fa.angular
+    axis = rot[0][:, 1]
+    ad = np.cross(omg[0], axis)
+    add = np.cross(alp[0], axis) + np.cross(omg[0], ad)
+    wheels = slice(5, 9)
+    geo = terrain.disc_contact(pos[wheels], np.broadcast_to(axis, (4, 3)), robot.wheel_radius)
+    Ad, Add = terrain.contact_point_rates(geo, vel[wheels], acc[wheels],
+                                          np.broadcast_to(ad, (4, 3)),
+                                          np.broadcast_to(add, (4, 3)))
+    for block in (slice(9, 13), slice(13, 17)):
+        pos[block], vel[block], acc[block] = geo.point, Ad, Add
+    rot[9:13], omg[9:13], alp[9:13] = rot[wheels], omg[wheels], alp[wheels]
+    rot[13:17] = np.eye(3)
+    return PointKinematics(pos, rot, vel, omg, acc, alp)
+
+
+def points_table(pk: PointKinematics, dt: float | None = None) -> np.ndarray:
+    """The paper's table from point kinematics with a leading time axis.
+
+    Args:
+        pk: Point kinematics, arrays of shape (N, 17, ...).
+        dt: Sampling step (s) for unwrapping the angles in time; ``None`` leaves them principal.
+
+    Returns:
+        (N, 3, 17, 6): [:, 0] positions, [:, 1] velocities, [:, 2] accelerations of
+        (x, y, z, φ, θ, ψ) for each point.
+    """
+    N = pk.position.shape[0]
+    out = np.zeros((N, 3, NUM_POINTS, 6))
+    out[:, 0, :, :3] = pk.position
+    out[:, 1, :, :3] = pk.velocity
+    out[:, 2, :, :3] = pk.acceleration
+    for seq in ("zyx", "zxy"):
+        idx = [i for i, s in enumerate(POINT_ANGLE_SEQUENCE) if s == seq]
+        e = angles_from_matrix(pk.rotation[:, idx], seq)
+        ed, edd = angle_rates(e, pk.omega[:, idx], pk.alpha[:, idx], seq)
+        if dt is not None:
+            e = unwrap_angles(e, ed, dt)
+        out[:, 0, idx, 3:] = e
+        out[:, 1, idx, 3:] = ed
+        out[:, 2, idx, 3:] = edd
+    return out

@@ -1,0 +1,179 @@
+"""Euler angles of the paper's table, their rates, and continuity along a trajectory.
+
+Two sequences, both giving the triple ``(φ, θ, ψ)`` = (yaw, pitch/spin, roll/camber):
+
+- ``"zyx"``: R = RotZ(φ)·RotY(θ)·RotX(ψ), the paper's convention, used for the chassis, the rockers and
+  the ground points. Singular at θ = ±π/2, which these bodies never reach.
+- ``"zxy"``: R = RotZ(φ)·RotX(ψ)·RotY(θ), used for the wheels and the tyre contact points. A wheel spins
+  about its own y axis, so its ZYX pitch passes ±π/2 twice per turn: whenever the wheel cambers
+  (ψ ≠ 0, e.g. the chassis rolls in a curve) the ZYX angles swing by π there, with unbounded rates.
+  In ZXY the spin is θ, regular for every spin angle; it equals the ZYX triple exactly when ψ = 0
+  (all straight-line modes). See docs/paper-notes.md.
+
+World angular velocity ω = E(e)·ė, so ė = E⁻¹ω and ë = E⁻¹(α − Ė·ė).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "angle_rates",
+    "rate_matrix",
+    "rate_matrix_dot_rates",
+    "angles_from_matrix",
+    "matrix_from_angles",
+    "omega_from_rates",
+    "unwrap_angles",
+    "wrap_to_pi",
+]
+
+_TWO_PI = 2.0 * np.pi
+
+
+def wrap_to_pi(x: np.ndarray | float) -> np.ndarray:
+    """Wrap angles to (-π, π]."""
+    return -(np.mod(-np.asarray(x) + np.pi, _TWO_PI) - np.pi)
+
+
+def angles_from_matrix(R: np.ndarray, seq: str = "zyx") -> np.ndarray:
+    """Principal (φ, θ, ψ) of rotation matrices ``R`` (..., 3, 3)."""
+    R = np.asarray(R)
+    if seq == "zyx":
+        phi = np.arctan2(R[..., 1, 0], R[..., 0, 0])
+        theta = np.arctan2(-R[..., 2, 0], np.hypot(R[..., 2, 1], R[..., 2, 2]))
+        psi = np.arctan2(R[..., 2, 1], R[..., 2, 2])
+    elif seq == "zxy":
+        phi = np.arctan2(-R[..., 0, 1], R[..., 1, 1])
+        theta = np.arctan2(-R[..., 2, 0], R[..., 2, 2])
+        psi = np.arctan2(R[..., 2, 1], np.hypot(R[..., 2, 0], R[..., 2, 2]))
+    else:
+        raise ValueError(f"unknown sequence {seq!r}")
+    return np.stack([phi, theta, psi], axis=-1)
+
+
+def _rx(a: np.ndarray) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    o, z = np.ones_like(a), np.zeros_like(a)
+    return np.stack([np.stack([o, z, z], -1), np.stack([z, c, -s], -1),
+                     np.stack([z, s, c], -1)], -2)
+
+
+def _ry(a: np.ndarray) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    o, z = np.ones_like(a), np.zeros_like(a)
+    return np.stack([np.stack([c, z, s], -1), np.stack([z, o, z], -1),
+                     np.stack([-s, z, c], -1)], -2)
+
+
+def _rz(a: np.ndarray) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    o, z = np.ones_like(a), np.zeros_like(a)
+    return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1),
+                     np.stack([z, z, o], -1)], -2)
+
+
+def matrix_from_angles(e: np.ndarray, seq: str = "zyx") -> np.ndarray:
+    """Rotation matrices (..., 3, 3) from angles (..., 3) = (φ, θ, ψ)."""
+    e = np.asarray(e, dtype=float)
+    phi, theta, psi = e[..., 0], e[..., 1], e[..., 2]
+    if seq == "zyx":
+        return _rz(phi) @ _ry(theta) @ _rx(psi)
+    if seq == "zxy":
+        return _rz(phi) @ _rx(psi) @ _ry(theta)
+    raise ValueError(f"unknown sequence {seq!r}")
+
+
+def rate_matrix(e: np.ndarray, seq: str) -> np.ndarray:
+    """E(e) with ω = E·ė, shape (..., 3, 3); columns multiply (φ̇, θ̇, ψ̇)."""
+    phi, theta, psi = e[..., 0], e[..., 1], e[..., 2]
+    cf, sf = np.cos(phi), np.sin(phi)
+    z, o = np.zeros_like(phi), np.ones_like(phi)
+    if seq == "zyx":
+        ct, st = np.cos(theta), np.sin(theta)
+        cols = (np.stack([z, z, o], -1), np.stack([-sf, cf, z], -1),
+                np.stack([cf * ct, sf * ct, -st], -1))
+    else:
+        cp, sp = np.cos(psi), np.sin(psi)
+        cols = (np.stack([z, z, o], -1), np.stack([-sf * cp, cf * cp, sp], -1),
+                np.stack([cf, sf, z], -1))
+    return np.stack(cols, -1)
+
+
+def rate_matrix_dot_rates(e: np.ndarray, ed: np.ndarray, seq: str) -> np.ndarray:
+    """Ė(e, ė)·ė, shape (..., 3)."""
+    phi, theta, psi = e[..., 0], e[..., 1], e[..., 2]
+    fd, td, pd = ed[..., 0], ed[..., 1], ed[..., 2]
+    cf, sf = np.cos(phi), np.sin(phi)
+    z = np.zeros_like(phi)
+    if seq == "zyx":
+        ct, st = np.cos(theta), np.sin(theta)
+        d2 = np.stack([-cf * fd, -sf * fd, z], -1)
+        d3 = np.stack([-sf * ct * fd - cf * st * td, cf * ct * fd - sf * st * td, -ct * td], -1)
+        return td[..., None] * d2 + pd[..., None] * d3
+    cp, sp = np.cos(psi), np.sin(psi)
+    d2 = np.stack([-cf * cp * fd + sf * sp * pd, -sf * cp * fd - cf * sp * pd, cp * pd], -1)
+    d3 = np.stack([-sf * fd, cf * fd, z], -1)
+    return td[..., None] * d2 + pd[..., None] * d3
+
+
+def angle_rates(
+    e: np.ndarray, omega: np.ndarray, alpha: np.ndarray | None = None, seq: str = "zyx"
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Angle rates ė and accelerations ë from world angular velocity and acceleration.
+
+    Args:
+        e: Angles (..., 3).
+        omega: World angular velocity (..., 3), rad/s.
+        alpha: World angular acceleration (..., 3), rad/s², or ``None``.
+        seq: ``"zyx"`` or ``"zxy"``.
+
+    Returns:
+        ``(ė, ë)``; ``ë`` is ``None`` when ``alpha`` is.
+    """
+    E = rate_matrix(np.asarray(e, float), seq)
+    ed = np.linalg.solve(E, np.asarray(omega, float)[..., None])[..., 0]
+    if alpha is None:
+        return ed, None
+    rhs = np.asarray(alpha, float) - rate_matrix_dot_rates(e, ed, seq)
+    edd = np.linalg.solve(E, rhs[..., None])[..., 0]
+    return ed, edd
+
+
+def omega_from_rates(
+    e: np.ndarray, ed: np.ndarray, edd: np.ndarray | None = None, seq: str = "zyx"
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """World angular velocity ω = E·ė and acceleration α = E·ë + Ė·ė from angles and their rates."""
+    e = np.asarray(e, float)
+    ed = np.asarray(ed, float)
+    E = rate_matrix(e, seq)
+    omega = (E @ ed[..., None])[..., 0]
+    if edd is None:
+        return omega, None
+    alpha = (E @ np.asarray(edd, float)[..., None])[..., 0] + rate_matrix_dot_rates(
+        e, ed, seq
+    )
+    return omega, alpha
+
+
+def unwrap_angles(angles: np.ndarray, rates: np.ndarray, dt: float) -> np.ndarray:
+    """Make angles continuous in time by adding multiples of 2π.
+
+    Each sample is shifted by the multiple of 2π that brings it nearest to the previous sample
+    advanced by the trapezoidal increment of its rate, so that a wheel turning faster than π per step
+    still unwraps correctly.
+
+    Args:
+        angles: (N, ...) principal angles, time along axis 0.
+        rates: (N, ...) their time derivatives.
+        dt: Sampling step (s).
+    """
+    angles = np.asarray(angles, float)
+    if angles.shape[0] < 2:
+        return angles.copy()
+    measured = np.diff(angles, axis=0)
+    expected = 0.5 * dt * (rates[1:] + rates[:-1])
+    shift = _TWO_PI * np.round((expected - measured) / _TWO_PI)
+    out = angles.copy()
+    out[1:] += np.cumsum(shift, axis=0)
+    return out

@@ -1,0 +1,171 @@
+"""Position, velocity and acceleration solvers.
+
+- Position: Newton–Raphson on the configuration manifold, Φ_q(q_i)·Δ = −Φ(q_i),
+  q_{i+1} = ``pin.integrate``(q_i, Δ), until ‖Φ‖∞ ≤ tol (quadratic convergence).
+- Velocity: Φ_q·v = −Φ_t.
+- Acceleration: Φ_q·a = γ.
+
+Each returns a small result dataclass; raising is opt-in (``raise_on_failure=True``), and the error
+carries the configuration and the offending rows.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from .constraints import ConstraintSet
+from .exceptions import ConvergenceError, GroundReachError, SingularJacobianError
+from .kinematics import Kinematics
+from .modes import MotionSample
+
+__all__ = [
+    "AccelerationResult",
+    "PositionResult",
+    "VelocityResult",
+    "solve_acceleration",
+    "solve_position",
+    "solve_velocity",
+]
+
+_COND_LIMIT = 1e12
+
+
+@dataclass
+class PositionResult:
+    """Outcome of the position problem.
+
+    Attributes:
+        q: Final configuration (nq,).
+        converged: ‖Φ‖∞ ≤ tol reached.
+        iterations: Newton steps taken.
+        residual_norm: Final ‖Φ‖∞.
+        history: ‖Φ‖∞ before each step and at the end.
+        jacobian: Φ_q at ``q`` (rows × nv), for the velocity and acceleration problems.
+        message: Why it stopped, when it did not converge.
+        rows: Offending row names (largest residual, or the singular direction).
+    """
+
+    q: np.ndarray
+    converged: bool
+    iterations: int
+    residual_norm: float
+    history: list[float] = field(default_factory=list)
+    jacobian: np.ndarray | None = None
+    message: str = ""
+    rows: list[str] = field(default_factory=list)
+
+
+@dataclass
+class VelocityResult:
+    """Outcome of the velocity problem: ``v`` (nv,) and ‖Φ_q·v + Φ_t‖∞."""
+
+    v: np.ndarray
+    residual_norm: float
+
+
+@dataclass
+class AccelerationResult:
+    """Outcome of the acceleration problem: ``a`` (nv,) and ‖Φ_q·a − γ‖∞."""
+
+    a: np.ndarray
+    residual_norm: float
+
+
+def _singular_rows(J: np.ndarray, names: tuple[str, ...], k: int = 3) -> list[str]:
+    """Rows that take part in the left null direction of J."""
+    U, _, _ = np.linalg.svd(J)
+    u = np.abs(U[:, -1])
+    return [names[i] for i in np.argsort(u)[::-1][:k] if u[i] > 1e-3]
+
+
+def _largest_rows(phi: np.ndarray, names: tuple[str, ...], k: int = 3) -> list[str]:
+    order = np.argsort(np.abs(phi))[::-1][:k]
+    return [f"{names[i]} = {phi[i]:.3e}" for i in order]
+
+
+def _fail(result: PositionResult, q: np.ndarray, t: float, singular: bool, raise_: bool,
+          kin: Kinematics) -> PositionResult:
+    if raise_:
+        contact_rows = [r for r in result.rows if r.startswith("contact_")]
+        err = SingularJacobianError if singular else ConvergenceError
+        if contact_rows:
+            err = GroundReachError
+            wheels = sorted({int(r.split("_")[1].split()[0]) - 4 for r in contact_rows})
+            result.message = (f"wheel(s) {', '.join(map(str, wheels))} cannot reach the ground "
+                              f"({result.message})")
+        raise err(result.message, q=q, rows=result.rows, history=result.history, time=t)
+    return result
+
+
+def solve_position(
+    kin: Kinematics,
+    constraints: ConstraintSet,
+    sample: MotionSample,
+    q0: np.ndarray,
+    *,
+    tol: float = 1e-12,
+    max_iterations: int = 25,
+    raise_on_failure: bool = False,
+) -> PositionResult:
+    """Newton–Raphson for Φ(q, t) = 0 from the guess ``q0``.
+
+    Raises (only with ``raise_on_failure``):
+        SingularJacobianError: Φ_q singular (condition number > 1e12).
+        GroundReachError: the failing rows are tyre contacts (a wheel cannot reach the ground).
+        ConvergenceError: no convergence in ``max_iterations``, divergence or NaN.
+    """
+    model = kin.model
+    names = constraints.row_names
+    q = np.array(q0, dtype=float)
+    history: list[float] = []
+    J = None
+    for it in range(max_iterations + 1):
+        kin.update(q)
+        phi = constraints.residual(kin, sample)
+        norm = float(np.max(np.abs(phi))) if phi.size else 0.0
+        history.append(norm)
+        J = constraints.jacobian(kin, sample)
+        if not np.isfinite(norm):
+            res = PositionResult(q, False, it, norm, history, J, "residual is not finite",
+                                 _largest_rows(np.nan_to_num(phi, nan=np.inf), names))
+            return _fail(res, q, sample.t, False, raise_on_failure, kin)
+        if norm <= tol:
+            return PositionResult(q, True, it, norm, history, J)
+        if it == max_iterations:
+            break
+        if it >= 3 and norm > 1e3 * max(history[0], tol):
+            res = PositionResult(q, False, it, norm, history, J, "Newton diverged",
+                                 _largest_rows(phi, names))
+            return _fail(res, q, sample.t, False, raise_on_failure, kin)
+        cond = np.linalg.cond(J) if it == 0 or norm > 1e-6 else 1.0
+        if not np.isfinite(cond) or cond > _COND_LIMIT:
+            res = PositionResult(q, False, it, norm, history, J,
+                                 f"singular constraint Jacobian (condition number {cond:.3e})",
+                                 _singular_rows(J, names))
+            return _fail(res, q, sample.t, True, raise_on_failure, kin)
+        dq = np.linalg.solve(J, -phi)
+        q = pin.integrate(model, q, dq)
+    res = PositionResult(q, False, max_iterations, history[-1], history, J,
+                         f"no convergence in {max_iterations} iterations "
+                         f"(‖Φ‖∞ = {history[-1]:.3e} > {tol:.1e})", _largest_rows(phi, names))
+    return _fail(res, q, sample.t, False, raise_on_failure, kin)
+
+
+def solve_velocity(kin: Kinematics, constraints: ConstraintSet, sample: MotionSample,
+                   jacobian: np.ndarray) -> VelocityResult:
+    """Solve Φ_q·v = −Φ_t at the configuration last passed to ``kin.update``."""
+    rhs = -constraints.phi_t(kin, sample)
+    v = np.linalg.solve(jacobian, rhs)
+    return VelocityResult(v, float(np.max(np.abs(jacobian @ v - rhs))))
+
+
+def solve_acceleration(kin: Kinematics, constraints: ConstraintSet, sample: MotionSample,
+                       jacobian: np.ndarray, v: np.ndarray) -> AccelerationResult:
+    """Solve Φ_q·a = γ at (q, v); runs ``kin.update_velocity(v)``."""
+    kin.update_velocity(v)
+    rhs = constraints.gamma(kin, sample)
+    a = np.linalg.solve(jacobian, rhs)
+    return AccelerationResult(a, float(np.max(np.abs(jacobian @ a - rhs))))

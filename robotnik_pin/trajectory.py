@@ -1,0 +1,236 @@
+"""Direct kinematics along a time grid, and the results it returns.
+
+:func:`simulate` solves, at every instant, the position problem (Newton, warm-started from the
+previous configuration advanced by its velocity and acceleration), then the velocity and the
+acceleration problems, and collects a :class:`Trajectory`: arrays t, q, v, a, the per-configuration
+solver reports, and the paper's table of the 17 significant points.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+import pinocchio as pin
+
+from .constraints import ConstraintSet, standard_constraints
+from .exceptions import GroundReachError, InputError
+from .kinematics import Kinematics
+from .model import RobotModel
+from .modes import PathMotion
+from .points import COORDINATES, NUM_POINTS, point_kinematics, points_table
+from .solvers import solve_acceleration, solve_position, solve_velocity
+
+__all__ = ["Trajectory", "csv_columns", "simulate", "time_grid"]
+
+QUANTITIES = ("position", "velocity", "acceleration")
+_PREFIX = {"position": "", "velocity": "d", "acceleration": "dd"}
+_COLUMN_INDEX = {f"{_PREFIX[quantity]}{c}_{i + 1}": (qi, i, ci)
+                 for i in range(NUM_POINTS) for ci, c in enumerate(COORDINATES)
+                 for qi, quantity in enumerate(QUANTITIES)}
+
+
+def csv_columns() -> list[str]:
+    """CSV column names: ``t``, then ``c_i``, ``dc_i``, ``ddc_i`` for points i = 1..17."""
+    cols = ["t"]
+    for i in range(1, NUM_POINTS + 1):
+        for c in COORDINATES:
+            cols += [f"{c}_{i}", f"d{c}_{i}", f"dd{c}_{i}"]
+    return cols
+
+
+def time_grid(duration: float, dt: float, t0: float = 0.0) -> np.ndarray:
+    """Times t0, t0 + dt, …, t0 + duration (inclusive).
+
+    Raises:
+        InputError: non-finite or non-positive duration or dt, or dt > duration.
+    """
+    for name, val in (("duration", duration), ("dt", dt)):
+        if not np.isfinite(val) or val <= 0:
+            raise InputError(f"must be a positive finite number of seconds, got {val}", name=name)
+    n = round(duration / dt)
+    if n < 1 or abs(n * dt - duration) > 1e-9 * max(1.0, duration):
+        raise InputError(f"duration {duration} s must be a positive multiple of dt = {dt} s",
+                         name="dt")
+    return t0 + dt * np.arange(n + 1)
+
+
+@dataclass
+class Trajectory:
+    """Solved kinematics on a time grid.
+
+    Attributes:
+        t: (N,) times (s).
+        q: (N, 15) configurations (free-flyer: position, quaternion x y z w; then joints).
+        v: (N, 14) velocities (free-flyer part in the body frame).
+        a: (N, 14) accelerations.
+        table: (N, 3, 17, 6) the paper's table (see :func:`points.points_table`).
+        iterations: (N,) Newton iterations.
+        residual: (N,) ‖Φ‖∞ at the solution.
+        velocity_residual, acceleration_residual: (N,) residuals of the linear solves.
+        modes: (N,) driving-mode code at each instant.
+        sections: (N,) path-section index at each instant.
+        newton_history: residual norms of every Newton iteration, per configuration.
+        name: Label (e.g. ``case_A``).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    table: np.ndarray
+    iterations: np.ndarray
+    residual: np.ndarray
+    velocity_residual: np.ndarray
+    acceleration_residual: np.ndarray
+    modes: np.ndarray
+    sections: np.ndarray
+    newton_history: list[list[float]] = field(default_factory=list, repr=False)
+    name: str = "trajectory"
+
+    @property
+    def dt(self) -> float:
+        """Sampling step (s)."""
+        return float(self.t[1] - self.t[0]) if self.t.size > 1 else 0.0
+
+    def point(self, i: int, quantity: str = "position") -> np.ndarray:
+        """(N, 6) coordinates of point ``i`` (1..17) for ``quantity`` (position/velocity/acc.)."""
+        return self.table[:, QUANTITIES.index(quantity), i - 1]
+
+    def column(self, name: str) -> np.ndarray:
+        """One CSV column by name, e.g. ``"dx_1"`` or ``"theta_6"``."""
+        if name == "t":
+            return self.t
+        qi, i, c = _COLUMN_INDEX[name]
+        return self.table[:, qi, i, c]
+
+    def to_frame(self) -> pd.DataFrame:
+        """The table as a DataFrame, columns MultiIndex (quantity, point, coordinate), index t."""
+        cols = pd.MultiIndex.from_product(
+            [QUANTITIES, range(1, NUM_POINTS + 1), COORDINATES],
+            names=["quantity", "point", "coordinate"])
+        return pd.DataFrame(self.table.reshape(len(self.t), -1), index=pd.Index(self.t, name="t"),
+                            columns=cols)
+
+    def to_csv_frame(self) -> pd.DataFrame:
+        """The flat CSV layout: ``t``, then ``c_i``, ``dc_i``, ``ddc_i`` for i = 1..17."""
+        data = {"t": self.t}
+        for i in range(NUM_POINTS):
+            for ci, c in enumerate(COORDINATES):
+                for qi, quantity in enumerate(QUANTITIES):
+                    data[f"{_PREFIX[quantity]}{c}_{i + 1}"] = self.table[:, qi, i, ci]
+        return pd.DataFrame(data, columns=csv_columns())
+
+    def solver_summary(self) -> dict[str, float]:
+        """Max residuals and mean/max Newton iterations."""
+        return {
+            "configurations": int(self.t.size),
+            "max_residual": float(self.residual.max()),
+            "max_velocity_residual": float(self.velocity_residual.max()),
+            "max_acceleration_residual": float(self.acceleration_residual.max()),
+            "mean_iterations": float(self.iterations.mean()),
+            "max_iterations": int(self.iterations.max()),
+        }
+
+
+def _initial_guess(robot: RobotModel, sample) -> np.ndarray:
+    """Chassis at the mode's target pose, rockers at rest, wheels at the driver angles."""
+    q = robot.rest_configuration()
+    q[:3] = sample.position
+    phi, theta, psi = sample.euler
+    R = pin.rpy.rpyToMatrix(psi, theta, phi)
+    q[3:7] = pin.Quaternion(R).coeffs()
+    for c, val in ((robot.corner(6), sample.wheel_angles[0]),
+                   (robot.corner(8), sample.wheel_angles[1]),
+                   (robot.corner(7), sample.wheel_angles[0]),
+                   (robot.corner(9), sample.wheel_angles[1])):
+        q[c.wheel_q] = val - theta
+    return q
+
+
+def _joint_of_q(robot: RobotModel, iq: int) -> str:
+    for jid in range(1, robot.model.njoints):
+        if robot.model.joints[jid].idx_q == iq:
+            return robot.model.names[jid]
+    return f"q[{iq}]"
+
+
+def simulate(
+    robot: RobotModel,
+    motion: PathMotion,
+    times: np.ndarray,
+    *,
+    constraints: ConstraintSet | None = None,
+    name: str = "trajectory",
+    progress: Callable[[int, int], None] | None = None,
+    tol: float = 1e-12,
+) -> Trajectory:
+    """Solve the direct kinematics at every time of ``times``.
+
+    Args:
+        robot: The robot model.
+        motion: The driving mode closure (chassis targets and wheel inputs).
+        times: Increasing, evenly spaced times (s).
+        constraints: Constraint set; default :func:`standard_constraints` on the motion's terrain.
+        name: Label of the result.
+        progress: Called as ``progress(k, N)`` after each configuration.
+        tol: Newton tolerance on ‖Φ‖∞.
+
+    Raises:
+        InputError, ModeError: bad inputs; SolverError subclasses: a solve failed
+        (GroundReachError when a rocker leaves its range or a wheel cannot touch the ground).
+    """
+    times = np.asarray(times, dtype=float)
+    if times.ndim != 1 or times.size < 1 or not np.all(np.isfinite(times)):
+        raise InputError("must be a non-empty 1-D array of finite times", name="times")
+    if times.size > 1 and np.any(np.diff(times) <= 0):
+        raise InputError("must be strictly increasing", name="times")
+    cs = constraints if constraints is not None else standard_constraints(robot, motion.terrain)
+    kin = Kinematics(robot)
+    N = times.size
+    Q = np.zeros((N, robot.nq))
+    V = np.zeros((N, robot.nv))
+    A = np.zeros((N, robot.nv))
+    its = np.zeros(N, dtype=int)
+    res = np.zeros(N)
+    vres = np.zeros(N)
+    ares = np.zeros(N)
+    modes = np.empty(N, dtype=object)
+    sections = np.zeros(N, dtype=int)
+    hist: list[list[float]] = []
+    lower, upper = robot.joint_limits()
+    pks = []
+    for k, t in enumerate(times):
+        sample = motion.sample(float(t))
+        if k == 0:
+            guess = _initial_guess(robot, sample)
+        else:
+            h = t - times[k - 1]
+            guess = pin.integrate(robot.model, Q[k - 1], V[k - 1] * h + 0.5 * A[k - 1] * h * h)
+        pos = solve_position(kin, cs, sample, guess, tol=tol, raise_on_failure=True,
+                             max_iterations=40 if k == 0 else 25)
+        q = pos.q
+        bad = np.nonzero((q[7:] < lower[7:]) | (q[7:] > upper[7:]))[0]
+        if bad.size:
+            names = [_joint_of_q(robot, 7 + int(b)) for b in bad]
+            raise GroundReachError(
+                f"joint(s) {', '.join(names)} beyond their limits to keep the wheels on the "
+                f"ground: {q[7 + bad]} rad", q=q, rows=names, time=float(t))
+        vel = solve_velocity(kin, cs, sample, pos.jacobian)
+        acc = solve_acceleration(kin, cs, sample, pos.jacobian, vel.v)
+        Q[k], V[k], A[k] = q, vel.v, acc.a
+        its[k], res[k] = pos.iterations, pos.residual_norm
+        vres[k], ares[k] = vel.residual_norm, acc.residual_norm
+        modes[k], sections[k] = sample.mode, sample.section
+        hist.append(pos.history)
+        pks.append(point_kinematics(robot, motion.terrain, q, vel.v, acc.a))
+        if progress is not None:
+            progress(k + 1, N)
+    stacked = type(pks[0])(*(np.stack([getattr(p, f) for p in pks]) for f in
+                             ("position", "rotation", "velocity", "omega", "acceleration",
+                              "alpha")))
+    dt = float(times[1] - times[0]) if N > 1 else None
+    table = points_table(stacked, dt)
+    return Trajectory(times, Q, V, A, table, its, res, vres, ares, modes, sections, hist, name)
