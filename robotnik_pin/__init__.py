@@ -1,1 +1,75 @@
-"""robotnik_pin."""
+"""robotnik_pin: 3D kinematics of a four-wheeled, four-rocker skid-steer robot, on Pinocchio.
+
+Quick start::
+
+    import robotnik_pin as rp
+
+    robot = rp.load_robot()
+    case = rp.case_motion("C", robot.params)
+    traj = rp.simulate(robot, case.motion, rp.time_grid(10.0, 0.01))
+    traj.to_frame()          # the paper's table: 17 points × (x, y, z, φ, θ, ψ) and derivatives
+"""
+
+from .cases import case_motion
+from .constraints import ConstraintSet, standard_constraints
+from .exceptions import (
+    ConvergenceError,
+    GroundReachError,
+    InputError,
+    ModeError,
+    ParameterError,
+    PathError,
+    RobotnikError,
+    SingularJacobianError,
+    SolverError,
+    URDFError,
+)
+from .model import RobotModel, load_robot, robot_from_parameters
+from .modes import MODES, DrivingMode, PathMotion, PolynomialInputs, WheelInputs
+from .parameters import RobotParameters, default_parameters, load_parameters
+from .paths import Arc, Clothoid, CompositePath, Line
+from .terrain import FlatTerrain, PlaneTerrain, Terrain
+from .trajectory import Trajectory, simulate, time_grid
+from .urdf_build import build_urdf, shipped_urdf_path
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "MODES",
+    "Arc",
+    "Clothoid",
+    "CompositePath",
+    "ConstraintSet",
+    "ConvergenceError",
+    "DrivingMode",
+    "FlatTerrain",
+    "GroundReachError",
+    "InputError",
+    "Line",
+    "ModeError",
+    "ParameterError",
+    "PathError",
+    "PathMotion",
+    "PlaneTerrain",
+    "PolynomialInputs",
+    "RobotModel",
+    "RobotParameters",
+    "RobotnikError",
+    "SingularJacobianError",
+    "SolverError",
+    "Terrain",
+    "Trajectory",
+    "URDFError",
+    "WheelInputs",
+    "__version__",
+    "build_urdf",
+    "case_motion",
+    "default_parameters",
+    "load_parameters",
+    "load_robot",
+    "robot_from_parameters",
+    "shipped_urdf_path",
+    "simulate",
+    "standard_constraints",
+    "time_grid",
+]

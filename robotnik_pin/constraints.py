@@ -13,7 +13,7 @@ The groups mirror the paper (docs/kinematics.md derives every row):
 - :class:`RollingConstraint` — the free front wheels roll with the rear wheel of their side (2).
 - :class:`ChassisConstraint` — the driving mode's chassis equations: CM position and Z-Y-X angles
   (eqs. 9–18) (6).
-- :class:`DriverConstraint` — the prescribed rear-wheel angles θ6(t), θ8(t) (2).
+- :class:`DriverConstraint` — the prescribed rear-wheel spin angles θ6(t), θ8(t) (2).
 
 4 + 2 + 6 + 2 = 14 = nv: the position, velocity and acceleration problems are square.
 """
@@ -28,7 +28,14 @@ import numpy as np
 from .kinematics import Kinematics
 from .model import RobotModel
 from .modes import MotionSample
-from .rotations import rate_matrix, rate_matrix_dot_rates, angles_from_matrix, wrap_to_pi
+from .rotations import (
+    angle_rates,
+    angles_from_matrix,
+    cross,
+    rate_matrix,
+    rate_matrix_dot_rates,
+    wrap_to_pi,
+)
 from .terrain import Terrain
 
 __all__ = [
@@ -82,9 +89,16 @@ class ContactConstraint(Constraint):
         self.terrain = terrain
         self.radius = robot.wheel_radius
         self.row_names = tuple(f"contact_{c.corner.contact}" for c in robot.corners)
+        self._cache_key: tuple[int, int] | None = None
+        self._cache = None
 
     def _geometry(self, k: Kinematics):
-        return self.terrain.disc_contact(k.B, np.broadcast_to(k.axis, k.B.shape), self.radius)
+        key = (id(k), k.version)
+        if self._cache_key != key:
+            self._cache = self.terrain.disc_contact(k.B, np.broadcast_to(k.axis, k.B.shape),
+                                                    self.radius)
+            self._cache_key = key
+        return self._cache
 
     def residual(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """Signed gaps of the four tyres (m)."""
@@ -95,7 +109,7 @@ class ContactConstraint(Constraint):
         g = self._geometry(k)
         Jw = k.J1[3:]
         return (np.einsum("ki,kij->kj", g.g_B, k.JB)
-                + np.cross(k.axis[None, :], g.g_a) @ Jw)
+                + cross(k.axis[None, :], g.g_a) @ Jw)
 
     def phi_t(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """Zero: the terrain does not move."""
@@ -162,30 +176,43 @@ class RollingConstraint(_LinearConstraint):
         return np.zeros(2)
 
 
-class DriverConstraint(_LinearConstraint):
-    """The two DOF: θ1*(t) + q_rocker + q_wheel = θ_w(t) for the rear wheels w = 6, 8.
+class DriverConstraint(Constraint):
+    """The two DOF: the rear wheels' spin angles θ6(t), θ8(t) (rows 'driver_6', 'driver_8').
 
-    θ1* is the mode's chassis pitch, so that θ_w is the wheel's angle about its axle in the chassis'
-    yaw–roll frame: the paper's θ6, θ8 (rows 'driver_6', 'driver_8').
+    θ_w is the wheel's θ in R_w = RotZ(φ)·RotX(ψ)·RotY(θ) (the table's angles of points 6, 8): the
+    paper's DOF variables. With e_w = (φ, θ, ψ) of the wheel, ė_w = E(e_w)⁻¹·ω_w, so the Jacobian row
+    is the θ row of E⁻¹·J_ω,w and γ = θ̈_w(t) − [E⁻¹(α_w,0 − Ė·ė_w)]_θ.
     """
 
     name = "driver"
+    row_names = ("driver_6", "driver_8")
+    _WHEELS = (0, 2)  # positions of wheels 6 and 8 in the corner order 6, 7, 8, 9
 
     def __init__(self, robot: RobotModel) -> None:
-        rows = np.array([_spin_selector(robot, 6), _spin_selector(robot, 8)])
-        super().__init__(robot, rows, ("driver_6", "driver_8"))
+        del robot
+
+    def _angles(self, k: Kinematics) -> np.ndarray:
+        return angles_from_matrix(k.Rw[list(self._WHEELS)], "zxy")
 
     def residual(self, k: Kinematics, s: MotionSample) -> np.ndarray:
-        """q_r + q_w + θ1* − θ_w (rad)."""
-        return self._qsel @ k.q + s.euler[1] - s.wheel_angles
+        """θ_w(q) − θ_w(t), wrapped to (−π, π] (rad)."""
+        return wrap_to_pi(self._angles(k)[:, 1] - s.wheel_angles)
+
+    def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """θ rows of E⁻¹·J_ω for wheels 6 and 8."""
+        E = rate_matrix(self._angles(k), "zxy")
+        return np.linalg.solve(E, k.Jw_ang[list(self._WHEELS)])[:, 1]
 
     def phi_t(self, k: Kinematics, s: MotionSample) -> np.ndarray:
-        """θ̇1* − θ̇_w."""
-        return s.euler_rate[1] - s.wheel_rates
+        """−θ̇_w(t)."""
+        return -s.wheel_rates
 
     def gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
-        """θ̈_w − θ̈1*."""
-        return s.wheel_accelerations - s.euler_acceleration[1]
+        """θ̈_w(t) − [E⁻¹(α_w,0 − Ė·ė_w)]_θ."""
+        e = self._angles(k)
+        idx = list(self._WHEELS)
+        _, edd0 = angle_rates(e, k.omega_w[idx], k.alpha_w0[idx], "zxy")
+        return s.wheel_accelerations - edd0[:, 1]
 
 
 class ChassisConstraint(Constraint):

@@ -16,6 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from .model import RobotModel
+from .rotations import cross
 
 __all__ = ["Kinematics"]
 
@@ -31,7 +32,9 @@ class Kinematics:
         R1: Chassis rotation matrix (3, 3), world ← chassis.
         axis: Common wheel axis a = chassis y axis in world (3,).
         B: Axle points of wheels 6..9 (4, 3), world.
+        Rw: Wheel rotation matrices (4, 3, 3).
         JB: Their translational Jacobians (4, 3, nv), LOCAL_WORLD_ALIGNED.
+        Jw_ang: Wheel angular Jacobians (4, 3, nv), world.
         J1: Chassis frame Jacobian (6, nv), LOCAL_WORLD_ALIGNED (linear; angular = world ω).
 
     Attributes (after :meth:`update_velocity`):
@@ -41,6 +44,7 @@ class Kinematics:
         Bd: Axle point velocities (4, 3).
         p1dd0, alpha1_0: Chassis drift linear / angular acceleration at zero joint acceleration.
         Bdd0: Axle point drift accelerations (4, 3).
+        omega_w, alpha_w0: Wheel world angular velocities and drift angular accelerations (4, 3).
     """
 
     def __init__(self, robot: RobotModel) -> None:
@@ -50,10 +54,13 @@ class Kinematics:
         self.wheel_frames = tuple(c.wheel_frame for c in robot.corners)
         self.chassis_frame = robot.chassis_frame
         self._zero_v = np.zeros(robot.nv)
+        #: Incremented by every :meth:`update`, so that constraints can cache per configuration.
+        self.version = 0
 
     def update(self, q: np.ndarray) -> Kinematics:
         """Compute placements and Jacobians at ``q``."""
         m, d = self.model, self.data
+        self.version += 1
         pin.computeJointJacobians(m, d, q)
         pin.updateFramePlacements(m, d)
         self.q = np.array(q, dtype=float)
@@ -62,7 +69,10 @@ class Kinematics:
         self.R1 = M1.rotation.copy()
         self.axis = self.R1[:, 1].copy()
         self.B = np.array([d.oMf[f].translation for f in self.wheel_frames])
-        self.JB = np.array([pin.getFrameJacobian(m, d, f, _LWA)[:3] for f in self.wheel_frames])
+        self.Rw = np.array([d.oMf[f].rotation for f in self.wheel_frames])
+        Jw = np.array([pin.getFrameJacobian(m, d, f, _LWA) for f in self.wheel_frames])
+        self.JB = Jw[:, :3]
+        self.Jw_ang = Jw[:, 3:]
         self.J1 = pin.getFrameJacobian(m, d, self.chassis_frame, _LWA)
         return self
 
@@ -77,17 +87,18 @@ class Kinematics:
         acc = pin.getFrameClassicalAcceleration(m, d, self.chassis_frame, _LWA)
         self.p1dd0 = acc.linear.copy()
         self.alpha1_0 = acc.angular.copy()
-        self.Bdd0 = np.array([
-            pin.getFrameClassicalAcceleration(m, d, f, _LWA).linear for f in self.wheel_frames
-        ])
+        accs = [pin.getFrameClassicalAcceleration(m, d, f, _LWA) for f in self.wheel_frames]
+        self.Bdd0 = np.array([acc.linear for acc in accs])
+        self.alpha_w0 = np.array([acc.angular for acc in accs])
+        self.omega_w = np.einsum("kij,j->ki", self.Jw_ang, self.v)
         return self
 
     @property
     def axis_rate(self) -> np.ndarray:
         """ȧ = ω₁ × a (3,)."""
-        return np.cross(self.omega1, self.axis)
+        return cross(self.omega1, self.axis)
 
     @property
     def axis_drift_acceleration(self) -> np.ndarray:
         """Part of ä at zero generalised acceleration: α₀ × a + ω₁ × (ω₁ × a)."""
-        return np.cross(self.alpha1_0, self.axis) + np.cross(self.omega1, self.axis_rate)
+        return cross(self.alpha1_0, self.axis) + cross(self.omega1, self.axis_rate)

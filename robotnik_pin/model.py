@@ -22,7 +22,7 @@ from .geometry import Corner, corners
 from .parameters import RobotParameters, default_parameters
 from .urdf_build import shipped_urdf_path
 
-__all__ = ["RobotModel", "load_robot", "point_frame_name"]
+__all__ = ["RobotModel", "load_robot", "point_frame_name", "robot_from_parameters"]
 
 #: Angle sequence of each significant point's (φ, θ, ψ) in the table; see :mod:`rotations`.
 POINT_ANGLE_SEQUENCE = tuple("zyx" if i <= 5 or i >= 14 else "zxy" for i in range(1, 18))
@@ -178,6 +178,17 @@ def load_robot(
         text = path.read_text()
     except OSError as exc:
         raise URDFError(f"cannot read URDF ({exc.strerror})", path=path) from exc
+    return _build(text, path, p, with_geometry)
+
+
+def robot_from_parameters(params: RobotParameters, *, with_geometry: bool = False) -> RobotModel:
+    """Build the robot for a parameter set, generating its URDF in memory (nothing written)."""
+    from .urdf_build import build_urdf
+
+    return _build(build_urdf(params), Path("<generated from parameters>"), params, with_geometry)
+
+
+def _build(text: str, path: Path, p: RobotParameters, with_geometry: bool) -> RobotModel:
     try:
         root = ET.fromstring(text)
     except ET.ParseError as exc:

@@ -241,7 +241,7 @@ class PathMotion:
                             f"({_SURFACES[self.declared.surface]}) is not implemented",
                             mode=self.declared.code)
         kmax = float(path.max_abs_curvature())
-        if kmax * params.half_track >= 1.0:
+        if kmax * params.half_track >= 1.0 - 1e-12:
             raise ModeError(
                 f"curve radius R_c = {1 / kmax:.6g} m is not larger than a/2 = "
                 f"{params.half_track:.6g} m: the inner wheel would stop or turn backwards",

@@ -18,7 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from .model import POINT_ANGLE_SEQUENCE, RobotModel
-from .rotations import angle_rates, angles_from_matrix, unwrap_angles
+from .rotations import angle_rates, angles_from_matrix, cross, unwrap_angles
 from .terrain import Terrain
 
 __all__ = ["COORDINATES", "NUM_POINTS", "PointKinematics", "point_kinematics", "points_table"]
@@ -70,8 +70,8 @@ def point_kinematics(robot: RobotModel, terrain: Terrain, q: np.ndarray, v: np.n
         vel[i], omg[i] = fv.linear, fv.angular
         acc[i], alp[i] = fa.linear, fa.angular
     axis = rot[0][:, 1]
-    ad = np.cross(omg[0], axis)
-    add = np.cross(alp[0], axis) + np.cross(omg[0], ad)
+    ad = cross(omg[0], axis)
+    add = cross(alp[0], axis) + cross(omg[0], ad)
     wheels = slice(5, 9)
     geo = terrain.disc_contact(pos[wheels], np.broadcast_to(axis, (4, 3)), robot.wheel_radius)
     Ad, Add = terrain.contact_point_rates(geo, vel[wheels], acc[wheels],

@@ -17,7 +17,12 @@ import numpy as np
 import pinocchio as pin
 
 from .constraints import ConstraintSet
-from .exceptions import ConvergenceError, GroundReachError, SingularJacobianError
+from .exceptions import (
+    ConvergenceError,
+    GroundReachError,
+    SingularJacobianError,
+    SolverError,
+)
 from .kinematics import Kinematics
 from .modes import MotionSample
 
@@ -86,16 +91,28 @@ def _largest_rows(phi: np.ndarray, names: tuple[str, ...], k: int = 3) -> list[s
     return [f"{names[i]} = {phi[i]:.3e}" for i in order]
 
 
-def _fail(result: PositionResult, q: np.ndarray, t: float, singular: bool, raise_: bool,
-          kin: Kinematics) -> PositionResult:
+def _fail(result: PositionResult, q: np.ndarray, t: float, kind: str,
+          raise_: bool) -> PositionResult:
+    """Return the failed result, or raise the error of its kind.
+
+    ``kind`` is ``"singular"``, ``"diverged"`` or ``"unconverged"``. When the leading rows are tyre
+    contacts and Newton diverged or stalled (the best ‖Φ‖ of the last five steps is not half
+    that of the five before), a wheel cannot reach
+    the ground: the error names it (and a singular Jacobian's message does too).
+    """
+    wheels = sorted({int(r.split("_")[1].split()[0]) - 4 for r in result.rows
+                     if r.startswith("contact_")})
+    h = result.history
+    stalled = len(h) >= 10 and min(h[-5:]) > 0.5 * min(h[-10:-5])
+    if wheels and (kind in ("singular", "diverged") or stalled):
+        result.message = (f"wheel(s) {', '.join(map(str, wheels))} cannot reach the ground: "
+                          f"{result.message}")
     if raise_:
-        contact_rows = [r for r in result.rows if r.startswith("contact_")]
-        err = SingularJacobianError if singular else ConvergenceError
-        if contact_rows:
+        err: type[SolverError] = ConvergenceError
+        if kind == "singular":
+            err = SingularJacobianError
+        elif wheels and (kind == "diverged" or stalled):
             err = GroundReachError
-            wheels = sorted({int(r.split("_")[1].split()[0]) - 4 for r in contact_rows})
-            result.message = (f"wheel(s) {', '.join(map(str, wheels))} cannot reach the ground "
-                              f"({result.message})")
         raise err(result.message, q=q, rows=result.rows, history=result.history, time=t)
     return result
 
@@ -131,7 +148,7 @@ def solve_position(
         if not np.isfinite(norm):
             res = PositionResult(q, False, it, norm, history, J, "residual is not finite",
                                  _largest_rows(np.nan_to_num(phi, nan=np.inf), names))
-            return _fail(res, q, sample.t, False, raise_on_failure, kin)
+            return _fail(res, q, sample.t, "unconverged", raise_on_failure)
         if norm <= tol:
             return PositionResult(q, True, it, norm, history, J)
         if it == max_iterations:
@@ -139,19 +156,19 @@ def solve_position(
         if it >= 3 and norm > 1e3 * max(history[0], tol):
             res = PositionResult(q, False, it, norm, history, J, "Newton diverged",
                                  _largest_rows(phi, names))
-            return _fail(res, q, sample.t, False, raise_on_failure, kin)
+            return _fail(res, q, sample.t, "diverged", raise_on_failure)
         cond = np.linalg.cond(J) if it == 0 or norm > 1e-6 else 1.0
         if not np.isfinite(cond) or cond > _COND_LIMIT:
             res = PositionResult(q, False, it, norm, history, J,
                                  f"singular constraint Jacobian (condition number {cond:.3e})",
                                  _singular_rows(J, names))
-            return _fail(res, q, sample.t, True, raise_on_failure, kin)
+            return _fail(res, q, sample.t, "singular", raise_on_failure)
         dq = np.linalg.solve(J, -phi)
         q = pin.integrate(model, q, dq)
     res = PositionResult(q, False, max_iterations, history[-1], history, J,
                          f"no convergence in {max_iterations} iterations "
                          f"(‖Φ‖∞ = {history[-1]:.3e} > {tol:.1e})", _largest_rows(phi, names))
-    return _fail(res, q, sample.t, False, raise_on_failure, kin)
+    return _fail(res, q, sample.t, "unconverged", raise_on_failure)
 
 
 def solve_velocity(kin: Kinematics, constraints: ConstraintSet, sample: MotionSample,

@@ -165,7 +165,7 @@ def simulate(
     constraints: ConstraintSet | None = None,
     name: str = "trajectory",
     progress: Callable[[int, int], None] | None = None,
-    tol: float = 1e-12,
+    tol: float = 1e-13,
 ) -> Trajectory:
     """Solve the direct kinematics at every time of ``times``.
 

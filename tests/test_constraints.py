@@ -1,0 +1,105 @@
+"""Every constraint Jacobian, Φ_t and γ against finite differences taken with pin.integrate."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from robotnik_pin.cases import case_motion
+from robotnik_pin.constraints import ConstraintSet, standard_constraints
+from robotnik_pin.kinematics import Kinematics
+
+GROUPS = ("contact", "rolling", "chassis", "driver")
+
+
+def _setup(robot, case, t):
+    spec = case_motion(case, robot.params)
+    cs = standard_constraints(robot, spec.motion.terrain)
+    return spec.motion, cs, spec.motion.sample(t)
+
+
+def _near_solution(robot, rng, sample):
+    """A configuration near the solved one (chassis near its target, joints perturbed)."""
+    q = robot.rest_configuration()
+    q[:3] = sample.position + rng.normal(0, 0.01, 3)
+    phi, theta, psi = sample.euler + rng.normal(0, 0.05, 3)
+    q[3:7] = pin.Quaternion(pin.rpy.rpyToMatrix(psi, theta, phi)).coeffs()
+    for c in robot.corners:
+        q[c.rocker_q] = rng.uniform(-0.5, 0.5)
+        q[c.wheel_q] = rng.uniform(-20, 20)
+    return q
+
+
+def _groups(cs):
+    return {c.name: ConstraintSet([c]) for c in cs.constraints}
+
+
+@pytest.mark.parametrize("case", ["A", "B", "C"])
+def test_jacobians_against_finite_differences(robot, rng, case):
+    _, cs, sample = _setup(robot, case, 3.7)
+    kin = Kinematics(robot)
+    h = 1e-6
+    for group_name, group in {**_groups(cs), "all": cs}.items():
+        for _ in range(10):
+            q = _near_solution(robot, rng, sample)
+            J = group.jacobian(kin.update(q), sample)
+            J_fd = np.zeros_like(J)
+            for j in range(robot.nv):
+                dq = np.zeros(robot.nv)
+                dq[j] = h
+                fp = group.residual(kin.update(pin.integrate(robot.model, q, dq)), sample)
+                fm = group.residual(kin.update(pin.integrate(robot.model, q, -dq)), sample)
+                J_fd[:, j] = (fp - fm) / (2 * h)
+            err = np.max(np.abs(J - J_fd))
+            assert err <= 1e-7 * (1 + np.max(np.abs(J))), (group_name, err)
+
+
+@pytest.mark.parametrize("case", ["B", "C"])
+def test_phi_t_against_finite_differences(robot, rng, case):
+    motion, cs, _ = _setup(robot, case, 4.2)
+    kin = Kinematics(robot)
+    h = 1e-5
+    t = 4.2
+    for _ in range(5):
+        q = _near_solution(robot, rng, motion.sample(t))
+        kin.update(q)
+        ft = cs.phi_t(kin, motion.sample(t))
+        fd = (cs.residual(kin, motion.sample(t + h)) - cs.residual(kin, motion.sample(t - h))) / (
+            2 * h)
+        np.testing.assert_allclose(ft, fd, atol=1e-8)
+        assert np.max(np.abs(ft)) > 0.1  # the targets do move
+
+
+@pytest.mark.parametrize("case", ["A", "B", "C"])
+def test_gamma_against_finite_differences(robot, rng, case):
+    """Along q(τ) = q ⊕ (vτ + ½aτ²), t + τ: d²Φ/dτ² at 0 equals Φ_q·a − γ."""
+    motion, cs, _ = _setup(robot, case, 5.0)
+    kin = Kinematics(robot)
+    t = 5.0
+    h = 1e-4
+    for group_name, group in {**_groups(cs), "all": cs}.items():
+        for _ in range(5):
+            q = _near_solution(robot, rng, motion.sample(t))
+            v = rng.normal(0, 1.0, robot.nv)
+            a = rng.normal(0, 1.0, robot.nv)
+
+            def phi(tau, q=q, v=v, a=a, group=group):
+                qt = pin.integrate(robot.model, q, v * tau + 0.5 * a * tau * tau)
+                return group.residual(kin.update(qt), motion.sample(t + tau))
+
+            second = (phi(h) - 2 * phi(0.0) + phi(-h)) / h**2
+            s = motion.sample(t)
+            kin.update(q)
+            J = group.jacobian(kin, s)
+            kin.update_velocity(v)
+            gamma = group.gamma(kin, s)
+            err = np.max(np.abs(J @ a - gamma - second))
+            assert err <= 1e-5 * (1 + np.max(np.abs(second))), (group_name, err)
+
+
+def test_groups_and_counts(robot):
+    _, cs, _ = _setup(robot, "A", 0.0)
+    assert [c.name for c in cs.constraints] == list(GROUPS)
+    assert cs.size == robot.nv == 14
+    assert cs.row_names[:4] == ("contact_10", "contact_11", "contact_12", "contact_13")

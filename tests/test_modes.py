@@ -1,0 +1,127 @@
+"""Driving-mode codes and the inputs that contradict a mode."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from robotnik_pin.cases import case_motion
+from robotnik_pin.exceptions import InputError, ModeError
+from robotnik_pin.modes import MODES, DrivingMode, PathMotion, PolynomialInputs, mode_code
+from robotnik_pin.paths import Arc, Line
+from robotnik_pin.trajectory import simulate, time_grid
+
+
+def test_codes_parse_and_round_trip():
+    for m in MODES:
+        assert DrivingMode.parse(m.code) == m
+    assert DrivingMode.parse("a.1.2.2").straight
+    assert DrivingMode.parse("a.2.2").description.endswith("constant velocity")
+    assert len(MODES) == 4 * (9 + 3)
+
+
+@pytest.mark.parametrize("code", ["a.1.2", "a.2.2.2", "e.1.1.1", "a.1.4.1", "a.3.1", "", "z.9"])
+def test_unknown_codes(code):
+    with pytest.raises(ModeError, match="unknown driving-mode code"):
+        DrivingMode.parse(code)
+
+
+def test_unimplemented_surface(robot):
+    with pytest.raises(ModeError, match="not implemented"):
+        PathMotion(robot.params, Line(length=5.0), PolynomialInputs([0, 1], [0, 1]),
+                   mode="b.1.2.2")
+
+
+def test_mode_code_from_motion():
+    assert mode_code(True, 0.0, 0.0) == "a.1.2.2"
+    assert mode_code(True, math.pi / 2, 1.0) == "a.1.1.1"
+    assert mode_code(True, 0.3, -1.0) == "a.1.3.3"
+    assert mode_code(False, 0.3, 0.0) == "a.2.2"
+
+
+def test_straight_mode_refuses_unequal_wheels(robot):
+    motion = PathMotion(robot.params, Line(length=10.0), PolynomialInputs([0, 6.0], [0, 6.1]),
+                        mode="a.1.2.2")
+    with pytest.raises(ModeError, match="θ6 ≠ θ8") as err:
+        simulate(robot, motion, time_grid(1.0, 0.01))
+    assert err.value.mode == "a.1.2.2"
+
+
+def test_declared_motion_must_match(robot):
+    # Constant-velocity mode with accelerating inputs.
+    motion = PathMotion(robot.params, Line(length=10.0),
+                        PolynomialInputs([0, 0, 0.14], [0, 0, 0.14]), mode="a.1.2.2")
+    with pytest.raises(ModeError, match=r"a\.1\.2\.1"):
+        motion.sample(1.0)
+
+
+def test_curve_inputs_must_follow_the_radius(robot):
+    p = robot.params
+    V = 6.0
+    motion = PathMotion(robot.params, Arc(length=20.0, curvature=-1 / 2.0),
+                        PolynomialInputs([0, V * (1 - p.track / 6)], [0, V * (1 + p.track / 6)]),
+                        mode="a.2.2")  # inputs for R_c = 3 m on a 2 m arc
+    with pytest.raises(ModeError, match="do not turn with the path"):
+        motion.sample(0.5)
+
+
+@pytest.mark.parametrize("radius", [0.2, 0.235])
+def test_radius_not_above_half_track(robot, radius):
+    with pytest.raises(ModeError, match="a/2"):
+        case_motion("C", robot.params, radius=radius)
+    with pytest.raises(ModeError, match="a/2"):
+        PathMotion(robot.params, Arc(length=1.0, curvature=1 / radius),
+                   PolynomialInputs([0, 1], [0, 1]))
+
+
+@pytest.mark.parametrize(
+    "kwargs", [{"velocity": math.nan}, {"velocity": -1.0}, {"radius": math.inf},
+               {"duration": math.nan}, {"duration": 0.0}],
+)
+def test_non_finite_case_options(robot, kwargs):
+    with pytest.raises(InputError):
+        case_motion("C", robot.params, **kwargs)
+
+
+def test_non_finite_inputs(robot):
+    with pytest.raises(InputError, match="theta6"):
+        PolynomialInputs([0, math.nan], [0, 1])
+    motion = case_motion("A", robot.params).motion
+    with pytest.raises(InputError, match="t"):
+        motion.sample(math.nan)
+
+
+@pytest.mark.parametrize(("duration", "dt"), [(math.nan, 0.01), (1.0, math.inf), (1.0, 0.3),
+                                              (-1.0, 0.01), (1.0, 0.0)])
+def test_bad_time_grid(duration, dt):
+    with pytest.raises(InputError):
+        time_grid(duration, dt)
+
+
+def test_unknown_case(robot):
+    with pytest.raises(InputError, match="unknown case"):
+        case_motion("Q", robot.params)
+
+
+def test_driving_off_the_path(robot):
+    motion = PathMotion(robot.params, Line(length=1.0), PolynomialInputs([0, 6.0], [0, 6.0]))
+    motion.sample(1.0 / (6 * robot.wheel_radius) * 0.99)
+    with pytest.raises(ModeError, match="outside the path"):
+        motion.sample(2.0)
+
+
+def test_sample_targets(robot):
+    """Case C target: the CM at h above G, rotated with the chassis (closed form)."""
+    spec = case_motion("C", robot.params)
+    s = spec.motion.sample(3.0)
+    p = robot.params
+    v = 6 * p.wheel_radius
+    phi = -v * 3.0 / 2.0
+    psi = -p.roll_gain * v * v / 2.0
+    G = np.array([2.0 * np.sin(-phi), -2.0 + 2.0 * np.cos(phi), 0.0])
+    shift = p.cm_height * np.array([np.sin(phi) * np.sin(psi), -np.cos(phi) * np.sin(psi),
+                                    np.cos(psi)])
+    np.testing.assert_allclose(s.position, G + shift, atol=1e-12)
+    np.testing.assert_allclose(s.euler, [phi, 0.0, psi], atol=1e-12)
