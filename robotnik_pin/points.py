@@ -21,7 +21,14 @@ from .model import POINT_ANGLE_SEQUENCE, RobotModel
 from .rotations import angle_rates, angles_from_matrix, cross, unwrap_angles
 from .terrain import Terrain
 
-__all__ = ["COORDINATES", "NUM_POINTS", "PointKinematics", "point_kinematics", "points_table"]
+__all__ = [
+    "COORDINATES",
+    "NUM_POINTS",
+    "PointKinematics",
+    "point_kinematics",
+    "points_table",
+    "significant_points",
+]
 
 NUM_POINTS = 17
 COORDINATES = ("x", "y", "z", "phi", "theta", "psi")
@@ -110,3 +117,29 @@ def points_table(pk: PointKinematics, dt: float | None = None) -> np.ndarray:
         out[:, 1, idx, 3:] = ed
         out[:, 2, idx, 3:] = edd
     return out
+
+
+def significant_points(robot: RobotModel, q: np.ndarray, v: np.ndarray | None = None,
+                       a: np.ndarray | None = None, terrain: Terrain | None = None) -> np.ndarray:
+    """The paper's table at one configuration.
+
+    Args:
+        robot: The robot.
+        q: Configuration (15,).
+        v: Velocity (14,), default zero.
+        a: Acceleration (14,), default zero.
+        terrain: Ground for the contact points 10–17; default flat at z = 0.
+
+    Returns:
+        (3, 17, 6): positions, velocities and accelerations of (x, y, z, φ, θ, ψ) of points 1–17
+        (principal angles; a trajectory unwraps them in time).
+    """
+    from .terrain import FlatTerrain
+
+    v = np.zeros(robot.nv) if v is None else np.asarray(v, float)
+    a = np.zeros(robot.nv) if a is None else np.asarray(a, float)
+    pk = point_kinematics(robot, terrain if terrain is not None else FlatTerrain(), q, v, a)
+    batch = PointKinematics(*(np.asarray(getattr(pk, f))[None] for f in
+                              ("position", "rotation", "velocity", "omega", "acceleration",
+                               "alpha")))
+    return points_table(batch)[0]

@@ -165,3 +165,15 @@ def test_angles_are_continuous(solved_cases, case):
             v = tr.column(f"d{c}_{i}")
             step = np.diff(x)
             assert np.max(np.abs(step - 0.5 * tr.dt * (v[1:] + v[:-1]))) < 1e-3, (case, c, i)
+
+
+def test_single_configuration_table_matches_the_trajectory(robot, solved_cases):
+    from robotnik_pin.points import significant_points
+    from robotnik_pin.rotations import wrap_to_pi
+
+    _, tr = solved_cases["C"]
+    k = 437
+    tab = significant_points(robot, tr.q[k], tr.v[k], tr.a[k])
+    np.testing.assert_allclose(tab[:, :, :3], tr.table[k, :, :, :3], atol=1e-12)
+    np.testing.assert_allclose(wrap_to_pi(tab[0, :, 3:] - tr.table[k, 0, :, 3:]), 0, atol=1e-12)
+    np.testing.assert_allclose(tab[1:, :, 3:], tr.table[k, 1:, :, 3:], atol=1e-12)

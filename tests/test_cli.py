@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import shutil
 import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -83,7 +85,8 @@ def test_modes_listing(capsys):
 
 
 def test_console_script_is_installed(tmp_path):
-    exe = shutil.which("robotnik-pin")
+    beside = Path(sys.executable).parent / "robotnik-pin"  # the venv's bin, even if not on PATH
+    exe = str(beside) if beside.is_file() else shutil.which("robotnik-pin")
     assert exe is not None
     res = subprocess.run([exe, "case", "B", "--duration", "0.1", "--out", str(tmp_path)],
                          capture_output=True, text=True, check=False)
