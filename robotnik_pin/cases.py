@@ -1,4 +1,4 @@
-"""The paper's worked examples, cases A, B and C, on flat horizontal ground.
+"""The paper's worked examples, cases A, B, C and D, on flat horizontal ground.
 
 - A: straight line at constant velocity, θ6 = θ8 = K·t with K = 6 rad/s (mode a.1.2.2).
 - B: straight line with constant acceleration, θ6 = θ8 = K·t² with K = 0.14 rad/s² (mode a.1.2.1).
@@ -7,8 +7,14 @@
   is the chassis' linear speed v (m/s), V = v/R, so θ̇6 = (v/R)(1 − a/(2R_c)). Wheel 6 (rear-right)
   is the inner wheel: the robot turns right (clockwise), yaw negative, as in eqs. (13)–(18).
   Defaults: R_c = 2 m and the mean wheel speed of case A, v = 6·R.
+- D: generic driving (Fig. 15): the shipped scenario ``data/scenarios/case-d.toml`` — straight lines
+  and curves of both signs (R = 2 m) joined by clothoids, with traction, constant-velocity and braking
+  sections, from rest to 0.8 m/s and down to 0.2 m/s, 11.9 m in 19.9 s (docs/cases.md). The wheel
+  inputs follow from the path and the speed profile (:class:`~robotnik_pin.motion.PathInputs`); the
+  driving mode changes per section.
 
-All cases run 10 s at dt = 0.01 s by default.
+Cases A–C run 10 s at dt = 0.01 s by default; case D runs until the end of its path (its
+``duration`` argument may only shorten it).
 """
 
 from __future__ import annotations
@@ -16,14 +22,19 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from .exceptions import InputError, ModeError
 from .modes import PathMotion, PolynomialInputs
 from .parameters import RobotParameters
 from .paths import Arc, Line
+from .scenario import Scenario, example_scenario
 
-__all__ = ["CASES", "CaseSpec", "case_motion"]
+__all__ = ["CASES", "CASE_D_SCENARIO", "CaseSpec", "case_motion"]
 
-CASES = ("A", "B", "C")
+CASES = ("A", "B", "C", "D")
+#: Name of the shipped scenario that defines case D (``data/scenarios/case-d.toml``).
+CASE_D_SCENARIO = "case-d"
 K_A = 6.0  # rad/s
 K_B = 0.14  # rad/s²
 DEFAULT_RADIUS = 2.0  # m
@@ -33,12 +44,36 @@ DEFAULT_DT = 0.01  # s
 
 @dataclass(frozen=True)
 class CaseSpec:
-    """A paper case ready to simulate: its motion, its declared mode and a title."""
+    """A paper case ready to simulate.
+
+    Attributes:
+        name: ``"A"``, ``"B"``, ``"C"`` or ``"D"``.
+        motion: The driving-mode closure.
+        mode: The declared mode code (A–C); for case D the codes of its sections, in order of
+            first appearance, joined by ``", "``.
+        title: Human-readable title.
+        duration: Simulated time (s).
+        scenario: The scenario behind case D (sections, speeds, plan view), else ``None``.
+    """
 
     name: str
     motion: PathMotion
     mode: str
     title: str
+    duration: float = DEFAULT_DURATION
+    scenario: Scenario | None = None
+
+    def times(self, dt: float = DEFAULT_DT) -> np.ndarray:
+        """Times 0, dt, … up to the last multiple of dt not after :attr:`duration` (s).
+
+        Raises:
+            InputError: ``dt`` not a positive finite number, or larger than the duration.
+        """
+        dt = _finite_positive(dt, "dt")
+        if dt > self.duration:
+            raise InputError(f"must not exceed the duration {self.duration:.6g} s", name="dt")
+        n = math.floor(self.duration / dt + 1e-9)
+        return dt * np.arange(n + 1)
 
 
 def _finite_positive(value: float, name: str) -> float:
@@ -51,40 +86,47 @@ def case_motion(
     case: str,
     params: RobotParameters,
     *,
-    duration: float = DEFAULT_DURATION,
+    duration: float | None = None,
     velocity: float | None = None,
     radius: float | None = None,
 ) -> CaseSpec:
-    """Build case A, B or C.
+    """Build case A, B, C or D.
 
     Args:
-        case: ``"A"``, ``"B"`` or ``"C"`` (case-insensitive).
+        case: ``"A"``, ``"B"``, ``"C"`` or ``"D"`` (case-insensitive).
         params: Robot parameters.
-        duration: Simulated time (s); sizes the path.
+        duration: Simulated time (s). Cases A–C: default 10 s, sizes the path. Case D: default
+            (``None``) the whole path, 19.9 s; a shorter duration truncates it.
         velocity: Case C only: chassis speed v (m/s); default 6·R (case A's wheel speed).
         radius: Case C only: curve radius R_c (m) of the path of G; default 2 m.
 
     Raises:
-        InputError: unknown case, or a bad number; ModeError: R_c ≤ a/2.
+        InputError: unknown case, a bad number, or a case D duration beyond its end;
+        ModeError: R_c ≤ a/2; ScenarioError: case D's curves too tight for ``params``.
     """
     key = str(case).upper()
     if key not in CASES:
         raise InputError(f"unknown case {case!r}; choose one of {', '.join(CASES)}", name="case")
-    duration = _finite_positive(duration, "duration")
+    if duration is not None:
+        duration = _finite_positive(duration, "duration")
     if key != "C" and (velocity is not None or radius is not None):
         raise InputError("--velocity and --radius apply to case C only", name="case")
+    if key == "D":
+        return _case_d(params, duration)
+    duration = DEFAULT_DURATION if duration is None else duration
     R = params.wheel_radius
     if key == "A":
         inputs = PolynomialInputs([0.0, K_A], [0.0, K_A])
         length = R * K_A * duration + 1.0
         return CaseSpec("A", PathMotion(params, Line(length=length), inputs, mode="a.1.2.2"),
-                        "a.1.2.2", f"Case A: straight line, constant velocity (θ = {K_A:g}·t)")
+                        "a.1.2.2", f"Case A: straight line, constant velocity (θ = {K_A:g}·t)",
+                        duration)
     if key == "B":
         inputs = PolynomialInputs([0.0, 0.0, K_B], [0.0, 0.0, K_B])
         length = R * K_B * duration**2 + 1.0
         return CaseSpec("B", PathMotion(params, Line(length=length), inputs, mode="a.1.2.1"),
                         "a.1.2.1", f"Case B: straight line, constant acceleration "
-                                   f"(θ = {K_B:g}·t²)")
+                                   f"(θ = {K_B:g}·t²)", duration)
     v = _finite_positive(velocity, "velocity") if velocity is not None else K_A * R
     rc = _finite_positive(radius, "radius") if radius is not None else DEFAULT_RADIUS
     a = params.track
@@ -95,4 +137,19 @@ def case_motion(
     inputs = PolynomialInputs([0.0, V - V * a / (2 * rc)], [0.0, V + V * a / (2 * rc)])
     path = Arc(length=v * duration + 1.0, curvature=-1.0 / rc)
     return CaseSpec("C", PathMotion(params, path, inputs, mode="a.2.2"), "a.2.2",
-                    f"Case C: circular curve R_c = {rc:g} m, constant velocity v = {v:.4g} m/s")
+                    f"Case C: circular curve R_c = {rc:g} m, constant velocity v = {v:.4g} m/s",
+                    duration)
+
+
+def _case_d(params: RobotParameters, duration: float | None) -> CaseSpec:
+    sc = example_scenario(CASE_D_SCENARIO)
+    full = sc.duration
+    if duration is None:
+        duration = full
+    elif duration > full * (1.0 + 1e-12):
+        raise InputError(f"case D ends at {full:.6g} s (its path is {sc.length:.6g} m long); "
+                         f"choose a duration up to that, or none", name="duration")
+    modes = ", ".join(dict.fromkeys(sc.modes))
+    title = (f"Case D: generic driving, {len(sc.sections)} sections (lines, arcs, clothoids), "
+             f"{sc.length:.4g} m in {full:.4g} s")
+    return CaseSpec("D", sc.motion(params), modes, title, duration, sc)

@@ -138,3 +138,41 @@ class PathError(InputError):
         super().__init__(f"{prefix}: {message}" if prefix else message)
         self.section = section
         self.key = key
+
+
+class ScenarioError(InputError):
+    """A scenario (path sections + speed profile, from a TOML file or built in code) is invalid.
+
+    Attributes:
+        section: Index (0-based, in file order) of the offending ``[[section]]``, or ``None`` for a
+            top-level key.
+        key: The offending key, e.g. ``"acceleration"``, ``"start.heading"`` or
+            ``"robot.wheel.radius"``, or ``None``.
+        source: File the scenario came from, if any.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        section: int | None = None,
+        key: str | None = None,
+        source: Any = None,
+    ) -> None:
+        parts = []
+        if source is not None:
+            parts.append(str(source))
+        where = []
+        if section is not None:
+            where.append(f"section {section}")
+        if key is not None:
+            where.append(f"'{key}'")
+        if where:
+            parts.append(" ".join(where))
+        prefix = ": ".join(parts)
+        RobotnikError.__init__(self, f"{prefix}: {message}" if prefix else message)
+        self.name = key
+        self.detail = message
+        self.section = section
+        self.key = key
+        self.source = source

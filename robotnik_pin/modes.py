@@ -13,11 +13,23 @@ Straight codes have four fields (``a.1.2.2``), curve codes three (``a.2.2``).
 rear-wheel inputs θ6(t), θ8(t) it computes the arc length travelled s = R·(θ6 + θ8)/2, the point G(s)
 of the path on the ground, and the chassis target
 
-    p₁* = G(s) + h·R₁(e*)·e_z,   e* = (φ*, θ*, ψ*) = (heading(s), −K_pitch·s̈, K_bal·ṡ²·κ(s)),
+    p₁* = G(s) + h·R₁(e*)·e_z,   e* = (φ*, θ*, ψ*) = (heading(s), −K_pitch·s̈_f, K_bal·a_lat,f),
 
-with every time derivative up to the second, exactly. It checks the inputs against the mode: the
-differential-drive yaw R·(θ6 − θ8)/a must equal the path's heading change (so θ6 = θ8 on a straight
-line), the acceleration must have the mode's sign, and |κ| < 2/a (R_c > a/2).
+with every time derivative up to the second, exactly. Roll and pitch are the load-transfer response
+with a lag: a_lat = ṡ²κ(s) and s̈ filtered by the C¹-compact kernel
+k(σ) = (30/τ)·x²(1 − x)², x = σ/τ ∈ [0, 1] (τ = ``driving.response_time``),
+
+    f_f(t) = ∫₀^τ f(t − σ) k(σ) dσ,   ḟ_f = ∫₀^τ f(t − σ) k'(σ) dσ,   f̈_f = ∫₀^τ f(t − σ) k''(σ) dσ,
+
+so that roll and pitch are C² even where a_lat or s̈ jump. Before ``t0`` the history is the steady
+state (the values at ``t0`` held), so steady motions keep ψ₁ = K_bal·v²·κ and θ₁ = −K_pitch·s̈
+exactly. The integrals are Gauss–Legendre sums split at the inputs' breakpoints
+(:meth:`WheelInputs.breakpoints`), exact for the piecewise-polynomial integrands of path-driven
+inputs.
+
+It checks the inputs against the mode: the differential-drive yaw R·(θ6 − θ8)/a must equal the path's
+heading change (so θ6 = θ8 on a straight line), the acceleration must have the mode's sign, and
+|κ| < 2/a (R_c > a/2).
 """
 
 from __future__ import annotations
@@ -123,6 +135,10 @@ MODES: tuple[DrivingMode, ...] = tuple(
 
 _ACC_TOL = 1e-9  # m/s², |s̈| below this is "constant velocity"
 _HEADING_TOL = 1e-12
+#: Gauss–Legendre nodes per smooth piece of the response integrals: exact for polynomial
+#: integrands up to degree 15 (path-driven a_lat·k is of degree 8 at most).
+_GL_NODES = 8
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(_GL_NODES)
 
 
 def mode_code(straight: bool, heading: float, acceleration: float, surface: str = "a") -> str:
@@ -146,6 +162,25 @@ class WheelInputs(ABC):
     def derivatives(self, t: float) -> np.ndarray:
         """(5, 2): row k is the k-th time derivative of (θ6, θ8), k = 0..4."""
 
+    def derivatives_at(self, times: np.ndarray) -> np.ndarray:
+        """Derivatives at many times: (n, 5, 2), ``[j, k]`` the k-th derivative at ``times[j]``.
+
+        Subclasses should override this with a vectorised version (it is evaluated at the
+        quadrature nodes of the roll/pitch response at every sample).
+        """
+        times = np.asarray(times, dtype=float).reshape(-1)
+        if times.size == 0:
+            return np.zeros((0, 5, 2))
+        return np.stack([self.derivatives(float(t)) for t in times])
+
+    def breakpoints(self) -> np.ndarray:
+        """Sorted times (s) where the inputs' second derivatives may jump (section joints).
+
+        Between consecutive breakpoints the inputs must be smooth; the roll/pitch quadrature is
+        split there. Smooth inputs (e.g. polynomials) have none.
+        """
+        return np.empty(0)
+
 
 class PolynomialInputs(WheelInputs):
     """θ6(t), θ8(t) as polynomials in t, coefficients in ascending powers.
@@ -161,11 +196,28 @@ class PolynomialInputs(WheelInputs):
                 raise InputError(f"coefficients must be a non-empty list of finite numbers, "
                                  f"got {c!r}", name=name)
             polys.append(np.polynomial.Polynomial(arr))
-        self._derivs = [[p.deriv(k) for k in range(5)] for p in polys]
+        derivs = [[p.deriv(k).coef for p in polys] for k in range(5)]
+        m = max(c.size for row in derivs for c in row)
+        # (m, 5, 2): coefficient of t**j of the k-th derivative of (θ6, θ8), evaluated by Horner.
+        self._coef = np.zeros((m, 5, 2))
+        for k, row in enumerate(derivs):
+            for w, c in enumerate(row):
+                self._coef[: c.size, k, w] = c
 
     def derivatives(self, t: float) -> np.ndarray:
         """Derivatives 0..4 of (θ6, θ8) at t."""
-        return np.array([[d[k](t) for d in self._derivs] for k in range(5)])
+        out = self._coef[-1].copy()
+        for c in self._coef[-2::-1]:
+            out = out * t + c
+        return out
+
+    def derivatives_at(self, times: np.ndarray) -> np.ndarray:
+        """Derivatives 0..4 of (θ6, θ8) at many times, (n, 5, 2)."""
+        t = np.asarray(times, dtype=float).reshape(-1, 1, 1)
+        out = np.broadcast_to(self._coef[-1], (t.shape[0], 5, 2)).copy()
+        for c in self._coef[-2::-1]:
+            out = out * t + c
+        return out
 
 
 @dataclass(frozen=True)
@@ -213,9 +265,10 @@ class PathMotion:
     """Flat-ground driving along a path, closed by the driving modes (see module docstring).
 
     Args:
-        params: Robot parameters (R, a, h, K_bal, K_pitch).
+        params: Robot parameters (R, a, h, K_bal, K_pitch, response time τ).
         path: A path section or a composite path, starting where G is at t = ``t0``.
-        inputs: Rear-wheel angles.
+        inputs: Rear-wheel angles; their :meth:`WheelInputs.breakpoints` split the roll/pitch
+            quadrature (path-driven inputs: :class:`robotnik_pin.motion.PathInputs`).
         terrain: Horizontal flat ground (the surface of modes a).
         mode: Optional declared mode code; every sample must then be in this mode.
         t0: Time at which G is at the start of the path.
@@ -256,6 +309,78 @@ class PathMotion:
         self._yaw_offset = R * (d0[0, 0] - d0[0, 1]) / params.track
         p0 = path.evaluate(0.0)
         self._h0 = float(p0.heading)
+        # Load-transfer response (roll and pitch with a lag): kernel width, breakpoints after t0,
+        # per-section curvature data for the vectorised κ(s), and the steady history before t0.
+        self._tau = float(params.response_time)
+        bps = np.sort(np.asarray(inputs.breakpoints(), dtype=float).reshape(-1))
+        if not np.all(np.isfinite(bps)):
+            raise InputError("breakpoints must be finite times", name="inputs")
+        self._breaks = bps[bps > self.t0]
+        self._sec_start = np.asarray(path.boundaries, dtype=float)
+        self._sec_k0 = np.array([sec.curvature_start for sec in path.sections])
+        self._sec_dk = np.array([sec.dcurvature for sec in path.sections])
+        self._sec_len = np.array([sec.length for sec in path.sections])
+        v0 = R * (d0[1, 0] + d0[1, 1]) / 2
+        acc0 = R * (d0[2, 0] + d0[2, 1]) / 2
+        self._history = np.array([v0 * v0 * float(p0.curvature), acc0])
+
+    def _curvature(self, s: np.ndarray) -> np.ndarray:
+        """κ(s) (1/m), vectorised; every section's curvature is linear in its arc length."""
+        s = np.clip(s, 0.0, self.path.length)
+        idx = np.clip(np.searchsorted(self._sec_start, s, side="right") - 1, 0,
+                      self._sec_k0.size - 1)
+        local = np.clip(s - self._sec_start[idx], 0.0, self._sec_len[idx])
+        return self._sec_k0[idx] + self._sec_dk[idx] * local
+
+    def response(self, t: float) -> np.ndarray:
+        """The filtered lateral and longitudinal accelerations and their rates at ``t``.
+
+        Returns:
+            (3, 2): rows (value, first, second time derivative); columns a_lat,f = (ṡ²κ)_f (m/s²)
+            and s̈_f (m/s²). Roll ψ* = K_bal·[0, 0], pitch θ* = −K_pitch·[0, 1], likewise the rates.
+        """
+        tau = self._tau
+        hist = self._history
+        out = np.zeros((3, 2))
+        if t <= self.t0:  # the whole window lies in the steady history
+            out[0] = hist
+            return out
+        # Integrate f − f(t) and add f(t)·(∫k, ∫k', ∫k'') = f(t)·(1, 0, 0): wherever f is
+        # constant over the window (steady motion, a long section) the result has no round-off.
+        lo = max(t - tau, self.t0)
+        br = self._breaks
+        inner = br[np.searchsorted(br, lo, side="right"):np.searchsorted(br, t, side="left")]
+        edges = np.concatenate(([lo], inner, [t]))
+        mid = 0.5 * (edges[1:] + edges[:-1])
+        half = 0.5 * (edges[1:] - edges[:-1])
+        u = np.append((mid[:, None] + half[:, None] * _GL_X).reshape(-1), t)
+        w = (half[:, None] * _GL_W).reshape(-1)
+        x = (t - u[:-1]) / tau
+        xm = 1.0 - x
+        kern = np.stack([
+            (30.0 / tau) * x * x * xm * xm,
+            (60.0 / tau**2) * x * xm * (1.0 - 2.0 * x),
+            (60.0 / tau**3) * (1.0 - 6.0 * x + 6.0 * x * x),
+        ]) * w
+        D = self.inputs.derivatives_at(u)
+        R = self.params.wheel_radius
+        s = R * (D[:, 0, 0] + D[:, 0, 1]) / 2 - self._s_offset
+        v = R * (D[:, 1, 0] + D[:, 1, 1]) / 2
+        acc = R * (D[:, 2, 0] + D[:, 2, 1]) / 2
+        f = np.stack([v * v * self._curvature(s), acc], axis=1)
+        ref = f[-1]
+        out[0] = ref
+        out += kern @ (f[:-1] - ref)
+        x_h = (t - self.t0) / tau
+        if x_h < 1.0:  # the history f(t0) fills σ ∈ [t − t0, τ]
+            xm = 1.0 - x_h
+            tail = np.array([
+                1.0 - x_h**3 * (10.0 - 15.0 * x_h + 6.0 * x_h * x_h),  # ∫ k  = 1 − K(x_h)
+                -(30.0 / tau) * x_h * x_h * xm * xm,                    # ∫ k' = −k(σ_h)
+                -(60.0 / tau**2) * x_h * xm * (1.0 - 2.0 * x_h),        # ∫ k'' = −k'(σ_h)
+            ])
+            out += tail[:, None] * (hist - ref)[None, :]
+        return out
 
     @staticmethod
     def _check_finite(d: np.ndarray, t: float) -> None:
@@ -278,7 +403,7 @@ class PathMotion:
         self._check_finite(D, t)
         sd = R * (D[:, 0] + D[:, 1]) / 2
         sd[0] -= self._s_offset
-        s, v, acc, jerk, snap = sd
+        s, v, acc = sd[0], sd[1], sd[2]
         length = float(self.path.length)
         if s < -1e-9 or s > length + 1e-9:
             raise ModeError(f"the wheel inputs drive G to s = {s:.6g} m, outside the path "
@@ -288,7 +413,6 @@ class PathMotion:
         kind = self._kind(sec)
         kappa = float(P.curvature)
         dk = float(P.dcurvature)
-        ddk = float(P.ddcurvature)
         heading = float(P.heading)
         T = np.asarray(P.tangent, float)
         N = np.asarray(P.normal, float)
@@ -310,14 +434,10 @@ class PathMotion:
                 mode=self.declared.code if self.declared else code, time=t)
 
         kb, kp = p.roll_gain, p.pitch_gain
-        e = np.array([heading, -kp * acc, kb * v * v * kappa])
-        ed = np.array([kappa * v, -kp * jerk, kb * (2 * v * acc * kappa + v**3 * dk)])
-        edd = np.array([
-            dk * v * v + kappa * acc,
-            -kp * snap,
-            kb * (2 * acc * acc * kappa + 2 * v * jerk * kappa + 5 * v * v * acc * dk
-                  + v**4 * ddk),
-        ])
+        f = self.response(float(t))
+        e = np.array([heading, -kp * f[0, 1], kb * f[0, 0]])
+        ed = np.array([kappa * v, -kp * f[1, 1], kb * f[1, 0]])
+        edd = np.array([dk * v * v + kappa * acc, -kp * f[2, 1], kb * f[2, 0]])
         zg = self.terrain.ground_height
         G = np.array([P.position[0], P.position[1], zg], dtype=float)
         Gd = np.array([T[0], T[1], 0.0]) * v

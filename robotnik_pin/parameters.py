@@ -48,6 +48,7 @@ _SCHEMA: dict[str, dict[str, tuple[str, str]]] = {
     "driving": {
         "roll_gain": ("roll_gain", "nonnegative"),
         "pitch_gain": ("pitch_gain", "nonnegative"),
+        "response_time": ("response_time", "positive"),
     },
 }
 
@@ -75,6 +76,9 @@ class RobotParameters:
         rocker_damping: Damping at C (N m s/rad); dynamics only.
         roll_gain: K_bal, chassis roll per unit lateral acceleration (rad per m/s^2).
         pitch_gain: K_pitch, chassis pitch per unit longitudinal acceleration (rad per m/s^2).
+        response_time: τ, duration of the load-transfer response (s): roll and pitch follow the
+            lateral and longitudinal accelerations through a smooth kernel over the last τ seconds
+            (docs/kinematics.md). Defaults to 0.25 s when the dataclass is built directly.
     """
 
     wheel_radius: float
@@ -95,6 +99,7 @@ class RobotParameters:
     rocker_damping: float
     roll_gain: float
     pitch_gain: float
+    response_time: float = 0.25
 
     def __post_init__(self) -> None:
         """Validate every value (finite, sign) and the geometry as a whole."""

@@ -21,8 +21,8 @@ import numpy as np
 
 __all__ = [
     "angle_rates",
-    "cross",
     "angles_from_matrix",
+    "cross",
     "matrix_from_angles",
     "omega_from_rates",
     "rate_matrix",
