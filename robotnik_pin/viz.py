@@ -411,6 +411,7 @@ def scene_commands(
     loop: bool = True,
     root: str = DEFAULT_ROOT,
     include_robot: bool = True,
+    markers: Sequence[int] = CONTACT_POINTS,
 ) -> list[dict[str, Any]]:
     """The meshcat commands (lowered, ready for msgpack) that draw and animate a trajectory.
 
@@ -430,6 +431,8 @@ def scene_commands(
         root: Meshcat node under which the robot is drawn.
         include_robot: Also emit the ``set_object`` commands of the nine bars (a live viewer
             whose robot Pinocchio's ``MeshcatVisualizer`` loaded passes ``False``).
+        markers: Significant points (1–17) drawn as small spheres; default the contact points
+            10–13.
 
     Raises:
         InputError: bad trajectory, options, or a visual that is not a URDF primitive.
@@ -466,8 +469,10 @@ def scene_commands(
         cmds.append(SetTransform(placements[0, g], node).lower())
         clips[node] = _clip(times, placements[:, g, :3, 3],
                             _quaternions_xyzw(placements[:, g, :3, :3]), geom.name)
+    if any(not 1 <= int(i) <= 17 for i in markers):
+        raise InputError(f"marker points must be in 1..17, got {list(markers)}", name="markers")
     sphere = mg.Sphere(CONTACT_RADIUS)
-    for i in CONTACT_POINTS:
+    for i in markers:
         node = _path(f"{root}/contacts/point_{i}")
         # Drawn last and through the tyre and the ground, which would otherwise hide them.
         marker = _set_object(mg.Mesh(sphere, mg.MeshPhongMaterial(color=COLOR_CONTACT,
@@ -567,10 +572,11 @@ def animation_html(
     camera: Camera = "overview",
     loop: bool = True,
     title: str | None = None,
+    markers: Sequence[int] = CONTACT_POINTS,
 ) -> str:
     """The standalone HTML animation of a trajectory, as text (see :func:`export_html`)."""
     cmds = scene_commands(robot, trajectory, fps=fps, max_frames=max_frames, terrain=terrain,
-                          loop=loop)
+                          loop=loop, markers=markers)
     visual = _visual_model(robot)
     on_root = [g.name for g in visual.geometryObjects if g.parentJoint == 1]  # free flyer
     view = camera_view(trajectory, camera, DEFAULT_ROOT,
@@ -603,6 +609,7 @@ def export_html(
     camera: Camera = "overview",
     loop: bool = True,
     title: str | None = None,
+    markers: Sequence[int] = CONTACT_POINTS,
 ) -> Path:
     """Write a standalone HTML animation of ``trajectory`` that opens offline from disk.
 
@@ -622,6 +629,7 @@ def export_html(
         camera: ``"overview"`` (the whole path) or ``"follow"`` (the chassis).
         loop: Repeat the animation forever.
         title: Page title; default the trajectory's name.
+        markers: Significant points drawn as spheres (default the contact points 10–13).
 
     Returns:
         The path written.
@@ -630,7 +638,7 @@ def export_html(
         InputError: bad trajectory or options.
     """
     text = animation_html(robot, trajectory, fps=fps, max_frames=max_frames, terrain=terrain,
-                          camera=camera, loop=loop, title=title)
+                          camera=camera, loop=loop, title=title, markers=markers)
     return atomic_write_text(path, text)
 
 
