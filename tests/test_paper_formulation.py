@@ -1,0 +1,391 @@
+"""Tests of the paper's 102-variable formulation (robotnik_pin.paper_formulation).
+
+Independent checks: the analytic Φ_q, Φ_t and Φ̇_q·q̇ against central finite differences of Φ and
+Φ_q; the solved trajectories against the Pinocchio formulation (a different set of coordinates,
+constraints and solvers); the velocities and accelerations against finite differences of the
+solved positions; Newton's quadratic convergence; the rank deficiency of the system as printed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.polynomial import Polynomial
+
+from robotnik_pin.cases import case_motion
+from robotnik_pin.exceptions import GroundReachError, InputError, ModeError
+from robotnik_pin.model import load_robot
+from robotnik_pin.modes import PathMotion, PolynomialInputs
+from robotnik_pin.paper_formulation import (
+    DOF_INDICES,
+    GROUPS,
+    NUM_EQUATIONS,
+    NUM_VARIABLES,
+    ROW_NAMES,
+    VARIABLE_NAMES,
+    PaperFormulation,
+    equation_breakdown,
+    printed_variant_analysis,
+    simulate_paper,
+    variable_index,
+)
+from robotnik_pin.paths import Clothoid, Line
+from robotnik_pin.trajectory import csv_columns, simulate, time_grid
+
+DURATION = 1.0  # s
+DT = 0.01  # s
+FD_REL_TOL = 1e-7  # finite-difference checks: |analytic − FD| ≤ 1e-7 · max(1, |analytic|max)
+AGREE_TOL = 1e-9  # paper vs Pinocchio formulation, every CSV column, every configuration
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_robot()
+
+
+def clothoid_motion(params, duration: float = DURATION) -> PathMotion:
+    """Traction with jerk on a clothoid: pitch and roll targets vary in time (Φ_t ≠ 0).
+
+    G travels s(t) = v t + A t²/2 + J t³/6 along κ(s) = c·s; the inputs follow exactly from
+    R(θ6 + θ8)/2 = s and R(θ6 − θ8)/a = heading(s) − heading(0) = c s²/2.
+    """
+    v, acc, jerk, c = 0.5, 0.3, 0.2, 0.5
+    R, a = params.wheel_radius, params.track
+    s = Polynomial([0.0, v, acc / 2, jerk / 6])
+    s2 = s * s
+    th6 = s / R + (a * c / (4 * R)) * s2
+    th8 = s / R - (a * c / (4 * R)) * s2
+    length = float(s(duration)) + 0.5
+    path = Clothoid(length=length, curvature_start=0.0, curvature_end=c * length)
+    return PathMotion(params, path, PolynomialInputs(list(th6.coef), list(th8.coef)))
+
+
+def motion_for(name: str, params) -> PathMotion:
+    if name == "clothoid":
+        return clothoid_motion(params)
+    return case_motion(name, params, duration=DURATION).motion
+
+
+@pytest.fixture(scope="module")
+def solved(robot):
+    """Both formulations on cases A, B, C and the clothoid motion, 1 s at dt = 0.01 s."""
+    times = time_grid(DURATION, DT)
+    out = {}
+    for name in ("A", "B", "C", "clothoid"):
+        motion = motion_for(name, robot.params)
+        out[name] = (motion, simulate_paper(robot, motion, times, name=name),
+                     simulate(robot, motion, times, name=name))
+    return out
+
+
+# ------------------------------------------------------------------------------------------------
+# Structure
+# ------------------------------------------------------------------------------------------------
+
+
+def test_counts_and_layout(robot):
+    assert [(g.key, g.count) for g in GROUPS] == [("a", 40), ("b", 24), ("c", 16), ("d", 16),
+                                                  ("e", 4)]
+    assert sum(g.count for g in GROUPS) == NUM_EQUATIONS == 100
+    assert NUM_VARIABLES == 102 == len(VARIABLE_NAMES)
+    assert [g.rows for g in GROUPS] == [(1, 40), (41, 64), (65, 80), (81, 96), (97, 100)]
+    assert len(set(ROW_NAMES)) == NUM_EQUATIONS
+    # the DOF: θ of points 6 and 8 (the brief's "q[31], q[43]" are y6 and y8)
+    assert DOF_INDICES == (34, 46)
+    assert VARIABLE_NAMES[34] == "theta_6" and VARIABLE_NAMES[46] == "theta_8"
+    assert VARIABLE_NAMES[31] == "y_6" and VARIABLE_NAMES[43] == "y_8"
+    assert variable_index(17, "psi") == 101
+    with pytest.raises(InputError):
+        variable_index(18, "x")
+
+
+def test_equation_breakdown(robot):
+    motion = case_motion("C", robot.params, duration=DURATION).motion
+    b = equation_breakdown(robot, motion, t=0.5)
+    print({g["key"]: (g["count"], g["rows"]) for g in b["groups"]})
+    print("reduced", b["reduced"]["rank"], b["reduced"]["condition"])
+    print("full", b["full"]["rank"], b["full"]["condition"])
+    assert [g["count"] for g in b["groups"]] == [40, 24, 16, 16, 4]
+    assert b["variables"] == 102 and b["equations"] == 100
+    assert b["dof"]["names"] == ["theta_6", "theta_8"]
+    assert b["residual"] < 1e-12
+    assert b["reduced"]["shape"] == (100, 100) and b["reduced"]["rank"] == 100
+    assert b["full"]["shape"] == (100, 102) and b["full"]["rank"] == 100
+    assert b["reduced"]["condition"] < 1e3
+
+
+def test_geometry_comes_from_the_model(robot):
+    pf = PaperFormulation(robot, case_motion("A", robot.params, duration=DURATION).motion)
+    p = robot.params
+    np.testing.assert_allclose(pf.rocker_length, p.rocker_length, rtol=1e-12)
+    np.testing.assert_allclose(pf._cCr, [[p.rocker_length / 2, 0, 0]] * 4, atol=1e-15)
+    np.testing.assert_allclose(pf._bBr, [[-p.rocker_length / 2, 0, 0]] * 4, atol=1e-15)
+    np.testing.assert_allclose(pf._kC1, [[0, 1, 0]] * 4, atol=1e-15)
+    assert pf.radius == robot.wheel_radius
+
+
+# ------------------------------------------------------------------------------------------------
+# Derivatives against finite differences
+# ------------------------------------------------------------------------------------------------
+
+
+def _near_solution(pf: PaperFormulation, t: float, seed: int) -> np.ndarray:
+    q = pf.solve_position(pf.initial_guess(t), t, max_iterations=40, raise_on_failure=True).q
+    rng = np.random.default_rng(seed)
+    q = q + 0.1 * rng.standard_normal(NUM_VARIABLES)
+    q[list(DOF_INDICES)] += 0.1 * rng.standard_normal(2)  # s(q) ≠ s(t): the path is evaluated
+    return q
+
+
+def _fd_jacobian(pf: PaperFormulation, q: np.ndarray, t: float, h: float = 1e-6) -> np.ndarray:
+    J = np.zeros((NUM_EQUATIONS, NUM_VARIABLES))
+    for j in range(NUM_VARIABLES):
+        dq = np.zeros(NUM_VARIABLES)
+        dq[j] = h
+        J[:, j] = (pf.residual(q + dq, t) - pf.residual(q - dq, t)) / (2 * h)
+    return J
+
+
+@pytest.mark.parametrize("name", ["C", "clothoid"])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_jacobian_against_finite_differences(robot, name, seed):
+    pf = PaperFormulation(robot, motion_for(name, robot.params))
+    t = 0.6
+    q = _near_solution(pf, t, seed)
+    J = pf.jacobian(q, t)
+    Jfd = _fd_jacobian(pf, q, t)
+    err = np.max(np.abs(J - Jfd))
+    print(f"{name} seed {seed}: max |Φ_q − FD| = {err:.2e}")
+    assert err <= FD_REL_TOL * max(1.0, np.max(np.abs(J)))
+    assert np.count_nonzero(J) > 300  # not a trivially sparse/zero Jacobian
+
+
+def test_phi_t_against_finite_differences(robot):
+    pf = PaperFormulation(robot, clothoid_motion(robot.params))
+    t, h = 0.6, 1e-5
+    q = _near_solution(pf, t, 3)
+    fd = (pf.residual(q, t + h) - pf.residual(q, t - h)) / (2 * h)
+    pt = pf.phi_t(q, t)
+    print("Φ_t rows ≠ 0:", {ROW_NAMES[i]: pt[i] for i in np.nonzero(pt)[0]})
+    assert np.max(np.abs(pt)) > 1e-3  # the clothoid motion is rheonomic
+    assert np.max(np.abs(pt - fd)) <= FD_REL_TOL
+
+
+@pytest.mark.parametrize("name", ["C", "clothoid"])
+def test_quadratic_term_against_finite_differences(robot, solved, name):
+    """Φ̇_q·q̇ (analytic) against the central difference of Φ_q along q̇, on solved states."""
+    motion, tr, _ = solved[name]
+    pf = PaperFormulation(robot, motion)
+    for k in (10, 55, 100):
+        t, q, qd = tr.t[k], tr.q[k], tr.v[k]
+        h = 1e-6 / np.max(np.abs(qd))
+        Jdot = (pf.jacobian(q + h * qd, t) - pf.jacobian(q - h * qd, t)) / (2 * h)
+        ref = Jdot @ qd
+        got = pf.quadratic_term(q, qd, t)
+        assert np.max(np.abs(got - ref)) <= FD_REL_TOL * max(1.0, np.max(np.abs(got)))
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_quadratic_term_random_state(robot, seed):
+    """Φ̇_q·q̇ against the difference of Φ_q along q̇, at a random q and a random q̇."""
+    pf = PaperFormulation(robot, clothoid_motion(robot.params))
+    t = 0.6
+    q = _near_solution(pf, t, 10 + seed)
+    qd = np.random.default_rng(seed).standard_normal(NUM_VARIABLES)
+    h = 1e-6
+    ref = (pf.jacobian(q + h * qd, t) - pf.jacobian(q - h * qd, t)) / (2 * h) @ qd
+    got = pf.quadratic_term(q, qd, t)
+    assert np.max(np.abs(got - ref)) <= FD_REL_TOL * max(1.0, np.max(np.abs(got)))
+
+
+def test_gamma_against_finite_differences_of_velocity(robot):
+    """Φ_q·q̈_FD − γ = 0, q̈_FD from velocities solved at t ± h (clothoid: Φ_t, Φ_tt ≠ 0)."""
+    pf = PaperFormulation(robot, clothoid_motion(robot.params))
+    t, h = 0.6, 1e-5
+    qs = {}
+    for tt in (t - h, t, t + h):
+        q = pf.solve_position(pf.initial_guess(tt), tt, max_iterations=40,
+                              raise_on_failure=True).q
+        qs[tt] = (q, pf.solve_velocity(q, tt).v)
+    q, qd = qs[t]
+    qdd_fd = (qs[t + h][1] - qs[t - h][1]) / (2 * h)
+    qd_fd = (qs[t + h][0] - qs[t - h][0]) / (2 * h)
+    acc = pf.solve_acceleration(q, qd, t)
+    g = pf.gamma(q, qd, t)
+    J = pf.jacobian(q, t)
+    print(f"|Φ_q q̈_FD − γ|∞ = {np.max(np.abs(J @ qdd_fd - g)):.2e}, "
+          f"|q̈ − q̈_FD|∞ = {np.max(np.abs(acc.a - qdd_fd)):.2e}")
+    assert np.max(np.abs(qd - qd_fd)) < 1e-8
+    assert np.max(np.abs(J @ qdd_fd - g)) < 1e-6
+    assert np.max(np.abs(acc.a - qdd_fd)) < 1e-6 * max(1.0, np.max(np.abs(acc.a)))
+    assert acc.residual_norm < 1e-12
+
+
+@pytest.mark.parametrize("name", ["A", "B", "C", "clothoid"])
+def test_trajectory_rates_against_finite_differences(solved, name):
+    """The solved q̇, q̈ against central differences of the solved q and q̇ (error O(dt²)).
+
+    The truncation error is dt²/6 times the third derivative; the largest is in the clothoid
+    motion's rocker pitch at the onset of the jerk (7e-4, and 2e-4 at dt = 0.005 s).
+    """
+    _, tr, _ = solved[name]
+    vd = (tr.q[2:] - tr.q[:-2]) / (2 * DT)
+    ad = (tr.v[2:] - tr.v[:-2]) / (2 * DT)
+    assert np.max(np.abs(vd - tr.v[1:-1])) < 10 * DT**2
+    assert np.max(np.abs(ad - tr.a[1:-1])) < 10 * DT**2
+
+
+# ------------------------------------------------------------------------------------------------
+# Solutions
+# ------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["A", "B", "C"])
+def test_residual_zero_at_every_configuration(robot, solved, name):
+    motion, tr, _ = solved[name]
+    pf = PaperFormulation(robot, motion)
+    worst = max(np.max(np.abs(pf.residual(q, t))) for t, q in zip(tr.t, tr.q, strict=True))
+    print(f"case {name}: max ‖Φ‖∞ = {worst:.2e}, solver summary {tr.solver_summary()}")
+    assert worst <= 1e-10
+    assert np.max(tr.residual) <= 1e-10
+    assert np.max(tr.velocity_residual) <= 1e-10 and np.max(tr.acceleration_residual) <= 1e-10
+
+
+@pytest.mark.parametrize("name", ["A", "B", "C", "clothoid"])
+def test_agrees_with_pinocchio_formulation(solved, name):
+    _, paper, pino = solved[name]
+    a, b = paper.to_csv_frame(), pino.to_csv_frame()
+    assert list(a.columns) == csv_columns() == list(b.columns)
+    diff = (a - b).abs().max()
+    print(f"{name}: max |paper − Pinocchio| = {diff.max():.2e} ({diff.idxmax()})")
+    assert diff.max() <= AGREE_TOL
+    assert list(paper.modes) == list(pino.modes)
+    assert np.array_equal(paper.sections, pino.sections)
+
+
+def test_agrees_with_pinocchio_case_d(robot):
+    """Case D's first 7 s: lines and curves, traction, constant speed, clothoid joints."""
+    spec = case_motion("D", robot.params, duration=7.0)
+    times = spec.times(DT)
+    paper = simulate_paper(robot, spec.motion, times)
+    pino = simulate(robot, spec.motion, times)
+    diff = (paper.to_csv_frame() - pino.to_csv_frame()).abs().max()
+    print(f"D (7 s, modes {sorted(set(paper.modes))}): max |paper − Pinocchio| = "
+          f"{diff.max():.2e} ({diff.idxmax()}), max ‖Φ‖∞ = {paper.residual.max():.1e}")
+    assert len(set(paper.modes)) >= 4
+    assert diff.max() <= AGREE_TOL
+    assert paper.residual.max() <= 1e-10
+
+
+def test_path_state_from_sample_matches_the_path(robot):
+    """The fast path (G, heading, κ, κ′ from the motion sample) equals evaluating the path."""
+    spec = case_motion("D", robot.params)
+    pf = PaperFormulation(robot, spec.motion)
+    for t in np.linspace(0.0, spec.duration, 23):
+        sm = pf.sample(float(t))
+        q = np.zeros(NUM_VARIABLES)
+        q[list(DOF_INDICES)] = sm.wheel_angles
+        fast = pf._path_state(q, sm)
+        P = spec.motion.path.evaluate(min(max(fast.s, 0.0), spec.motion.path.length))
+        np.testing.assert_allclose(fast.G, np.asarray(P.position).reshape(2), atol=1e-12)
+        assert abs(fast.heading - float(P.heading)) < 1e-12
+        assert abs(fast.kappa - float(P.curvature)) < 1e-12
+        assert abs(fast.dkappa - float(P.dcurvature)) < 1e-12
+
+
+def test_trajectory_layout(solved):
+    _, tr, _ = solved["C"]
+    N = tr.t.size
+    assert tr.q.shape == tr.v.shape == tr.a.shape == (N, 102)
+    assert tr.table.shape == (N, 3, 17, 6)
+    np.testing.assert_array_equal(tr.table[:, 0].reshape(N, -1), tr.q)
+    np.testing.assert_array_equal(tr.table[:, 2].reshape(N, -1), tr.a)
+    assert len(tr.newton_history) == N and tr.name == "C"
+    assert set(tr.modes) == {"a.2.2"}
+    # angles are variables: the wheel spin is continuous, θ6 = θ̇6 t
+    th6 = tr.column("theta_6")
+    np.testing.assert_allclose(th6, tr.column("dtheta_6") * tr.t, rtol=1e-12, atol=1e-12)
+
+
+def test_newton_converges_quadratically(robot, solved):
+    motion, tr, _ = solved["C"]
+    pf = PaperFormulation(robot, motion)
+    t, q = tr.t[50], tr.q[50]
+    rng = np.random.default_rng(7)
+    guess = q + 1e-2 * rng.standard_normal(NUM_VARIABLES)
+    res = pf.solve_position(guess, t, raise_on_failure=True)
+    e = res.history
+    print("‖Φ‖∞ per iteration:", " → ".join(f"{x:.2e}" for x in e))
+    assert res.converged and res.iterations <= 6
+    assert np.max(np.abs(res.q - q)) < 1e-12
+    steps = [(e[k], e[k + 1]) for k in range(len(e) - 1) if e[k + 1] > 1e-13]
+    assert len(steps) >= 2
+    for ek, ek1 in steps:
+        assert ek1 <= 10.0 * ek * ek, (ek, ek1)
+
+
+def test_printed_system_is_rank_deficient(robot):
+    motion = case_motion("A", robot.params, duration=DURATION).motion
+    a = printed_variant_analysis(robot, motion, t=0.5, dtheta=0.1)
+    rc, pa = a["rolling_chassis"], a["printed_axes"]
+    print("printed (eq. 8 ×4, eqs. 9–12): reduced rank", rc["reduced"]["rank"],
+          "smallest σ", rc["reduced"]["smallest_singular_values"], "full rank", rc["full"]["rank"])
+    print("  left null rows", rc["left_null_rows"])
+    print("  lsq θ6 = θ8:", rc["lsq_equal"], " θ8 = θ6 + 0.1:", rc["lsq_unequal"])
+    print("printed Φ4/Φ5 too: reduced rank", pa["reduced"]["rank"], "full", pa["full"]["rank"])
+    assert rc["reduced"]["rank"] == 99 and rc["reduced"]["singular_value_min"] < 1e-12
+    assert rc["full"]["rank"] == 100
+    assert rc["null_y_overlap"] > 1 - 1e-9  # the free direction: y translation of everything
+    assert {"rolling_6_eq8", "rolling_8_eq8"} <= set(rc["left_null_rows"])  # redundant pair
+    assert rc["lsq_equal"]["max"] < 1e-12  # θ6 = θ8: consistent (but y1 arbitrary)
+    assert rc["lsq_unequal"]["max"] > 1e-4  # θ6 ≠ θ8: no solution
+    assert pa["reduced"]["rank"] == 91
+    assert a["printed_tyre_residual"] > 0.1  # Φ45–47 as printed: a point turning with the tyre
+
+
+# ------------------------------------------------------------------------------------------------
+# Bad inputs
+# ------------------------------------------------------------------------------------------------
+
+
+def test_unknown_mode_code(robot):
+    with pytest.raises(ModeError):
+        PathMotion(robot.params, Line(length=5.0), PolynomialInputs([0, 6], [0, 6]), mode="z.9")
+
+
+def test_unequal_rear_wheels_in_straight_mode(robot):
+    motion = PathMotion(robot.params, Line(length=5.0), PolynomialInputs([0, 6], [0, 6.5]),
+                        mode="a.1.2.2")
+    with pytest.raises(ModeError):
+        simulate_paper(robot, motion, time_grid(0.1, DT))
+    pf = PaperFormulation(robot, motion)
+    with pytest.raises(ModeError):
+        pf.solve_position(np.zeros(NUM_VARIABLES), 0.05)
+    with pytest.raises(ModeError):
+        equation_breakdown(robot, motion)
+
+
+def test_invalid_arguments(robot):
+    motion = case_motion("A", robot.params, duration=DURATION).motion
+    with pytest.raises(InputError):
+        simulate_paper(robot, motion, np.array([0.0, 0.0]))
+    with pytest.raises(InputError):
+        simulate_paper(robot, motion, np.array([[0.0]]))
+    with pytest.raises(InputError):
+        PaperFormulation(robot, object())
+    pf = PaperFormulation(robot, motion)
+    with pytest.raises(InputError):
+        pf.residual(np.zeros(101), 0.0)
+    with pytest.raises(InputError):
+        pf.residual(np.full(102, np.nan), 0.0)
+
+
+def test_wheels_cannot_reach_the_ground(robot):
+    """A chassis target far above the rest height: both formulations refuse it the same way."""
+    params = robot.params.with_overrides({"chassis": {"cm_height": 0.5, "height": 0.4}})
+    motion = PathMotion(params, Line(length=5.0), PolynomialInputs([0, 6], [0, 6]),
+                        mode="a.1.2.2")
+    with pytest.raises(GroundReachError):
+        simulate(robot, motion, time_grid(0.05, DT))
+    with pytest.raises(GroundReachError):
+        simulate_paper(robot, motion, time_grid(0.05, DT))
