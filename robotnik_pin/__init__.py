@@ -20,14 +20,18 @@ from .exceptions import (
     ParameterError,
     PathError,
     RobotnikError,
+    ScenarioError,
     SingularJacobianError,
     SolverError,
     URDFError,
 )
 from .model import RobotModel, load_robot, robot_from_parameters
 from .modes import MODES, DrivingMode, PathMotion, PolynomialInputs, WheelInputs
+from .motion import SpeedProfile, SpeedSegment, drive
+from .paper_formulation import PaperFormulation, equation_breakdown, simulate_paper
 from .parameters import RobotParameters, default_parameters, load_parameters
 from .paths import Arc, Clothoid, CompositePath, Line
+from .scenario import Scenario, load_scenario
 from .terrain import FlatTerrain, PlaneTerrain, Terrain
 from .trajectory import Trajectory, simulate, time_grid
 from .urdf_build import build_urdf, shipped_urdf_path
@@ -47,6 +51,7 @@ __all__ = [
     "InputError",
     "Line",
     "ModeError",
+    "PaperFormulation",
     "ParameterError",
     "PathError",
     "PathMotion",
@@ -55,8 +60,12 @@ __all__ = [
     "RobotModel",
     "RobotParameters",
     "RobotnikError",
+    "Scenario",
+    "ScenarioError",
     "SingularJacobianError",
     "SolverError",
+    "SpeedProfile",
+    "SpeedSegment",
     "Terrain",
     "Trajectory",
     "URDFError",
@@ -65,11 +74,15 @@ __all__ = [
     "build_urdf",
     "case_motion",
     "default_parameters",
+    "drive",
+    "equation_breakdown",
     "load_parameters",
     "load_robot",
+    "load_scenario",
     "robot_from_parameters",
     "shipped_urdf_path",
     "simulate",
+    "simulate_paper",
     "standard_constraints",
     "time_grid",
 ]

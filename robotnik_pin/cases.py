@@ -153,3 +153,29 @@ def _case_d(params: RobotParameters, duration: float | None) -> CaseSpec:
     title = (f"Case D: generic driving, {len(sc.sections)} sections (lines, arcs, clothoids), "
              f"{sc.length:.4g} m in {full:.4g} s")
     return CaseSpec("D", sc.motion(params), modes, title, duration, sc)
+
+
+def mode_example(code: str, params: RobotParameters) -> PathMotion:
+    """A representative 2 s motion in a given driving mode (for the equation breakdown).
+
+    Straight modes drive a line along X (1.2), along Y (1.1) or at 30° (1.3); curve modes a right
+    arc of R_c = 2 m. The speed starts at 0.5 m/s and changes by ±0.1 m/s² under traction or
+    braking.
+
+    Raises:
+        ModeError: unknown or unimplemented mode.
+    """
+    from .modes import DrivingMode
+    from .motion import SpeedProfile, SpeedSegment, drive
+
+    mode = DrivingMode.parse(code)
+    if not mode.implemented:
+        raise ModeError(f"surface '{mode.surface}' is not implemented", mode=mode.code)
+    acc = {"1": 0.1, "2": 0.0, "3": -0.1}[mode.motion]
+    v0, duration = 0.5, 2.0
+    length = v0 * duration + 0.5 * acc * duration**2
+    profile = SpeedProfile([SpeedSegment(length, acc)], speed=v0)
+    heading = {"1": math.pi / 2, "2": 0.0, "3": math.pi / 6}.get(mode.line or "", 0.0)
+    path = (Line(length=length, heading=heading) if mode.straight
+            else Arc(length=length, curvature=-1.0 / DEFAULT_RADIUS))
+    return drive(params, path, profile, mode=mode.code)

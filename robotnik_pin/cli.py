@@ -2,8 +2,14 @@
 
 Subcommands:
 
-- ``case A|B|C [--duration S] [--dt S] [--out DIR] [--velocity V] [--radius R]`` — run a paper case,
-  write ``DIR/case_<X>.csv`` and ``DIR/case_<X>.png``.
+- ``case A|B|C|D [--duration S] [--dt S] [--out DIR] [--velocity V] [--radius R]`` — run a paper
+  case, write ``DIR/case_<X>.csv`` and ``DIR/case_<X>.png`` (case D also ``case_D_path.png``).
+- ``run SCENARIO.toml [--out DIR]`` — run a user's path, write ``DIR/<name>.csv``, ``.png`` and
+  ``_path.png``.
+- ``view CASE`` — solve a case and play it in a live meshcat viewer (prints its URL).
+- ``report [--out DIR] [--quick]`` — execute the notebooks and build the HTML reports.
+- ``equations [--mode CODE] [--json]`` — the 102-variable formulation's equation breakdown.
+- ``urdf [-p FILE] [-o FILE]`` — generate the URDF from a parameter file.
 - ``modes`` — list the paper's driving modes and which are implemented.
 
 Errors of the project's own type print one line ``robotnik-pin: error: …`` and exit with status 2;
@@ -15,7 +21,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 from .exceptions import RobotnikError
@@ -69,41 +75,136 @@ def _robot(args: argparse.Namespace, with_geometry: bool = False):
     return load_robot(with_geometry=with_geometry)
 
 
-def _write_outputs(traj, out: Path, stem: str, figure: Callable[[], object]) -> list[Path]:
-    """Write the CSV and the PNG of a trajectory atomically."""
-    from .io import atomic_path
-    from .plots import save_figure
+def _case_times(spec, args: argparse.Namespace):
+    from .trajectory import time_grid
 
-    out.mkdir(parents=True, exist_ok=True)
-    csv_path = out / f"{stem}.csv"
-    png_path = out / f"{stem}.png"
-    frame = traj.to_csv_frame()
-    fig = figure()
-    with atomic_path(csv_path) as tmp:
-        frame.to_csv(tmp, index=False, float_format="%.17g")
-    save_figure(fig, png_path)
-    return [csv_path, png_path]
+    if spec.name == "D":
+        return spec.times(args.dt)
+    return time_grid(spec.duration, args.dt)
+
+
+def _path_xy(motion):
+    from .scenario import plan_view
+
+    return plan_view(motion).xy
 
 
 def _cmd_case(args: argparse.Namespace) -> int:
     from .cases import case_motion
-    from .plots import case_figure
-    from .trajectory import simulate, time_grid
+    from .outputs import write_trajectory_outputs
+    from .trajectory import simulate
 
     robot = _robot(args)
     spec = case_motion(args.case, robot.params, duration=args.duration, velocity=args.velocity,
                        radius=args.radius)
-    times = time_grid(args.duration, args.dt)
+    times = _case_times(spec, args)
     stem = f"case_{spec.name}"
-    progress = Progress(f"case {spec.name}")
-    traj = simulate(robot, spec.motion, times, name=stem, progress=progress)
-    paths = _write_outputs(traj, args.out, stem, lambda: case_figure(traj, spec.title, spec.name.lower()))
+    solver = simulate
+    if args.formulation == "paper":
+        from .paper_formulation import simulate_paper as solver
+    traj = solver(robot, spec.motion, times, name=stem,
+                  progress=Progress(f"case {spec.name} ({args.formulation})"))
+    path_xy = _path_xy(spec.motion) if spec.name == "D" else None
+    paths = write_trajectory_outputs(traj, args.out, stem, title=spec.title,
+                                     panel=spec.name.lower(), path_xy=path_xy)
     summary = traj.solver_summary()
-    print(f"{spec.title}: {summary['configurations']} configurations, mode {spec.mode}, "
+    print(f"{spec.title} [{args.formulation} formulation]: "
+          f"{summary['configurations']} configurations, mode {spec.mode}, "
           f"max |Φ| = {summary['max_residual']:.2e}, "
           f"mean Newton iterations {summary['mean_iterations']:.2f}")
     for p in paths:
         print(p)
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from .outputs import write_trajectory_outputs
+    from .parameters import load_parameters
+    from .scenario import load_scenario
+
+    sc = load_scenario(args.scenario)
+    base = load_parameters(args.parameters) if args.parameters is not None else None
+    traj = sc.run(params=base, progress=Progress(sc.name))
+    paths = write_trajectory_outputs(traj, args.out, sc.name, title=f"Scenario {sc.name}",
+                                     path_xy=sc.plan_view().xy)
+    summary = traj.solver_summary()
+    print(f"scenario {sc.name}: {summary['configurations']} configurations, "
+          f"modes {', '.join(sc.modes)}, max |Φ| = {summary['max_residual']:.2e}")
+    for p in paths:
+        print(p)
+    return 0
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    from .cases import case_motion
+    from .trajectory import simulate
+
+    try:
+        from .viz import view_trajectory
+    except ImportError as exc:
+        print(f"robotnik-pin: error: {exc}", file=sys.stderr)
+        return 2
+    robot = _robot(args, with_geometry=True)
+    spec = case_motion(args.case, robot.params, duration=args.duration)
+    traj = simulate(robot, spec.motion, _case_times(spec, args), name=f"case_{spec.name}",
+                    progress=Progress(f"case {spec.name}"))
+    url = view_trajectory(robot, traj, open_url=args.open)
+    print(f"meshcat viewer: {url}", flush=True)
+    if args.no_wait:
+        return 0
+    print("playing in a loop; press Ctrl-C to stop the viewer", flush=True)
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        pass
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from .reports import build_report
+
+    index = build_report(args.out, quick=args.quick)
+    print(index)
+    return 0
+
+
+def _cmd_equations(args: argparse.Namespace) -> int:
+    import json
+
+    from .cases import mode_example
+    from .paper_formulation import equation_breakdown
+
+    robot = _robot(args)
+    motion = mode_example(args.mode, robot.params)
+    info = equation_breakdown(robot, motion, t=args.time)
+    if args.json:
+        print(json.dumps(info, indent=2, ensure_ascii=False))
+        return 0
+    print(f"driving mode {info['mode']} at t = {info['time']:g} s: {info['variables']} variables "
+          f"(17 points × 6), {info['equations']} equations, DOF eliminated: "
+          f"{', '.join(info['dof']['names'])} (columns {info['dof']['indices']})")
+    print(f"{'group':44s} {'count':>5s}  {'rows':>9s}  paper")
+    for g in info["groups"]:
+        rows = f"{g['rows'][0]}–{g['rows'][1]}"
+        print(f"({g['key']}) {g['name']:40s} {g['count']:5d}  {rows:>9s}  {g['printed']}")
+    for key, label in (("reduced", "reduced Jacobian"), ("full", "full Jacobian")):
+        r = info[key]
+        print(f"{label} {r['shape'][0]}×{r['shape'][1]}: rank {r['rank']}, "
+              f"condition number {r['condition']:.4g}, smallest singular value "
+              f"{r['singular_value_min']:.4g}")
+    print(f"‖Φ‖∞ at the solved sample configuration: {info['residual']:.2e}")
+    return 0
+
+
+def _cmd_urdf(args: argparse.Namespace) -> int:
+    from .io import atomic_write_text
+    from .parameters import load_parameters
+    from .urdf_build import build_urdf, shipped_urdf_path
+
+    out = args.output or shipped_urdf_path()
+    atomic_write_text(out, build_urdf(load_parameters(args.parameters)))
+    print(out)
     return 0
 
 
@@ -125,8 +226,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     pc = sub.add_parser("case", help="run one of the paper's cases and write CSV + PNG")
-    pc.add_argument("case", type=str.upper, choices=["A", "B", "C"], help="the paper's case")
-    pc.add_argument("--duration", type=_positive, default=10.0, help="simulated time, s")
+    pc.add_argument("case", type=str.upper, choices=["A", "B", "C", "D"],
+                    help="the paper's case")
+    pc.add_argument("--duration", type=_positive, default=None,
+                    help="simulated time, s (default 10; case D: its whole path, 19.9)")
     pc.add_argument("--dt", type=_positive, default=0.01, help="time step, s")
     pc.add_argument("--out", type=Path, default=Path("out"), help="output directory")
     pc.add_argument("--velocity", type=_positive, default=None,
@@ -135,7 +238,48 @@ def build_parser() -> argparse.ArgumentParser:
                     help="case C: curve radius R_c, m (default 2)")
     pc.add_argument("--parameters", type=Path, default=None,
                     help="robot parameter file (TOML); default: the shipped one")
+    pc.add_argument("--formulation", choices=["pinocchio", "paper"], default="pinocchio",
+                    help="Pinocchio model + constraints (default) or the paper's 102 variables")
     pc.set_defaults(func=_cmd_case)
+
+    pe = sub.add_parser("equations", help="the paper formulation's equation breakdown, rank and "
+                                          "condition number for a driving mode")
+    pe.add_argument("--mode", default="a.1.2.2", help="driving-mode code (default a.1.2.2)")
+    pe.add_argument("--time", type=float, default=0.5, help="sample time of the mode's motion, s")
+    pe.add_argument("--json", action="store_true", help="machine-readable output")
+    pe.add_argument("--parameters", type=Path, default=None, help="robot parameter file")
+    pe.set_defaults(func=_cmd_equations)
+
+    pu = sub.add_parser("run", help="run a scenario file (TOML) and write CSV + PNG")
+    pu.add_argument("scenario", type=Path, help="scenario file, see docs/scenarios.md")
+    pu.add_argument("--out", type=Path, default=Path("out"), help="output directory")
+    pu.add_argument("--parameters", type=Path, default=None,
+                    help="robot parameter file the scenario's [robot] table overrides")
+    pu.set_defaults(func=_cmd_run)
+
+    pv = sub.add_parser("view", help="solve a case and play it in a live meshcat viewer")
+    pv.add_argument("case", type=str.upper, choices=["A", "B", "C", "D"],
+                    help="the paper's case")
+    pv.add_argument("--duration", type=_positive, default=None,
+                    help="simulated time, s (default 10; case D: its whole path)")
+    pv.add_argument("--dt", type=_positive, default=0.01, help="time step, s")
+    pv.add_argument("--open", action="store_true", help="open the URL in a browser")
+    pv.add_argument("--no-wait", action="store_true",
+                    help="print the URL and exit (the viewer stops with the process)")
+    pv.add_argument("--parameters", type=Path, default=None, help="robot parameter file")
+    pv.set_defaults(func=_cmd_view)
+
+    pr = sub.add_parser("report", help="execute the notebooks and build the HTML reports")
+    pr.add_argument("--out", type=Path, default=Path("reports"), help="output directory")
+    pr.add_argument("--quick", action="store_true", help="short durations (for CI)")
+    pr.set_defaults(func=_cmd_report)
+
+    pg = sub.add_parser("urdf", help="generate the URDF from a parameter file")
+    pg.add_argument("-p", "--parameters", type=Path, default=None,
+                    help="parameter file (default: the shipped one)")
+    pg.add_argument("-o", "--output", type=Path, default=None,
+                    help="output URDF (default: rewrite the shipped urdf/robotnik.urdf)")
+    pg.set_defaults(func=_cmd_urdf)
 
     pm = sub.add_parser("modes", help="list the paper's driving modes")
     pm.set_defaults(func=_cmd_modes)

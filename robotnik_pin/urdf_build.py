@@ -4,8 +4,8 @@ The committed file ``urdf/robotnik.urdf`` (shipped inside the package as
 ``robotnik_pin/urdf/robotnik.urdf``) is the output of this module on the default parameters;
 a test fails when the two drift apart. Regenerate with::
 
-    python -m robotnik_pin.urdf_build            # rewrites the shipped URDF
-    python -m robotnik_pin.urdf_build -p my.toml -o my.urdf
+    robotnik-pin urdf                        # rewrites the shipped URDF
+    robotnik-pin urdf -p my.toml -o my.urdf
 
 Tree (nine links, eight revolute joints about y): ``base_link`` (chassis, bar 1) →
 ``rocker_<c>`` (bars 2–5, joint at the pivot C) → ``wheel_<c>`` (bars 6–9, joint at the axle B),
@@ -16,15 +16,13 @@ unwrapped.
 
 from __future__ import annotations
 
-import argparse
 import math
 import xml.etree.ElementTree as ET
 from importlib import resources
 from pathlib import Path
 
 from .geometry import corners
-from .io import atomic_write_text
-from .parameters import RobotParameters, load_parameters
+from .parameters import RobotParameters
 
 __all__ = ["URDF_FILE", "WHEEL_ANGLE_LIMIT", "build_urdf", "shipped_urdf_path"]
 
@@ -138,18 +136,3 @@ def build_urdf(p: RobotParameters) -> str:
 def shipped_urdf_path() -> Path:
     """Path of the URDF shipped inside the installed package (via importlib.resources)."""
     return Path(str(resources.files("robotnik_pin").joinpath("urdf", URDF_FILE)))
-
-
-def main(argv: list[str] | None = None) -> None:
-    """Command line: write the URDF for a parameter file (default: the shipped one)."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("-p", "--parameters", type=Path, default=None, help="TOML parameter file")
-    parser.add_argument("-o", "--output", type=Path, default=None, help="output URDF file")
-    args = parser.parse_args(argv)
-    out = args.output or shipped_urdf_path()
-    atomic_write_text(out, build_urdf(load_parameters(args.parameters)))
-    print(out)
-
-
-if __name__ == "__main__":
-    main()

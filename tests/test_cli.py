@@ -92,3 +92,62 @@ def test_console_script_is_installed(tmp_path):
                          capture_output=True, text=True, check=False)
     assert res.returncode == 0, res.stderr
     assert (tmp_path / "case_B.csv").is_file()
+
+
+def test_case_d_writes_the_path_from_above(tmp_path):
+    assert main(["case", "D", "--duration", "6", "--out", str(tmp_path)]) == 0
+    for name in ("case_D.csv", "case_D.png", "case_D_path.png"):
+        assert (tmp_path / name).is_file()
+    df = pd.read_csv(tmp_path / "case_D.csv")
+    assert df["t"].iloc[-1] == pytest.approx(6.0)
+
+
+def test_run_scenario(tmp_path):
+    from robotnik_pin.scenario import example_scenarios
+
+    path = example_scenarios()["s-curve"]
+    assert main(["run", str(path), "--out", str(tmp_path)]) == 0
+    df = pd.read_csv(tmp_path / "s-curve.csv")
+    assert list(df.columns) == csv_columns()
+    assert (tmp_path / "s-curve.png").is_file() and (tmp_path / "s-curve_path.png").is_file()
+
+
+def test_invalid_scenario_writes_nothing(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "bad"\ndt = 0.01\n[[section]]\nkind = "line"\nlength = 1.0\n'
+                   'speed = 0.5\nmotion = "constant"\ncolour = "red"\n')
+    out = tmp_path / "o"
+    assert main(["run", str(bad), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "section 0" in err and "colour" in err
+    assert not out.exists()
+
+
+def test_paper_formulation_writes_the_same_csv(tmp_path):
+    a, b = tmp_path / "pin", tmp_path / "paper"
+    assert main(["case", "C", "--duration", "0.5", "--out", str(a)]) == 0
+    assert main(["case", "C", "--duration", "0.5", "--out", str(b), "--formulation", "paper"]) == 0
+    da, db = pd.read_csv(a / "case_C.csv"), pd.read_csv(b / "case_C.csv")
+    assert list(da.columns) == list(db.columns)
+    assert np.max(np.abs(da.to_numpy() - db.to_numpy())) <= 1e-9
+
+
+def test_equations_breakdown(capsys):
+    import json
+
+    assert main(["equations"]) == 0
+    out = capsys.readouterr().out
+    for words in ("102 variables", "100 equations", "theta_6, theta_8", "(a) revolute pairs",
+                  "rank 100", "1–40", "97–100"):
+        assert words in out, words
+    assert main(["equations", "--mode", "a.2.2", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert [g["count"] for g in info["groups"]] == [40, 24, 16, 16, 4]
+    assert info["variables"] == 102 and info["reduced"]["rank"] == 100
+    assert main(["equations", "--mode", "x.1"]) == 2
+    assert "unknown driving-mode code" in capsys.readouterr().err
+
+
+def test_view_prints_a_url(capsys):
+    assert main(["view", "A", "--duration", "0.2", "--no-wait"]) == 0
+    assert "http://127.0.0.1:" in capsys.readouterr().out

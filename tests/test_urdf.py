@@ -21,7 +21,7 @@ REPO_URDF = Path(__file__).resolve().parents[1] / "urdf" / "robotnik.urdf"
 def test_committed_urdf_matches_generator():
     generated = build_urdf(default_parameters())
     assert REPO_URDF.read_text() == generated, (
-        "urdf/robotnik.urdf is stale: run `python -m robotnik_pin.urdf_build`")
+        "urdf/robotnik.urdf is stale: run `robotnik-pin urdf`")
 
 
 def test_shipped_urdf_is_found_through_the_package():
