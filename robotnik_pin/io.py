@@ -5,10 +5,19 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
+import tomllib
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
-__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text", "atomic_write_with"]
+__all__ = [
+    "atomic_path",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "atomic_write_with",
+    "parse_toml",
+    "read_toml",
+]
 
 
 @contextlib.contextmanager
@@ -50,3 +59,28 @@ def atomic_write_with(target: str | Path, writer: Callable[[Path], None]) -> Pat
     with atomic_path(target) as tmp:
         writer(tmp)
     return Path(target)
+
+
+def read_toml(path: str | Path, error: Callable[[str], Exception]) -> dict[str, Any]:
+    """Read a UTF-8 TOML file; failures raise ``error(message)`` (the caller's own type).
+
+    Args:
+        path: The file.
+        error: Builds the exception from a message ("cannot read file (…)", "not UTF-8 text
+            (…)", "malformed TOML: …"); it carries the caller's context (source, key).
+    """
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise error(f"cannot read file ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise error(f"not UTF-8 text ({exc.reason})") from None
+    return parse_toml(text, error)
+
+
+def parse_toml(text: str, error: Callable[[str], Exception]) -> dict[str, Any]:
+    """Parse TOML text; a syntax error raises ``error("malformed TOML: …")``."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"malformed TOML: {exc}") from None

@@ -50,7 +50,7 @@ from .modes import MotionSample, PathMotion
 from .points import COORDINATES, NUM_POINTS
 from .rotations import angles_from_matrix, matrix_from_angles, wrap_to_pi
 from .solvers import AccelerationResult, PositionResult, VelocityResult
-from .trajectory import Trajectory
+from .trajectory import Trajectory, TrajectoryRecorder
 
 __all__ = [
     "DOF_INDICES",
@@ -980,23 +980,10 @@ def simulate_paper(
         ConvergenceError, SingularJacobianError: a solve failed.
         GroundReachError: a wheel cannot reach the ground or a rocker leaves its range.
     """
-    times = np.asarray(times, dtype=float)
-    if times.ndim != 1 or times.size < 1 or not np.all(np.isfinite(times)):
-        raise InputError("must be a non-empty 1-D array of finite times", name="times")
-    if times.size > 1 and np.any(np.diff(times) <= 0):
-        raise InputError("must be strictly increasing", name="times")
+    rec = TrajectoryRecorder(times, NUM_VARIABLES, NUM_VARIABLES)
+    times = rec.times
     pf = PaperFormulation(robot, motion)
     N = times.size
-    Q = np.zeros((N, NUM_VARIABLES))
-    V = np.zeros((N, NUM_VARIABLES))
-    A = np.zeros((N, NUM_VARIABLES))
-    its = np.zeros(N, dtype=int)
-    res = np.zeros(N)
-    vres = np.zeros(N)
-    ares = np.zeros(N)
-    modes = np.empty(N, dtype=object)
-    sections = np.zeros(N, dtype=int)
-    hist: list[list[float]] = []
     lo, hi = pf.rocker_limits[:, 0], pf.rocker_limits[:, 1]
     for k in range(N):
         t = float(times[k])
@@ -1005,8 +992,8 @@ def simulate_paper(
         if k == 0:
             guess = pf.initial_guess(t)
         else:
-            dt = t - times[k - 1]
-            guess = Q[k - 1] + V[k - 1] * dt + (0.5 * dt * dt) * A[k - 1]
+            dt = rec.step(k)
+            guess = rec.q[k - 1] + rec.v[k - 1] * dt + (0.5 * dt * dt) * rec.a[k - 1]
         pos, st = pf._newton(guess, sm, tol, 40 if k == 0 else 25)
         if not pos.converged or st is None or pos.lu is None:
             pf._raise(pos, t)
@@ -1021,15 +1008,13 @@ def simulate_paper(
         J = pf._J
         vel = pf._velocity(J, pos.lu, sm)
         acc = pf._acceleration(st, J, pos.lu, vel.v, sm)
-        Q[k], V[k], A[k] = q, vel.v, acc.a
-        its[k], res[k] = pos.iterations, pos.norm
-        vres[k], ares[k] = vel.residual_norm, acc.residual_norm
-        modes[k], sections[k] = sm.mode, sm.section
-        hist.append(pos.history)
+        rec.record(k, q, vel.v, acc.a, iterations=pos.iterations, residual=pos.norm,
+                   velocity_residual=vel.residual_norm, acceleration_residual=acc.residual_norm,
+                   sample=sm, history=pos.history)
         if progress is not None:
             progress(k + 1, N)
-    table = np.stack([X.reshape(N, NUM_POINTS, 6) for X in (Q, V, A)], axis=1)
-    return Trajectory(times, Q, V, A, table, its, res, vres, ares, modes, sections, hist, name)
+    table = np.stack([X.reshape(N, NUM_POINTS, 6) for X in (rec.q, rec.v, rec.a)], axis=1)
+    return rec.finish(table, name)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -8,7 +8,6 @@ non-finite value or a non-positive length or mass is rejected with :class:`Param
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
 from importlib import resources
@@ -16,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from .exceptions import ParameterError
+from .io import parse_toml, read_toml
 
 __all__ = ["DEFAULT_PARAMETERS_FILE", "RobotParameters", "default_parameters", "load_parameters"]
 
@@ -196,16 +196,10 @@ def load_parameters(path: str | Path | None = None) -> RobotParameters:
     if path is None:
         text = resources.files("robotnik_pin").joinpath("data", DEFAULT_PARAMETERS_FILE).read_text()
         source: Any = "robotnik_pin/data/" + DEFAULT_PARAMETERS_FILE
+        data = parse_toml(text, lambda msg: ParameterError(msg, source=source))
     else:
         source = Path(path)
-        try:
-            text = source.read_text()
-        except OSError as exc:
-            raise ParameterError(f"cannot read file ({exc.strerror})", source=source) from exc
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"malformed TOML: {exc}", source=source) from exc
+        data = read_toml(source, lambda msg: ParameterError(msg, source=source))
     values = _flatten(data, source, partial=False)
     try:
         return RobotParameters(**values)

@@ -30,7 +30,6 @@ above, section by section, for plots.
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from importlib import resources
@@ -40,6 +39,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .exceptions import InputError, ParameterError, PathError, ScenarioError
+from .io import read_toml
 from .modes import PathMotion, mode_code
 from .motion import MOTIONS, PathInputs, SpeedProfile, SpeedSegment, drive
 from .parameters import RobotParameters, default_parameters
@@ -483,16 +483,7 @@ def load_scenario(path: str | Path) -> Scenario:
             (the message names the file, the section index and the key).
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ScenarioError(f"cannot read file ({exc.strerror})", source=p) from None
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(f"not UTF-8 text ({exc.reason})", source=p) from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"malformed TOML: {exc}", source=p) from None
+    data = read_toml(p, lambda msg: ScenarioError(msg, source=p))
     return scenario_from_dict(data, name=p.stem, source=p)
 
 

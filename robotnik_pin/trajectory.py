@@ -23,7 +23,8 @@ from .modes import PathMotion
 from .points import COORDINATES, NUM_POINTS, point_kinematics, points_table
 from .solvers import solve_acceleration, solve_position, solve_velocity
 
-__all__ = ["Trajectory", "csv_columns", "simulate", "time_grid"]
+__all__ = ["Trajectory", "TrajectoryRecorder", "check_times", "csv_columns", "simulate",
+           "time_grid"]
 
 QUANTITIES = ("position", "velocity", "acceleration")
 _PREFIX = {"position": "", "velocity": "d", "acceleration": "dd"}
@@ -135,6 +136,65 @@ class Trajectory:
         }
 
 
+def check_times(times: np.ndarray) -> np.ndarray:
+    """The time grid as a float array.
+
+    Raises:
+        InputError: not a non-empty 1-D array of finite, strictly increasing times.
+    """
+    times = np.asarray(times, dtype=float)
+    if times.ndim != 1 or times.size < 1 or not np.all(np.isfinite(times)):
+        raise InputError("must be a non-empty 1-D array of finite times", name="times")
+    if times.size > 1 and np.any(np.diff(times) <= 0):
+        raise InputError("must be strictly increasing", name="times")
+    return times
+
+
+class TrajectoryRecorder:
+    """Per-configuration storage of a solver loop, shared by both formulations.
+
+    Args:
+        times: The time grid (checked with :func:`check_times`).
+        nq: Size of a configuration vector.
+        nv: Size of a velocity vector.
+    """
+
+    def __init__(self, times: np.ndarray, nq: int, nv: int) -> None:
+        self.times = check_times(times)
+        n = self.times.size
+        self.q = np.zeros((n, nq))
+        self.v = np.zeros((n, nv))
+        self.a = np.zeros((n, nv))
+        self.iterations = np.zeros(n, dtype=int)
+        self.residual = np.zeros(n)
+        self.velocity_residual = np.zeros(n)
+        self.acceleration_residual = np.zeros(n)
+        self.modes = np.empty(n, dtype=object)
+        self.sections = np.zeros(n, dtype=int)
+        self.history: list[list[float]] = []
+
+    def step(self, k: int) -> float:
+        """Time from configuration k − 1 to k (s); 0 for k = 0."""
+        return float(self.times[k] - self.times[k - 1]) if k > 0 else 0.0
+
+    def record(self, k: int, q: np.ndarray, v: np.ndarray, a: np.ndarray, *, iterations: int,
+               residual: float, velocity_residual: float, acceleration_residual: float,
+               sample, history: list[float]) -> None:
+        """Store configuration k and its solver report."""
+        self.q[k], self.v[k], self.a[k] = q, v, a
+        self.iterations[k], self.residual[k] = iterations, residual
+        self.velocity_residual[k] = velocity_residual
+        self.acceleration_residual[k] = acceleration_residual
+        self.modes[k], self.sections[k] = sample.mode, sample.section
+        self.history.append(history)
+
+    def finish(self, table: np.ndarray, name: str) -> Trajectory:
+        """The :class:`Trajectory` of the recorded configurations and their table."""
+        return Trajectory(self.times, self.q, self.v, self.a, table, self.iterations,
+                          self.residual, self.velocity_residual, self.acceleration_residual,
+                          self.modes, self.sections, self.history, name)
+
+
 def _initial_guess(robot: RobotModel, sample) -> np.ndarray:
     """Chassis at the mode's target pose, rockers at rest, wheels at the driver angles."""
     q = robot.rest_configuration()
@@ -182,24 +242,11 @@ def simulate(
         InputError, ModeError: bad inputs; SolverError subclasses: a solve failed
         (GroundReachError when a rocker leaves its range or a wheel cannot touch the ground).
     """
-    times = np.asarray(times, dtype=float)
-    if times.ndim != 1 or times.size < 1 or not np.all(np.isfinite(times)):
-        raise InputError("must be a non-empty 1-D array of finite times", name="times")
-    if times.size > 1 and np.any(np.diff(times) <= 0):
-        raise InputError("must be strictly increasing", name="times")
+    rec = TrajectoryRecorder(times, robot.nq, robot.nv)
+    times = rec.times
     cs = constraints if constraints is not None else standard_constraints(robot, motion.terrain)
     kin = Kinematics(robot)
     N = times.size
-    Q = np.zeros((N, robot.nq))
-    V = np.zeros((N, robot.nv))
-    A = np.zeros((N, robot.nv))
-    its = np.zeros(N, dtype=int)
-    res = np.zeros(N)
-    vres = np.zeros(N)
-    ares = np.zeros(N)
-    modes = np.empty(N, dtype=object)
-    sections = np.zeros(N, dtype=int)
-    hist: list[list[float]] = []
     lower, upper = robot.joint_limits()
     pks = []
     for k, t in enumerate(times):
@@ -207,8 +254,9 @@ def simulate(
         if k == 0:
             guess = _initial_guess(robot, sample)
         else:
-            h = t - times[k - 1]
-            guess = pin.integrate(robot.model, Q[k - 1], V[k - 1] * h + 0.5 * A[k - 1] * h * h)
+            h = rec.step(k)
+            guess = pin.integrate(robot.model, rec.q[k - 1],
+                                  rec.v[k - 1] * h + 0.5 * rec.a[k - 1] * h * h)
         pos = solve_position(kin, cs, sample, guess, tol=tol, raise_on_failure=True,
                              max_iterations=40 if k == 0 else 25)
         q = pos.q
@@ -220,11 +268,9 @@ def simulate(
                 f"ground: {q[7 + bad]} rad", q=q, rows=names, time=float(t))
         vel = solve_velocity(kin, cs, sample, pos.jacobian)
         acc = solve_acceleration(kin, cs, sample, pos.jacobian, vel.v)
-        Q[k], V[k], A[k] = q, vel.v, acc.a
-        its[k], res[k] = pos.iterations, pos.residual_norm
-        vres[k], ares[k] = vel.residual_norm, acc.residual_norm
-        modes[k], sections[k] = sample.mode, sample.section
-        hist.append(pos.history)
+        rec.record(k, q, vel.v, acc.a, iterations=pos.iterations, residual=pos.residual_norm,
+                   velocity_residual=vel.residual_norm, acceleration_residual=acc.residual_norm,
+                   sample=sample, history=pos.history)
         pks.append(point_kinematics(robot, motion.terrain, q, vel.v, acc.a))
         if progress is not None:
             progress(k + 1, N)
@@ -232,5 +278,4 @@ def simulate(
                              ("position", "rotation", "velocity", "omega", "acceleration",
                               "alpha")))
     dt = float(times[1] - times[0]) if N > 1 else None
-    table = points_table(stacked, dt)
-    return Trajectory(times, Q, V, A, table, its, res, vres, ares, modes, sections, hist, name)
+    return rec.finish(points_table(stacked, dt), name)
