@@ -32,8 +32,7 @@ from .rotations import (
     angle_rates,
     angles_from_matrix,
     cross,
-    rate_matrix,
-    rate_matrix_dot_rates,
+    rate_matrix_inverse,
     wrap_to_pi,
 )
 from .terrain import Terrain
@@ -200,8 +199,8 @@ class DriverConstraint(Constraint):
 
     def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """θ rows of E⁻¹·J_ω for wheels 6 and 8."""
-        E = rate_matrix(self._angles(k), "zxy")
-        return np.linalg.solve(E, k.Jw_ang[list(self._WHEELS)])[:, 1]
+        Einv = rate_matrix_inverse(self._angles(k), "zxy")
+        return np.einsum("kj,kjn->kn", Einv[:, 1], k.Jw_ang[list(self._WHEELS)])
 
     def phi_t(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """−θ̇_w(t)."""
@@ -237,8 +236,7 @@ class ChassisConstraint(Constraint):
     def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """[J_lin; E⁻¹·J_ω]."""
         e1 = angles_from_matrix(k.R1, "zyx")
-        E = rate_matrix(e1, "zyx")
-        return np.vstack([k.J1[:3], np.linalg.solve(E, k.J1[3:])])
+        return np.vstack([k.J1[:3], rate_matrix_inverse(e1, "zyx") @ k.J1[3:]])
 
     def phi_t(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """−(ṗ*, ė*)."""
@@ -247,9 +245,7 @@ class ChassisConstraint(Constraint):
     def gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """(p̈* − p̈₀, ë* − E⁻¹(α₀ − Ė·ė₁))."""
         e1 = angles_from_matrix(k.R1, "zyx")
-        E = rate_matrix(e1, "zyx")
-        ed1 = np.linalg.solve(E, k.omega1)
-        ang = np.linalg.solve(E, k.alpha1_0 - rate_matrix_dot_rates(e1, ed1, "zyx"))
+        _, ang = angle_rates(e1, k.omega1, k.alpha1_0, "zyx")
         return np.concatenate([s.acceleration - k.p1dd0, s.euler_acceleration - ang])
 
 

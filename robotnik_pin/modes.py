@@ -43,7 +43,7 @@ import numpy as np
 from .exceptions import InputError, ModeError
 from .parameters import RobotParameters
 from .paths import CompositePath, Section
-from .rotations import matrix_from_angles, omega_from_rates
+from .rotations import cross, matrix_from_angles, omega_from_rates
 from .terrain import FlatTerrain, Terrain
 
 __all__ = [
@@ -444,8 +444,8 @@ class PathMotion:
         Gdd = np.array([T[0], T[1], 0.0]) * acc + np.array([N[0], N[1], 0.0]) * kappa * v * v
         c = matrix_from_angles(e, "zyx")[:, 2]
         w, al = omega_from_rates(e, ed, edd, "zyx")
-        cd = np.cross(w, c)
-        cdd = np.cross(al, c) + np.cross(w, cd)
+        cd = cross(w, c)
+        cdd = cross(al, c) + cross(w, cd)
         return MotionSample(
             t=float(t), mode=code, section=sec, s_derivs=np.array(sd), curvature=kappa,
             wheel_angles=D[0].copy(), wheel_rates=D[1].copy(), wheel_accelerations=D[2].copy(),

@@ -20,6 +20,7 @@ continuous at every joint. :meth:`CompositePath.chain` builds one from plain spe
 
 from __future__ import annotations
 
+import bisect
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
@@ -500,6 +501,7 @@ class CompositePath:
         lengths = np.array([sec.length for sec in items])
         self._boundaries = np.concatenate([[0.0], np.cumsum(lengths)])
         self._boundaries.setflags(write=False)
+        self._boundaries_list = self._boundaries.tolist()
         offsets = [0.0]
         for j in range(1, len(items)):
             before, after = items[j - 1], items[j]
@@ -660,8 +662,17 @@ class CompositePath:
             PathError: ``s`` is not finite or lies outside ``[0, length]`` (key ``"s"``).
         """
         arr = _arc_lengths(s, self.length)
-        flat = arr.reshape(-1)
         n = len(self.sections)
+        if arr.ndim == 0:  # one point: no masks (the solvers' per-sample call)
+            i = min(max(bisect.bisect_right(self._boundaries_list, float(arr)) - 1, 0), n - 1)
+            sec = self.sections[i]
+            point = sec.evaluate(min(max(float(arr) - self._boundaries_list[i], 0.0),
+                                     sec.length))
+            return PathPoint(s=arr, position=point.position,
+                             heading=point.heading + self._offsets[i],
+                             curvature=point.curvature, dcurvature=point.dcurvature,
+                             ddcurvature=point.ddcurvature, section=np.array(i))
+        flat = arr.reshape(-1)
         index = np.clip(np.searchsorted(self._boundaries, flat, side="right") - 1, 0, n - 1)
         position = np.empty((flat.size, 2))
         heading = np.empty(flat.size)

@@ -27,6 +27,7 @@ __all__ = [
     "omega_from_rates",
     "rate_matrix",
     "rate_matrix_dot_rates",
+    "rate_matrix_inverse",
     "unwrap_angles",
     "wrap_to_pi",
 ]
@@ -103,6 +104,19 @@ def _rz(a: np.ndarray) -> np.ndarray:
 def matrix_from_angles(e: np.ndarray, seq: str = "zyx") -> np.ndarray:
     """Rotation matrices (..., 3, 3) from angles (..., 3) = (φ, θ, ψ)."""
     e = np.asarray(e, dtype=float)
+    if e.ndim == 1 and seq in ("zyx", "zxy"):
+        cf, sf = math.cos(e[0]), math.sin(e[0])
+        ct, st = math.cos(e[1]), math.sin(e[1])
+        cp, sp = math.cos(e[2]), math.sin(e[2])
+        if seq == "zyx":
+            return np.array([
+                [cf * ct, cf * st * sp - sf * cp, cf * st * cp + sf * sp],
+                [sf * ct, sf * st * sp + cf * cp, sf * st * cp - cf * sp],
+                [-st, ct * sp, ct * cp]])
+        return np.array([
+            [cf * ct - sf * sp * st, -sf * cp, cf * st + sf * sp * ct],
+            [sf * ct + cf * sp * st, cf * cp, sf * st - cf * sp * ct],
+            [-cp * st, sp, cp * ct]])
     phi, theta, psi = e[..., 0], e[..., 1], e[..., 2]
     if seq == "zyx":
         return _rz(phi) @ _ry(theta) @ _rx(psi)
@@ -132,6 +146,37 @@ def rate_matrix(e: np.ndarray, seq: str) -> np.ndarray:
         cols = (np.stack([z, z, o], -1), np.stack([-sf * cp, cf * cp, sp], -1),
                 np.stack([cf, sf, z], -1))
     return np.stack(cols, -1)
+
+
+def rate_matrix_inverse(e: np.ndarray, seq: str) -> np.ndarray:
+    """E(e)⁻¹ in closed form, shape (..., 3, 3): ė = E⁻¹·ω.
+
+    Z-Y-X: rows (φ̇, θ̇, ψ̇) = [[cφ tθ, sφ tθ, 1], [−sφ, cφ, 0], [cφ/cθ, sφ/cθ, 0]];
+    Z-X-Y: [[sφ tψ, −cφ tψ, 1], [−sφ/cψ, cφ/cψ, 0], [cφ, sφ, 0]].
+    """
+    e = np.asarray(e, float)
+    if e.ndim == 1:
+        cf, sf = math.cos(e[0]), math.sin(e[0])
+        if seq == "zyx":
+            ct, st = math.cos(e[1]), math.sin(e[1])
+            return np.array([[cf * st / ct, sf * st / ct, 1.0], [-sf, cf, 0.0],
+                             [cf / ct, sf / ct, 0.0]])
+        cp, sp = math.cos(e[2]), math.sin(e[2])
+        return np.array([[sf * sp / cp, -cf * sp / cp, 1.0], [-sf / cp, cf / cp, 0.0],
+                         [cf, sf, 0.0]])
+    cf, sf = np.cos(e[..., 0]), np.sin(e[..., 0])
+    out = np.zeros((*e.shape[:-1], 3, 3))
+    if seq == "zyx":
+        ct, st = np.cos(e[..., 1]), np.sin(e[..., 1])
+        out[..., 0, 0], out[..., 0, 1], out[..., 0, 2] = cf * st / ct, sf * st / ct, 1.0
+        out[..., 1, 0], out[..., 1, 1] = -sf, cf
+        out[..., 2, 0], out[..., 2, 1] = cf / ct, sf / ct
+    else:
+        cp, sp = np.cos(e[..., 2]), np.sin(e[..., 2])
+        out[..., 0, 0], out[..., 0, 1], out[..., 0, 2] = sf * sp / cp, -cf * sp / cp, 1.0
+        out[..., 1, 0], out[..., 1, 1] = -sf / cp, cf / cp
+        out[..., 2, 0], out[..., 2, 1] = cf, sf
+    return out
 
 
 def rate_matrix_dot_rates(e: np.ndarray, ed: np.ndarray, seq: str) -> np.ndarray:
@@ -180,12 +225,12 @@ def angle_rates(
         ``(ė, ë)``; ``ë`` is ``None`` when ``alpha`` is.
     """
     e = np.asarray(e, float)
-    E = rate_matrix(e, seq)
-    ed = np.linalg.solve(E, np.asarray(omega, float)[..., None])[..., 0]
+    Einv = rate_matrix_inverse(e, seq)
+    ed = (Einv @ np.asarray(omega, float)[..., None])[..., 0]
     if alpha is None:
         return ed, None
     rhs = np.asarray(alpha, float) - rate_matrix_dot_rates(e, ed, seq)
-    edd = np.linalg.solve(E, rhs[..., None])[..., 0]
+    edd = (Einv @ rhs[..., None])[..., 0]
     return ed, edd
 
 
