@@ -26,6 +26,7 @@ __all__ = [
     "NUM_POINTS",
     "PointKinematics",
     "point_kinematics",
+    "point_placements",
     "points_table",
     "significant_points",
 ]
@@ -143,3 +144,19 @@ def significant_points(robot: RobotModel, q: np.ndarray, v: np.ndarray | None = 
                               ("position", "rotation", "velocity", "omega", "acceleration",
                                "alpha")))
     return points_table(batch)[0]
+
+
+def point_placements(robot: RobotModel, q: np.ndarray, terrain: Terrain | None = None
+                     ) -> dict[int, pin.SE3]:
+    """World placements of the 17 significant points at ``q``, keyed by the paper's numbers.
+
+    Points 1–9 are the model's frames ``point_01`` … ``point_09``; 10–13 sit at the tyre contact
+    points with their wheel's orientation, 14–17 at the same positions with the ground's (identity)
+    orientation. The contact points move on the wheels, so they are computed, not model frames.
+    """
+    from .terrain import FlatTerrain
+
+    zero = np.zeros(robot.nv)
+    pk = point_kinematics(robot, terrain if terrain is not None else FlatTerrain(), q, zero, zero)
+    return {i + 1: pin.SE3(pk.rotation[i].copy(), pk.position[i].copy())
+            for i in range(NUM_POINTS)}

@@ -177,3 +177,23 @@ def test_single_configuration_table_matches_the_trajectory(robot, solved_cases):
     np.testing.assert_allclose(tab[:, :, :3], tr.table[k, :, :, :3], atol=1e-12)
     np.testing.assert_allclose(wrap_to_pi(tab[0, :, 3:] - tr.table[k, 0, :, 3:]), 0, atol=1e-12)
     np.testing.assert_allclose(tab[1:, :, 3:], tr.table[k, 1:, :, 3:], atol=1e-12)
+
+
+def test_point_placements_match_the_frames_and_the_table(robot, solved_cases):
+    import pinocchio as pin
+
+    from robotnik_pin.model import point_frame_name
+    from robotnik_pin.points import point_placements
+
+    _, tr = solved_cases["C"]
+    k = 250
+    places = point_placements(robot, tr.q[k])
+    assert sorted(places) == list(range(1, 18))
+    pin.framesForwardKinematics(robot.model, robot.data, tr.q[k])
+    for i in range(1, 10):
+        M = robot.data.oMf[robot.model.getFrameId(point_frame_name(i))]
+        assert places[i].isApprox(M, 1e-12)
+    for i in range(1, 18):
+        np.testing.assert_allclose(places[i].translation, tr.table[k, 0, i - 1, :3], atol=1e-12)
+    np.testing.assert_allclose(places[10].rotation, places[6].rotation, atol=1e-15)
+    np.testing.assert_allclose(places[14].rotation, np.eye(3), atol=0)

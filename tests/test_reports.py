@@ -53,10 +53,20 @@ def _local_links(html_text: str) -> list[str]:
 
 @pytest.fixture(scope="module")
 def quick_report(tmp_path_factory):
+    """`robotnik-pin report --quick`, the command CI runs, with its progress lines."""
     out = tmp_path_factory.mktemp("rep") / "reports"
+    capture = pytest.MonkeyPatch()
     lines: list[str] = []
-    index = build_report(out, quick=True, progress=lines.append)
-    return out, index, lines
+    import robotnik_pin.reports as reports
+
+    real = reports.build_report
+    capture.setattr(reports, "build_report",
+                    lambda *a, **k: real(*a, **{**k, "progress": lines.append}))
+    try:
+        assert main(["report", "--quick", "--out", str(out)]) == 0
+    finally:
+        capture.undo()
+    return out, out / "index.html", lines
 
 
 def test_quick_report_builds_and_every_link_resolves(quick_report):
