@@ -129,7 +129,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
                                      path_xy=sc.plan_view().xy)
     summary = traj.solver_summary()
     print(f"scenario {sc.name}: {summary['configurations']} configurations, "
-          f"modes {', '.join(sc.modes)}, max |Φ| = {summary['max_residual']:.2e}")
+          f"modes {', '.join(dict.fromkeys(sc.modes))}, "
+          f"max |Φ| = {summary['max_residual']:.2e}")
     for p in paths:
         print(p)
     return 0
