@@ -49,7 +49,7 @@ from .model import RobotModel
 from .modes import MotionSample, PathMotion
 from .points import COORDINATES, NUM_POINTS
 from .rotations import angles_from_matrix, matrix_from_angles, wrap_to_pi
-from .solvers import AccelerationResult, PositionResult, VelocityResult
+from .solvers import AccelerationResult, PositionResult, VelocityResult, linear_converged
 from .trajectory import Trajectory, TrajectoryRecorder
 
 __all__ = [
@@ -897,8 +897,9 @@ class PaperFormulation:
         return lu
 
     def _velocity(self, J: np.ndarray, lu: _LU, sm: MotionSample) -> VelocityResult:
-        qd, res = self._solve_linear(J, lu, -self._phi_t(sm), sm.wheel_rates)
-        return VelocityResult(qd, res)
+        rhs = -self._phi_t(sm)
+        qd, res = self._solve_linear(J, lu, rhs, sm.wheel_rates)
+        return VelocityResult(qd, res, linear_converged(res, rhs))
 
     def solve_acceleration(self, q: np.ndarray, qd: np.ndarray, t: float) -> AccelerationResult:
         """Φ_q·q̈ = γ with the DOF accelerations known (eq. 31): q̈ (102,) and ‖Φ_q q̈ − γ‖∞.
@@ -915,8 +916,9 @@ class PaperFormulation:
 
     def _acceleration(self, st: _State, J: np.ndarray, lu: _LU, qd: np.ndarray,
                       sm: MotionSample) -> AccelerationResult:
-        qdd, res = self._solve_linear(J, lu, self._gamma(st, qd, sm), sm.wheel_accelerations)
-        return AccelerationResult(qdd, res)
+        rhs = self._gamma(st, qd, sm)
+        qdd, res = self._solve_linear(J, lu, rhs, sm.wheel_accelerations)
+        return AccelerationResult(qdd, res, linear_converged(res, rhs))
 
     def rocker_angles(self, q: np.ndarray, R: np.ndarray | None = None) -> np.ndarray:
         """Joint angles (4,) of the rockers 2..5 from their rest angle (rad).

@@ -27,9 +27,11 @@ from .kinematics import Kinematics
 from .modes import MotionSample
 
 __all__ = [
+    "LINEAR_TOL",
     "AccelerationResult",
     "PositionResult",
     "VelocityResult",
+    "linear_converged",
     "solve_acceleration",
     "solve_position",
     "solve_velocity",
@@ -62,21 +64,63 @@ class PositionResult:
     message: str = ""
     rows: list[str] = field(default_factory=list)
 
+    @property
+    def value(self) -> np.ndarray:
+        """The solution, ``q``."""
+        return self.q
+
+
+#: A linear solve counts as converged when its residual is below this, relative to 1 + ‖rhs‖∞.
+LINEAR_TOL = 1e-9
+
 
 @dataclass
 class VelocityResult:
-    """Outcome of the velocity problem: ``v`` (nv,) and ‖Φ_q·v + Φ_t‖∞."""
+    """Outcome of the velocity problem Φ_q·v = −Φ_t (one direct solve).
+
+    Attributes:
+        v: Velocity (nv,).
+        residual_norm: ‖Φ_q·v + Φ_t‖∞.
+        converged: The residual is finite and ≤ LINEAR_TOL·(1 + ‖Φ_t‖∞).
+        iterations: Always 1 (a direct LU solve).
+    """
 
     v: np.ndarray
     residual_norm: float
+    converged: bool = True
+    iterations: int = 1
+
+    @property
+    def value(self) -> np.ndarray:
+        """The solution, ``v``."""
+        return self.v
 
 
 @dataclass
 class AccelerationResult:
-    """Outcome of the acceleration problem: ``a`` (nv,) and ‖Φ_q·a − γ‖∞."""
+    """Outcome of the acceleration problem Φ_q·a = γ (one direct solve).
+
+    Attributes:
+        a: Acceleration (nv,).
+        residual_norm: ‖Φ_q·a − γ‖∞.
+        converged: The residual is finite and ≤ LINEAR_TOL·(1 + ‖γ‖∞).
+        iterations: Always 1 (a direct LU solve).
+    """
 
     a: np.ndarray
     residual_norm: float
+    converged: bool = True
+    iterations: int = 1
+
+    @property
+    def value(self) -> np.ndarray:
+        """The solution, ``a``."""
+        return self.a
+
+
+def linear_converged(residual: float, rhs: np.ndarray) -> bool:
+    """A linear solve's residual is finite and ≤ LINEAR_TOL·(1 + ‖rhs‖∞)."""
+    return bool(np.isfinite(residual)) and residual <= LINEAR_TOL * (1.0 + float(np.max(np.abs(rhs))))
 
 
 def _singular_rows(J: np.ndarray, names: tuple[str, ...], k: int = 3) -> list[str]:
@@ -176,7 +220,8 @@ def solve_velocity(kin: Kinematics, constraints: ConstraintSet, sample: MotionSa
     """Solve Φ_q·v = −Φ_t at the configuration last passed to ``kin.update``."""
     rhs = -constraints.phi_t(kin, sample)
     v = np.linalg.solve(jacobian, rhs)
-    return VelocityResult(v, float(np.max(np.abs(jacobian @ v - rhs))))
+    res = float(np.max(np.abs(jacobian @ v - rhs)))
+    return VelocityResult(v, res, linear_converged(res, rhs))
 
 
 def solve_acceleration(kin: Kinematics, constraints: ConstraintSet, sample: MotionSample,
@@ -185,4 +230,5 @@ def solve_acceleration(kin: Kinematics, constraints: ConstraintSet, sample: Moti
     kin.update_velocity(v)
     rhs = constraints.gamma(kin, sample)
     a = np.linalg.solve(jacobian, rhs)
-    return AccelerationResult(a, float(np.max(np.abs(jacobian @ a - rhs))))
+    res = float(np.max(np.abs(jacobian @ a - rhs)))
+    return AccelerationResult(a, res, linear_converged(res, rhs))

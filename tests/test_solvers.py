@@ -80,3 +80,20 @@ def test_integrate_keeps_the_quaternion_normalised(robot, solved_cases):
     _, tr = solved_cases["C"]
     np.testing.assert_allclose(np.linalg.norm(tr.q[:, 3:7], axis=1), 1.0, atol=1e-14)
     assert pin.isNormalized(robot.model, tr.q[-1])
+
+
+def test_linear_results_report_convergence(robot):
+    from robotnik_pin.solvers import solve_acceleration, solve_velocity
+
+    kin, cs, sample = _problem(robot)
+    pos = solve_position(kin, cs, sample, _initial_guess(robot, sample))
+    vel = solve_velocity(kin, cs, sample, pos.jacobian)
+    acc = solve_acceleration(kin, cs, sample, pos.jacobian, vel.v)
+    for res in (pos, vel, acc):
+        assert res.converged and res.iterations >= 0 and res.residual_norm <= 1e-12
+    assert pos.value is pos.q and vel.value is vel.v and acc.value is acc.a
+    from robotnik_pin.solvers import linear_converged
+
+    assert not linear_converged(float("nan"), np.ones(3))
+    assert not linear_converged(1e-6, np.ones(3))
+    assert linear_converged(1e-12, np.ones(3))
