@@ -21,10 +21,14 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .exceptions import RobotnikError
+
+if TYPE_CHECKING:
+    from .trajectory import Trajectory
 
 __all__ = ["main"]
 
@@ -99,9 +103,11 @@ def _cmd_case(args: argparse.Namespace) -> int:
                        radius=args.radius)
     times = _case_times(spec, args)
     stem = f"case_{spec.name}"
-    solver = simulate
+    solver: Callable[..., Trajectory] = simulate
     if args.formulation == "paper":
-        from .paper_formulation import simulate_paper as solver
+        from .paper_formulation import simulate_paper
+
+        solver = simulate_paper
     traj = solver(robot, spec.motion, times, name=stem,
                   progress=Progress(f"case {spec.name} ({args.formulation})"))
     path_xy = _path_xy(spec.motion) if spec.name == "D" else None

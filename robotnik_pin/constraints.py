@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
+from typing import cast
 
 import numpy as np
 
@@ -35,7 +36,7 @@ from .rotations import (
     rate_matrix_inverse,
     wrap_to_pi,
 )
-from .terrain import Terrain
+from .terrain import DiscContact, Terrain
 
 __all__ = [
     "ChassisConstraint",
@@ -89,15 +90,15 @@ class ContactConstraint(Constraint):
         self.radius = robot.wheel_radius
         self.row_names = tuple(f"contact_{c.corner.contact}" for c in robot.corners)
         self._cache_key: tuple[int, int] | None = None
-        self._cache = None
+        self._cache: DiscContact | None = None
 
-    def _geometry(self, k: Kinematics):
+    def _geometry(self, k: Kinematics) -> DiscContact:
         key = (id(k), k.version)
         if self._cache_key != key:
             self._cache = self.terrain.disc_contact(k.B, np.broadcast_to(k.axis, k.B.shape),
                                                     self.radius)
             self._cache_key = key
-        return self._cache
+        return cast(DiscContact, self._cache)
 
     def residual(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """Signed gaps of the four tyres (m)."""
@@ -211,7 +212,7 @@ class DriverConstraint(Constraint):
         e = self._angles(k)
         idx = list(self._WHEELS)
         _, edd0 = angle_rates(e, k.omega_w[idx], k.alpha_w0[idx], "zxy")
-        return s.wheel_accelerations - edd0[:, 1]
+        return s.wheel_accelerations - cast(np.ndarray, edd0)[:, 1]
 
 
 class ChassisConstraint(Constraint):

@@ -133,7 +133,8 @@ def _check_urdf_matches(root: ET.Element, path: Path, p: RobotParameters) -> Non
     if missing:
         raise URDFError(f"missing links {missing}; expected {expected_links}", path=path)
     if len(links) != 9:
-        raise URDFError(f"expected nine links, found {len(links)}: {sorted(links)}", path=path)
+        raise URDFError(f"expected nine links, found {len(links)}: {sorted(map(str, links))}",
+                       path=path)
     for c in corners(p):
         for jname in (c.rocker_joint, c.wheel_joint):
             j = joints.get(jname)

@@ -37,6 +37,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -105,7 +106,7 @@ class DrivingMode:
     @property
     def description(self) -> str:
         """Human-readable description."""
-        traj = _LINES[self.line] if self.straight else "curve F(X, Y) = 0"
+        traj = _LINES[str(self.line)] if self.straight else "curve F(X, Y) = 0"
         return f"{_SURFACES[self.surface]}; {traj}; {_MOTIONS[self.motion]}"
 
     @classmethod
@@ -190,11 +191,11 @@ class PolynomialInputs(WheelInputs):
 
     def __init__(self, theta6: list[float], theta8: list[float]) -> None:
         polys = []
-        for name, c in (("theta6", theta6), ("theta8", theta8)):
-            arr = np.asarray(c, dtype=float)
+        for name, given in (("theta6", theta6), ("theta8", theta8)):
+            arr = np.asarray(given, dtype=float)
             if arr.ndim != 1 or arr.size == 0 or not np.all(np.isfinite(arr)):
                 raise InputError(f"coefficients must be a non-empty list of finite numbers, "
-                                 f"got {c!r}", name=name)
+                                 f"got {given!r}", name=name)
             polys.append(np.polynomial.Polynomial(arr))
         derivs = [[p.deriv(k).coef for p in polys] for k in range(5)]
         m = max(c.size for row in derivs for c in row)
@@ -285,9 +286,10 @@ class PathMotion:
         self.path = path if isinstance(path, CompositePath) else CompositePath([path])
         path = self.path
         self.inputs = inputs
-        self.terrain = terrain if terrain is not None else FlatTerrain()
-        if not isinstance(self.terrain, FlatTerrain):
+        ground = terrain if terrain is not None else FlatTerrain()
+        if not isinstance(ground, FlatTerrain):
             raise ModeError("the flat-ground modes need a FlatTerrain (horizontal plane)")
+        self.terrain: FlatTerrain = ground
         self.declared = DrivingMode.parse(mode) if mode is not None else None
         if self.declared is not None and not self.declared.implemented:
             raise ModeError(f"surface '{self.declared.surface}' "
@@ -373,11 +375,11 @@ class PathMotion:
         out += kern @ (f[:-1] - ref)
         x_h = (t - self.t0) / tau
         if x_h < 1.0:  # the history f(t0) fills σ ∈ [t − t0, τ]
-            xm = 1.0 - x_h
+            xm_h = 1.0 - x_h
             tail = np.array([
                 1.0 - x_h**3 * (10.0 - 15.0 * x_h + 6.0 * x_h * x_h),  # ∫ k  = 1 − K(x_h)
-                -(30.0 / tau) * x_h * x_h * xm * xm,                    # ∫ k' = −k(σ_h)
-                -(60.0 / tau**2) * x_h * xm * (1.0 - 2.0 * x_h),        # ∫ k'' = −k'(σ_h)
+                -(30.0 / tau) * x_h * x_h * xm_h * xm_h,                # ∫ k' = −k(σ_h)
+                -(60.0 / tau**2) * x_h * xm_h * (1.0 - 2.0 * x_h),      # ∫ k'' = −k'(σ_h)
             ])
             out += tail[:, None] * (hist - ref)[None, :]
         return out
@@ -444,6 +446,7 @@ class PathMotion:
         Gdd = np.array([T[0], T[1], 0.0]) * acc + np.array([N[0], N[1], 0.0]) * kappa * v * v
         c = matrix_from_angles(e, "zyx")[:, 2]
         w, al = omega_from_rates(e, ed, edd, "zyx")
+        al = cast(np.ndarray, al)  # not None: edd was given
         cd = cross(w, c)
         cdd = cross(al, c) + cross(w, cd)
         return MotionSample(

@@ -188,10 +188,10 @@ def _ang(i: int) -> np.ndarray:
 # Levi-Civita symbol ε flattened to (9, 3): one broadcast product and one matrix product.
 _SK_IDX = np.array([[0, 2, 1], [2, 0, 0], [1, 0, 0]])
 _SK_SGN = np.array([[0.0, -1.0, 1.0], [1.0, 0.0, -1.0], [-1.0, 1.0, 0.0]])
-_EPS9 = np.zeros((3, 3, 3))
-_EPS9[0, 1, 2] = _EPS9[1, 2, 0] = _EPS9[2, 0, 1] = 1.0
-_EPS9[0, 2, 1] = _EPS9[2, 1, 0] = _EPS9[1, 0, 2] = -1.0
-_EPS9 = _EPS9.reshape(3, 9).T.copy()
+_LEVI_CIVITA = np.zeros((3, 3, 3))
+_LEVI_CIVITA[0, 1, 2] = _LEVI_CIVITA[1, 2, 0] = _LEVI_CIVITA[2, 0, 1] = 1.0
+_LEVI_CIVITA[0, 2, 1] = _LEVI_CIVITA[2, 1, 0] = _LEVI_CIVITA[1, 0, 2] = -1.0
+_EPS9 = _LEVI_CIVITA.reshape(3, 9).T.copy()
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -419,8 +419,18 @@ class PaperFormulation:
             self.rocker_length[k] = np.linalg.norm(MrB.translation - geo["cCr"][-1])
             self.rocker_limits[k] = (m.lowerPositionLimit[ci.rocker_q],
                                      m.upperPositionLimit[ci.rocker_q])
-        for key, vals in geo.items():
-            setattr(self, "_" + key, np.array(vals))
+        # Per-corner geometry, stacked over the corners 6, 7, 8, 9 (k = 0..3).
+        self._cC1 = np.array(geo["cC1"])    # pivot C in the chassis point-1 frame (m)
+        self._kC1 = np.array(geo["kC1"])    # rocker joint axis in the chassis frame
+        self._cCr = np.array(geo["cCr"])    # C in the rocker CM frame (m)
+        self._kCr = np.array(geo["kCr"])    # rocker joint axis in the rocker CM frame
+        self._mCr = np.array(geo["mCr"])    # two unit vectors ⟂ kCr
+        self._bBr = np.array(geo["bBr"])    # B in the rocker CM frame (m)
+        self._kBr = np.array(geo["kBr"])    # wheel joint axis in the rocker CM frame
+        self._kBw = np.array(geo["kBw"])    # wheel joint axis in the wheel frame
+        self._mBw = np.array(geo["mBw"])    # two unit vectors ⟂ kBw
+        self._R1r0 = np.array(geo["R1r0"])  # rocker CM frame in the chassis frame at q = 0
+        self._Rrw0 = np.array(geo["Rrw0"])  # wheel frame in the rocker CM frame at q = 0
 
     def _build_template(self) -> None:
         """Constant part L of Φ_q (Φ = L·q + nonlinear terms) and the nonlinear entries' indices."""
@@ -820,7 +830,8 @@ class PaperFormulation:
         out = []
         for k in range(4):
             C = sm.position + R1 @ self._cC1[k]
-            beta = np.linspace(*self.rocker_limits[k], samples)
+            lo_k, hi_k = self.rocker_limits[k]
+            beta = np.linspace(lo_k, hi_k, samples)
             kr = self._kCr[k]
             K = _skew(kr)
             rot = (np.eye(3) + np.sin(beta)[:, None, None] * K
@@ -1078,15 +1089,15 @@ def equation_breakdown(robot: RobotModel, motion: PathMotion, t: float = 0.0) ->
 def printed_row_names(axes: str = "consistent", tyre: str = "consistent") -> tuple[str, ...]:
     """Row names of :func:`printed_variant`: the replaced rows carry the paper's equation."""
     names = list(ROW_NAMES)
-    for k, row in enumerate(_ROLL4):
+    for k, row in enumerate(_ROLL4.tolist()):
         names[row] = f"rolling_{6 + k}_eq8"  # x_w − R θ_w
     for row, eq in ((_ROW_Z1, 9), (_ROW_YAW, 10), (_ROW_PITCH, 11), (_ROW_ROLL, 12)):
         names[row] = f"{ROW_NAMES[row]}_eq{eq}"
     if axes == "printed":
-        for row in _AX_ROWS:
+        for row in _AX_ROWS.tolist():
             names[row] = names[row].replace("axis1", "cross_x").replace("axis2", "cross_y")
     if tyre == "printed":
-        for row in _T_PT.ravel():
+        for row in _T_PT.ravel().tolist():
             names[row] += "_printed"
     return tuple(names)
 
@@ -1121,7 +1132,7 @@ def printed_variant(pf: PaperFormulation, q: np.ndarray, t: float, *, axes: str 
     st = pf._state(q, sm)
     phi = pf._residual(st, sm)
     J = pf._jacobian(st).copy()
-    for k, row in enumerate(_ROLL4):
+    for k, row in enumerate(_ROLL4.tolist()):
         w = 6 + k
         J[row] = 0.0
         J[row, variable_index(w, "x")] = 1.0
@@ -1160,18 +1171,19 @@ def printed_variant(pf: PaperFormulation, q: np.ndarray, t: float, *, axes: str 
 
 
 def _gauss_newton(pf: PaperFormulation, q: np.ndarray, t: float, dof: np.ndarray,
-                  iterations: int = 30, **variant: str) -> tuple[np.ndarray, np.ndarray]:
+                  *, iterations: int = 30, axes: str = "consistent"
+                  ) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares solution of the printed system (minimum-norm steps), DOF fixed."""
     q = q.copy()
     q[_DOF] = dof
     phi = np.zeros(NUM_EQUATIONS)
     for _ in range(iterations):
-        phi, J = printed_variant(pf, q, t, **variant)
+        phi, J = printed_variant(pf, q, t, axes=axes)
         step = np.linalg.lstsq(J[:, _DEP], -phi, rcond=None)[0]
         q[_DEP] += step
         if np.max(np.abs(step)) < 1e-15:
             break
-    phi, _ = printed_variant(pf, q, t, **variant)
+    phi, _ = printed_variant(pf, q, t, axes=axes)
     return q, phi
 
 
@@ -1225,7 +1237,7 @@ def printed_variant_analysis(robot: RobotModel, motion: PathMotion, t: float = 0
         guess = q.copy()
         for dof_key, dof in (("lsq_equal", q[_DOF]),
                              ("lsq_unequal", q[_DOF] + np.array([0.0, dtheta]))):
-            qs, ph = _gauss_newton(pf, guess, t, dof, **variant)
+            qs, ph = _gauss_newton(pf, guess, t, dof, axes=variant.get("axes", "consistent"))
             entry[dof_key] = {"max": float(np.max(np.abs(ph))),
                               "norm2": float(np.linalg.norm(ph)),
                               "y1": float(qs[1]), "x1": float(qs[0])}

@@ -183,18 +183,18 @@ def rate_matrix_dot_rates(e: np.ndarray, ed: np.ndarray, seq: str) -> np.ndarray
     """Ė(e, ė)·ė, shape (..., 3)."""
     if e.ndim == 1:
         cf, sf = math.cos(e[0]), math.sin(e[0])
-        fd, td, pd = float(ed[0]), float(ed[1]), float(ed[2])
+        f1, t1, p1 = float(ed[0]), float(ed[1]), float(ed[2])
         if seq == "zyx":
             ct, st = math.cos(e[1]), math.sin(e[1])
             return np.array([
-                -td * cf * fd + pd * (-sf * ct * fd - cf * st * td),
-                -td * sf * fd + pd * (cf * ct * fd - sf * st * td),
-                -pd * ct * td])
+                -t1 * cf * f1 + p1 * (-sf * ct * f1 - cf * st * t1),
+                -t1 * sf * f1 + p1 * (cf * ct * f1 - sf * st * t1),
+                -p1 * ct * t1])
         cp, sp = math.cos(e[2]), math.sin(e[2])
         return np.array([
-            td * (-cf * cp * fd + sf * sp * pd) - pd * sf * fd,
-            td * (-sf * cp * fd - cf * sp * pd) + pd * cf * fd,
-            td * cp * pd])
+            t1 * (-cf * cp * f1 + sf * sp * p1) - p1 * sf * f1,
+            t1 * (-sf * cp * f1 - cf * sp * p1) + p1 * cf * f1,
+            t1 * cp * p1])
     phi, theta, psi = e[..., 0], e[..., 1], e[..., 2]
     fd, td, pd = ed[..., 0], ed[..., 1], ed[..., 2]
     cf, sf = np.cos(phi), np.sin(phi)

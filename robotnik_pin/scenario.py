@@ -411,11 +411,11 @@ def scenario_from_dict(data: Mapping[str, Any], *, name: str | None = None,
         path = CompositePath.chain(specs, (x0, y0), h0, curvature=k0)
     except PathError as exc:
         sec_i = exc.section if exc.section is not None else 0
-        key = exc.key
+        path_key = exc.key
         message = str(exc).split(": ", 1)[-1] if exc.section is not None else str(exc)
-        if sec_i == 0 and key == "curvature":
+        if sec_i == 0 and path_key == "curvature":
             message += "; the curvature at the start is start.curvature (default 0)"
-        errors.append((sec_i, 0, ScenarioError(message, section=sec_i, key=key, source=src)))
+        errors.append((sec_i, 0, ScenarioError(message, section=sec_i, key=path_key, source=src)))
     v0 = given_speeds[0] if given_speeds[0] is not None else 0.0
     profile = None
     try:
@@ -608,7 +608,7 @@ def _plan_from_profile(path: CompositePath, profile: SpeedProfile, spacing: floa
     _check_spacing(spacing)
     cuts = np.unique(np.concatenate([path.boundaries[path.boundaries < profile.length],
                                      profile.boundaries]))
-    pieces = []
+    pieces: list[PlanPiece] = []
     for j in range(cuts.size - 1):
         s0, s1 = float(cuts[j]), float(cuts[j + 1])
         if s1 - s0 <= 1e-12:

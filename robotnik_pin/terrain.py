@@ -20,6 +20,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .exceptions import InputError
 
@@ -95,8 +96,8 @@ class PlaneTerrain(Terrain):
         point: Any point of the plane (3,), m.
     """
 
-    def __init__(self, normal: np.ndarray = (0.0, 0.0, 1.0),
-                 point: np.ndarray = (0.0, 0.0, 0.0)) -> None:
+    def __init__(self, normal: ArrayLike = (0.0, 0.0, 1.0),
+                 point: ArrayLike = (0.0, 0.0, 0.0)) -> None:
         n = np.asarray(normal, dtype=float)
         p0 = np.asarray(point, dtype=float)
         if n.shape != (3,) or p0.shape != (3,) or not (np.all(np.isfinite(n))

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 import pandas as pd
@@ -266,8 +267,9 @@ def simulate(
             raise GroundReachError(
                 f"joint(s) {', '.join(names)} beyond their limits to keep the wheels on the "
                 f"ground: {q[7 + bad]} rad", q=q, rows=names, time=float(t))
-        vel = solve_velocity(kin, cs, sample, pos.jacobian)
-        acc = solve_acceleration(kin, cs, sample, pos.jacobian, vel.v)
+        J = cast(np.ndarray, pos.jacobian)  # set: the solve converged
+        vel = solve_velocity(kin, cs, sample, J)
+        acc = solve_acceleration(kin, cs, sample, J, vel.v)
         rec.record(k, q, vel.v, acc.a, iterations=pos.iterations, residual=pos.residual_norm,
                    velocity_residual=vel.residual_norm, acceleration_residual=acc.residual_norm,
                    sample=sample, history=pos.history)

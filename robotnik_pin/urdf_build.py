@@ -60,7 +60,7 @@ def _shape(link: ET.Element, tag: str, xyz: tuple[float, float, float],
     elem = ET.SubElement(link, tag)
     ET.SubElement(elem, "origin", xyz=_vec(*xyz), rpy=_vec(*rpy))
     geom = ET.SubElement(elem, "geometry")
-    ET.SubElement(geom, geometry[0], **geometry[1])
+    ET.SubElement(geom, geometry[0], geometry[1])
     if material is not None:
         ET.SubElement(elem, "material", name=material)
 

@@ -314,8 +314,8 @@ def _grid(centre: np.ndarray, z: float) -> mg.LineSegments:
     """
     n = round(2 * GRID_HALF_SIZE / GRID_CELL)
     ticks = np.linspace(-GRID_HALF_SIZE, GRID_HALF_SIZE, n + 1)
-    a, b = np.meshgrid(ticks, ticks[:-1], indexing="ij")  # line coordinate, segment start
-    a, b = a.ravel(), b.ravel()
+    a_grid, b_grid = np.meshgrid(ticks, ticks[:-1], indexing="ij")  # line coord., segment start
+    a, b = a_grid.ravel(), b_grid.ravel()
     segs = np.concatenate([
         np.stack([np.column_stack([b, a]), np.column_stack([b + GRID_CELL, a])], axis=1),
         np.stack([np.column_stack([a, b]), np.column_stack([a, b + GRID_CELL])], axis=1),
