@@ -112,7 +112,8 @@ def _cmd_case(args: argparse.Namespace) -> int:
                   progress=Progress(f"case {spec.name} ({args.formulation})"))
     path_xy = _path_xy(spec.motion) if spec.name == "D" else None
     paths = write_trajectory_outputs(traj, args.out, stem, title=spec.title,
-                                     panel=spec.name.lower(), path_xy=path_xy)
+                                     panel=spec.name.lower(), path_xy=path_xy,
+                                     parquet=args.parquet)
     summary = traj.solver_summary()
     print(f"{spec.title} [{args.formulation} formulation]: "
           f"{summary['configurations']} configurations, mode {spec.mode}, "
@@ -132,7 +133,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     base = load_parameters(args.parameters) if args.parameters is not None else None
     traj = sc.run(params=base, progress=Progress(sc.name))
     paths = write_trajectory_outputs(traj, args.out, sc.name, title=f"Scenario {sc.name}",
-                                     path_xy=sc.plan_view().xy)
+                                     path_xy=sc.plan_view().xy, parquet=args.parquet)
     summary = traj.solver_summary()
     print(f"scenario {sc.name}: {summary['configurations']} configurations, "
           f"modes {', '.join(dict.fromkeys(sc.modes))}, "
@@ -247,6 +248,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="robot parameter file (TOML); default: the shipped one")
     pc.add_argument("--formulation", choices=["pinocchio", "paper"], default="pinocchio",
                     help="Pinocchio model + constraints (default) or the paper's 102 variables")
+    pc.add_argument("--parquet", action="store_true",
+                    help="also write DIR/case_<X>.parquet (needs the 'parquet' extra)")
     pc.set_defaults(func=_cmd_case)
 
     pe = sub.add_parser("equations", help="the paper formulation's equation breakdown, rank and "
@@ -262,6 +265,8 @@ def build_parser() -> argparse.ArgumentParser:
     pu.add_argument("--out", type=Path, default=Path("out"), help="output directory")
     pu.add_argument("--parameters", type=Path, default=None,
                     help="robot parameter file the scenario's [robot] table overrides")
+    pu.add_argument("--parquet", action="store_true",
+                    help="also write DIR/<name>.parquet (needs the 'parquet' extra)")
     pu.set_defaults(func=_cmd_run)
 
     pv = sub.add_parser("view", help="solve a case and play it in a live meshcat viewer")

@@ -151,3 +151,13 @@ def test_equations_breakdown(capsys):
 def test_view_prints_a_url(capsys):
     assert main(["view", "A", "--duration", "0.2", "--no-wait"]) == 0
     assert "http://127.0.0.1:" in capsys.readouterr().out
+
+
+def test_parquet_holds_the_csv_table(tmp_path):
+    pytest.importorskip("pyarrow")
+    assert main(["case", "B", "--duration", "0.3", "--out", str(tmp_path), "--parquet"]) == 0
+    csv = pd.read_csv(tmp_path / "case_B.csv")
+    pq = pd.read_parquet(tmp_path / "case_B.parquet")
+    assert list(pq.columns) == list(csv.columns) == csv_columns()
+    assert all(str(d) == "float64" for d in pq.dtypes)
+    np.testing.assert_array_equal(pq.to_numpy(), csv.to_numpy())  # %.17g round-trips exactly
