@@ -94,10 +94,19 @@ def test_residuals_and_contacts(solved_cases, case):
             np.testing.assert_array_equal(tr.column(f"{c}_{i}"), 0.0)
 
 
-@pytest.mark.parametrize("case", ["A", "C"])
-def test_every_wheel_touches_the_ground_per_yourdfpy(solved_cases, case):
+@pytest.fixture(scope="module")
+def case_d(robot):
+    from robotnik_pin.cases import case_motion
+    from robotnik_pin.trajectory import simulate
+
+    spec = case_motion("D", robot.params)
+    return spec, simulate(robot, spec.motion, spec.times(0.01), name="case_D")
+
+
+@pytest.mark.parametrize("case", ["A", "C", "D"])
+def test_every_wheel_touches_the_ground_per_yourdfpy(solved_cases, case_d, case):
     """Independent check: yourdfpy places the wheels; the lowest rim point is found numerically."""
-    _, tr = solved_cases[case]
+    _, tr = case_d if case == "D" else solved_cases[case]
     urdf = yourdfpy.URDF.load(str(REPO_URDF), load_meshes=False)
     R = 0.11
     from robotnik_pin.model import load_robot
