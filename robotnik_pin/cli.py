@@ -93,6 +93,16 @@ def _path_xy(motion):
     return plan_view(motion).xy
 
 
+def _print_result(headline: str, modes: str, traj: Trajectory, paths: list[Path]) -> None:
+    """One summary line of a solved run, then the files written."""
+    summary = traj.solver_summary()
+    print(f"{headline}: {summary['configurations']} configurations, mode(s) {modes}, "
+          f"max |Φ| = {summary['max_residual']:.2e}, "
+          f"mean Newton iterations {summary['mean_iterations']:.2f}")
+    for p in paths:
+        print(p)
+
+
 def _cmd_case(args: argparse.Namespace) -> int:
     from .cases import case_motion
     from .outputs import write_trajectory_outputs
@@ -114,13 +124,7 @@ def _cmd_case(args: argparse.Namespace) -> int:
     paths = write_trajectory_outputs(traj, args.out, stem, title=spec.title,
                                      panel=spec.name.lower(), path_xy=path_xy,
                                      parquet=args.parquet)
-    summary = traj.solver_summary()
-    print(f"{spec.title} [{args.formulation} formulation]: "
-          f"{summary['configurations']} configurations, mode {spec.mode}, "
-          f"max |Φ| = {summary['max_residual']:.2e}, "
-          f"mean Newton iterations {summary['mean_iterations']:.2f}")
-    for p in paths:
-        print(p)
+    _print_result(f"{spec.title} [{args.formulation} formulation]", spec.mode, traj, paths)
     return 0
 
 
@@ -134,12 +138,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     traj = sc.run(params=base, progress=Progress(sc.name))
     paths = write_trajectory_outputs(traj, args.out, sc.name, title=f"Scenario {sc.name}",
                                      path_xy=sc.plan_view().xy, parquet=args.parquet)
-    summary = traj.solver_summary()
-    print(f"scenario {sc.name}: {summary['configurations']} configurations, "
-          f"modes {', '.join(dict.fromkeys(sc.modes))}, "
-          f"max |Φ| = {summary['max_residual']:.2e}")
-    for p in paths:
-        print(p)
+    _print_result(f"scenario {sc.name}", ", ".join(dict.fromkeys(sc.modes)), traj, paths)
     return 0
 
 

@@ -49,7 +49,14 @@ from .model import RobotModel
 from .modes import MotionSample, PathMotion
 from .points import COORDINATES, NUM_POINTS
 from .rotations import angles_from_matrix, matrix_from_angles, wrap_to_pi
-from .solvers import AccelerationResult, PositionResult, VelocityResult, linear_converged
+from .solvers import (
+    AccelerationResult,
+    PositionResult,
+    VelocityResult,
+    largest_rows,
+    linear_converged,
+    singular_rows,
+)
 from .trajectory import Trajectory, TrajectoryRecorder
 
 __all__ = [
@@ -792,14 +799,14 @@ class PaperFormulation:
             norm = float(np.max(np.abs(phi)))
             history.append(norm)
             if not math.isfinite(norm):
-                return _Newton(q, False, it, norm, history, None, "residual is not finite",
-                               _largest_rows(np.nan_to_num(phi, nan=np.inf))), None
+                return _Newton(q, False, it, norm, history, None, *largest_rows(
+                    np.nan_to_num(phi, nan=np.inf), ROW_NAMES, "residual is not finite")), None
             converged = norm <= tol
             if not converged and it == max_iterations:
                 break
             if not converged and it >= 3 and norm > 1e3 * max(history[0], tol):
-                return _Newton(q, False, it, norm, history, None, "Newton diverged",
-                               _largest_rows(phi)), st
+                return _Newton(q, False, it, norm, history, None,
+                               *largest_rows(phi, ROW_NAMES, "Newton diverged")), st
             J = self._jacobian(st)
             if converged and lu is not None:
                 lu.stale = True  # factors at the previous iterate, O(‖Δq‖) away
@@ -809,13 +816,13 @@ class PaperFormulation:
                 cond = math.inf if lu is None or rcond == 0.0 else 1.0 / rcond
                 return _Newton(q, False, it, norm, history, None,
                                f"singular reduced Jacobian (condition number ≈ {cond:.3e})",
-                               _singular_rows(J[:, _DEP]), singular=True), st
+                               singular_rows(J[:, _DEP], ROW_NAMES), singular=True), st
             if converged:
                 return _Newton(q, True, it, norm, history, lu), st
             q[_DEP] -= self._lu_solve(lu, phi)
-        return _Newton(q, False, max_iterations, history[-1], history, None,
-                       f"no convergence in {max_iterations} iterations "
-                       f"(‖Φ‖∞ = {history[-1]:.3e} > {tol:.1e})", _largest_rows(phi)), st
+        return _Newton(q, False, max_iterations, history[-1], history, None, *largest_rows(
+            phi, ROW_NAMES, f"no convergence in {max_iterations} iterations "
+                            f"(‖Φ‖∞ = {history[-1]:.3e} > {tol:.1e})")), st
 
     def unreachable_wheels(self, t: float, samples: int = 721) -> list[int]:
         """Wheels (6..9) whose tyre cannot touch the ground at ``t`` within the rocker range.
@@ -904,7 +911,7 @@ class PaperFormulation:
         lu, rcond = self._factor(J, check=True)
         if lu is None or not rcond >= 1.0 / _COND_LIMIT:
             raise SingularJacobianError("singular reduced Jacobian", q=q,
-                                        rows=_singular_rows(J[:, _DEP]), time=float(t))
+                                        rows=singular_rows(J[:, _DEP], ROW_NAMES), time=float(t))
         return lu
 
     def _velocity(self, J: np.ndarray, lu: _LU, sm: MotionSample) -> VelocityResult:
@@ -944,17 +951,6 @@ class PaperFormulation:
         Rr = R[1:5]
         return np.arctan2(np.einsum("ki,ki->k", x, Rr[:, :, 2]),
                           np.einsum("ki,ki->k", x, Rr[:, :, 0]))
-
-
-def _largest_rows(phi: np.ndarray, k: int = 3) -> list[str]:
-    order = np.argsort(np.abs(phi))[::-1][:k]
-    return [f"{ROW_NAMES[i]} = {phi[i]:.3e}" for i in order]
-
-
-def _singular_rows(J: np.ndarray, k: int = 3) -> list[str]:
-    U, _, _ = np.linalg.svd(J)
-    u = np.abs(U[:, -1])
-    return [ROW_NAMES[i] for i in np.argsort(u)[::-1][:k] if u[i] > 1e-3]
 
 
 # ----------------------------------------------------------------------------------------------

@@ -31,7 +31,9 @@ __all__ = [
     "AccelerationResult",
     "PositionResult",
     "VelocityResult",
+    "largest_rows",
     "linear_converged",
+    "singular_rows",
     "solve_acceleration",
     "solve_position",
     "solve_velocity",
@@ -123,16 +125,19 @@ def linear_converged(residual: float, rhs: np.ndarray) -> bool:
     return bool(np.isfinite(residual)) and residual <= LINEAR_TOL * (1.0 + float(np.max(np.abs(rhs))))
 
 
-def _singular_rows(J: np.ndarray, names: tuple[str, ...], k: int = 3) -> list[str]:
+def singular_rows(J: np.ndarray, names: tuple[str, ...], k: int = 3) -> list[str]:
     """Rows that take part in the left null direction of J."""
     U, _, _ = np.linalg.svd(J)
     u = np.abs(U[:, -1])
     return [names[i] for i in np.argsort(u)[::-1][:k] if u[i] > 1e-3]
 
 
-def _largest_rows(phi: np.ndarray, names: tuple[str, ...], k: int = 3) -> list[str]:
+def largest_rows(phi: np.ndarray, names: tuple[str, ...], message: str,
+                  k: int = 3) -> tuple[str, list[str]]:
+    """The message with the k largest residual rows and their values appended, and their names."""
     order = np.argsort(np.abs(phi))[::-1][:k]
-    return [f"{names[i]} = {phi[i]:.3e}" for i in order]
+    values = ", ".join(f"{names[i]} = {phi[i]:.3e}" for i in order)
+    return f"{message}; largest rows {values}", [names[i] for i in order]
 
 
 def _fail(result: PositionResult, q: np.ndarray, t: float, kind: str,
@@ -144,7 +149,7 @@ def _fail(result: PositionResult, q: np.ndarray, t: float, kind: str,
     that of the five before), a wheel cannot reach
     the ground: the error names it (and a singular Jacobian's message does too).
     """
-    wheels = sorted({int(r.split("_")[1].split()[0]) - 4 for r in result.rows
+    wheels = sorted({int(r.removeprefix("contact_")) - 4 for r in result.rows
                      if r.startswith("contact_")})
     h = result.history
     stalled = len(h) >= 10 and min(h[-5:]) > 0.5 * min(h[-10:-5])
@@ -190,28 +195,28 @@ def solve_position(
         history.append(norm)
         J = constraints.jacobian(kin, sample)
         if not np.isfinite(norm):
-            res = PositionResult(q, False, it, norm, history, J, "residual is not finite",
-                                 _largest_rows(np.nan_to_num(phi, nan=np.inf), names))
+            res = PositionResult(q, False, it, norm, history, J, *largest_rows(
+                np.nan_to_num(phi, nan=np.inf), names, "residual is not finite"))
             return _fail(res, q, sample.t, "unconverged", raise_on_failure)
         if norm <= tol:
             return PositionResult(q, True, it, norm, history, J)
         if it == max_iterations:
             break
         if it >= 3 and norm > 1e3 * max(history[0], tol):
-            res = PositionResult(q, False, it, norm, history, J, "Newton diverged",
-                                 _largest_rows(phi, names))
+            res = PositionResult(q, False, it, norm, history, J,
+                                 *largest_rows(phi, names, "Newton diverged"))
             return _fail(res, q, sample.t, "diverged", raise_on_failure)
         cond = np.linalg.cond(J) if it == 0 or norm > 1e-6 else 1.0
         if not np.isfinite(cond) or cond > _COND_LIMIT:
             res = PositionResult(q, False, it, norm, history, J,
                                  f"singular constraint Jacobian (condition number {cond:.3e})",
-                                 _singular_rows(J, names))
+                                 singular_rows(J, names))
             return _fail(res, q, sample.t, "singular", raise_on_failure)
         dq = np.linalg.solve(J, -phi)
         q = pin.integrate(model, q, dq)
-    res = PositionResult(q, False, max_iterations, history[-1], history, J,
-                         f"no convergence in {max_iterations} iterations "
-                         f"(‖Φ‖∞ = {history[-1]:.3e} > {tol:.1e})", _largest_rows(phi, names))
+    res = PositionResult(q, False, max_iterations, history[-1], history, J, *largest_rows(
+        phi, names, f"no convergence in {max_iterations} iterations "
+                    f"(‖Φ‖∞ = {history[-1]:.3e} > {tol:.1e})"))
     return _fail(res, q, sample.t, "unconverged", raise_on_failure)
 
 
