@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .exceptions import InputError, ModeError
+from .limits import check_run_size
 from .modes import PathMotion, PolynomialInputs
 from .parameters import RobotParameters
 from .paths import Arc, Line
@@ -63,15 +64,18 @@ class CaseSpec:
     duration: float = DEFAULT_DURATION
     scenario: Scenario | None = None
 
-    def times(self, dt: float = DEFAULT_DT) -> np.ndarray:
+    def times(self, dt: float = DEFAULT_DT, *, max_configurations: int | None = None) -> np.ndarray:
         """Times 0, dt, … up to the last multiple of dt not after :attr:`duration` (s).
 
         Raises:
-            InputError: ``dt`` not a positive finite number, or larger than the duration.
+            InputError: ``dt`` not a positive finite number, larger than the duration, or more
+                configurations than ``max_configurations`` (:mod:`robotnik_pin.limits`).
         """
         dt = _finite_positive(dt, "dt")
         if dt > self.duration:
             raise InputError(f"must not exceed the duration {self.duration:.6g} s", name="dt")
+        check_run_size(self.duration / dt + 1, max_configurations=max_configurations,
+                       name="duration/dt")
         n = math.floor(self.duration / dt + 1e-9)
         return dt * np.arange(n + 1)
 

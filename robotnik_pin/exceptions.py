@@ -41,6 +41,24 @@ class URDFError(RobotnikError):
         self.path = path
 
 
+class OutputError(RobotnikError):
+    """An output cannot be written: the folder is a file, not writable, or the name is unsafe.
+
+    Raised before the solve wherever it can be checked, so that nothing is computed for nothing and
+    nothing is half-written.
+
+    Attributes:
+        path: The offending path.
+        option: The option or key that named it (e.g. ``"--out"``), if any.
+    """
+
+    def __init__(self, message: str, *, path: Any = None, option: str | None = None) -> None:
+        where = [w for w in (option, None if path is None else str(path)) if w]
+        super().__init__(f"{' '.join(where)}: {message}" if where else message)
+        self.path = path
+        self.option = option
+
+
 class InputError(RobotnikError):
     """An input value is invalid (non-finite, out of range, wrong shape).
 

@@ -40,6 +40,7 @@ import numpy as np
 
 from .exceptions import InputError, ParameterError, PathError, ScenarioError
 from .io import read_toml
+from .limits import check_run_size
 from .modes import PathMotion, mode_code
 from .motion import MOTIONS, PathInputs, SpeedProfile, SpeedSegment, drive
 from .parameters import RobotParameters, default_parameters
@@ -235,6 +236,7 @@ class Scenario:
 
 
 def _times(t0: float, t1: float, dt: float) -> np.ndarray:
+    check_run_size((t1 - t0) / dt + 1, name="dt")
     n = math.floor((t1 - t0) / dt + 1e-9)
     return t0 + dt * np.arange(n + 1)
 

@@ -19,6 +19,7 @@ import pinocchio as pin
 from .constraints import ConstraintSet, standard_constraints
 from .exceptions import GroundReachError, InputError
 from .kinematics import Kinematics
+from .limits import check_run_size
 from .model import RobotModel
 from .modes import PathMotion
 from .points import COORDINATES, NUM_POINTS, point_kinematics, points_table
@@ -43,15 +44,25 @@ def csv_columns() -> list[str]:
     return cols
 
 
-def time_grid(duration: float, dt: float, t0: float = 0.0) -> np.ndarray:
+def time_grid(duration: float, dt: float, t0: float = 0.0, *,
+              max_configurations: int | None = None) -> np.ndarray:
     """Times t0, t0 + dt, …, t0 + duration (inclusive).
 
+    Args:
+        duration: Length of the grid (s).
+        dt: Step (s).
+        t0: First time (s).
+        max_configurations: Size limit of the run (default
+            :data:`~robotnik_pin.limits.DEFAULT_MAX_CONFIGURATIONS`).
+
     Raises:
-        InputError: non-finite or non-positive duration or dt, or dt > duration.
+        InputError: non-finite or non-positive duration or dt, dt > duration, or more
+            configurations than the limit (checked before anything is allocated).
     """
     for name, val in (("duration", duration), ("dt", dt)):
         if not np.isfinite(val) or val <= 0:
             raise InputError(f"must be a positive finite number of seconds, got {val}", name=name)
+    check_run_size(duration / dt + 1, max_configurations=max_configurations, name="duration/dt")
     n = round(duration / dt)
     if n < 1 or abs(n * dt - duration) > 1e-9 * max(1.0, duration):
         raise InputError(f"duration {duration} s must be a positive multiple of dt = {dt} s",
