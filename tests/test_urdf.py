@@ -120,3 +120,204 @@ def test_bad_urdf_gives_urdf_error(tmp_path, mutate, words):
 def test_missing_urdf(tmp_path):
     with pytest.raises(URDFError, match="cannot read"):
         load_robot(tmp_path / "none.urdf")
+
+
+# --------------------------------------------------------------------------------------------------
+# What the robot looks like: rocker arms from C to B, outside the tyres, pivots carried by the body
+# --------------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def robot_geom():
+    return load_robot(with_geometry=True)
+
+
+def _placed(robot_geom, q):
+    """Joint placements (pin.Data) and visual placements (pin.GeometryData) at configuration q."""
+    model, visual = robot_geom.model, robot_geom.visual_model
+    data, vdata = model.createData(), pin.GeometryData(visual)
+    pin.forwardKinematics(model, data, q)
+    pin.updateGeometryPlacements(model, data, visual, vdata)
+    return data, vdata
+
+
+def _on_joint(visual, jid, kind):
+    return [g for g, geom in enumerate(visual.geometryObjects)
+            if geom.parentJoint == jid and type(geom.geometry).__name__ == kind]
+
+
+def _box_corners(half, M):
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    return M.translation + (signs * half) @ M.rotation.T
+
+
+def _configurations(robot, rng, n=6):
+    qs = [robot.rest_configuration()]
+    qs += [_random_q(robot, rng) for _ in range(n - 1)]
+    return qs
+
+
+def test_each_rocker_arm_spans_from_its_pivot_to_its_axle(robot_geom, rng):
+    """The arm box: length |CB|, long axis along C−B, mid-point over the mid-point of C and B.
+
+    C and B are the world positions of the rocker and wheel joints (Pinocchio forward
+    kinematics), at rest and at five random configurations; tolerance 1e-12 m.
+    """
+    m, visual = robot_geom.model, robot_geom.visual_model
+    for q in _configurations(robot_geom, rng):
+        data, vdata = _placed(robot_geom, q)
+        for c in robot_geom.corners:
+            rj = m.getJointId(c.corner.rocker_joint)
+            wj = m.getJointId(c.corner.wheel_joint)
+            C, B = data.oMi[rj].translation, data.oMi[wj].translation
+            axis = data.oMi[rj].rotation[:, 1]
+            (g,) = _on_joint(visual, rj, "Box")
+            half = np.asarray(visual.geometryObjects[g].geometry.halfSide)
+            M = vdata.oMg[g]
+            long = int(np.argmax(half))
+            cb = C - B
+            length = float(np.linalg.norm(cb))
+            assert length == pytest.approx(robot_geom.params.rocker_length, abs=1e-12)
+            assert 2 * half[long] == pytest.approx(length, abs=1e-12)
+            assert np.linalg.norm(np.cross(M.rotation[:, long], cb / length)) <= 1e-12
+            d = M.translation - (B + C) / 2
+            lateral = float(d @ axis)
+            np.testing.assert_allclose(d - lateral * axis, 0.0, atol=1e-12)
+            assert lateral * c.corner.side > 0.05  # in a plane outboard of the wheel's
+
+
+def test_rocker_arms_lie_outside_their_tyres(robot_geom, rng):
+    """No overlap of an arm with its tyre, by a separating plane and by coal (hpp-fcl)'s distance.
+
+    The tyre is the cylinder |s| ≤ w/2 along the axle through B; every corner of the arm box is
+    beyond its outer face (s·side > w/2), and coal (hpp-fcl)'s GJK distance between the two shapes equals
+    that lateral gap (the arm's end overlaps the tyre's disc seen along the axle) to 1e-6 m.
+    """
+    import coal
+
+    m, visual = robot_geom.model, robot_geom.visual_model
+    w = robot_geom.params.wheel_width
+    for q in _configurations(robot_geom, rng):
+        data, vdata = _placed(robot_geom, q)
+        for c in robot_geom.corners:
+            rj = m.getJointId(c.corner.rocker_joint)
+            wj = m.getJointId(c.corner.wheel_joint)
+            B, axle = data.oMi[wj].translation, data.oMi[wj].rotation[:, 1]
+            (tyre,) = [g for g in _on_joint(visual, wj, "Cylinder")
+                       if visual.geometryObjects[g].geometry.radius
+                       == pytest.approx(robot_geom.wheel_radius)]
+            tyre_geom = visual.geometryObjects[tyre].geometry
+            assert float(tyre_geom.halfLength) == pytest.approx(w / 2, abs=1e-12)
+            tyre_axis = vdata.oMg[tyre].rotation[:, 2]
+            assert np.linalg.norm(np.cross(tyre_axis, axle)) <= 1e-10  # rpy written to 12 digits
+            (arm,) = _on_joint(visual, rj, "Box")
+            half = np.asarray(visual.geometryObjects[arm].geometry.halfSide)
+            s = (_box_corners(half, vdata.oMg[arm]) - B) @ axle * c.corner.side
+            gap = float(s.min() - w / 2)
+            assert gap > 0.005
+            result = coal.DistanceResult()
+            coal.distance(visual.geometryObjects[arm].geometry,
+                            coal.Transform3s(vdata.oMg[arm].rotation, vdata.oMg[arm].translation),
+                            tyre_geom,
+                            coal.Transform3s(vdata.oMg[tyre].rotation,
+                                               vdata.oMg[tyre].translation),
+                            coal.DistanceRequest(), result)
+            assert result.min_distance == pytest.approx(gap, abs=1e-6)
+
+
+def test_each_pivot_is_carried_by_a_bracket_on_the_body(robot_geom):
+    """A cylinder on the chassis runs through each pivot C along the rocker's axis.
+
+    It starts on the plane of the body box's side face and reaches the arm's mid-plane. C lies
+    within that face seen from the side, or a plate on the chassis lying against the face covers
+    C and overlaps the face. The shaft clears the tyre, which turns about C at distance |CB|.
+    Chassis frame, at rest; tolerance 1e-12 m (1e-10 for directions: rpy has 12 digits).
+    """
+    m, visual = robot_geom.model, robot_geom.visual_model
+    data, vdata = _placed(robot_geom, pin.neutral(m))  # chassis frame = world
+    boxes = _on_joint(visual, 1, "Box")
+    body = max(boxes, key=lambda g: float(np.prod(visual.geometryObjects[g].geometry.halfSide)))
+    np.testing.assert_allclose(vdata.oMg[body].translation, 0.0, atol=1e-12)
+    bx, by, bz = np.asarray(visual.geometryObjects[body].geometry.halfSide)
+    brackets = _on_joint(visual, 1, "Cylinder")
+    assert len(brackets) == 4
+    outside = 0
+    for c in robot_geom.corners:
+        rj = m.getJointId(c.corner.rocker_joint)
+        C, axis = data.oMi[rj].translation, data.oMi[rj].rotation[:, 1]
+        through_c = []
+        for g in brackets:
+            M = vdata.oMg[g]
+            u = M.rotation[:, 2]
+            off = M.translation - C
+            if np.linalg.norm(off - (off @ u) * u) <= 1e-10 and off[1] * c.corner.side > 0:
+                through_c.append((g, M, u))
+        assert len(through_c) == 1, c.corner.name
+        g, M, u = through_c[0]
+        geom = visual.geometryObjects[g].geometry
+        assert np.linalg.norm(np.cross(u, axis)) <= 1e-10
+        ends = sorted(abs(M.translation[1] + k * float(geom.halfLength)) for k in (-1, 1))
+        assert ends[0] == pytest.approx(by, abs=1e-12)
+        (arm,) = _on_joint(visual, rj, "Box")
+        assert ends[1] == pytest.approx(abs(vdata.oMg[arm].translation[1]), abs=1e-12)
+        B = data.oMi[m.getJointId(c.corner.wheel_joint)].translation
+        assert np.linalg.norm(C - B) > robot_geom.wheel_radius + float(geom.radius)
+        if abs(C[0]) < bx and abs(C[2]) < bz:
+            continue
+        outside += 1
+        plates = []
+        for b in boxes:
+            if b == body:
+                continue
+            half = np.asarray(visual.geometryObjects[b].geometry.halfSide)
+            Mb = vdata.oMg[b]
+            corners8 = _box_corners(half, Mb)
+            inner_y = float(np.min(np.abs(corners8[:, 1])))
+            local = Mb.rotation.T @ (np.array([C[0], Mb.translation[1], C[2]]) - Mb.translation)
+            covers_c = bool(np.all(np.abs(local) <= half + 1e-12))
+            on_face = np.any((np.abs(corners8[:, 0]) < bx) & (np.abs(corners8[:, 2]) < bz))
+            if covers_c and on_face and inner_y == pytest.approx(by, abs=1e-12) \
+                    and np.sign(Mb.translation[1]) == c.corner.side:
+                plates.append(b)
+        assert len(plates) == 1, c.corner.name
+    assert outside == 2  # the shipped front pivots are 6 mm ahead of the body's front face
+
+
+def test_visual_changes_move_no_joint_frame_or_inertia():
+    """Joints and inertials of the URDF as the paper's geometry gives them (closed forms here).
+
+    Rocker joint at C = B + BC (cos α, 0, sin α), rpy (0, −α, 0); wheel joint at (−BC, 0, 0), rpy
+    (0, α, 0); rocker inertia of a BC × 0.04 × 0.03 m bar of mass m_r; wheel inertia of a solid
+    cylinder. Every value to 1e-9.
+    """
+    p = default_parameters()
+    root = ET.fromstring(REPO_URDF.read_text())
+    a, bc = p.rocker_rest_angle, p.rocker_length
+    for j in root.findall("joint"):
+        xyz = np.array(j.find("origin").get("xyz").split(), float)
+        rpy = np.array(j.find("origin").get("rpy").split(), float)
+        name = j.get("name")
+        side = -1 if name.split("_")[1][1] == "r" else 1
+        front = 1 if name.split("_")[1][0] == "f" else -1
+        if name.startswith("rocker"):
+            B = np.array([front * p.wheelbase / 2, side * p.track / 2, p.wheel_radius - p.cm_height])
+            np.testing.assert_allclose(xyz, B + bc * np.array([np.cos(a), 0, np.sin(a)]), atol=1e-9)
+            np.testing.assert_allclose(rpy, [0, -a, 0], atol=1e-9)
+        else:
+            np.testing.assert_allclose(xyz, [-bc, 0, 0], atol=1e-9)
+            np.testing.assert_allclose(rpy, [0, a, 0], atol=1e-9)
+    for link in root.findall("link"):
+        inertia = link.find("inertial/inertia")
+        diag = np.array([float(inertia.get(k)) for k in ("ixx", "iyy", "izz")])
+        name = link.get("name")
+        if name.startswith("rocker"):
+            mr, ly, lz = p.rocker_mass, 0.04, 0.03
+            expected = mr / 12 * np.array([ly**2 + lz**2, bc**2 + lz**2, bc**2 + ly**2])
+        elif name.startswith("wheel"):
+            r, w, mw = p.wheel_radius, p.wheel_width, p.wheel_mass
+            expected = np.array([(3 * r**2 + w**2) * mw / 12, mw * r**2 / 2,
+                                 (3 * r**2 + w**2) * mw / 12])
+        else:
+            L, W, H, mc = p.chassis_length, p.chassis_width, p.chassis_height, p.chassis_mass
+            expected = mc / 12 * np.array([W**2 + H**2, L**2 + H**2, L**2 + W**2])
+        np.testing.assert_allclose(diag, expected, rtol=1e-9)

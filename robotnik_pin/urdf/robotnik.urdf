@@ -5,10 +5,16 @@
     <color rgba="0.85 0.33 0.10 1" />
   </material>
   <material name="rocker">
-    <color rgba="0.20 0.20 0.22 1" />
+    <color rgba="0.72 0.74 0.78 1" />
+  </material>
+  <material name="bracket">
+    <color rgba="0.30 0.30 0.33 1" />
   </material>
   <material name="wheel">
     <color rgba="0.08 0.08 0.08 1" />
+  </material>
+  <material name="rim">
+    <color rgba="0.50 0.52 0.55 1" />
   </material>
   <link name="base_link">
     <inertial>
@@ -29,6 +35,84 @@
         <box size="0.7 0.38 0.18" />
       </geometry>
     </collision>
+    <visual>
+      <origin xyz="-0.103937405671 -0.251 -0.0691048252244" rpy="1.57079632679 0 0" />
+      <geometry>
+        <cylinder radius="0.016" length="0.122" />
+      </geometry>
+      <material name="bracket" />
+    </visual>
+    <collision>
+      <origin xyz="-0.103937405671 -0.251 -0.0691048252244" rpy="1.57079632679 0 0" />
+      <geometry>
+        <cylinder radius="0.016" length="0.122" />
+      </geometry>
+    </collision>
+    <visual>
+      <origin xyz="0.356062594329 -0.251 -0.0691048252244" rpy="1.57079632679 0 0" />
+      <geometry>
+        <cylinder radius="0.016" length="0.122" />
+      </geometry>
+      <material name="bracket" />
+    </visual>
+    <collision>
+      <origin xyz="0.356062594329 -0.251 -0.0691048252244" rpy="1.57079632679 0 0" />
+      <geometry>
+        <cylinder radius="0.016" length="0.122" />
+      </geometry>
+    </collision>
+    <visual>
+      <origin xyz="0.343031297165 -0.195 -0.0691048252244" rpy="0 0 0" />
+      <geometry>
+        <box size="0.0660625943294 0.01 0.04" />
+      </geometry>
+      <material name="bracket" />
+    </visual>
+    <collision>
+      <origin xyz="0.343031297165 -0.195 -0.0691048252244" rpy="0 0 0" />
+      <geometry>
+        <box size="0.0660625943294 0.01 0.04" />
+      </geometry>
+    </collision>
+    <visual>
+      <origin xyz="-0.103937405671 0.251 -0.0691048252244" rpy="1.57079632679 0 0" />
+      <geometry>
+        <cylinder radius="0.016" length="0.122" />
+      </geometry>
+      <material name="bracket" />
+    </visual>
+    <collision>
+      <origin xyz="-0.103937405671 0.251 -0.0691048252244" rpy="1.57079632679 0 0" />
+      <geometry>
+        <cylinder radius="0.016" length="0.122" />
+      </geometry>
+    </collision>
+    <visual>
+      <origin xyz="0.356062594329 0.251 -0.0691048252244" rpy="1.57079632679 0 0" />
+      <geometry>
+        <cylinder radius="0.016" length="0.122" />
+      </geometry>
+      <material name="bracket" />
+    </visual>
+    <collision>
+      <origin xyz="0.356062594329 0.251 -0.0691048252244" rpy="1.57079632679 0 0" />
+      <geometry>
+        <cylinder radius="0.016" length="0.122" />
+      </geometry>
+    </collision>
+    <visual>
+      <origin xyz="0.343031297165 0.195 -0.0691048252244" rpy="0 0 0" />
+      <geometry>
+        <box size="0.0660625943294 0.01 0.04" />
+      </geometry>
+      <material name="bracket" />
+    </visual>
+    <collision>
+      <origin xyz="0.343031297165 0.195 -0.0691048252244" rpy="0 0 0" />
+      <geometry>
+        <box size="0.0660625943294 0.01 0.04" />
+      </geometry>
+    </collision>
   </link>
   <link name="rocker_rr">
     <inertial>
@@ -37,16 +121,37 @@
       <inertia ixx="0.00025" ixy="0" ixz="0" iyy="0.00205" iyz="0" izz="0.00212" />
     </inertial>
     <visual>
-      <origin xyz="-0.07 0 0" rpy="0 0 0" />
+      <origin xyz="-0.07 -0.077 0" rpy="0 0 0" />
       <geometry>
-        <box size="0.14 0.04 0.03" />
+        <box size="0.14 0.03 0.04" />
       </geometry>
       <material name="rocker" />
     </visual>
-    <collision>
-      <origin xyz="-0.07 0 0" rpy="0 0 0" />
+    <visual>
+      <origin xyz="0 -0.077 0" rpy="1.57079632679 0 0" />
       <geometry>
-        <box size="0.14 0.04 0.03" />
+        <cylinder radius="0.02" length="0.03" />
+      </geometry>
+      <material name="rocker" />
+    </visual>
+    <visual>
+      <origin xyz="-0.14 -0.077 0" rpy="1.57079632679 0 0" />
+      <geometry>
+        <cylinder radius="0.02" length="0.03" />
+      </geometry>
+      <material name="rocker" />
+    </visual>
+    <visual>
+      <origin xyz="-0.14 -0.0635 0" rpy="1.57079632679 0 0" />
+      <geometry>
+        <cylinder radius="0.018" length="0.027" />
+      </geometry>
+      <material name="bracket" />
+    </visual>
+    <collision>
+      <origin xyz="-0.07 -0.077 0" rpy="0 0 0" />
+      <geometry>
+        <box size="0.14 0.03 0.04" />
       </geometry>
     </collision>
   </link>
@@ -77,6 +182,20 @@
         <cylinder radius="0.11" length="0.1" />
       </geometry>
     </collision>
+    <visual>
+      <origin xyz="0 0 0" rpy="1.57079632679 0 0" />
+      <geometry>
+        <cylinder radius="0.0605" length="0.104" />
+      </geometry>
+      <material name="rim" />
+    </visual>
+    <visual>
+      <origin xyz="0 -0.052 0" rpy="0 0 0" />
+      <geometry>
+        <box size="0.176 0.004 0.022" />
+      </geometry>
+      <material name="rim" />
+    </visual>
   </link>
   <joint name="wheel_rr_joint" type="revolute">
     <parent link="rocker_rr" />
@@ -92,16 +211,37 @@
       <inertia ixx="0.00025" ixy="0" ixz="0" iyy="0.00205" iyz="0" izz="0.00212" />
     </inertial>
     <visual>
-      <origin xyz="-0.07 0 0" rpy="0 0 0" />
+      <origin xyz="-0.07 -0.077 0" rpy="0 0 0" />
       <geometry>
-        <box size="0.14 0.04 0.03" />
+        <box size="0.14 0.03 0.04" />
       </geometry>
       <material name="rocker" />
     </visual>
-    <collision>
-      <origin xyz="-0.07 0 0" rpy="0 0 0" />
+    <visual>
+      <origin xyz="0 -0.077 0" rpy="1.57079632679 0 0" />
       <geometry>
-        <box size="0.14 0.04 0.03" />
+        <cylinder radius="0.02" length="0.03" />
+      </geometry>
+      <material name="rocker" />
+    </visual>
+    <visual>
+      <origin xyz="-0.14 -0.077 0" rpy="1.57079632679 0 0" />
+      <geometry>
+        <cylinder radius="0.02" length="0.03" />
+      </geometry>
+      <material name="rocker" />
+    </visual>
+    <visual>
+      <origin xyz="-0.14 -0.0635 0" rpy="1.57079632679 0 0" />
+      <geometry>
+        <cylinder radius="0.018" length="0.027" />
+      </geometry>
+      <material name="bracket" />
+    </visual>
+    <collision>
+      <origin xyz="-0.07 -0.077 0" rpy="0 0 0" />
+      <geometry>
+        <box size="0.14 0.03 0.04" />
       </geometry>
     </collision>
   </link>
@@ -132,6 +272,20 @@
         <cylinder radius="0.11" length="0.1" />
       </geometry>
     </collision>
+    <visual>
+      <origin xyz="0 0 0" rpy="1.57079632679 0 0" />
+      <geometry>
+        <cylinder radius="0.0605" length="0.104" />
+      </geometry>
+      <material name="rim" />
+    </visual>
+    <visual>
+      <origin xyz="0 -0.052 0" rpy="0 0 0" />
+      <geometry>
+        <box size="0.176 0.004 0.022" />
+      </geometry>
+      <material name="rim" />
+    </visual>
   </link>
   <joint name="wheel_fr_joint" type="revolute">
     <parent link="rocker_fr" />
@@ -147,16 +301,37 @@
       <inertia ixx="0.00025" ixy="0" ixz="0" iyy="0.00205" iyz="0" izz="0.00212" />
     </inertial>
     <visual>
-      <origin xyz="-0.07 0 0" rpy="0 0 0" />
+      <origin xyz="-0.07 0.077 0" rpy="0 0 0" />
       <geometry>
-        <box size="0.14 0.04 0.03" />
+        <box size="0.14 0.03 0.04" />
       </geometry>
       <material name="rocker" />
     </visual>
-    <collision>
-      <origin xyz="-0.07 0 0" rpy="0 0 0" />
+    <visual>
+      <origin xyz="0 0.077 0" rpy="1.57079632679 0 0" />
       <geometry>
-        <box size="0.14 0.04 0.03" />
+        <cylinder radius="0.02" length="0.03" />
+      </geometry>
+      <material name="rocker" />
+    </visual>
+    <visual>
+      <origin xyz="-0.14 0.077 0" rpy="1.57079632679 0 0" />
+      <geometry>
+        <cylinder radius="0.02" length="0.03" />
+      </geometry>
+      <material name="rocker" />
+    </visual>
+    <visual>
+      <origin xyz="-0.14 0.0635 0" rpy="1.57079632679 0 0" />
+      <geometry>
+        <cylinder radius="0.018" length="0.027" />
+      </geometry>
+      <material name="bracket" />
+    </visual>
+    <collision>
+      <origin xyz="-0.07 0.077 0" rpy="0 0 0" />
+      <geometry>
+        <box size="0.14 0.03 0.04" />
       </geometry>
     </collision>
   </link>
@@ -187,6 +362,20 @@
         <cylinder radius="0.11" length="0.1" />
       </geometry>
     </collision>
+    <visual>
+      <origin xyz="0 0 0" rpy="1.57079632679 0 0" />
+      <geometry>
+        <cylinder radius="0.0605" length="0.104" />
+      </geometry>
+      <material name="rim" />
+    </visual>
+    <visual>
+      <origin xyz="0 0.052 0" rpy="0 0 0" />
+      <geometry>
+        <box size="0.176 0.004 0.022" />
+      </geometry>
+      <material name="rim" />
+    </visual>
   </link>
   <joint name="wheel_rl_joint" type="revolute">
     <parent link="rocker_rl" />
@@ -202,16 +391,37 @@
       <inertia ixx="0.00025" ixy="0" ixz="0" iyy="0.00205" iyz="0" izz="0.00212" />
     </inertial>
     <visual>
-      <origin xyz="-0.07 0 0" rpy="0 0 0" />
+      <origin xyz="-0.07 0.077 0" rpy="0 0 0" />
       <geometry>
-        <box size="0.14 0.04 0.03" />
+        <box size="0.14 0.03 0.04" />
       </geometry>
       <material name="rocker" />
     </visual>
-    <collision>
-      <origin xyz="-0.07 0 0" rpy="0 0 0" />
+    <visual>
+      <origin xyz="0 0.077 0" rpy="1.57079632679 0 0" />
       <geometry>
-        <box size="0.14 0.04 0.03" />
+        <cylinder radius="0.02" length="0.03" />
+      </geometry>
+      <material name="rocker" />
+    </visual>
+    <visual>
+      <origin xyz="-0.14 0.077 0" rpy="1.57079632679 0 0" />
+      <geometry>
+        <cylinder radius="0.02" length="0.03" />
+      </geometry>
+      <material name="rocker" />
+    </visual>
+    <visual>
+      <origin xyz="-0.14 0.0635 0" rpy="1.57079632679 0 0" />
+      <geometry>
+        <cylinder radius="0.018" length="0.027" />
+      </geometry>
+      <material name="bracket" />
+    </visual>
+    <collision>
+      <origin xyz="-0.07 0.077 0" rpy="0 0 0" />
+      <geometry>
+        <box size="0.14 0.03 0.04" />
       </geometry>
     </collision>
   </link>
@@ -242,6 +452,20 @@
         <cylinder radius="0.11" length="0.1" />
       </geometry>
     </collision>
+    <visual>
+      <origin xyz="0 0 0" rpy="1.57079632679 0 0" />
+      <geometry>
+        <cylinder radius="0.0605" length="0.104" />
+      </geometry>
+      <material name="rim" />
+    </visual>
+    <visual>
+      <origin xyz="0 0.052 0" rpy="0 0 0" />
+      <geometry>
+        <box size="0.176 0.004 0.022" />
+      </geometry>
+      <material name="rim" />
+    </visual>
   </link>
   <joint name="wheel_fl_joint" type="revolute">
     <parent link="rocker_fl" />
