@@ -74,6 +74,7 @@ __all__ = [
     "iframe_html",
     "keyframe_indices",
     "meshcat_bundle",
+    "robot_sphere",
     "scene_commands",
     "start_viewer",
     "view_trajectory",
@@ -361,15 +362,42 @@ class CameraView:
 
 CAMERA_FOV = 75.0  # degrees, vertical field of view of meshcat's default camera
 CAMERA_DIRECTION = np.array([-0.55, -0.75, 0.55])  # from the target: behind, right, above
+ROBOT_MARGIN = 0.15  # m, added to the significant points' extent to cover body, tyres and arms
+ROBOT_FILL = 0.8  # share of the vertical field of view the robot's bounding sphere spans
 
 
-def camera_view(trajectory: Trajectory, camera: Camera = "overview",
+def robot_sphere(trajectory: Trajectory, k: int = 0) -> tuple[np.ndarray, float]:
+    """A sphere around the robot at sample ``k``, in the world frame.
+
+    Its centre is the middle of the bounding box of the 17 significant points (the CMs, the
+    axles, and the contact points on the tyres and on the ground); its radius is the box's
+    half-diagonal plus :data:`ROBOT_MARGIN`, which covers the body's ends, the tyres' tops and
+    the rocker arms outboard of the tyres.
+
+    Returns:
+        (centre (3,) in m, radius in m).
+    """
+    pts = trajectory.table[k, 0, :, :3]
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    return (lo + hi) / 2, 0.5 * float(np.linalg.norm(hi - lo)) + ROBOT_MARGIN
+
+
+def _framing_distance(radius: float) -> float:
+    """Camera distance at which a sphere of ``radius`` spans :data:`ROBOT_FILL` of the view (m)."""
+    return radius / math.sin(ROBOT_FILL * math.radians(CAMERA_FOV / 2))
+
+
+def camera_view(trajectory: Trajectory, camera: Camera = "follow",
                 root: str = DEFAULT_ROOT, chassis_geometry: str = "base_link_0") -> CameraView:
     """The starting view of :func:`animation_html`.
 
-    ``"overview"`` looks at the middle of the path of rod 1 from far enough to see all of it;
-    ``"follow"`` looks at the chassis from 2.6 m and moves with it (the page moves the camera
-    and its orbit target by the chassis' displacement every frame, so orbiting still works).
+    ``"follow"`` (the default) frames the robot at the first sample: it looks at the centre of
+    :func:`robot_sphere` from the distance at which that sphere spans :data:`ROBOT_FILL` of the
+    vertical field of view (about 1.4 m for the shipped robot), and moves with the chassis (the
+    page moves the camera and its orbit target by the chassis' displacement every frame, so
+    orbiting still works). ``"overview"`` looks at the middle of the path of rod 1 from far
+    enough to see all of it. Both look along :data:`CAMERA_DIRECTION` (from behind, right and
+    above).
     """
     if camera not in ("overview", "follow"):
         raise InputError(f"must be 'overview' or 'follow', got {camera!r}", name="camera")
@@ -382,20 +410,22 @@ def camera_view(trajectory: Trajectory, camera: Camera = "overview",
         radius = 0.5 * float(np.linalg.norm(hi[:2] - lo[:2])) + 1.0
         distance = 0.8 * radius / math.sin(math.radians(CAMERA_FOV / 2))
         return CameraView(target, target + distance * direction)
-    target = chassis[0].copy()
-    return CameraView(target, target + 2.6 * direction, f"/{root}/visuals/{chassis_geometry}")
+    target, radius = robot_sphere(trajectory)
+    return CameraView(target, target + _framing_distance(radius) * direction,
+                      f"/{root}/visuals/{chassis_geometry}")
 
 
 def _live_camera_commands(trajectory: Trajectory) -> list[dict[str, Any]]:
     """Camera position for a meshcat server's viewer, whose camera always looks at the origin.
 
-    Meshcat 0.3 has no command to move the orbit target, so the camera is only placed, far
-    enough along :data:`CAMERA_DIRECTION` to see the whole path around the origin. Its parent
-    frame is three.js' y-up world: (x, y, z) ↦ (x, z, −y).
+    Meshcat 0.3 has no command to move the orbit target, so the camera is only placed along
+    :data:`CAMERA_DIRECTION`, far enough to frame the robot at the first sample: at the
+    distance of :func:`camera_view`'s ``"follow"`` view when the robot starts at the origin (all
+    of the paper's cases do), farther by the start's horizontal distance from the origin
+    otherwise. Its parent frame is three.js' y-up world: (x, y, z) ↦ (x, z, −y).
     """
-    pts = trajectory.table[:, 0, 0, :3]
-    reach = float(np.max(np.linalg.norm(pts[:, :2], axis=1))) + 1.0
-    distance = 0.9 * reach / math.sin(math.radians(CAMERA_FOV / 2))
+    centre, radius = robot_sphere(trajectory)
+    distance = _framing_distance(radius + float(np.linalg.norm(centre[:2])))
     p = distance * CAMERA_DIRECTION / np.linalg.norm(CAMERA_DIRECTION)
     return [SetProperty("position", [float(p[0]), float(p[2]), float(-p[1])],
                         _path("Cameras/default/rotated/<object>")).lower()]
@@ -569,7 +599,7 @@ def animation_html(
     fps: float = 25.0,
     max_frames: int = 2000,
     terrain: Terrain | None = None,
-    camera: Camera = "overview",
+    camera: Camera = "follow",
     loop: bool = True,
     title: str | None = None,
     markers: Sequence[int] = CONTACT_POINTS,
@@ -606,7 +636,7 @@ def export_html(
     fps: float = 25.0,
     max_frames: int = 2000,
     terrain: Terrain | None = None,
-    camera: Camera = "overview",
+    camera: Camera = "follow",
     loop: bool = True,
     title: str | None = None,
     markers: Sequence[int] = CONTACT_POINTS,
@@ -626,7 +656,8 @@ def export_html(
         max_frames: Upper bound on the number of keyframes (bounds the file size: about
             1 kB per keyframe, over a fixed ~1.07 MB of viewer, robot, ground and paths).
         terrain: The ground to draw; ``None`` fits a plane through the ground points.
-        camera: ``"overview"`` (the whole path) or ``"follow"`` (the chassis).
+        camera: ``"follow"`` (frames the robot and moves with it) or ``"overview"`` (the
+            whole path); see :func:`camera_view`.
         loop: Repeat the animation forever.
         title: Page title; default the trajectory's name.
         markers: Significant points drawn as spheres (default the contact points 10–13).

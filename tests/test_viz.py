@@ -21,6 +21,7 @@ import subprocess
 import sys
 import time
 import urllib.request
+import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -162,7 +163,8 @@ def test_scene_objects_follow_the_urdf(viz, exported, robot_geom):
     objects = _by_type(cmds, "set_object")
     robot_nodes = {p: c for p, c in objects.items() if p.startswith("/robotnik/visuals/")}
     visual = robot_geom.visual_model
-    assert len(robot_nodes) == visual.ngeoms == 9
+    urdf_visuals = ET.parse(robot_geom.urdf_path).getroot().findall("link/visual")
+    assert len(robot_nodes) == visual.ngeoms == len(urdf_visuals) > 9
     for geom in visual.geometryObjects:
         obj = robot_nodes[f"/robotnik/visuals/{geom.name}"]["object"]
         (g,) = obj["geometries"]
@@ -170,9 +172,10 @@ def test_scene_objects_follow_the_urdf(viz, exported, robot_geom):
         rgb = [int(c * 255) for c in geom.meshColor[:3]]
         assert mat["color"] == rgb[0] * 65536 + rgb[1] * 256 + rgb[2]
         matrix = np.array(obj["object"]["matrix"]).reshape(4, 4, order="F")
-        if geom.name.startswith("wheel"):
+        if type(geom.geometry).__name__ == "Cylinder":
             assert g["type"] == "CylinderGeometry"
-            assert g["radiusTop"] == pytest.approx(robot_geom.wheel_radius, rel=1e-6)
+            assert g["radiusTop"] == pytest.approx(float(geom.geometry.radius), rel=1e-6)
+            assert g["height"] == pytest.approx(2 * float(geom.geometry.halfLength), rel=1e-6)
             # three.js cylinders run along their y axis; the object matrix turns y onto URDF z.
             np.testing.assert_allclose(matrix[:3, :3] @ [0, 1, 0], [0, 0, 1], atol=1e-7)
         else:
@@ -200,7 +203,8 @@ def test_animation_keyframes_are_the_kinematics(exported, robot_geom, case_c):
     (anim,) = [c for c in cmds if c["type"] == "set_animation"]
     assert anim["options"]["play"] and anim["options"]["repetitions"] == float("inf")
     clips = {a["path"]: a["clip"] for a in anim["animations"]}
-    assert len(clips) == 13  # nine bars and four contact points
+    # every visual shape of the nine bars, and the four contact points
+    assert len(clips) == robot_geom.visual_model.ngeoms + 4
 
     def track(path: str, name: str) -> tuple[np.ndarray, np.ndarray]:
         (tr,) = [t for t in clips[path]["tracks"] if t["name"] == "." + name]
@@ -258,13 +262,76 @@ def test_camera_views(viz, robot_geom, case_c):
     assert overview.target[2] == pytest.approx(0.0, abs=1e-9) and overview.follow is None
     assert overview.position[2] > 2.0  # above, looking down on the path
     follow = viz.camera_view(case_c, "follow")
-    np.testing.assert_allclose(follow.target, chassis[0])
     assert follow.follow == "/robotnik/visuals/base_link_0"
+    default = viz.camera_view(case_c)
+    assert default.follow == follow.follow
+    np.testing.assert_array_equal(default.position, follow.position)
     page = viz.animation_html(robot_geom, case_c, camera="follow", fps=2)
     m = re.search(r'<script type="application/json" id="robotnik-view">(.*?)</script>', page)
     assert json.loads(m.group(1))["follow"] == "/robotnik/visuals/base_link_0"
     with pytest.raises(InputError, match="camera"):
         viz.animation_html(robot_geom, case_c, camera="sideways")
+
+
+def _robot_surface_points(robot, q: np.ndarray) -> np.ndarray:
+    """World points on every visual shape of the robot at q: box corners, cylinder rims."""
+    visual = robot.visual_model
+    data, gdata = robot.model.createData(), pin.GeometryData(visual)
+    pin.forwardKinematics(robot.model, data, q)
+    pin.updateGeometryPlacements(robot.model, data, visual, gdata)
+    pts = []
+    signs = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)], float)
+    ring = np.linspace(0, 2 * np.pi, 16, endpoint=False)
+    for g, geom in enumerate(visual.geometryObjects):
+        M, shape = gdata.oMg[g], geom.geometry
+        if type(shape).__name__ == "Box":
+            local = signs * np.asarray(shape.halfSide)
+        else:  # cylinder about its local z
+            r, h = float(shape.radius), float(shape.halfLength)
+            local = np.array([[r * np.cos(a), r * np.sin(a), z] for a in ring for z in (-h, h)])
+        pts.append(M.translation + local @ M.rotation.T)
+    return np.concatenate(pts)
+
+
+def _screen(points: np.ndarray, eye: np.ndarray, target: np.ndarray, fov_deg: float,
+            aspect: float) -> np.ndarray:
+    """Normalized screen coordinates (−1..1 inside the view) of a pinhole camera, z up."""
+    f = (target - eye) / np.linalg.norm(target - eye)
+    r = np.cross(f, [0.0, 0.0, 1.0])
+    r /= np.linalg.norm(r)
+    u = np.cross(r, f)
+    d = points - eye
+    depth = d @ f
+    assert np.all(depth > 0.0), "part of the robot is behind the camera"
+    t = np.tan(np.radians(fov_deg) / 2)
+    return np.column_stack([(d @ r) / depth / (t * aspect), (d @ u) / depth / t])
+
+
+@needs_meshcat
+@pytest.mark.parametrize("name", ["A", "B", "C", "D"])
+def test_default_cameras_frame_the_robot_at_the_start(viz, robot_geom, name):
+    """The page's default view and the live viewer's camera see the whole robot, and large.
+
+    Every corner of every visual shape at the first sample projects inside a 1280 × 800 view
+    with meshcat's 75° vertical field of view (pinhole model written here), and the robot
+    spans at least 40 % of the view's height; the orbit target is within 0.2 m of the chassis
+    CM. The live viewer looks at the world origin (meshcat cannot move its target), where each
+    paper case starts.
+    """
+    spec = case_motion(name, robot_geom.params)
+    traj = simulate(robot_geom, spec.motion, time_grid(1.0, 0.05), name=f"case_{name}")
+    pts = _robot_surface_points(robot_geom, traj.q[0])
+    view = viz.camera_view(traj)
+    assert np.linalg.norm(view.target - traj.table[0, 0, 0, :3]) <= 0.2
+    live = viz._live_camera_commands(traj)
+    (cmd,) = live
+    assert cmd["path"] == "/Cameras/default/rotated/<object>" and cmd["property"] == "position"
+    x, y_up, minus_y = cmd["value"]  # three.js' y-up world
+    live_eye = np.array([x, -minus_y, y_up])
+    for eye, target in ((view.position, view.target), (live_eye, np.zeros(3))):
+        s = _screen(pts, eye, target, viz.CAMERA_FOV, 1280 / 800)
+        assert np.all(np.abs(s) <= 0.95), np.abs(s).max(axis=0)
+        assert np.ptp(s[:, 1]) / 2 >= 0.4 and np.ptp(s[:, 0]) / 2 >= 0.3, np.ptp(s, axis=0) / 2
 
 
 @needs_meshcat
