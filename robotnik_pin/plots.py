@@ -6,6 +6,7 @@ writes, so a figure in a report is the figure of the CLI.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import matplotlib
@@ -13,12 +14,14 @@ import matplotlib
 matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt
+import numpy as np
 from matplotlib.figure import Figure
 
 from .io import atomic_path
+from .scenario import PlanView
 from .trajectory import Trajectory
 
-__all__ = ["case_figure", "path_figure", "save_figure"]
+__all__ = ["case_figure", "path_figure", "save_figure", "section_labels"]
 
 _WHEELS = ((6, "wheel 6 (rear-right)"), (8, "wheel 8 (rear-left)"))
 _ROD = (("x", "X"), ("y", "Y"), ("z", "Z"))
@@ -77,32 +80,143 @@ def case_figure(traj: Trajectory, title: str | None = None, panel: str = "") -> 
     return fig
 
 
-def path_figure(traj: Trajectory, path_xy=None, title: str | None = None) -> Figure:
-    """The path seen from above (the paper's Fig. 15), coloured by path section.
+#: Margin around the drawn data of a path figure: this share of the larger span, at least
+#: :data:`PATH_MIN_MARGIN`.
+PATH_MARGIN = 0.04
+PATH_MIN_MARGIN = 0.1  # m
+PATH_MAX_HEIGHT = 8.0  # in, height of a path figure's axes at most
+PATH_WIDTH = 9.0  # in, width of a path figure's axes (less when the height is capped)
+_TRACKS = ((10, "tyre track, contact point 10 (rear-right)"),
+           (12, "tyre track, contact point 12 (rear-left)"))
+
+
+def _sections(traj: Trajectory) -> list[int]:
+    """Section indices of the trajectory in driving order."""
+    return list(dict.fromkeys(int(s) for s in traj.sections))
+
+
+def section_labels(traj: Trajectory, plan: PlanView | None = None) -> dict[int, str]:
+    """Legend text of each section of ``traj``: number from 1, kind, driving mode(s).
+
+    The number is the 0-based section index + 1, the kind (``line``, ``arc``, ``clothoid``)
+    comes from the plan view's pieces of that section (left out without a plan), and the mode
+    is the driving-mode code of the trajectory in that section (several joined by ``/``, in the
+    order driven). Example: ``"3 clothoid a.2.1"``.
 
     Args:
-        traj: A solved trajectory (its ``sections`` colour rod 1's track).
-        path_xy: Optional (M, 2) requested path of G, drawn thin and black.
+        traj: A solved trajectory.
+        plan: The plan view of the requested path (:func:`robotnik_pin.scenario.plan_view`).
+
+    Returns:
+        ``{section index: label}``.
+    """
+    labels = {}
+    for sec in _sections(traj):
+        modes = "/".join(dict.fromkeys(str(m) for m in traj.modes[traj.sections == sec]))
+        kinds = "/".join(dict.fromkeys(
+            p.kind for p in (plan.pieces if plan is not None else ()) if p.section == sec))
+        labels[sec] = " ".join(x for x in (str(sec + 1), kinds, modes) if x)
+    return labels
+
+
+def _travel_direction(xy: np.ndarray, reach: float) -> np.ndarray | None:
+    """First point of ``xy`` at least ``reach`` from ``xy[0]`` (the way the robot leaves)."""
+    far = np.nonzero(np.linalg.norm(xy - xy[0], axis=1) >= reach)[0]
+    return xy[far[0]] if far.size else None
+
+
+def path_figure(traj: Trajectory, path: PlanView | np.ndarray | None = None,
+                title: str | None = None) -> Figure:
+    """The path seen from above (the paper's Fig. 15), coloured by path section.
+
+    Drawn: the track of rod 1 (the chassis CM, point 1), one colour per section, labelled by
+    :func:`section_labels` and numbered from 1 on the plot; the requested path of G dashed black
+    on top of it; the tracks of the rear tyres' contact points (10, 12) dotted grey; the start
+    (white dot, with an arrow in the direction of travel) and the end (black square); an
+    arrowhead in the middle of each section. Every line has a legend entry (below the axes).
+    The axes are cropped to the drawn data plus :data:`PATH_MARGIN`, with equal scales, and
+    the figure's size follows the data's aspect.
+
+    Args:
+        traj: A solved trajectory (its ``sections`` and ``modes`` colour and label rod 1's
+            track).
+        path: The requested path: a :class:`~robotnik_pin.scenario.PlanView` (then the labels
+            carry the section kinds), or an (M, 2) array of positions of G (m), or ``None``.
         title: Figure title.
     """
-    fig, ax = plt.subplots(figsize=(8, 7), constrained_layout=True)
     x, y = traj.column("x_1"), traj.column("y_1")
+    plan = path if isinstance(path, PlanView) else None
+    path_xy = plan.xy if plan is not None else (None if path is None else np.asarray(path, float))
+    drawn = [np.column_stack([x, y])]
+    drawn += [np.column_stack([traj.column(f"x_{i}"), traj.column(f"y_{i}")]) for i, _ in _TRACKS]
     if path_xy is not None:
-        ax.plot(path_xy[:, 0], path_xy[:, 1], color="k", lw=0.8, label="requested path (G)")
+        drawn.append(path_xy)
+    pts = np.concatenate(drawn)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    margin = max(PATH_MARGIN * float(np.max(hi - lo)), PATH_MIN_MARGIN)
+    lo, hi = lo - margin, hi + margin
+    span = hi - lo
+    width, height = PATH_WIDTH, PATH_WIDTH * span[1] / span[0]
+    if height > PATH_MAX_HEIGHT:
+        width, height = PATH_MAX_HEIGHT * span[0] / span[1], PATH_MAX_HEIGHT
+    sections = _sections(traj)
+    legend_rows = math.ceil((len(sections) + 5) / 3)
+    fig, ax = plt.subplots(figsize=(max(width, 6.0), height + 0.9 + 0.25 * legend_rows),
+                           layout="constrained")
+    diag = float(np.linalg.norm(span))
+
+    for i, label in _TRACKS:
+        ax.plot(traj.column(f"x_{i}"), traj.column(f"y_{i}"), ":", color="0.55", lw=0.9,
+                label=label, zorder=1)
     cmap = plt.get_cmap("tab10")
-    for sec in sorted(set(int(s) for s in traj.sections)):
-        mask = traj.sections == sec
-        modes = sorted(set(traj.modes[mask]))
-        ax.plot(x[mask], y[mask], color=cmap(sec % 10), lw=2.5,
-                label=f"section {sec} ({', '.join(modes)})")
-    for i, style in ((10, ":"), (12, ":")):
-        ax.plot(traj.column(f"x_{i}"), traj.column(f"y_{i}"), style, color="0.5", lw=0.8)
-    ax.set_aspect("equal", adjustable="datalim")
+    labels = section_labels(traj, plan)
+    for k, sec in enumerate(sections):
+        idx = np.nonzero(traj.sections == sec)[0]
+        if k + 1 < len(sections):  # join the next section's first sample: no gap in the track
+            idx = np.append(idx, min(idx[-1] + 1, x.size - 1))
+        color = cmap(k % 10)
+        ax.plot(x[idx], y[idx], color=color, lw=2.8, solid_capstyle="butt", label=labels[sec],
+                zorder=2)
+        along = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x[idx]), np.diff(y[idx])))])
+        m = idx[min(int(np.searchsorted(along, along[-1] / 2)), idx.size - 1)]  # half-way
+        ahead = min(m + 1, x.size - 1)
+        d = np.array([x[ahead] - x[m], y[ahead] - y[m]])
+        if np.linalg.norm(d) > 0:
+            d /= np.linalg.norm(d)
+            ax.annotate("", xy=(x[m] + 0.015 * diag * d[0], y[m] + 0.015 * diag * d[1]),
+                        xytext=(x[m], y[m]), zorder=3,
+                        arrowprops={"arrowstyle": "-|>", "color": color, "lw": 0,
+                                    "mutation_scale": 16})
+            nx, ny = -d[1], d[0]  # number on the left of the direction of travel
+            ax.annotate(str(sec + 1), (x[m], y[m]),
+                        xytext=(x[m] + 0.035 * diag * nx, y[m] + 0.035 * diag * ny),
+                        ha="center", va="center", fontsize="small", zorder=6,
+                        bbox={"boxstyle": "circle,pad=0.25", "fc": "white", "ec": color})
+    if path_xy is not None:
+        ax.plot(path_xy[:, 0], path_xy[:, 1], color="k", lw=1.1, ls=(0, (5, 3)),
+                label="requested path of G", zorder=4)
+    start = np.array([x[0], y[0]])
+    ahead_pt = _travel_direction(np.column_stack([x, y]), 0.06 * diag)
+    ax.plot(*start, "o", color="white", ms=10, mec="k", mew=1.5,
+            label="start (arrow: direction of travel)", zorder=6)
+    if ahead_pt is not None:
+        d = (ahead_pt - start) / np.linalg.norm(ahead_pt - start)
+        ax.annotate("", xy=tuple(start + 0.05 * diag * d), xytext=tuple(start), zorder=5,
+                    arrowprops={"arrowstyle": "-|>", "color": "k", "lw": 1.5,
+                                "mutation_scale": 20})
+    ax.plot(x[-1], y[-1], "s", color="k", ms=8, label="end", zorder=5)
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("X (m)")
     ax.set_ylabel("Y (m)")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize="small")
     ax.set_title(title or f"{traj.name}: trajectory seen from above")
+    handles, texts = ax.get_legend_handles_labels()
+    first = len(_TRACKS)  # sections and the requested path first, then tracks, start, end
+    order = [*range(first, len(handles) - 2), *range(first), len(handles) - 2, len(handles) - 1]
+    fig.legend([handles[i] for i in order], [texts[i] for i in order], loc="outside lower center",
+               ncols=3, fontsize="small", frameon=False)
     return fig
 
 
