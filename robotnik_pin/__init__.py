@@ -8,6 +8,8 @@ Quick start::
     case = rp.case_motion("C", robot.params)
     traj = rp.simulate(robot, case.motion, rp.time_grid(10.0, 0.01))
     traj.to_frame()          # the paper's table: 17 points × (x, y, z, φ, θ, ψ) and derivatives
+
+    wrapper = rp.load_robot_wrapper()   # a pinocchio.RobotWrapper, as example_robot_data.load()
 """
 
 from .cases import case_motion
@@ -25,7 +27,7 @@ from .exceptions import (
     SolverError,
     URDFError,
 )
-from .model import RobotModel, load_robot, robot_from_parameters
+from .model import RobotModel, load_robot, load_robot_wrapper, robot_from_parameters
 from .modes import MODES, DrivingMode, PathMotion, PolynomialInputs, WheelInputs
 from .motion import SpeedProfile, SpeedSegment, drive
 from .paper_formulation import PaperFormulation, equation_breakdown, simulate_paper
@@ -78,6 +80,7 @@ __all__ = [
     "equation_breakdown",
     "load_parameters",
     "load_robot",
+    "load_robot_wrapper",
     "load_scenario",
     "robot_from_parameters",
     "shipped_urdf_path",

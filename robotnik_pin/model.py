@@ -5,12 +5,16 @@
 Significant points 1–9 (the bars' centres of mass) are Pinocchio frames named ``point_01`` …
 ``point_09``; points 10–17 (contact points on the tyres and on the ground) move on the wheels and are
 computed by :mod:`robotnik_pin.contact`.
+
+:func:`load_robot_wrapper` returns the same model, with its collision and visual geometry, as a
+``pinocchio.RobotWrapper``: what ``example_robot_data.load(name)`` returns for its robots.
 """
 
 from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,7 +26,13 @@ from .geometry import Corner, corners
 from .parameters import RobotParameters, default_parameters
 from .urdf_build import shipped_urdf_path
 
-__all__ = ["RobotModel", "load_robot", "point_frame_name", "robot_from_parameters"]
+__all__ = [
+    "RobotModel",
+    "load_robot",
+    "load_robot_wrapper",
+    "point_frame_name",
+    "robot_from_parameters",
+]
 
 #: Angle sequence of each significant point's (φ, θ, ψ) in the table; see :mod:`rotations`.
 POINT_ANGLE_SEQUENCE = tuple("zyx" if i <= 5 or i >= 14 else "zxy" for i in range(1, 18))
@@ -162,6 +172,7 @@ def load_robot(
     params: RobotParameters | None = None,
     *,
     with_geometry: bool = False,
+    package_dirs: Sequence[str | Path] | None = None,
 ) -> RobotModel:
     """Load the robot in Pinocchio with a free-flyer root.
 
@@ -169,6 +180,9 @@ def load_robot(
         urdf: URDF file; ``None`` loads the one shipped with the package.
         params: Robot parameters matching the URDF; ``None`` uses the shipped defaults.
         with_geometry: Also load the visual and collision geometry models (for viewers).
+        package_dirs: Folders in which ``package://`` mesh paths of the URDF are looked up;
+            ``None`` uses the URDF's folder and its parent. (The shipped URDF has primitives
+            only: boxes and cylinders, no meshes.)
 
     Raises:
         URDFError: the file is missing, malformed, or does not describe this robot.
@@ -179,17 +193,55 @@ def load_robot(
         text = path.read_text()
     except OSError as exc:
         raise URDFError(f"cannot read URDF ({exc.strerror})", path=path) from exc
-    return _build(text, path, p, with_geometry)
+    dirs = ([str(d) for d in package_dirs] if package_dirs is not None
+            else [str(path.resolve().parent), str(path.resolve().parent.parent)])
+    return _build(text, path, p, with_geometry, dirs)
+
+
+def load_robot_wrapper(
+    urdf: str | Path | None = None,
+    params: RobotParameters | None = None,
+    *,
+    package_dirs: Sequence[str | Path] | None = None,
+) -> pin.RobotWrapper:
+    """The robot as a ``pinocchio.RobotWrapper``, the way ``example_robot_data.load(name)`` gives one.
+
+    The wrapper holds the model of :func:`load_robot` (free-flyer root, nq = 15, nv = 14, with
+    the frames ``point_01`` … ``point_09`` of the significant points) and its collision and
+    visual geometry models, built from the same URDF; ``wrapper.q0`` is the rest configuration
+    on flat ground at z = 0 (:meth:`RobotModel.rest_configuration`), as example-robot-data sets
+    ``q0`` to a robot's reference posture. Use it as any example-robot-data robot::
+
+        robot = robotnik_pin.load_robot_wrapper()
+        robot.framesForwardKinematics(robot.q0)
+        robot.data.oMf[robot.model.getFrameId("wheel_fl")]
+        viz = pinocchio.visualize.MeshcatVisualizer(robot.model, robot.collision_model,
+                                                    robot.visual_model)
+
+    Args:
+        urdf: URDF file; ``None`` loads the one shipped with the package.
+        params: Robot parameters matching the URDF; ``None`` uses the shipped defaults.
+        package_dirs: Folders for ``package://`` mesh paths (see :func:`load_robot`).
+
+    Raises:
+        URDFError: the file is missing, malformed, or does not describe this robot.
+    """
+    robot = load_robot(urdf, params, with_geometry=True, package_dirs=package_dirs)
+    wrapper = pin.RobotWrapper(robot.model, robot.collision_model, robot.visual_model)
+    wrapper.q0 = robot.rest_configuration()
+    return wrapper
 
 
 def robot_from_parameters(params: RobotParameters, *, with_geometry: bool = False) -> RobotModel:
     """Build the robot for a parameter set, generating its URDF in memory (nothing written)."""
     from .urdf_build import build_urdf
 
-    return _build(build_urdf(params), Path("<generated from parameters>"), params, with_geometry)
+    return _build(build_urdf(params), Path("<generated from parameters>"), params, with_geometry,
+                  None)
 
 
-def _build(text: str, path: Path, p: RobotParameters, with_geometry: bool) -> RobotModel:
+def _build(text: str, path: Path, p: RobotParameters, with_geometry: bool,
+           package_dirs: list[str] | None) -> RobotModel:
     try:
         root = ET.fromstring(text)
     except ET.ParseError as exc:
@@ -225,8 +277,13 @@ def _build(text: str, path: Path, p: RobotParameters, with_geometry: bool) -> Ro
     point_frames[0] = chassis
     visual = collision = None
     if with_geometry:
-        visual = pin.buildGeomFromUrdfString(model, text, pin.GeometryType.VISUAL)
-        collision = pin.buildGeomFromUrdfString(model, text, pin.GeometryType.COLLISION)
+        try:
+            visual = pin.buildGeomFromUrdfString(model, text, pin.GeometryType.VISUAL,
+                                                 package_dirs=package_dirs)
+            collision = pin.buildGeomFromUrdfString(model, text, pin.GeometryType.COLLISION,
+                                                    package_dirs=package_dirs)
+        except (ValueError, RuntimeError, OSError) as exc:
+            raise URDFError(f"Pinocchio cannot build the geometry: {exc}", path=path) from exc
     return RobotModel(model=model, data=model.createData(), params=p, urdf_path=path,
                       corners=tuple(indices), chassis_frame=chassis,
                       point_frames=tuple(point_frames), visual_model=visual,

@@ -321,3 +321,113 @@ def test_visual_changes_move_no_joint_frame_or_inertia():
             L, W, H, mc = p.chassis_length, p.chassis_width, p.chassis_height, p.chassis_mass
             expected = mc / 12 * np.array([W**2 + H**2, L**2 + H**2, L**2 + W**2])
         np.testing.assert_allclose(diag, expected, rtol=1e-9)
+
+
+# --------------------------------------------------------------------------------------------------
+# example-robot-data conventions: load_robot_wrapper()
+# --------------------------------------------------------------------------------------------------
+
+
+def test_wrapper_sizes_match_the_urdf_xml():
+    """nq, nv and the geometry counts, from the URDF's XML parsed here.
+
+    Free-flyer root: nq = 7 + number of 1-dof joints, nv = 6 + that number. One geometry object
+    per <visual> (<collision>) element, attached to the frame of its link.
+    """
+    import robotnik_pin
+
+    wrapper = robotnik_pin.load_robot_wrapper()
+    assert isinstance(wrapper, pin.RobotWrapper)
+    root = ET.fromstring(shipped_urdf_path().read_text())
+    dof = sum(j.get("type") in ("revolute", "prismatic") for j in root.findall("joint"))
+    assert (wrapper.nq, wrapper.nv) == (7 + dof, 6 + dof) == (15, 14)
+    assert wrapper.model.joints[1].shortname() == "JointModelFreeFlyer"
+    for geometry_model, tag in ((wrapper.visual_model, "visual"),
+                                (wrapper.collision_model, "collision")):
+        per_link = {link.get("name"): len(link.findall(tag)) for link in root.findall("link")}
+        assert geometry_model.ngeoms == sum(per_link.values())
+        counted = {name: 0 for name in per_link}
+        for geom in geometry_model.geometryObjects:
+            counted[wrapper.model.frames[geom.parentFrame].name] += 1
+        assert counted == per_link, tag
+    # q0: the rest configuration, chassis CM at its height, every axle B at R above z = 0.
+    p = default_parameters()
+    wrapper.framesForwardKinematics(wrapper.q0)
+    assert wrapper.q0[2] == pytest.approx(p.cm_height)
+    for link in ("wheel_rr", "wheel_fr", "wheel_rl", "wheel_fl"):
+        z = wrapper.data.oMf[wrapper.model.getFrameId(link)].translation[2]
+        assert z == pytest.approx(p.wheel_radius, abs=1e-12)
+
+
+def test_wrapper_frames_and_geometry_match_yourdfpy(rng):
+    """At 20 random configurations, every link frame and every visual/collision placement of
+    the wrapper equals yourdfpy's (link pose × element origin), the free-flyer's pose written
+    here from q with scipy; tolerance 1e-12.
+    """
+    from scipy.spatial.transform import Rotation
+
+    import robotnik_pin
+
+    wrapper = robotnik_pin.load_robot_wrapper()
+    m = wrapper.model
+    urdf = yourdfpy.URDF.load(str(shipped_urdf_path()), build_scene_graph=True,
+                              load_meshes=False)
+    worst = 0.0
+    for _ in range(20):
+        q = pin.randomConfiguration(m, -np.ones(m.nq), np.ones(m.nq))
+        q[:3] = rng.uniform(-3, 3, 3)
+        quat = rng.normal(size=4)
+        q[3:7] = quat / np.linalg.norm(quat)
+        for jn in urdf.actuated_joint_names:
+            q[m.joints[m.getJointId(jn)].idx_q] = rng.uniform(-0.9, 0.9)
+        urdf.update_cfg({jn: q[m.joints[m.getJointId(jn)].idx_q]
+                         for jn in urdf.actuated_joint_names})
+        base = np.eye(4)
+        base[:3, :3] = Rotation.from_quat(q[3:7]).as_matrix()  # (x, y, z, w), as Pinocchio
+        base[:3, 3] = q[:3]
+        wrapper.framesForwardKinematics(q)
+        wrapper.updateGeometryPlacements(q)  # collision model
+        wrapper.updateGeometryPlacements(q, visual=True)
+        for name, link in urdf.link_map.items():
+            T_link = base @ urdf.get_transform(name, "base_link")
+            T_pin = wrapper.data.oMf[m.getFrameId(name)].homogeneous
+            worst = max(worst, float(np.max(np.abs(T_link - T_pin))))
+            for elements, gmodel, gdata in ((link.visuals, wrapper.visual_model,
+                                             wrapper.visual_data),
+                                            (link.collisions, wrapper.collision_model,
+                                             wrapper.collision_data)):
+                for k, element in enumerate(elements):
+                    g = gmodel.getGeometryId(f"{name}_{k}")
+                    origin = element.origin if element.origin is not None else np.eye(4)
+                    T_geom = gdata.oMg[g].homogeneous
+                    worst = max(worst, float(np.max(np.abs(T_link @ origin - T_geom))))
+    assert worst <= 1e-12, worst
+
+
+def test_wrapper_resolves_package_mesh_paths(tmp_path):
+    """A ``package://`` mesh is found next to the URDF by default, or through package_dirs."""
+    import robotnik_pin
+
+    mesh = tmp_path / "pkg" / "meshes" / "arm.stl"
+    mesh.parent.mkdir(parents=True)
+    tri = [((0, 0, 0), (0.05, 0, 0), (0, 0.05, 0)), ((0, 0, 0), (0, 0, 0.05), (0.05, 0, 0)),
+           ((0, 0, 0), (0, 0.05, 0), (0, 0, 0.05)), ((0.05, 0, 0), (0, 0, 0.05), (0, 0.05, 0))]
+    mesh.write_text("solid arm\n" + "".join(
+        "facet normal 0 0 0\nouter loop\n" + "".join(f"vertex {x} {y} {z}\n" for x, y, z in t)
+        + "endloop\nendfacet\n" for t in tri) + "endsolid arm\n")
+    text = shipped_urdf_path().read_text()
+    arm = ET.fromstring(text).find("link[@name='rocker_fl']/visual/geometry/box")
+    old = f'<box size="{arm.get("size")}" />'
+    assert old in text
+    urdf = tmp_path / "pkg" / "robot.urdf"
+    urdf.write_text(text.replace(old, '<mesh filename="package://pkg/meshes/arm.stl" />', 1))
+    wrapper = robotnik_pin.load_robot_wrapper(urdf)
+    meshes = [g for g in wrapper.visual_model.geometryObjects if g.meshPath.endswith(".stl")]
+    assert len(meshes) == 1 and Path(meshes[0].meshPath).resolve() == mesh.resolve()
+    moved = tmp_path / "a" / "b" / "robot.urdf"  # neither a/b nor a holds pkg/
+    moved.parent.mkdir(parents=True)
+    moved.write_text(urdf.read_text())
+    with pytest.raises(URDFError, match="could not be found"):
+        robotnik_pin.load_robot_wrapper(moved)
+    found = robotnik_pin.load_robot_wrapper(moved, package_dirs=[tmp_path])
+    assert any(g.meshPath.endswith("arm.stl") for g in found.visual_model.geometryObjects)
