@@ -22,8 +22,11 @@ placements come from Pinocchio forward kinematics of ``trajectory.q`` followed b
 ``pin.updateGeometryPlacements`` on the visual model. URDF cylinders have their axis along their
 local z, three.js cylinders along y: each cylinder carries the fixed rotation RotX(+π/2) (three.js
 y ↦ URDF z) as its object matrix, the rotation Pinocchio's ``MeshcatVisualizer`` applies too.
-Meshcat paths of the bodies are ``<root>/visuals/<geometry name>`` — the names Pinocchio's
-visualizer uses — so an animation built here drives a model loaded by either.
+In the standalone page each body (link) is one animated node ``<root>/bodies/<link>``, placed at
+its joint's world placement, and its shapes are its children ``<root>/bodies/<link>/<geometry
+name>`` at their fixed placements in it: nine animation clips, whatever the number of shapes. For
+a live viewer whose robot Pinocchio's ``MeshcatVisualizer`` loaded, the animation drives that
+visualizer's own nodes, ``<root>/visuals/<geometry name>``, one clip per shape.
 """
 
 from __future__ import annotations
@@ -214,6 +217,26 @@ def _placements(robot: RobotModel, visual: pin.GeometryModel, q: np.ndarray) -> 
     return out
 
 
+def _bodies(robot: RobotModel, visual: pin.GeometryModel) -> dict[int, str]:
+    """``{joint id: link name}`` of the bodies that carry visual shapes, in the model's order."""
+    out: dict[int, str] = {}
+    for geom in visual.geometryObjects:
+        out.setdefault(int(geom.parentJoint), robot.model.frames[geom.parentFrame].name)
+    return dict(sorted(out.items()))
+
+
+def _joint_placements(robot: RobotModel, joints: list[int], q: np.ndarray) -> np.ndarray:
+    """(N, J, 4, 4) world placements of the given joints along the configurations q."""
+    model = robot.model
+    data = model.createData()
+    out = np.empty((q.shape[0], len(joints), 4, 4))
+    for k, qk in enumerate(q):
+        pin.forwardKinematics(model, data, qk)
+        for j, jid in enumerate(joints):
+            out[k, j] = data.oMi[jid].homogeneous
+    return out
+
+
 def _quaternions_xyzw(R: np.ndarray) -> np.ndarray:
     """(N, 4) quaternions (x, y, z, w) — three.js order — of (N, 3, 3) rotations."""
     quats = np.array([pin.Quaternion(Rk).coeffs() for Rk in R])
@@ -388,7 +411,7 @@ def _framing_distance(radius: float) -> float:
 
 
 def camera_view(trajectory: Trajectory, camera: Camera = "follow",
-                root: str = DEFAULT_ROOT, chassis_geometry: str = "base_link_0") -> CameraView:
+                root: str = DEFAULT_ROOT, chassis_node: str = "bodies/base_link") -> CameraView:
     """The starting view of :func:`animation_html`.
 
     ``"follow"`` (the default) frames the robot at the first sample: it looks at the centre of
@@ -412,7 +435,7 @@ def camera_view(trajectory: Trajectory, camera: Camera = "follow",
         return CameraView(target, target + distance * direction)
     target, radius = robot_sphere(trajectory)
     return CameraView(target, target + _framing_distance(radius) * direction,
-                      f"/{root}/visuals/{chassis_geometry}")
+                      f"/{root}/{chassis_node}")
 
 
 def _live_camera_commands(trajectory: Trajectory) -> list[dict[str, Any]]:
@@ -459,8 +482,10 @@ def scene_commands(
         terrain: The ground to draw; ``None`` fits a plane through the ground points.
         loop: Repeat the animation forever (else play once).
         root: Meshcat node under which the robot is drawn.
-        include_robot: Also emit the ``set_object`` commands of the nine bars (a live viewer
-            whose robot Pinocchio's ``MeshcatVisualizer`` loaded passes ``False``).
+        include_robot: Draw the nine bars as nodes ``<root>/bodies/<link>`` (animated) holding
+            their shapes; ``False`` (for a live viewer whose robot Pinocchio's
+            ``MeshcatVisualizer`` loaded) animates that visualizer's nodes
+            ``<root>/visuals/<geometry name>`` instead.
         markers: Significant points (1–17) drawn as small spheres; default the contact points
             10–13.
 
@@ -471,7 +496,6 @@ def scene_commands(
     visual = _visual_model(robot)
     idx = keyframe_indices(trajectory.t, fps, max_frames)
     times = (trajectory.t[idx] - trajectory.t[0]).tolist()
-    placements = _placements(robot, visual, trajectory.q[idx])
     pos = trajectory.table[:, 0, :, :3]
     cmds: list[dict[str, Any]] = []
 
@@ -491,14 +515,28 @@ def scene_commands(
 
     # Bodies and contact points, placed at the first keyframe.
     clips: dict[MeshcatPath, AnimationClip] = {}
-    for g, geom in enumerate(visual.geometryObjects):
-        node = _path(_node_name(root, geom.name))
-        if include_robot:
+    if include_robot:
+        # One animated node per body; its shapes are children at their fixed placements in it.
+        bodies = _bodies(robot, visual)
+        body_poses = _joint_placements(robot, list(bodies), trajectory.q[idx])
+        for k, link in enumerate(bodies.values()):
+            node = _path(f"{root}/bodies/{link}")
+            cmds.append(SetTransform(body_poses[0, k], node).lower())
+            clips[node] = _clip(times, body_poses[:, k, :3, 3],
+                                _quaternions_xyzw(body_poses[:, k, :3, :3]), link)
+        for geom in visual.geometryObjects:
+            node = _path(f"{root}/bodies/{bodies[geom.parentJoint]}/{geom.name}")
             obj, matrix = _geometry_object(geom)
             cmds.append(_set_object(obj, node, matrix))
-        cmds.append(SetTransform(placements[0, g], node).lower())
-        clips[node] = _clip(times, placements[:, g, :3, 3],
-                            _quaternions_xyzw(placements[:, g, :3, :3]), geom.name)
+            cmds.append(SetTransform(geom.placement.homogeneous, node).lower())
+    else:
+        # The nodes Pinocchio's MeshcatVisualizer loaded: one per shape.
+        placements = _placements(robot, visual, trajectory.q[idx])
+        for g, geom in enumerate(visual.geometryObjects):
+            node = _path(_node_name(root, geom.name))
+            cmds.append(SetTransform(placements[0, g], node).lower())
+            clips[node] = _clip(times, placements[:, g, :3, 3],
+                                _quaternions_xyzw(placements[:, g, :3, :3]), geom.name)
     if any(not 1 <= int(i) <= 17 for i in markers):
         raise InputError(f"marker points must be in 1..17, got {list(markers)}", name="markers")
     sphere = mg.Sphere(CONTACT_RADIUS)
@@ -607,10 +645,9 @@ def animation_html(
     """The standalone HTML animation of a trajectory, as text (see :func:`export_html`)."""
     cmds = scene_commands(robot, trajectory, fps=fps, max_frames=max_frames, terrain=terrain,
                           loop=loop, markers=markers)
-    visual = _visual_model(robot)
-    on_root = [g.name for g in visual.geometryObjects if g.parentJoint == 1]  # free flyer
+    bodies = _bodies(robot, _visual_model(robot))
     view = camera_view(trajectory, camera, DEFAULT_ROOT,
-                       on_root[0] if on_root else visual.geometryObjects[0].name)
+                       f"bodies/{bodies.get(1, next(iter(bodies.values())))}")  # 1: free flyer
     bundle = meshcat_bundle()
     if "</script" in bundle.lower():  # would end the inline <script> element early
         raise RuntimeError("meshcat's bundle contains '</script' and cannot be inlined")

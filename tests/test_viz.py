@@ -28,6 +28,7 @@ from typing import Any, ClassVar
 import numpy as np
 import pinocchio as pin
 import pytest
+from scipy.spatial.transform import Rotation
 
 import robotnik_pin
 from robotnik_pin.cases import case_motion
@@ -161,12 +162,25 @@ def test_keyframe_indices(viz):
 def test_scene_objects_follow_the_urdf(viz, exported, robot_geom):
     cmds = _decode_scene(exported.read_text())
     objects = _by_type(cmds, "set_object")
-    robot_nodes = {p: c for p, c in objects.items() if p.startswith("/robotnik/visuals/")}
+    robot_nodes = {p: c for p, c in objects.items() if p.startswith("/robotnik/bodies/")}
     visual = robot_geom.visual_model
-    urdf_visuals = ET.parse(robot_geom.urdf_path).getroot().findall("link/visual")
-    assert len(robot_nodes) == visual.ngeoms == len(urdf_visuals) > 9
+    links = ET.parse(robot_geom.urdf_path).getroot().findall("link")
+    expected = {f"/robotnik/bodies/{link.get('name')}/{link.get('name')}_{k}": v
+                for link in links for k, v in enumerate(link.findall("visual"))}
+    assert set(robot_nodes) == set(expected) and visual.ngeoms == len(expected) > 9
+    # Each shape sits in its body's node at the URDF element's origin (rpy: fixed axes x-y-z).
+    transforms = _by_type(cmds, "set_transform")
+    for path, element in expected.items():
+        origin = element.find("origin")
+        T = np.eye(4)
+        T[:3, :3] = Rotation.from_euler("xyz", [float(v) for v in origin.get("rpy").split()]
+                                        ).as_matrix()
+        T[:3, 3] = [float(v) for v in origin.get("xyz").split()]
+        got = np.array(transforms[path]["matrix"]).reshape(4, 4, order="F")
+        np.testing.assert_allclose(got, T, atol=1e-6)  # float32
     for geom in visual.geometryObjects:
-        obj = robot_nodes[f"/robotnik/visuals/{geom.name}"]["object"]
+        link = robot_geom.model.frames[geom.parentFrame].name
+        obj = robot_nodes[f"/robotnik/bodies/{link}/{geom.name}"]["object"]
         (g,) = obj["geometries"]
         (mat,) = obj["materials"]
         rgb = [int(c * 255) for c in geom.meshColor[:3]]
@@ -183,7 +197,8 @@ def test_scene_objects_follow_the_urdf(viz, exported, robot_geom):
             np.testing.assert_allclose([g["width"], g["height"], g["depth"]],
                                        2 * geom.geometry.halfSide, rtol=1e-6)
             np.testing.assert_allclose(matrix, np.eye(4))
-    chassis = robot_nodes["/robotnik/visuals/base_link_0"]["object"]["materials"][0]["color"]
+    chassis = robot_nodes["/robotnik/bodies/base_link/base_link_0"]["object"]["materials"][0][
+        "color"]
     assert chassis == 0xD85419  # rgba 0.85 0.33 0.10
     contacts = [p for p in objects if p.startswith("/robotnik/contacts/")]
     assert sorted(contacts) == [f"/robotnik/contacts/point_{i}" for i in (10, 11, 12, 13)]
@@ -203,16 +218,15 @@ def test_animation_keyframes_are_the_kinematics(exported, robot_geom, case_c):
     (anim,) = [c for c in cmds if c["type"] == "set_animation"]
     assert anim["options"]["play"] and anim["options"]["repetitions"] == float("inf")
     clips = {a["path"]: a["clip"] for a in anim["animations"]}
-    # every visual shape of the nine bars, and the four contact points
-    assert len(clips) == robot_geom.visual_model.ngeoms + 4
+    assert len(clips) == 13  # nine bodies (each holding its shapes) and four contact points
 
     def track(path: str, name: str) -> tuple[np.ndarray, np.ndarray]:
         (tr,) = [t for t in clips[path]["tracks"] if t["name"] == "." + name]
         return (np.array([k["time"] for k in tr["keys"]]),
                 np.array([k["value"] for k in tr["keys"]]))
 
-    times, chassis = track("/robotnik/visuals/base_link_0", "position")
-    assert clips["/robotnik/visuals/base_link_0"]["fps"] == 1  # key times in seconds
+    times, chassis = track("/robotnik/bodies/base_link", "position")
+    assert clips["/robotnik/bodies/base_link"]["fps"] == 1  # key times in seconds
     assert times.size == 251 and times[0] == 0 and times[-1] == pytest.approx(10.0)
     idx = np.rint(times / case_c.dt).astype(int)
     np.testing.assert_allclose(chassis, case_c.table[idx, 0, 0, :3], atol=1e-5)  # float32
@@ -220,20 +234,23 @@ def test_animation_keyframes_are_the_kinematics(exported, robot_geom, case_c):
         _, p = track(f"/robotnik/contacts/point_{i}", "position")
         np.testing.assert_allclose(p, case_c.table[idx, 0, i - 1, :3], atol=1e-5)
     objects = _by_type(cmds, "set_object")
+    transforms = _by_type(cmds, "set_transform")
     data = robot_geom.model.createData()
     for c in robot_geom.corners:
-        path = f"/robotnik/visuals/{c.corner.wheel_link}_0"
+        path = f"/robotnik/bodies/{c.corner.wheel_link}"
+        tyre = f"{path}/{c.corner.wheel_link}_0"
         _, pos = track(path, "position")
         _, quat = track(path, "quaternion")
         np.testing.assert_allclose(pos, case_c.table[idx, 0, c.corner.wheel - 1, :3], atol=1e-5)
-        matrix = np.array(objects[path]["object"]["object"]["matrix"]).reshape(4, 4, order="F")
+        matrix = np.array(objects[tyre]["object"]["object"]["matrix"]).reshape(4, 4, order="F")
+        fixed = np.array(transforms[tyre]["matrix"]).reshape(4, 4, order="F")  # in the body
         jid = robot_geom.model.getJointId(c.corner.wheel_joint)
         for k in (0, 100, 250):
             pin.forwardKinematics(robot_geom.model, data, case_c.q[idx[k]])
             axle = data.oMi[jid].rotation[:, 1]  # the wheel turns about its joint's y
             x, y, z, w = quat[k]
             R = pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()
-            cylinder_axis = R @ matrix[:3, :3] @ [0.0, 1.0, 0.0]  # three.js axis, world
+            cylinder_axis = R @ fixed[:3, :3] @ matrix[:3, :3] @ [0.0, 1.0, 0.0]  # world
             assert abs(cylinder_axis @ axle) == pytest.approx(1.0, abs=1e-5)
 
 
@@ -262,13 +279,13 @@ def test_camera_views(viz, robot_geom, case_c):
     assert overview.target[2] == pytest.approx(0.0, abs=1e-9) and overview.follow is None
     assert overview.position[2] > 2.0  # above, looking down on the path
     follow = viz.camera_view(case_c, "follow")
-    assert follow.follow == "/robotnik/visuals/base_link_0"
+    assert follow.follow == "/robotnik/bodies/base_link"
     default = viz.camera_view(case_c)
     assert default.follow == follow.follow
     np.testing.assert_array_equal(default.position, follow.position)
     page = viz.animation_html(robot_geom, case_c, camera="follow", fps=2)
     m = re.search(r'<script type="application/json" id="robotnik-view">(.*?)</script>', page)
-    assert json.loads(m.group(1))["follow"] == "/robotnik/visuals/base_link_0"
+    assert json.loads(m.group(1))["follow"] == "/robotnik/bodies/base_link"
     with pytest.raises(InputError, match="camera"):
         viz.animation_html(robot_geom, case_c, camera="sideways")
 
@@ -339,7 +356,8 @@ def test_robot_loaded_without_geometry_works(viz, case_c):
     bare = load_robot()
     assert bare.visual_model is None
     cmds = viz.scene_commands(bare, case_c, fps=2)
-    assert sum(p.startswith("/robotnik/visuals/") for p in _by_type(cmds, "set_object")) == 9
+    n_visuals = len(ET.parse(bare.urdf_path).getroot().findall("link/visual"))
+    assert sum(p.startswith("/robotnik/bodies/") for p in _by_type(cmds, "set_object")) == n_visuals
 
 
 # --------------------------------------------------------------------------------------------------
@@ -661,7 +679,7 @@ LOCAL_SCHEMES = ("file:", "data:", "blob:", "about:")
 @needs_meshcat
 @pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed "
                     "(apt-get install chromium); the browser test needs /usr/bin/chromium")
-def test_export_renders_offline_in_chromium(exported, tmp_path):
+def test_export_renders_offline_in_chromium(exported, case_c, tmp_path):
     """Open the export from file:// in headless Chromium with the network shut.
 
     (a) WebGL drew the robot: the screenshot is not blank and shows the chassis orange, which
@@ -690,7 +708,11 @@ def test_export_renders_offline_in_chromium(exported, tmp_path):
         browser.call("Page.navigate", {"url": exported.as_uri()}, sess)
         browser.wait_event("Page.loadEventFired", timeout=30)
         assert browser.evaluate(sess, "document.body.getAttribute('data-robotnik-commands')")
-        target = browser.evaluate(sess, "robotnikViewer.controls.target.toArray()")
+        aim = browser.evaluate(sess, """(() => {
+            const v = robotnikViewer, p = new MeshCat.THREE.Vector3();
+            v.scene_tree.find(['robotnik', 'bodies', 'base_link']).object.getWorldPosition(p);
+            return [v.controls.target.toArray(), v.camera.position.toArray(), p.toArray()];
+            })()""")
         gl = browser.evaluate(sess, """(() => {
             const gl = document.querySelector('#meshcat-pane canvas').getContext('webgl2');
             const info = gl && gl.getExtension('WEBGL_debug_renderer_info');
@@ -726,8 +748,16 @@ def test_export_renders_offline_in_chromium(exported, tmp_path):
     assert "SwiftShader" in str(gl) or "ANGLE" in str(gl), gl
     view = json.loads(re.search(r'id="robotnik-view">(.*?)</script>',
                                 exported.read_text()).group(1))
-    x, y, z = view["target"]
-    np.testing.assert_allclose(target, [x, z, -y], atol=1e-6)  # the page aimed the camera
+    # The page aimed the camera, and it follows the chassis: camera − target as exported, and
+    # the target keeps its offset from the chassis node (three.js y-up: (x, y, z) ↦ (x, z, −y)).
+    def y_up(v):
+        return np.array([v[0], v[2], -v[1]])
+
+    target, camera, chassis = (np.array(a) for a in aim)
+    offset = np.array(view["position"]) - np.array(view["target"])
+    np.testing.assert_allclose(camera - target, y_up(offset), atol=1e-5)
+    start_offset = np.array(view["target"]) - case_c.table[0, 0, 0, :3]
+    np.testing.assert_allclose(target - chassis, y_up(start_offset), atol=0.05)
     orange = chassis_orange_pixels(shot)
     assert orange >= 300, f"only {orange} chassis-orange pixels"
     assert chassis_orange_pixels(hidden) < 0.05 * orange, "the orange is not the robot's"
@@ -781,8 +811,9 @@ def test_live_viewer(viz, robot_geom, case_c):
         objects = {c["path"] for c in stored if c["type"] == "set_object"}
         (anim,) = [c for c in stored if c["type"] == "set_animation"]
         targets = {a["path"] for a in anim["animations"]}
-        assert len(targets) == 13 and targets <= objects  # it moves what Pinocchio loaded
-        assert sum("/visuals/" in t for t in targets) == 9
+        n_shapes = robot_geom.visual_model.ngeoms
+        assert len(targets) == n_shapes + 4 and targets <= objects  # what Pinocchio loaded
+        assert sum("/visuals/" in t for t in targets) == n_shapes
         zmq_url = viewer.visualizer.viewer.window.zmq_url
         assert viz.view_trajectory(robot_geom, case_c, zmq_url=zmq_url) == url
     finally:
