@@ -11,6 +11,11 @@ Frames (chassis frame = frame of bar 1, origin at the chassis CM, x forward, y l
 - rocker frame: origin at C, rotated by ``RotY(-α)`` so that its x axis points from B to C; B is at
   ``(-BC, 0, 0)`` and the rocker CM (points 2–5) at ``(-BC/2, 0, 0)``;
 - wheel frame: origin at B, rotated back by ``RotY(+α)``, so that at rest it is parallel to the chassis.
+
+B and C lie in the wheel plane ``y = ±a/2``: the joints turn about y, so their lateral place does not
+enter the kinematics. What is *drawn* (the URDF's visual and collision shapes) puts the rocker's arm
+in a plane outboard of the tyre, ``y = ±(a/2 + urdf_build.arm_offset(p))``, from C to B, and carries
+the pivot C to the body's side face with a bracket; see :mod:`robotnik_pin.urdf_build`.
 """
 
 from __future__ import annotations
