@@ -22,8 +22,11 @@ placements come from Pinocchio forward kinematics of ``trajectory.q`` followed b
 ``pin.updateGeometryPlacements`` on the visual model. URDF cylinders have their axis along their
 local z, three.js cylinders along y: each cylinder carries the fixed rotation RotX(+π/2) (three.js
 y ↦ URDF z) as its object matrix, the rotation Pinocchio's ``MeshcatVisualizer`` applies too.
-Meshcat paths of the bodies are ``<root>/visuals/<geometry name>`` — the names Pinocchio's
-visualizer uses — so an animation built here drives a model loaded by either.
+In the standalone page each body (link) is one animated node ``<root>/bodies/<link>``, placed at
+its joint's world placement, and its shapes are its children ``<root>/bodies/<link>/<geometry
+name>`` at their fixed placements in it: nine animation clips, whatever the number of shapes. For
+a live viewer whose robot Pinocchio's ``MeshcatVisualizer`` loaded, the animation drives that
+visualizer's own nodes, ``<root>/visuals/<geometry name>``, one clip per shape.
 """
 
 from __future__ import annotations
@@ -74,6 +77,7 @@ __all__ = [
     "iframe_html",
     "keyframe_indices",
     "meshcat_bundle",
+    "robot_sphere",
     "scene_commands",
     "start_viewer",
     "view_trajectory",
@@ -210,6 +214,26 @@ def _placements(robot: RobotModel, visual: pin.GeometryModel, q: np.ndarray) -> 
         pin.updateGeometryPlacements(model, data, visual, gdata)
         for g in range(visual.ngeoms):
             out[k, g] = gdata.oMg[g].homogeneous
+    return out
+
+
+def _bodies(robot: RobotModel, visual: pin.GeometryModel) -> dict[int, str]:
+    """``{joint id: link name}`` of the bodies that carry visual shapes, in the model's order."""
+    out: dict[int, str] = {}
+    for geom in visual.geometryObjects:
+        out.setdefault(int(geom.parentJoint), robot.model.frames[geom.parentFrame].name)
+    return dict(sorted(out.items()))
+
+
+def _joint_placements(robot: RobotModel, joints: list[int], q: np.ndarray) -> np.ndarray:
+    """(N, J, 4, 4) world placements of the given joints along the configurations q."""
+    model = robot.model
+    data = model.createData()
+    out = np.empty((q.shape[0], len(joints), 4, 4))
+    for k, qk in enumerate(q):
+        pin.forwardKinematics(model, data, qk)
+        for j, jid in enumerate(joints):
+            out[k, j] = data.oMi[jid].homogeneous
     return out
 
 
@@ -361,15 +385,42 @@ class CameraView:
 
 CAMERA_FOV = 75.0  # degrees, vertical field of view of meshcat's default camera
 CAMERA_DIRECTION = np.array([-0.55, -0.75, 0.55])  # from the target: behind, right, above
+ROBOT_MARGIN = 0.15  # m, added to the significant points' extent to cover body, tyres and arms
+ROBOT_FILL = 0.8  # share of the vertical field of view the robot's bounding sphere spans
 
 
-def camera_view(trajectory: Trajectory, camera: Camera = "overview",
-                root: str = DEFAULT_ROOT, chassis_geometry: str = "base_link_0") -> CameraView:
+def robot_sphere(trajectory: Trajectory, k: int = 0) -> tuple[np.ndarray, float]:
+    """A sphere around the robot at sample ``k``, in the world frame.
+
+    Its centre is the middle of the bounding box of the 17 significant points (the CMs, the
+    axles, and the contact points on the tyres and on the ground); its radius is the box's
+    half-diagonal plus :data:`ROBOT_MARGIN`, which covers the body's ends, the tyres' tops and
+    the rocker arms outboard of the tyres.
+
+    Returns:
+        (centre (3,) in m, radius in m).
+    """
+    pts = trajectory.table[k, 0, :, :3]
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    return (lo + hi) / 2, 0.5 * float(np.linalg.norm(hi - lo)) + ROBOT_MARGIN
+
+
+def _framing_distance(radius: float) -> float:
+    """Camera distance at which a sphere of ``radius`` spans :data:`ROBOT_FILL` of the view (m)."""
+    return radius / math.sin(ROBOT_FILL * math.radians(CAMERA_FOV / 2))
+
+
+def camera_view(trajectory: Trajectory, camera: Camera = "follow",
+                root: str = DEFAULT_ROOT, chassis_node: str = "bodies/base_link") -> CameraView:
     """The starting view of :func:`animation_html`.
 
-    ``"overview"`` looks at the middle of the path of rod 1 from far enough to see all of it;
-    ``"follow"`` looks at the chassis from 2.6 m and moves with it (the page moves the camera
-    and its orbit target by the chassis' displacement every frame, so orbiting still works).
+    ``"follow"`` (the default) frames the robot at the first sample: it looks at the centre of
+    :func:`robot_sphere` from the distance at which that sphere spans :data:`ROBOT_FILL` of the
+    vertical field of view (about 1.4 m for the shipped robot), and moves with the chassis (the
+    page moves the camera and its orbit target by the chassis' displacement every frame, so
+    orbiting still works). ``"overview"`` looks at the middle of the path of rod 1 from far
+    enough to see all of it. Both look along :data:`CAMERA_DIRECTION` (from behind, right and
+    above).
     """
     if camera not in ("overview", "follow"):
         raise InputError(f"must be 'overview' or 'follow', got {camera!r}", name="camera")
@@ -382,20 +433,22 @@ def camera_view(trajectory: Trajectory, camera: Camera = "overview",
         radius = 0.5 * float(np.linalg.norm(hi[:2] - lo[:2])) + 1.0
         distance = 0.8 * radius / math.sin(math.radians(CAMERA_FOV / 2))
         return CameraView(target, target + distance * direction)
-    target = chassis[0].copy()
-    return CameraView(target, target + 2.6 * direction, f"/{root}/visuals/{chassis_geometry}")
+    target, radius = robot_sphere(trajectory)
+    return CameraView(target, target + _framing_distance(radius) * direction,
+                      f"/{root}/{chassis_node}")
 
 
 def _live_camera_commands(trajectory: Trajectory) -> list[dict[str, Any]]:
     """Camera position for a meshcat server's viewer, whose camera always looks at the origin.
 
-    Meshcat 0.3 has no command to move the orbit target, so the camera is only placed, far
-    enough along :data:`CAMERA_DIRECTION` to see the whole path around the origin. Its parent
-    frame is three.js' y-up world: (x, y, z) ↦ (x, z, −y).
+    Meshcat 0.3 has no command to move the orbit target, so the camera is only placed along
+    :data:`CAMERA_DIRECTION`, far enough to frame the robot at the first sample: at the
+    distance of :func:`camera_view`'s ``"follow"`` view when the robot starts at the origin (all
+    of the paper's cases do), farther by the start's horizontal distance from the origin
+    otherwise. Its parent frame is three.js' y-up world: (x, y, z) ↦ (x, z, −y).
     """
-    pts = trajectory.table[:, 0, 0, :3]
-    reach = float(np.max(np.linalg.norm(pts[:, :2], axis=1))) + 1.0
-    distance = 0.9 * reach / math.sin(math.radians(CAMERA_FOV / 2))
+    centre, radius = robot_sphere(trajectory)
+    distance = _framing_distance(radius + float(np.linalg.norm(centre[:2])))
     p = distance * CAMERA_DIRECTION / np.linalg.norm(CAMERA_DIRECTION)
     return [SetProperty("position", [float(p[0]), float(p[2]), float(-p[1])],
                         _path("Cameras/default/rotated/<object>")).lower()]
@@ -429,8 +482,10 @@ def scene_commands(
         terrain: The ground to draw; ``None`` fits a plane through the ground points.
         loop: Repeat the animation forever (else play once).
         root: Meshcat node under which the robot is drawn.
-        include_robot: Also emit the ``set_object`` commands of the nine bars (a live viewer
-            whose robot Pinocchio's ``MeshcatVisualizer`` loaded passes ``False``).
+        include_robot: Draw the nine bars as nodes ``<root>/bodies/<link>`` (animated) holding
+            their shapes; ``False`` (for a live viewer whose robot Pinocchio's
+            ``MeshcatVisualizer`` loaded) animates that visualizer's nodes
+            ``<root>/visuals/<geometry name>`` instead.
         markers: Significant points (1–17) drawn as small spheres; default the contact points
             10–13.
 
@@ -441,7 +496,6 @@ def scene_commands(
     visual = _visual_model(robot)
     idx = keyframe_indices(trajectory.t, fps, max_frames)
     times = (trajectory.t[idx] - trajectory.t[0]).tolist()
-    placements = _placements(robot, visual, trajectory.q[idx])
     pos = trajectory.table[:, 0, :, :3]
     cmds: list[dict[str, Any]] = []
 
@@ -461,14 +515,28 @@ def scene_commands(
 
     # Bodies and contact points, placed at the first keyframe.
     clips: dict[MeshcatPath, AnimationClip] = {}
-    for g, geom in enumerate(visual.geometryObjects):
-        node = _path(_node_name(root, geom.name))
-        if include_robot:
+    if include_robot:
+        # One animated node per body; its shapes are children at their fixed placements in it.
+        bodies = _bodies(robot, visual)
+        body_poses = _joint_placements(robot, list(bodies), trajectory.q[idx])
+        for k, link in enumerate(bodies.values()):
+            node = _path(f"{root}/bodies/{link}")
+            cmds.append(SetTransform(body_poses[0, k], node).lower())
+            clips[node] = _clip(times, body_poses[:, k, :3, 3],
+                                _quaternions_xyzw(body_poses[:, k, :3, :3]), link)
+        for geom in visual.geometryObjects:
+            node = _path(f"{root}/bodies/{bodies[geom.parentJoint]}/{geom.name}")
             obj, matrix = _geometry_object(geom)
             cmds.append(_set_object(obj, node, matrix))
-        cmds.append(SetTransform(placements[0, g], node).lower())
-        clips[node] = _clip(times, placements[:, g, :3, 3],
-                            _quaternions_xyzw(placements[:, g, :3, :3]), geom.name)
+            cmds.append(SetTransform(geom.placement.homogeneous, node).lower())
+    else:
+        # The nodes Pinocchio's MeshcatVisualizer loaded: one per shape.
+        placements = _placements(robot, visual, trajectory.q[idx])
+        for g, geom in enumerate(visual.geometryObjects):
+            node = _path(_node_name(root, geom.name))
+            cmds.append(SetTransform(placements[0, g], node).lower())
+            clips[node] = _clip(times, placements[:, g, :3, 3],
+                                _quaternions_xyzw(placements[:, g, :3, :3]), geom.name)
     if any(not 1 <= int(i) <= 17 for i in markers):
         raise InputError(f"marker points must be in 1..17, got {list(markers)}", name="markers")
     sphere = mg.Sphere(CONTACT_RADIUS)
@@ -569,7 +637,7 @@ def animation_html(
     fps: float = 25.0,
     max_frames: int = 2000,
     terrain: Terrain | None = None,
-    camera: Camera = "overview",
+    camera: Camera = "follow",
     loop: bool = True,
     title: str | None = None,
     markers: Sequence[int] = CONTACT_POINTS,
@@ -577,10 +645,9 @@ def animation_html(
     """The standalone HTML animation of a trajectory, as text (see :func:`export_html`)."""
     cmds = scene_commands(robot, trajectory, fps=fps, max_frames=max_frames, terrain=terrain,
                           loop=loop, markers=markers)
-    visual = _visual_model(robot)
-    on_root = [g.name for g in visual.geometryObjects if g.parentJoint == 1]  # free flyer
+    bodies = _bodies(robot, _visual_model(robot))
     view = camera_view(trajectory, camera, DEFAULT_ROOT,
-                       on_root[0] if on_root else visual.geometryObjects[0].name)
+                       f"bodies/{bodies.get(1, next(iter(bodies.values())))}")  # 1: free flyer
     bundle = meshcat_bundle()
     if "</script" in bundle.lower():  # would end the inline <script> element early
         raise RuntimeError("meshcat's bundle contains '</script' and cannot be inlined")
@@ -606,7 +673,7 @@ def export_html(
     fps: float = 25.0,
     max_frames: int = 2000,
     terrain: Terrain | None = None,
-    camera: Camera = "overview",
+    camera: Camera = "follow",
     loop: bool = True,
     title: str | None = None,
     markers: Sequence[int] = CONTACT_POINTS,
@@ -626,7 +693,8 @@ def export_html(
         max_frames: Upper bound on the number of keyframes (bounds the file size: about
             1 kB per keyframe, over a fixed ~1.07 MB of viewer, robot, ground and paths).
         terrain: The ground to draw; ``None`` fits a plane through the ground points.
-        camera: ``"overview"`` (the whole path) or ``"follow"`` (the chassis).
+        camera: ``"follow"`` (frames the robot and moves with it) or ``"overview"`` (the
+            whole path); see :func:`camera_view`.
         loop: Repeat the animation forever.
         title: Page title; default the trajectory's name.
         markers: Significant points drawn as spheres (default the contact points 10–13).
