@@ -8,24 +8,36 @@ Subcommands:
   ``_path.png``.
 - ``view CASE`` — solve a case and play it in a live meshcat viewer (prints its URL).
 - ``report [--out DIR] [--quick]`` — execute the notebooks and build the HTML reports.
-- ``equations [--mode CODE] [--json]`` — the 102-variable formulation's equation breakdown.
-- ``urdf [-p FILE] [-o FILE]`` — generate the URDF from a parameter file.
-- ``modes`` — list the paper's driving modes and which are implemented.
+- ``equations [--mode CODE] [--json]`` — the 102-variable formulation's equation breakdown and
+  the names of the 102 variables.
+- ``urdf [-p FILE] [-o FILE]`` — generate the URDF from a parameter file (to stdout without
+  ``-o``); ``urdf --update-shipped`` regenerates the URDF shipped in the package (maintainers).
+- ``modes`` — list the paper's driving modes, sorted by code, and which are implemented.
 
-Errors of the project's own type print one line ``robotnik-pin: error: …`` and exit with status 2;
-outputs are written only after a successful run, atomically.
+``case`` and ``run`` take ``--max-configurations N`` (the run size limit,
+:mod:`robotnik_pin.limits`) and ``--quiet``; ``case``, ``run`` and ``report`` show a progress bar
+(tqdm, on stderr) when stderr is a terminal, unless ``--quiet``.
+
+Every bad input ends in one line ``robotnik-pin: error: …`` on stderr naming the option, key or
+path and the reason, and exit status 2: errors of the project's own type and the parser's own.
+Inputs are checked first, then the output folder (created if missing, probed for writing, output
+names not taken by directories), and only then is anything solved; outputs are written only after a
+successful run, atomically. A closed stdout (``robotnik-pin equations | head -2``) ends the command
+quietly.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NoReturn
 
-from .exceptions import RobotnikError
+from .exceptions import OutputError, RobotnikError
 
 if TYPE_CHECKING:
     from .trajectory import Trajectory
@@ -33,30 +45,85 @@ if TYPE_CHECKING:
 __all__ = ["main"]
 
 
-class Progress:
-    """A one-line progress bar on stderr (only when stderr is a terminal, unless forced)."""
+PROG = "robotnik-pin"
 
-    def __init__(self, label: str, enabled: bool | None = None) -> None:
-        self.label = label
-        self.enabled = sys.stderr.isatty() if enabled is None else enabled
-        self._last = 0.0
-        self._start = time.perf_counter()
 
-    def __call__(self, k: int, n: int) -> None:
-        """Report k of n done."""
-        if not self.enabled:
-            return
-        now = time.perf_counter()
-        if k < n and now - self._last < 0.1:
-            return
-        self._last = now
-        width = 30
-        filled = int(width * k / n)
-        sys.stderr.write(f"\r{self.label} [{'#' * filled}{'.' * (width - filled)}] "
-                         f"{k}/{n} {now - self._start:5.1f} s")
-        if k == n:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line ``robotnik-pin: error: …``, exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        """Print the one-line error (naming the option) and exit with status 2."""
+        self.exit(2, f"{PROG}: error: {message} (see '{self.prog} --help')\n")
+
+
+@contextlib.contextmanager
+def progress_bar(label: str, quiet: bool = False) -> Iterator[Callable[[int, int], None]]:
+    """A ``progress(k, n)`` callback that drives a tqdm bar on stderr.
+
+    The bar shows only when stderr is a terminal (tqdm's ``disable=None``) and not ``quiet``; it
+    is created at the first call (when ``n`` is known) and closed when the block ends.
+
+    Args:
+        label: Text before the bar.
+        quiet: Never show anything.
+    """
+    from tqdm import tqdm
+
+    bars: list[tqdm] = []
+
+    def progress(k: int, n: int) -> None:
+        if not bars:
+            bars.append(tqdm(total=n, desc=label, unit="conf", file=sys.stderr,
+                             disable=True if quiet else None, dynamic_ncols=True))
+        bars[0].update(k - bars[0].n)
+
+    try:
+        yield progress
+    finally:
+        for bar in bars:
+            bar.close()
+
+
+def _max_configurations(text: str) -> int:
+    try:
+        value = float(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from exc
+    if not (value >= 1 and value < float("inf")) or value != int(value):
+        raise argparse.ArgumentTypeError(f"must be a positive whole number, got {text}")
+    return int(value)
+
+
+@contextlib.contextmanager
+def _output_folder(path: Path, files: Sequence[str], option: str = "--out") -> Iterator[Path]:
+    """Check (and create) the output folder before a solve; remove what was created on failure.
+
+    The folders this call creates (``path`` and missing parents) are removed again if the block
+    fails and they are still empty, so that a failed run leaves nothing behind.
+    """
+    from .io import prepare_output_dir
+
+    created = []
+    for folder in (path, *path.parents):
+        if folder.exists() or folder.is_symlink():
+            break
+        created.append(folder)
+    folder = prepare_output_dir(path, option=option, files=files)
+    try:
+        yield folder
+    except BaseException:
+        for made in created:
+            with contextlib.suppress(OSError):
+                made.rmdir()
+        raise
+
+
+def _check_parquet(args: argparse.Namespace) -> None:
+    import importlib.util
+
+    if args.parquet and importlib.util.find_spec("pyarrow") is None:
+        raise RobotnikError("--parquet: Parquet output needs pyarrow: "
+                            "pip install 'robotnik_pin[parquet]'")
 
 
 def _positive(text: str) -> float:
@@ -82,9 +149,19 @@ def _robot(args: argparse.Namespace, with_geometry: bool = False):
 def _case_times(spec, args: argparse.Namespace):
     from .trajectory import time_grid
 
+    limit = getattr(args, "max_configurations", None)
     if spec.name == "D":
-        return spec.times(args.dt)
-    return time_grid(spec.duration, args.dt)
+        return spec.times(args.dt, max_configurations=limit)
+    return time_grid(spec.duration, args.dt, max_configurations=limit)
+
+
+def _output_names(stem: str, *, path_png: bool, parquet: bool) -> list[str]:
+    names = [f"{stem}.csv", f"{stem}.png"]
+    if path_png:
+        names.append(f"{stem}_path.png")
+    if parquet:
+        names.append(f"{stem}.parquet")
+    return names
 
 
 def _path_xy(motion):
@@ -108,6 +185,7 @@ def _cmd_case(args: argparse.Namespace) -> int:
     from .outputs import write_trajectory_outputs
     from .trajectory import simulate
 
+    _check_parquet(args)
     robot = _robot(args)
     spec = case_motion(args.case, robot.params, duration=args.duration, velocity=args.velocity,
                        radius=args.radius)
@@ -118,12 +196,14 @@ def _cmd_case(args: argparse.Namespace) -> int:
         from .paper_formulation import simulate_paper
 
         solver = simulate_paper
-    traj = solver(robot, spec.motion, times, name=stem,
-                  progress=Progress(f"case {spec.name} ({args.formulation})"))
     path_xy = _path_xy(spec.motion) if spec.name == "D" else None
-    paths = write_trajectory_outputs(traj, args.out, stem, title=spec.title,
-                                     panel=spec.name.lower(), path_xy=path_xy,
-                                     parquet=args.parquet)
+    names = _output_names(stem, path_png=path_xy is not None, parquet=args.parquet)
+    with (_output_folder(args.out, names),
+          progress_bar(f"case {spec.name} ({args.formulation})", args.quiet) as progress):
+        traj = solver(robot, spec.motion, times, name=stem, progress=progress)
+        paths = write_trajectory_outputs(traj, args.out, stem, title=spec.title,
+                                         panel=spec.name.lower(), path_xy=path_xy,
+                                         parquet=args.parquet)
     _print_result(f"{spec.title} [{args.formulation} formulation]", spec.mode, traj, paths)
     return 0
 
@@ -133,11 +213,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from .parameters import load_parameters
     from .scenario import load_scenario
 
+    _check_parquet(args)
     sc = load_scenario(args.scenario)
     base = load_parameters(args.parameters) if args.parameters is not None else None
-    traj = sc.run(params=base, progress=Progress(sc.name))
-    paths = write_trajectory_outputs(traj, args.out, sc.name, title=f"Scenario {sc.name}",
-                                     path_xy=sc.plan_view().xy, parquet=args.parquet)
+    sc.motion(sc.parameters(base))  # every check of the scenario for these parameters
+    sc.times(max_configurations=args.max_configurations)  # the size limit
+    names = _output_names(sc.name, path_png=True, parquet=args.parquet)
+    with (_output_folder(args.out, names),
+          progress_bar(sc.name, args.quiet) as progress):
+        traj = sc.run(params=base, progress=progress, max_configurations=args.max_configurations)
+        paths = write_trajectory_outputs(traj, args.out, sc.name, title=f"Scenario {sc.name}",
+                                         path_xy=sc.plan_view().xy, parquet=args.parquet)
     _print_result(f"scenario {sc.name}", ", ".join(dict.fromkeys(sc.modes)), traj, paths)
     return 0
 
@@ -153,8 +239,9 @@ def _cmd_view(args: argparse.Namespace) -> int:
         return 2
     robot = _robot(args, with_geometry=True)
     spec = case_motion(args.case, robot.params, duration=args.duration)
-    traj = simulate(robot, spec.motion, _case_times(spec, args), name=f"case_{spec.name}",
-                    progress=Progress(f"case {spec.name}"))
+    with progress_bar(f"case {spec.name}") as progress:
+        traj = simulate(robot, spec.motion, _case_times(spec, args), name=f"case_{spec.name}",
+                        progress=progress)
     url = view_trajectory(robot, traj, open_url=args.open)
     print(f"meshcat viewer: {url}", flush=True)
     if args.no_wait:
@@ -171,7 +258,7 @@ def _cmd_view(args: argparse.Namespace) -> int:
 def _cmd_report(args: argparse.Namespace) -> int:
     from .reports import build_report
 
-    index = build_report(args.out, quick=args.quick)
+    index = build_report(args.out, quick=args.quick, progress=not args.quiet)
     print(index)
     return 0
 
@@ -180,11 +267,13 @@ def _cmd_equations(args: argparse.Namespace) -> int:
     import json
 
     from .cases import mode_example
-    from .paper_formulation import equation_breakdown
+    from .paper_formulation import VARIABLE_NAMES, equation_breakdown
 
     robot = _robot(args)
     motion = mode_example(args.mode, robot.params)
     info = equation_breakdown(robot, motion, t=args.time)
+    names = list(info.get("variable_names") or VARIABLE_NAMES)  # point-major: x_1 … psi_17
+    info["variable_names"] = names
     if args.json:
         print(json.dumps(info, indent=2, ensure_ascii=False))
         return 0
@@ -201,16 +290,32 @@ def _cmd_equations(args: argparse.Namespace) -> int:
               f"condition number {r['condition']:.4g}, smallest singular value "
               f"{r['singular_value_min']:.4g}")
     print(f"‖Φ‖∞ at the solved sample configuration: {info['residual']:.2e}")
+    print(f"the {len(names)} variables (6 per point: x, y, z, φ, θ, ψ of points 1–17):")
+    for i in range(0, len(names), 6):
+        print("  " + ", ".join(names[i:i + 6]))
     return 0
 
 
 def _cmd_urdf(args: argparse.Namespace) -> int:
-    from .io import atomic_write_text
+    from .io import atomic_write_text, prepare_output_dir
     from .parameters import load_parameters
     from .urdf_build import build_urdf, shipped_urdf_path
 
-    out = args.output or shipped_urdf_path()
-    atomic_write_text(out, build_urdf(load_parameters(args.parameters)))
+    if args.update_shipped and (args.output is not None or args.parameters is not None):
+        raise RobotnikError("--update-shipped regenerates the shipped URDF from the shipped "
+                            "parameters; it takes neither -p nor -o")
+    text = build_urdf(load_parameters(args.parameters))
+    if args.update_shipped:
+        out = shipped_urdf_path()
+    elif args.output is not None:
+        out = args.output
+        if out.is_dir():
+            raise OutputError("is a directory; give the URDF file's name", path=out, option="-o")
+        prepare_output_dir(out.parent, option="-o")
+    else:
+        sys.stdout.write(text)
+        return 0
+    atomic_write_text(out, text)
     print(out)
     return 0
 
@@ -218,16 +323,25 @@ def _cmd_urdf(args: argparse.Namespace) -> int:
 def _cmd_modes(args: argparse.Namespace) -> int:
     from .modes import MODES
 
-    for m in MODES:
+    for m in sorted(MODES, key=lambda m: m.code):
         flag = "implemented" if m.implemented else "not implemented"
         print(f"{m.code:10s} {flag:16s} {m.description}")
     return 0
 
 
+def _run_options(p: argparse.ArgumentParser) -> None:
+    from .limits import DEFAULT_MAX_CONFIGURATIONS
+
+    p.add_argument("--max-configurations", type=_max_configurations, default=None, metavar="N",
+                   help="size limit of the run, in configurations (default "
+                        f"{DEFAULT_MAX_CONFIGURATIONS:.0e}; docs/scenarios.md)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``robotnik-pin``."""
-    parser = argparse.ArgumentParser(
-        prog="robotnik-pin",
+    parser = _Parser(
+        prog=PROG,
         description="3D kinematics of the Robotnik four-wheeled, four-rocker skid-steer robot "
                     "(Pinocchio).")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -249,6 +363,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="Pinocchio model + constraints (default) or the paper's 102 variables")
     pc.add_argument("--parquet", action="store_true",
                     help="also write DIR/case_<X>.parquet (needs the 'parquet' extra)")
+    _run_options(pc)
     pc.set_defaults(func=_cmd_case)
 
     pe = sub.add_parser("equations", help="the paper formulation's equation breakdown, rank and "
@@ -266,6 +381,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="robot parameter file the scenario's [robot] table overrides")
     pu.add_argument("--parquet", action="store_true",
                     help="also write DIR/<name>.parquet (needs the 'parquet' extra)")
+    _run_options(pu)
     pu.set_defaults(func=_cmd_run)
 
     pv = sub.add_parser("view", help="solve a case and play it in a live meshcat viewer")
@@ -283,13 +399,17 @@ def build_parser() -> argparse.ArgumentParser:
     pr = sub.add_parser("report", help="execute the notebooks and build the HTML reports")
     pr.add_argument("--out", type=Path, default=Path("reports"), help="output directory")
     pr.add_argument("--quick", action="store_true", help="short durations (for CI)")
+    pr.add_argument("--quiet", action="store_true", help="no progress bar")
     pr.set_defaults(func=_cmd_report)
 
     pg = sub.add_parser("urdf", help="generate the URDF from a parameter file")
     pg.add_argument("-p", "--parameters", type=Path, default=None,
                     help="parameter file (default: the shipped one)")
     pg.add_argument("-o", "--output", type=Path, default=None,
-                    help="output URDF (default: rewrite the shipped urdf/robotnik.urdf)")
+                    help="output URDF file (default: print the URDF to stdout)")
+    pg.add_argument("--update-shipped", action="store_true",
+                    help="maintainers: regenerate the URDF shipped inside the package from the "
+                         "shipped parameters")
     pg.set_defaults(func=_cmd_urdf)
 
     pm = sub.add_parser("modes", help="list the paper's driving modes")
@@ -302,10 +422,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here, not at the interpreter's exit
     except RobotnikError as exc:
-        print(f"robotnik-pin: error: {exc}", file=sys.stderr)
+        print(f"{PROG}: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # The reader went away (``robotnik-pin equations | head -2``): stop quietly. Python
+        # flushes stdout at exit, so point it at devnull first (the recipe of the Python docs,
+        # "Note on SIGPIPE").
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 1
+    return code
+
+
+def _one_line(message: str) -> str:
+    """The message on one line (a name with a newline or a NUL byte stays one line)."""
+    return message.replace("\x00", "\\x00").replace("\r", "\\r").replace("\n", "\\n")
 
 
 if __name__ == "__main__":

@@ -30,6 +30,7 @@ above, section by section, for plots.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from importlib import resources
@@ -56,6 +57,7 @@ __all__ = [
     "PlanView",
     "Scenario",
     "ScenarioSection",
+    "check_name",
     "example_scenario",
     "example_scenarios",
     "load_scenario",
@@ -68,6 +70,21 @@ __all__ = [
 DEFAULT_DT = 0.01
 #: A ``speed`` given on a later section must equal the running speed within this (m/s).
 SPEED_TOL = 1e-6
+
+#: A scenario name is a file stem: ASCII letters, digits, ``_``, ``-`` and ``.`` (not leading).
+NAME_PATTERN = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+#: Longest scenario name (characters); the output files add at most ``_path.parquet``.
+MAX_NAME_LENGTH = 100
+#: Physically meaningful ranges of the scenario's numbers (a wheeled ground robot): speeds up to
+#: 30 m/s (108 km/h), accelerations up to 50 m/s² (about 5 g), sections up to 1000 km, a start
+#: position within 10 000 km of the origin and a start heading within ±1000 rad.
+MAX_SPEED = 30.0
+MAX_ACCELERATION = 50.0
+MAX_SECTION_LENGTH = 1.0e6
+MAX_START_POSITION = 1.0e7
+MAX_START_HEADING = 1.0e3
+#: Most points of one piece of the plan view (the path seen from above, for figures).
+MAX_PLAN_POINTS = 20_001
 
 _TOP_KEYS = ("name", "description", "dt", "start", "section", "robot")
 _START_KEYS = ("x", "y", "heading", "curvature")
@@ -185,9 +202,19 @@ class Scenario:
         _check_curvature(self.path, p, self.source)
         return drive(p, self.path, self.profile)
 
-    def times(self) -> np.ndarray:
-        """Sampling times 0, dt, 2·dt, … up to the last multiple of dt not after the end (s)."""
-        return _times(self.profile.t0, self.profile.end_time, self.dt)
+    def times(self, *, max_configurations: int | None = None) -> np.ndarray:
+        """Sampling times 0, dt, 2·dt, … up to the last multiple of dt not after the end (s).
+
+        Args:
+            max_configurations: Size limit of the run (default
+                :data:`~robotnik_pin.limits.DEFAULT_MAX_CONFIGURATIONS`).
+
+        Raises:
+            InputError: more configurations than the limit (named ``duration/dt``, with the
+                scenario's file), checked before anything is allocated.
+        """
+        return _times(self.profile.t0, self.profile.end_time, self.dt,
+                      max_configurations=max_configurations, source=self.source)
 
     def robot(self, base: RobotParameters | None = None) -> RobotModel:
         """The robot model for :meth:`parameters` (the shipped URDF when nothing is overridden)."""
@@ -204,6 +231,7 @@ class Scenario:
         robot: RobotModel | None = None,
         params: RobotParameters | None = None,
         progress: Callable[[int, int], None] | None = None,
+        max_configurations: int | None = None,
     ) -> Trajectory:
         """Solve the direct kinematics along the scenario.
 
@@ -212,6 +240,7 @@ class Scenario:
                 if the overrides change them, a model is generated for the overridden parameters.
             params: Base parameters when ``robot`` is not given (default: the shipped ones).
             progress: Called as ``progress(k, N)`` after each configuration.
+            max_configurations: Size limit of the run (see :meth:`times`).
 
         Returns:
             The trajectory, named ``scenario_<name>``.
@@ -225,20 +254,49 @@ class Scenario:
 
         p = self.parameters(robot.params if robot is not None else params)
         motion = self.motion(p)
+        times = self.times(max_configurations=max_configurations)
         if robot is None or robot.params != p:
             robot = load_robot() if p == default_parameters() else robot_from_parameters(p)
-        return simulate(robot, motion, self.times(), name=f"scenario_{self.name}",
-                        progress=progress)
+        return simulate(robot, motion, times, name=f"scenario_{self.name}", progress=progress)
 
     def plan_view(self, spacing: float = 0.01) -> PlanView:
         """The path seen from above, one piece per section (see :func:`plan_view`)."""
         return _plan_from_profile(self.path, self.profile, spacing)
 
 
-def _times(t0: float, t1: float, dt: float) -> np.ndarray:
-    check_run_size((t1 - t0) / dt + 1, name="dt")
+def _times(t0: float, t1: float, dt: float, *, max_configurations: int | None = None,
+           source: str | None = None) -> np.ndarray:
+    where = f"{source}: duration/dt" if source else "duration/dt"
+    check_run_size((t1 - t0) / dt + 1, max_configurations=max_configurations,
+                   name=f"{where} ({t1 - t0:.6g} s / {dt:.6g} s)")
     n = math.floor((t1 - t0) / dt + 1e-9)
     return t0 + dt * np.arange(n + 1)
+
+
+def check_name(name: Any, source: str | None = None) -> str:
+    """Check a scenario name: a file stem, nothing more (outputs are ``<name>.csv`` …).
+
+    Allowed: 1 to :data:`MAX_NAME_LENGTH` ASCII letters, digits, ``_``, ``-`` and ``.``, not
+    starting with ``.`` or ``-`` — so no path separator, no ``..``, no control character, no
+    hidden file and nothing an option parser could take for an option.
+
+    Raises:
+        ScenarioError: the name is not such a stem (key ``name``).
+    """
+    if not isinstance(name, str):
+        raise ScenarioError(f"must be a string, got {type(name).__name__} {name!r}", key="name",
+                            source=source)
+    if not name:
+        raise ScenarioError("must not be empty", key="name", source=source)
+    if len(name) > MAX_NAME_LENGTH:
+        raise ScenarioError(f"is {len(name)} characters long; at most {MAX_NAME_LENGTH} (it is "
+                            "the stem of the output files)", key="name", source=source)
+    if NAME_PATTERN.fullmatch(name) is None:
+        bad = next((c for c in name if not re.fullmatch(r"[A-Za-z0-9_.-]", c)), name[0])
+        raise ScenarioError(
+            f"{name!r} is not a plain file stem (character {bad!r}): use ASCII letters, digits, "
+            "'_', '-' and '.', not starting with '.' or '-'", key="name", source=source)
+    return name
 
 
 def _apply_overrides(base: RobotParameters, overrides: Mapping[str, Any],
@@ -295,6 +353,16 @@ def _number(value: Any, key: str, section: int | None, source: str | None, *,
     return number
 
 
+def _bounded(value: float, limit: float, unit: str, key: str, section: int | None,
+             source: str | None) -> float:
+    """``value`` if ``|value| ≤ limit``, else a ScenarioError naming the key, value and limit."""
+    if abs(value) > limit:
+        raise ScenarioError(f"|{key.split('.')[-1]}| = {abs(value):.6g} {unit} exceeds "
+                            f"{limit:g} {unit}, the largest this package accepts "
+                            "(docs/scenarios.md)", section=section, key=key, source=source)
+    return value
+
+
 def _string(value: Any, key: str, section: int | None, source: str | None,
             choices: tuple[str, ...] | None = None) -> str:
     if not isinstance(value, str):
@@ -330,9 +398,7 @@ def scenario_from_dict(data: Mapping[str, Any], *, name: str | None = None,
     if not isinstance(data, Mapping):
         raise ScenarioError("a scenario must be a table of keys", source=src)
     _unknown(data, _TOP_KEYS, None, src)
-    title = _string(data["name"], "name", None, src) if "name" in data else (name or "scenario")
-    if not title.strip():
-        raise ScenarioError("must not be empty", key="name", source=src)
+    title = check_name(data["name"] if "name" in data else (name or "scenario"), src)
     description = (_string(data["description"], "description", None, src)
                    if "description" in data else "")
     dt = _number(data.get("dt", DEFAULT_DT), "dt", None, src, positive=True)
@@ -342,6 +408,10 @@ def scenario_from_dict(data: Mapping[str, Any], *, name: str | None = None,
                             source=src)
     _unknown(start, _START_KEYS, None, src, prefix="start.")
     x0, y0, h0, k0 = (_number(start.get(k, 0.0), f"start.{k}", None, src) for k in _START_KEYS)
+    for key, value, limit, unit in (("start.x", x0, MAX_START_POSITION, "m"),
+                                    ("start.y", y0, MAX_START_POSITION, "m"),
+                                    ("start.heading", h0, MAX_START_HEADING, "rad")):
+        _bounded(value, limit, unit, key, None, src)
     raw_robot = data.get("robot", {})
     if not isinstance(raw_robot, Mapping):
         raise ScenarioError(f"must be a table [robot], got {type(raw_robot).__name__}",
@@ -372,7 +442,8 @@ def scenario_from_dict(data: Mapping[str, Any], *, name: str | None = None,
         _unknown(sec, _COMMON_KEYS + _KIND_KEYS[kind], i, src, what=f" for a {kind}")
         if "length" not in sec:
             raise ScenarioError("missing (m)", section=i, key="length", source=src)
-        length = _number(sec["length"], "length", i, src, positive=True)
+        length = _bounded(_number(sec["length"], "length", i, src, positive=True),
+                          MAX_SECTION_LENGTH, "m", "length", i, src)
         for key in _KIND_KEYS[kind]:
             if key in sec:
                 _number(sec[key], key, i, src)
@@ -383,7 +454,9 @@ def scenario_from_dict(data: Mapping[str, Any], *, name: str | None = None,
             raise ScenarioError("missing (1/m, the curvature at the end)", section=i,
                                 key="curvature_end", source=src)
         if "speed" in sec:
-            given_speeds.append(_number(sec["speed"], "speed", i, src, nonnegative=True))
+            given_speeds.append(_bounded(_number(sec["speed"], "speed", i, src,
+                                                 nonnegative=True), MAX_SPEED, "m/s", "speed",
+                                         i, src))
         elif i == 0:
             raise ScenarioError("missing: the first section needs the start speed (m/s)",
                                 section=0, key="speed", source=src)
@@ -399,8 +472,9 @@ def scenario_from_dict(data: Mapping[str, Any], *, name: str | None = None,
             if "acceleration" not in sec:
                 raise ScenarioError(f"missing: motion = {motion!r} needs a positive acceleration "
                                     "(m/s²)", section=i, key="acceleration", source=src)
-            acc = MOTIONS[motion] * _number(sec["acceleration"], "acceleration", i, src,
-                                            positive=True)
+            acc = MOTIONS[motion] * _bounded(
+                _number(sec["acceleration"], "acceleration", i, src, positive=True),
+                MAX_ACCELERATION, "m/s²", "acceleration", i, src)
         specs.append({k: sec[k] for k in ("kind", "length", *_KIND_KEYS[kind]) if k in sec})
         segments.append(SpeedSegment(length, acc))
         motions.append(motion)
@@ -438,6 +512,18 @@ def scenario_from_dict(data: Mapping[str, Any], *, name: str | None = None,
             _check_curvature(path, params, src)
         except ScenarioError as exc:
             errors.append((exc.section if exc.section is not None else -1, 2, exc))
+    if not errors and profile is not None:
+        for i, v in enumerate(profile.speeds[1:]):
+            if v > MAX_SPEED * (1.0 + 1e-12):
+                errors.append((i, 1, ScenarioError(
+                    f"traction reaches {v:.6g} m/s at the end of the section, above the "
+                    f"{MAX_SPEED:g} m/s a robot of this kind can drive", section=i,
+                    key="acceleration", source=src)))
+                break
+        if not errors and profile.duration < dt:
+            errors.append((-1, 0, ScenarioError(
+                f"{dt:.6g} s must not exceed the duration of the scenario, "
+                f"{profile.duration:.6g} s", key="dt", source=src)))
     if errors or path is None or profile is None:
         raise min(errors, key=lambda e: (e[0], e[1]))[2]
 
@@ -596,7 +682,7 @@ class PlanView:
 
 
 def _sample_piece(path: CompositePath, s0: float, s1: float, spacing: float) -> np.ndarray:
-    n = max(2, math.ceil((s1 - s0) / spacing) + 1)
+    n = int(min(MAX_PLAN_POINTS, max(2, math.ceil((s1 - s0) / spacing) + 1)))
     return np.asarray(path.evaluate(np.linspace(s0, s1, n)).position, dtype=float)
 
 
