@@ -41,6 +41,13 @@ K_B = 0.14  # rad/s²
 DEFAULT_RADIUS = 2.0  # m
 DEFAULT_DURATION = 10.0  # s
 DEFAULT_DT = 0.01  # s
+#: Case C's chassis speed v: a ground robot of this kind drives at most 30 m/s (108 km/h), and at
+#: least 1 mm/s.
+VELOCITY_RANGE = (1.0e-3, 30.0)  # m/s
+#: Case C's curve radius R_c: above a/2 (the inner wheel must roll forwards), at most 10 km.
+MAX_RADIUS = 1.0e4  # m
+#: Longest simulated time of cases A–C (s): 11.6 days; the run size limit usually bites first.
+MAX_DURATION = 1.0e6
 
 
 @dataclass(frozen=True)
@@ -101,11 +108,14 @@ def case_motion(
         params: Robot parameters.
         duration: Simulated time (s). Cases A–C: default 10 s, sizes the path. Case D: default
             (``None``) the whole path, 19.9 s; a shorter duration truncates it.
-        velocity: Case C only: chassis speed v (m/s); default 6·R (case A's wheel speed).
-        radius: Case C only: curve radius R_c (m) of the path of G; default 2 m.
+        velocity: Case C only: chassis speed v (m/s), in :data:`VELOCITY_RANGE`; default 6·R
+            (case A's wheel speed).
+        radius: Case C only: curve radius R_c (m) of the path of G, in (a/2, :data:`MAX_RADIUS`];
+            default 2 m.
 
     Raises:
-        InputError: unknown case, a bad number, or a case D duration beyond its end;
+        InputError: unknown case, a bad number or one outside its range (duration up to
+            :data:`MAX_DURATION`), or a case D duration beyond its end;
         ModeError: R_c ≤ a/2; ScenarioError: case D's curves too tight for ``params``.
     """
     key = str(case).upper()
@@ -113,6 +123,9 @@ def case_motion(
         raise InputError(f"unknown case {case!r}; choose one of {', '.join(CASES)}", name="case")
     if duration is not None:
         duration = _finite_positive(duration, "duration")
+        if duration > MAX_DURATION:
+            raise InputError(f"{duration:.6g} s exceeds the longest run of a case, "
+                             f"{MAX_DURATION:g} s", name="duration")
     if key != "C" and (velocity is not None or radius is not None):
         raise InputError("--velocity and --radius apply to case C only", name="case")
     if key == "D":
@@ -132,7 +145,13 @@ def case_motion(
                         "a.1.2.1", f"Case B: straight line, constant acceleration "
                                    f"(θ = {K_B:g}·t²)", duration)
     v = _finite_positive(velocity, "velocity") if velocity is not None else K_A * R
+    if not VELOCITY_RANGE[0] <= v <= VELOCITY_RANGE[1]:
+        raise InputError(f"{v:.6g} m/s is outside the range [{VELOCITY_RANGE[0]:g}, "
+                         f"{VELOCITY_RANGE[1]:g}] m/s of a robot of this kind", name="velocity")
     rc = _finite_positive(radius, "radius") if radius is not None else DEFAULT_RADIUS
+    if rc > MAX_RADIUS:
+        raise InputError(f"{rc:.6g} m is outside the range (a/2, {MAX_RADIUS:g}] m; drive a "
+                         "straight line (case A) for larger radii", name="radius")
     a = params.track
     if rc <= a / 2:
         raise ModeError(f"curve radius R_c = {rc:g} m must exceed a/2 = {a / 2:g} m (the inner "

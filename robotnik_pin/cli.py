@@ -326,6 +326,7 @@ def _cmd_modes(args: argparse.Namespace) -> int:
     for m in sorted(MODES, key=lambda m: m.code):
         flag = "implemented" if m.implemented else "not implemented"
         print(f"{m.code:10s} {flag:16s} {m.description}")
+    print("(the paper's surface a may also slope; sloping planes are not implemented)")
     return 0
 
 

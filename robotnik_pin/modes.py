@@ -2,8 +2,10 @@
 
 A driving mode = surface × trajectory × motion, coded as in the paper:
 
-- surface ``a`` smooth flat (horizontal or sloping), ``b`` smooth curved, ``c`` flat rough, ``d`` rough
-  curved;
+- surface ``a`` smooth flat, ``b`` smooth curved, ``c`` flat rough, ``d`` rough curved. The paper's
+  surface a is horizontal or sloping; this package implements the horizontal plane only (a sloping
+  plane is refused with :class:`~robotnik_pin.exceptions.ModeError`), so the descriptions here say
+  "horizontal";
 - trajectory ``1`` straight — ``1.1`` X = cte, ``1.2`` Y = cte, ``1.3`` bX + cY = cte — or ``2`` curve;
 - motion ``1`` traction (positive acceleration), ``2`` constant velocity, ``3`` braking.
 
@@ -58,7 +60,7 @@ __all__ = [
 ]
 
 _SURFACES = {
-    "a": "smooth flat surface (horizontal or sloping)",
+    "a": "smooth flat horizontal surface",
     "b": "smooth curved surface Z = F(X, Y)",
     "c": "flat rough and/or uneven surface",
     "d": "rough and/or irregular curved surface",

@@ -340,7 +340,11 @@ def _number(value: Any, key: str, section: int | None, source: str | None, *,
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ScenarioError(f"must be a number, got {type(value).__name__} {value!r}",
                             section=section, key=key, source=source)
-    number = float(value)
+    try:
+        number = float(value)
+    except OverflowError:  # an integer beyond the float range
+        raise ScenarioError(f"an integer of {len(str(abs(value)))} digits is beyond any "
+                            "meaningful value", section=section, key=key, source=source) from None
     if not math.isfinite(number):
         raise ScenarioError(f"must be finite, got {number!r}", section=section, key=key,
                             source=source)

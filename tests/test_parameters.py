@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import math
+import re
+from pathlib import Path
 
 import pytest
 
 from robotnik_pin.exceptions import ParameterError
-from robotnik_pin.parameters import default_parameters, load_parameters
+from robotnik_pin.parameters import default_parameters, load_parameters, parameter_ranges
 
 
 def _toml(tmp_path, text):
@@ -39,15 +41,24 @@ def test_round_trip(tmp_path):
     ("old", "new", "key", "words"),
     [
         ("radius = 0.11", "", "wheel.radius", "missing"),
-        ("radius = 0.11", "radius = -0.11", "wheel.radius", "positive"),
-        ("radius = 0.11", "radius = 0.0", "wheel.radius", "positive"),
+        ("radius = 0.11", "radius = -0.11", "wheel.radius", "-0.11 is outside the range [0.02, 1] m"),
+        ("radius = 0.11", "radius = 0.0", "wheel.radius", "0 is outside the range [0.02, 1] m"),
+        ("radius = 0.11", "radius = 1e-300", "wheel.radius", "1e-300 is outside the range"),
         ("radius = 0.11", "radius = nan", "wheel.radius", "finite"),
         ("radius = 0.11", "radius = inf", "wheel.radius", "finite"),
         ("radius = 0.11", 'radius = "0.11"', "wheel.radius", "number"),
         ("radius = 0.11", "radius = true", "wheel.radius", "number"),
-        ("mass = 25.0", "mass = -25.0", "chassis.mass", "positive"),
+        ("mass = 25.0", "mass = -25.0", "chassis.mass", "outside the range [0.01, 10000] kg"),
+        ("mass = 25.0", "mass = 1e300", "chassis.mass", "1e+300 is outside the range"),
+        ("width = 0.36", "width = 3.8e299", "chassis.width", "outside the range [0.01, 10] m"),
+        ("response_time = 0.25", "response_time = 1e-300", "driving.response_time",
+         "outside the range [0.001, 10] s"),
+        ("response_time = 0.25", "response_time = 1e-110", "driving.response_time",
+         "outside the range [0.001, 10] s"),
+        ("roll_gain = 0.03", "roll_gain = 1e200", "driving.roll_gain", "outside the range"),
         ("radius = 0.11", "radius = 0.11\nradiuss = 1.0", "wheel.radiuss", "unknown"),
-        ("rest_angle = 0.45", "rest_angle = 2.0", "rocker.rest_angle", "pi/2"),
+        ("rest_angle = 0.45", "rest_angle = 2.0", "rocker.rest_angle", "(0, 1.5708) rad"),
+        ("rest_angle = 0.45", "rest_angle = 0.0", "rocker.rest_angle", "(0, 1.5708) rad"),
     ],
 )
 def test_bad_values_name_the_key(tmp_path, old, new, key, words):
@@ -82,3 +93,134 @@ def test_overrides():
     with pytest.raises(ParameterError) as err:
         default_parameters().with_overrides({"wheel": {"radius": math.nan}})
     assert err.value.key == "wheel.radius"
+
+
+# --------------------------------------------------------------------------------------------------
+# Ranges: the ones documented in the shipped TOML, next to each value, are the ones enforced.
+# --------------------------------------------------------------------------------------------------
+
+_SHIPPED = Path(__file__).resolve().parents[1] / "robotnik_pin" / "data" / "robotnik.toml"
+_BOUND = {"pi/2": math.pi / 2, "pi": math.pi}
+
+
+def _documented_ranges():
+    """``{"wheel.radius": (low, high, open_low, open_high)}`` from the comments of the TOML."""
+    out, section = {}, None
+    for line in _SHIPPED.read_text().splitlines():
+        head = re.match(r"\[(\w+)\]", line)
+        if head:
+            section = head.group(1)
+            continue
+        m = re.match(r"(\w+) = [^#]+#.*range ([\[(])([^,]+), ([^\])]+)([\])])", line)
+        if m:
+            low, high = (_BOUND.get(x.strip(), None) or float(x) for x in (m.group(3), m.group(4)))
+            out[f"{section}.{m.group(1)}"] = (low, high, m.group(2) == "(", m.group(5) == ")")
+    return out
+
+
+def test_every_value_of_the_toml_documents_its_range():
+    documented = _documented_ranges()
+    assert set(documented) == {f"{s}.{k}" for s, t in default_parameters().to_dict().items()
+                               for k in t}
+    assert len(documented) == 19
+
+
+@pytest.mark.parametrize("key", sorted(_documented_ranges()))
+def test_values_outside_the_documented_range_are_refused(key, tmp_path):
+    low, high, open_low, open_high = _documented_ranges()[key]
+    sec, name = key.split(".")
+    below = low if open_low else (low - 1e-9 * max(1.0, abs(low)))
+    above = high if open_high else high * (1 + 1e-9)
+    for bad in (below, above, -1e300, 1e300, 1e-300 if low > 0 else -1e-300):
+        with pytest.raises(ParameterError) as err:
+            default_parameters().with_overrides({sec: {name: bad}})
+        assert err.value.key == key
+        assert "outside the range" in str(err.value) and key in str(err.value)
+
+
+@pytest.mark.parametrize("key", sorted(_documented_ranges()))
+def test_the_bounds_themselves_follow_the_documented_brackets(key):
+    low, high, open_low, open_high = _documented_ranges()[key]
+    rng = parameter_ranges()[key]
+    assert (low in rng, high in rng) == (not open_low, not open_high)
+    assert rng.low == pytest.approx(low, rel=1e-15) and rng.high == pytest.approx(high, rel=1e-15)
+
+
+def test_huge_integer_is_a_parameter_error():
+    with pytest.raises(ParameterError, match="digits is outside the range") as err:
+        default_parameters().with_overrides({"chassis": {"track": 2**1100}})
+    assert err.value.key == "chassis.track"
+
+
+# --------------------------------------------------------------------------------------------------
+# Geometry that cannot be built. Shipped: R = 0.11, w = 0.10, a = 0.47, b = 0.46, h = 0.24,
+# body 0.70 × 0.36 × 0.18: the tyre's inner face at a/2 − w/2 = 0.185 m, the body's side at 0.18 m.
+# --------------------------------------------------------------------------------------------------
+
+
+def _geometry(**chassis):
+    return default_parameters().with_overrides({"chassis": chassis})
+
+
+def test_shipped_tyres_clear_the_body_by_5_mm():
+    p = default_parameters()
+    assert p.half_track - p.wheel_width / 2 - p.chassis_width / 2 == pytest.approx(0.005, abs=1e-12)
+
+
+@pytest.mark.parametrize(("width", "ok"), [(0.364, True), (0.368, False), (0.38, False)])
+def test_tyre_beside_the_body(width, ok):
+    """Beside the body the tyre is clear iff a/2 − w/2 − W/2 ≥ 2 mm: W ≤ 0.366 m."""
+    if ok:
+        assert _geometry(width=width).chassis_width == width
+    else:
+        with pytest.raises(ParameterError, match="tyres hit the chassis body") as err:
+            _geometry(width=width)
+        assert err.value.key == "chassis.width"
+
+
+@pytest.mark.parametrize(("cm_height", "ok"), [(0.313, True), (0.311, False)])
+def test_tyre_below_a_wide_body(cm_height, ok):
+    """A 1 m wide body over the wheels: clear iff its bottom h − H/2 is ≥ 2R + 2 mm = 0.222 m."""
+    if ok:
+        assert _geometry(width=1.0, cm_height=cm_height).chassis_width == 1.0
+    else:
+        with pytest.raises(ParameterError, match="tyres hit the chassis body"):
+            _geometry(width=1.0, cm_height=cm_height)
+
+
+@pytest.mark.parametrize(("length", "ok"), [(0.2, True), (0.3, False)])
+def test_tyre_ahead_of_a_short_wide_body(length, ok):
+    """Body 1 m wide, L long: the disc centre (0.23, −0.13) is d = √((0.23 − L/2)² + 0.04²) from
+    the body's x–z rectangle; L = 0.2 gives d = 0.136 ≥ 0.112, L = 0.3 gives d = 0.089 < 0.112."""
+    assert math.hypot(0.23 - 0.1, 0.04) > 0.112 > math.hypot(0.23 - 0.15, 0.04)
+    if ok:
+        assert _geometry(width=1.0, length=length).chassis_length == length
+    else:
+        with pytest.raises(ParameterError, match="tyres hit the chassis body"):
+            _geometry(width=1.0, length=length)
+
+
+@pytest.mark.parametrize(("wheelbase", "ok"), [(0.223, True), (0.221, False)])
+def test_tyres_of_a_side_overlap(wheelbase, ok):
+    """Front and rear tyres are clear iff b ≥ 2R + 2 mm = 0.222 m."""
+    if ok:
+        assert _geometry(wheelbase=wheelbase).wheelbase == wheelbase
+    else:
+        with pytest.raises(ParameterError, match="front and rear tyres") as err:
+            _geometry(wheelbase=wheelbase)
+        assert err.value.key == "chassis.wheelbase"
+
+
+def test_pivot_below_the_axle_and_body_in_the_ground():
+    with pytest.raises(ParameterError, match=r"\(0, 1.5708\) rad") as err:
+        default_parameters().with_overrides({"rocker": {"rest_angle": -0.2}})
+    assert err.value.key == "rocker.rest_angle"
+    with pytest.raises(ParameterError, match="into the ground") as err:
+        _geometry(height=0.5)  # bottom at 0.24 − 0.25 < 0
+    assert err.value.key == "chassis.height"
+
+
+def test_utf8_bom_is_accepted(tmp_path):
+    path = tmp_path / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + _default_text().encode())
+    assert load_parameters(path) == default_parameters()

@@ -14,19 +14,19 @@
     <inertial>
       <origin xyz="0 0 0" rpy="0 0 0" />
       <mass value="25" />
-      <inertia ixx="0.368333333333" ixy="0" ixz="0" iyy="1.08833333333" iyz="0" izz="1.32166666667" />
+      <inertia ixx="0.3375" ixy="0" ixz="0" iyy="1.08833333333" iyz="0" izz="1.29083333333" />
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0" />
       <geometry>
-        <box size="0.7 0.38 0.18" />
+        <box size="0.7 0.36 0.18" />
       </geometry>
       <material name="chassis" />
     </visual>
     <collision>
       <origin xyz="0 0 0" rpy="0 0 0" />
       <geometry>
-        <box size="0.7 0.38 0.18" />
+        <box size="0.7 0.36 0.18" />
       </geometry>
     </collision>
   </link>
