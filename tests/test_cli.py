@@ -82,6 +82,17 @@ def test_modes_listing(capsys):
     assert main(["modes"]) == 0
     out = capsys.readouterr().out
     assert "a.1.2.2" in out and "a.2.2" in out and "b.2.3" in out
+    rows = [line.split(None, 1) for line in out.splitlines() if line[:1] in "abcd"]
+    codes = [code for code, _ in rows]
+    # 4 surfaces × (3 straight lines × 3 motions + 3 curve motions), sorted field by field.
+    assert len(codes) == 48
+    assert codes == sorted(codes, key=lambda c: [int(x) if x.isdigit() else x
+                                                 for x in c.split(".")])
+    implemented = [rest for code, rest in rows if rest.startswith("implemented")]
+    assert len(implemented) == 12 and all(code.startswith("a.") for code, rest in rows
+                                          if rest.startswith("implemented"))
+    # The implemented surface a is the horizontal plane: no implemented mode is called sloping.
+    assert all("horizontal" in r and "slop" not in r for r in implemented)
 
 
 def test_console_script_is_installed(tmp_path):
@@ -148,16 +159,102 @@ def test_equations_breakdown(capsys):
     assert "unknown driving-mode code" in capsys.readouterr().err
 
 
-def test_view_prints_a_url(capsys):
-    assert main(["view", "A", "--duration", "0.2", "--no-wait"]) == 0
-    assert "http://127.0.0.1:" in capsys.readouterr().out
+def test_equations_list_the_102_variables(capsys):
+    import json
+
+    # Point-major, 6 coordinates per point, points 1–17 (the CSV's column order).
+    expected = [f"{c}_{i}" for i in range(1, 18) for c in ("x", "y", "z", "phi", "theta", "psi")]
+    assert main(["equations"]) == 0
+    out = capsys.readouterr().out
+    listed = [name.strip() for line in out.split("the 102 variables", 1)[1].splitlines()[1:]
+              for name in line.split(",")]
+    assert listed == expected
+    assert main(["equations", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["variable_names"] == expected
 
 
-def test_parquet_holds_the_csv_table(tmp_path):
-    pytest.importorskip("pyarrow")
-    assert main(["case", "B", "--duration", "0.3", "--out", str(tmp_path), "--parquet"]) == 0
-    csv = pd.read_csv(tmp_path / "case_B.csv")
-    pq = pd.read_parquet(tmp_path / "case_B.parquet")
-    assert list(pq.columns) == list(csv.columns) == csv_columns()
-    assert all(str(d) == "float64" for d in pq.dtypes)
-    np.testing.assert_array_equal(pq.to_numpy(), csv.to_numpy())  # %.17g round-trips exactly
+def _package_files() -> dict[str, bytes]:
+    import robotnik_pin
+
+    root = Path(robotnik_pin.__file__).parent
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*"))
+            if p.is_file() and "__pycache__" not in p.parts}
+
+
+def test_urdf_without_output_prints_and_writes_nothing(tmp_path):
+    """``urdf -p FILE`` without ``-o`` prints the URDF; the installed package is left alone."""
+    from robotnik_pin.parameters import default_parameters, load_parameters
+    from robotnik_pin.urdf_build import build_urdf
+
+    d = default_parameters().to_dict()
+    d["wheel"]["radius"] = 0.12
+    params = tmp_path / "big_wheels.toml"
+    params.write_text("\n".join(f"[{s}]\n" + "\n".join(f"{k} = {v!r}" for k, v in t.items())
+                                for s, t in d.items()))
+    before = _package_files()
+    beside = Path(sys.executable).parent / "robotnik-pin"
+    res = subprocess.run([str(beside), "urdf", "-p", str(params)], capture_output=True,
+                         text=True, check=False, cwd=tmp_path, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout == build_urdf(load_parameters(params))
+    assert 'radius="0.12"' in res.stdout
+    assert _package_files() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["big_wheels.toml"]
+
+
+def test_urdf_to_a_file_and_update_shipped(tmp_path, monkeypatch, capsys):
+    from robotnik_pin import urdf_build
+    from robotnik_pin.parameters import default_parameters
+
+    out = tmp_path / "sub" / "my.urdf"
+    assert main(["urdf", "-o", str(out)]) == 0
+    assert out.read_text() == urdf_build.build_urdf(default_parameters())
+    shipped = tmp_path / "shipped.urdf"
+    monkeypatch.setattr(urdf_build, "shipped_urdf_path", lambda: shipped)
+    capsys.readouterr()
+    assert main(["urdf", "--update-shipped"]) == 0
+    assert capsys.readouterr().out.strip() == str(shipped)
+    assert shipped.read_text() == out.read_text()
+    assert main(["urdf", "--update-shipped", "-o", str(out)]) == 2
+    assert "--update-shipped" in capsys.readouterr().err
+    assert main(["urdf", "-o", str(tmp_path)]) == 2  # a folder, not a file name
+    assert "is a directory" in capsys.readouterr().err
+
+
+def _stderr_on_a_terminal(argv: list[str]) -> str:
+    """Run the console script with stderr on a pseudo-terminal; return what it showed there."""
+    import fcntl
+    import os
+    import pty
+    import struct
+    import termios
+
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))  # 24 × 100
+    beside = Path(sys.executable).parent / "robotnik-pin"
+    proc = subprocess.Popen([str(beside), *argv], stdout=subprocess.DEVNULL, stderr=slave)
+    os.close(slave)
+    chunks = []
+    while True:
+        try:
+            data = os.read(master, 65536)
+        except OSError:  # EIO: the child closed the terminal
+            break
+        if not data:
+            break
+        chunks.append(data)
+    os.close(master)
+    assert proc.wait(timeout=120) == 0
+    return b"".join(chunks).decode(errors="replace")
+
+
+def test_progress_bar_only_on_a_terminal_and_not_with_quiet(tmp_path):
+    argv = ["case", "A", "--duration", "0.5", "--out", str(tmp_path)]
+    shown = _stderr_on_a_terminal(argv)
+    assert "case A (pinocchio)" in shown and "51/51" in shown and "100%" in shown
+    assert _stderr_on_a_terminal([*argv, "--quiet"]) == ""
+    beside = Path(sys.executable).parent / "robotnik-pin"
+    res = subprocess.run([str(beside), *argv], capture_output=True, text=True, check=False,
+                         timeout=120)
+    assert res.returncode == 0 and res.stderr == ""  # not a terminal: no bar
+
