@@ -199,6 +199,28 @@ BAD = {
         0, {"kind": "arc", "length": 1.0, "curvature": 5.0, "speed": 0.5})), 0, "curvature"),
     "track too wide for the curve": (_set(["robot"], {"chassis": {"track": 4.1}}), 1,
                                      "curvature_end"),
+    # names are file stems
+    "name with a NUL byte": (_set(["name"], "a\x00b"), None, "name"),
+    "name of 300 characters": (_set(["name"], "n" * 300), None, "name"),
+    "name escaping the folder": (_set(["name"], "../escaped"), None, "name"),
+    "name with folders": (_set(["name"], "sub/dir/name"), None, "name"),
+    "hidden name": (_set(["name"], ".hidden"), None, "name"),
+    "name like an option": (_set(["name"], "-x"), None, "name"),
+    "name with a space": (_set(["name"], "my run"), None, "name"),
+    "empty name": (_set(["name"], ""), None, "name"),
+    # physically meaningful ranges, and dt ≤ duration
+    "dt above the duration": (_set(["dt"], 100.0), None, "dt"),
+    "speed above 30 m/s": (_set(["section", 0, "speed"], 31.0), 0, "speed"),
+    "acceleration above 50 m/s²": (_set(["section", 1, "acceleration"], 51.0), 1, "acceleration"),
+    "length of 1e12 m": (_set(["section", 0, "length"], 1e12), 0, "length"),
+    "length of 1e300 m": (_set(["section", 0, "length"], 1e300), 0, "length"),
+    "length beyond the float range": (_set(["section", 0, "length"], 2**1100), 0, "length"),
+    "start far away": (_set(["start", "x"], 1e8), None, "start.x"),
+    "start heading 1e4 rad": (_set(["start", "heading"], 1e4), None, "start.heading"),
+    "traction beyond 30 m/s": (lambda d: d["section"][0].update(
+        length=1e4, motion="traction", acceleration=0.1), 0, "acceleration"),
+    "response time 1e-300": (_set(["robot"], {"driving": {"response_time": 1e-300}}), None,
+                             "robot.driving.response_time"),
 }
 
 
@@ -486,3 +508,65 @@ def test_case_d_equals_the_shipped_scenario(robot, solved):
     for t in (0.0, 3.7, 11.2):
         np.testing.assert_array_equal(spec.motion.sample(t).position, sc.motion().sample(t).position)
     assert copy.deepcopy(sc.robot_overrides) == {}
+
+
+def test_allowed_names():
+    for name in ("a", "s-curve", "run_2.v1", "A" * 100, "0-start"):
+        assert scenario_from_dict(_mutate(_set(["name"], name))).name == name
+    with pytest.raises(ScenarioError, match="101 characters"):
+        scenario_from_dict(_mutate(_set(["name"], "A" * 101)))
+
+
+def test_file_stem_is_checked_as_a_name(tmp_path):
+    path = tmp_path / "my run.toml"
+    path.write_text(S_CURVE.replace('name = "s-curve"\n', ""))
+    with pytest.raises(ScenarioError, match="' '") as err:
+        load_scenario(path)
+    assert err.value.key == "name"
+
+
+def test_utf8_bom_is_accepted(tmp_path):
+    path = tmp_path / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + S_CURVE.encode())
+    plain = tmp_path / "plain.toml"
+    plain.write_text(S_CURVE)
+    a, b = load_scenario(path), load_scenario(plain)
+    assert a.name == "s-curve" and a.sections == b.sections and a.dt == b.dt
+
+
+def test_dt_equal_to_the_duration_is_allowed():
+    """One line of 1 m at 0.5 m/s lasts 2 s: dt = 2 s gives two samples, 0 and 2 s."""
+    data = {"dt": 2.0, "section": [{"kind": "line", "length": 1.0, "speed": 0.5}]}
+    np.testing.assert_allclose(scenario_from_dict(data).times(), [0.0, 2.0], atol=1e-15)
+    with pytest.raises(ScenarioError, match="must not exceed the duration") as err:
+        scenario_from_dict({**data, "dt": 2.0 + 1e-9})
+    assert err.value.key == "dt"
+
+
+def test_run_size_limit_is_checked_with_the_numbers(monkeypatch):
+    """1 m at 0.5 m/s, dt = 0.01 s: 201 configurations."""
+    sc = scenario_from_dict({"section": [{"kind": "line", "length": 1.0, "speed": 0.5}]},
+                            source="one.toml")
+    assert sc.times(max_configurations=201).size == 201
+    with pytest.raises(InputError, match=r"2\.010e\+02 configurations exceed the limit of "
+                                         r"2\.000e\+02") as err:
+        sc.times(max_configurations=200)
+    assert "one.toml: duration/dt (2 s / 0.01 s)" in str(err.value)
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("simulate must not be called")
+
+    monkeypatch.setattr(trajectory_module, "simulate", forbidden)
+    with pytest.raises(InputError, match="exceed the limit"):
+        sc.run(max_configurations=200)
+
+
+def test_plan_view_of_a_long_section_is_bounded():
+    """A 100 km line at 1 cm spacing would be 10⁷ points; a piece holds at most 20 001."""
+    from robotnik_pin.scenario import MAX_PLAN_POINTS
+
+    sc = scenario_from_dict({"dt": 10.0, "section": [{"kind": "line", "length": 1e5,
+                                                      "speed": 20.0}]})
+    xy = sc.plan_view().xy
+    assert len(xy) == MAX_PLAN_POINTS
+    np.testing.assert_allclose(xy[[0, -1]], [[0.0, 0.0], [1e5, 0.0]], atol=1e-9)
