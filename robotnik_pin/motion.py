@@ -117,6 +117,10 @@ class SpeedProfile:
                 raise ScenarioError(f"must be positive, got {length!r} m", section=i, key="length")
             acc = _finite(seg.acceleration, "acceleration", i)
             square = v * v + 2.0 * acc * length
+            if (square <= 0.0 or math.sqrt(square) <= 0.0) and acc >= 0.0:
+                raise ScenarioError(
+                    f"the speed {v:.6g} m/s is too small to drive the section (its square "
+                    "underflows)", section=i, key="speed")
             if square <= 0.0 or math.sqrt(square) <= 0.0:
                 stop = v * v / (2.0 * -acc)
                 raise ScenarioError(

@@ -75,10 +75,13 @@ SPEED_TOL = 1e-6
 NAME_PATTERN = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
 #: Longest scenario name (characters); the output files add at most ``_path.parquet``.
 MAX_NAME_LENGTH = 100
-#: Physically meaningful ranges of the scenario's numbers (a wheeled ground robot): speeds up to
-#: 30 m/s (108 km/h), accelerations up to 50 m/s² (about 5 g), sections up to 1000 km, a start
-#: position within 10 000 km of the origin and a start heading within ±1000 rad.
+#: Physically meaningful ranges of the scenario's numbers (a wheeled ground robot): speeds from
+#: 1 mm/s (or 0, to start from rest) up to 30 m/s (108 km/h), accelerations up to 50 m/s² (about
+#: 5 g), sections up to 1000 km, a start position within 10 000 km of the origin and a start
+#: heading within ±1000 rad.
 MAX_SPEED = 30.0
+#: Smallest non-zero speed (m/s); 0 is allowed only to start from rest under traction.
+MIN_SPEED = 1.0e-3
 MAX_ACCELERATION = 50.0
 MAX_SECTION_LENGTH = 1.0e6
 MAX_START_POSITION = 1.0e7
@@ -458,9 +461,13 @@ def scenario_from_dict(data: Mapping[str, Any], *, name: str | None = None,
             raise ScenarioError("missing (1/m, the curvature at the end)", section=i,
                                 key="curvature_end", source=src)
         if "speed" in sec:
-            given_speeds.append(_bounded(_number(sec["speed"], "speed", i, src,
-                                                 nonnegative=True), MAX_SPEED, "m/s", "speed",
-                                         i, src))
+            speed = _bounded(_number(sec["speed"], "speed", i, src, nonnegative=True),
+                             MAX_SPEED, "m/s", "speed", i, src)
+            if 0.0 < speed < MIN_SPEED:
+                raise ScenarioError(f"{speed:.6g} m/s is below {MIN_SPEED:g} m/s, the slowest "
+                                    "drive this package accepts (0 starts from rest under "
+                                    "traction)", section=i, key="speed", source=src)
+            given_speeds.append(speed)
         elif i == 0:
             raise ScenarioError("missing: the first section needs the start speed (m/s)",
                                 section=0, key="speed", source=src)

@@ -211,6 +211,7 @@ BAD = {
     # physically meaningful ranges, and dt ≤ duration
     "dt above the duration": (_set(["dt"], 100.0), None, "dt"),
     "speed above 30 m/s": (_set(["section", 0, "speed"], 31.0), 0, "speed"),
+    "speed below 1 mm/s": (_set(["section", 0, "speed"], 5e-324), 0, "speed"),
     "acceleration above 50 m/s²": (_set(["section", 1, "acceleration"], 51.0), 1, "acceleration"),
     "length of 1e12 m": (_set(["section", 0, "length"], 1e12), 0, "length"),
     "length of 1e300 m": (_set(["section", 0, "length"], 1e300), 0, "length"),
@@ -570,3 +571,13 @@ def test_plan_view_of_a_long_section_is_bounded():
     xy = sc.plan_view().xy
     assert len(xy) == MAX_PLAN_POINTS
     np.testing.assert_allclose(xy[[0, -1]], [[0.0, 0.0], [1e5, 0.0]], atol=1e-9)
+
+
+def test_speed_profile_refuses_a_speed_whose_square_underflows():
+    """Found by the fuzz test: v = 5e-324 m/s gives v² = 0, once a ZeroDivisionError."""
+    from robotnik_pin.motion import SpeedProfile, SpeedSegment
+
+    assert 5e-324 * 5e-324 == 0.0
+    with pytest.raises(ScenarioError, match="too small") as err:
+        SpeedProfile([SpeedSegment(1.0)], 5e-324)
+    assert (err.value.section, err.value.key) == (0, "speed")
