@@ -256,8 +256,10 @@ def _cmd_view(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
+    from .io import prepare_output_dir
     from .reports import build_report
 
+    prepare_output_dir(args.out, option="--out")  # before executing any notebook
     index = build_report(args.out, quick=args.quick, progress=not args.quiet)
     print(index)
     return 0

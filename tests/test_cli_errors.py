@@ -97,6 +97,7 @@ def _cases(w: Path) -> list[tuple[list[str], list[str]]]:
         (["case", "A", "--out", "/proc/x"], ["--out /proc/x", "cannot create"]),
         (["case", "A", "--out", "/proc/self"], ["--out /proc/self", "not writable"]),
         (["case", "C", "--duration", "0.1", *out], ["case_C.png", "is a directory"]),
+        (["report", "--quick", "--out", "/proc/x"], ["--out /proc/x", "cannot create"]),
         # scenario names are file stems
         (["run", str(_scenario(w, "nul", name='"a\\u0000b"')), *out], ["'name'", "\\x00"]),
         (["run", str(_scenario(w, "long", name=long_name)), *out], ["'name'", "300 characters"]),
@@ -137,7 +138,7 @@ def test_every_bad_input_is_one_clean_line(work, capsys):
         if after != before:
             failures.append((argv[:2], "wrote", sorted(set(after) ^ set(before))))
     assert not failures, failures
-    assert len(cases) == 31
+    assert len(cases) == 32
 
 
 def test_the_console_script_too(work):
