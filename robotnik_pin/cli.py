@@ -108,9 +108,8 @@ def _output_folder(path: Path, files: Sequence[str], option: str = "--out") -> I
         if folder.exists() or folder.is_symlink():
             break
         created.append(folder)
-    folder = prepare_output_dir(path, option=option, files=files)
     try:
-        yield folder
+        yield prepare_output_dir(path, option=option, files=files)
     except BaseException:
         for made in created:
             with contextlib.suppress(OSError):

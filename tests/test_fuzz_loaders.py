@@ -26,6 +26,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from robotnik_pin.exceptions import RobotnikError
+from robotnik_pin.model import robot_from_parameters
 from robotnik_pin.parameters import default_parameters, load_parameters, parameter_ranges
 from robotnik_pin.scenario import example_scenarios, load_scenario
 from robotnik_pin.trajectory import simulate
@@ -122,11 +123,13 @@ def test_parameter_loader_raises_only_robotnik_errors(text):
         p = load_parameters(path)
     except RobotnikError:
         return
-    # Accepted: every value is a finite float inside its documented range.
+    # Accepted: every value is a finite float inside its documented range, and the robot builds
+    # (URDF text, Pinocchio model: no overflow in the inertias, no error of another type).
     for key, rng in parameter_ranges().items():
         sec, name = key.split(".")
         value = p.to_dict()[sec][name]
         assert isinstance(value, float) and math.isfinite(value) and value in rng, key
+    robot_from_parameters(p)
 
 
 @settings(SETTINGS, max_examples=100)
