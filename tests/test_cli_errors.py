@@ -52,6 +52,7 @@ def work(tmp_path):
     (tmp_path / "out" / "case_A.csv").write_bytes(b"t,x_1\n0,1\n")  # an earlier run's table
     (tmp_path / "out" / "s.csv").write_bytes(b"old\n")
     (tmp_path / "file").write_bytes(b"a regular file\n")
+    (tmp_path / "out" / "case_C.csv").write_bytes(b"t,x_1\n0,2\n")  # a good table of case C
     (tmp_path / "out" / "case_C.png").mkdir()  # an output name taken by a folder
     return tmp_path
 
@@ -179,6 +180,11 @@ def test_closed_stdout_ends_quietly():
     _, err = proc.communicate(timeout=120)
     assert b"Traceback" not in err and b"BrokenPipe" not in err and err == b""
     assert proc.returncode == 1
+    # The real pipeline: whether or not head is gone before the write, nothing on stderr.
+    res = subprocess.run(["sh", "-c", f"'{EXE}' equations | head -2"], capture_output=True,
+                         text=True, check=False, timeout=120)
+    assert res.returncode == 0 and res.stderr == ""
+    assert len(res.stdout.splitlines()) == 2 and res.stdout.startswith("driving mode a.1.2.2")
 
 
 def test_the_output_check_uses_os_access(tmp_path, monkeypatch, capsys):
