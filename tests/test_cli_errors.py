@@ -97,6 +97,8 @@ def _cases(w: Path) -> list[tuple[list[str], list[str]]]:
         (["urdf", "-o", str(w / "file" / "x.urdf")], ["-o", "not a directory"]),
         (["case", "A", "--out", "/proc/x"], ["--out /proc/x", "cannot create"]),
         (["case", "A", "--out", "/proc/self"], ["--out /proc/self", "not writable"]),
+        # for root /proc passes os.access, but no file can be created there: the probe refuses it
+        (["case", "A", "--out", "/proc"], ["--out /proc:", "not writable"]),
         (["case", "C", "--duration", "0.1", *out], ["case_C.png", "is a directory"]),
         (["report", "--quick", "--out", "/proc/x"], ["--out /proc/x", "cannot create"]),
         # scenario names are file stems
@@ -139,7 +141,7 @@ def test_every_bad_input_is_one_clean_line(work, capsys):
         if after != before:
             failures.append((argv[:2], "wrote", sorted(set(after) ^ set(before))))
     assert not failures, failures
-    assert len(cases) == 32
+    assert len(cases) == 33
 
 
 def test_the_console_script_too(work):
