@@ -36,79 +36,79 @@
       </geometry>
     </collision>
     <visual>
-      <origin xyz="-0.103937405671 -0.251 -0.0691048252244" rpy="1.57079632679 0 0" />
+      <origin xyz="-0.103937405671 -0.246 -0.0691048252244" rpy="1.57079632679 0 0" />
       <geometry>
-        <cylinder radius="0.016" length="0.122" />
+        <cylinder radius="0.016" length="0.132" />
       </geometry>
       <material name="bracket" />
     </visual>
     <collision>
-      <origin xyz="-0.103937405671 -0.251 -0.0691048252244" rpy="1.57079632679 0 0" />
+      <origin xyz="-0.103937405671 -0.246 -0.0691048252244" rpy="1.57079632679 0 0" />
       <geometry>
-        <cylinder radius="0.016" length="0.122" />
+        <cylinder radius="0.016" length="0.132" />
       </geometry>
     </collision>
     <visual>
-      <origin xyz="0.356062594329 -0.251 -0.0691048252244" rpy="1.57079632679 0 0" />
+      <origin xyz="0.356062594329 -0.246 -0.0691048252244" rpy="1.57079632679 0 0" />
       <geometry>
-        <cylinder radius="0.016" length="0.122" />
+        <cylinder radius="0.016" length="0.132" />
       </geometry>
       <material name="bracket" />
     </visual>
     <collision>
-      <origin xyz="0.356062594329 -0.251 -0.0691048252244" rpy="1.57079632679 0 0" />
+      <origin xyz="0.356062594329 -0.246 -0.0691048252244" rpy="1.57079632679 0 0" />
       <geometry>
-        <cylinder radius="0.016" length="0.122" />
+        <cylinder radius="0.016" length="0.132" />
       </geometry>
     </collision>
     <visual>
-      <origin xyz="0.343031297165 -0.195 -0.0691048252244" rpy="0 0 0" />
+      <origin xyz="0.343031297165 -0.185 -0.0691048252244" rpy="0 0 0" />
       <geometry>
         <box size="0.0660625943294 0.01 0.04" />
       </geometry>
       <material name="bracket" />
     </visual>
     <collision>
-      <origin xyz="0.343031297165 -0.195 -0.0691048252244" rpy="0 0 0" />
+      <origin xyz="0.343031297165 -0.185 -0.0691048252244" rpy="0 0 0" />
       <geometry>
         <box size="0.0660625943294 0.01 0.04" />
       </geometry>
     </collision>
     <visual>
-      <origin xyz="-0.103937405671 0.251 -0.0691048252244" rpy="1.57079632679 0 0" />
+      <origin xyz="-0.103937405671 0.246 -0.0691048252244" rpy="1.57079632679 0 0" />
       <geometry>
-        <cylinder radius="0.016" length="0.122" />
+        <cylinder radius="0.016" length="0.132" />
       </geometry>
       <material name="bracket" />
     </visual>
     <collision>
-      <origin xyz="-0.103937405671 0.251 -0.0691048252244" rpy="1.57079632679 0 0" />
+      <origin xyz="-0.103937405671 0.246 -0.0691048252244" rpy="1.57079632679 0 0" />
       <geometry>
-        <cylinder radius="0.016" length="0.122" />
+        <cylinder radius="0.016" length="0.132" />
       </geometry>
     </collision>
     <visual>
-      <origin xyz="0.356062594329 0.251 -0.0691048252244" rpy="1.57079632679 0 0" />
+      <origin xyz="0.356062594329 0.246 -0.0691048252244" rpy="1.57079632679 0 0" />
       <geometry>
-        <cylinder radius="0.016" length="0.122" />
+        <cylinder radius="0.016" length="0.132" />
       </geometry>
       <material name="bracket" />
     </visual>
     <collision>
-      <origin xyz="0.356062594329 0.251 -0.0691048252244" rpy="1.57079632679 0 0" />
+      <origin xyz="0.356062594329 0.246 -0.0691048252244" rpy="1.57079632679 0 0" />
       <geometry>
-        <cylinder radius="0.016" length="0.122" />
+        <cylinder radius="0.016" length="0.132" />
       </geometry>
     </collision>
     <visual>
-      <origin xyz="0.343031297165 0.195 -0.0691048252244" rpy="0 0 0" />
+      <origin xyz="0.343031297165 0.185 -0.0691048252244" rpy="0 0 0" />
       <geometry>
         <box size="0.0660625943294 0.01 0.04" />
       </geometry>
       <material name="bracket" />
     </visual>
     <collision>
-      <origin xyz="0.343031297165 0.195 -0.0691048252244" rpy="0 0 0" />
+      <origin xyz="0.343031297165 0.185 -0.0691048252244" rpy="0 0 0" />
       <geometry>
         <box size="0.0660625943294 0.01 0.04" />
       </geometry>
