@@ -5,7 +5,11 @@ A constraint maps (q, t) to residual rows Φ(q, t). It gives
 - ``residual``  Φ(q, t);
 - ``jacobian``  Φ_q, rows × nv, in the tangent space (``pin.integrate`` convention);
 - ``phi_t``     ∂Φ/∂t;
-- ``gamma``     γ such that Φ_q·a = γ, i.e. γ = −(Φ̇_q·v) − 2Φ_qt·v − Φ_tt.
+- ``gamma``     γ such that Φ_q·a = γ, i.e. γ = −(Φ̇_q·v) − 2Φ_qt·v − Φ_tt;
+- ``scale``     the magnitude of the quantities each row subtracts, so that the solver's tolerance of
+  row i is ``tol + c·ε·scale_i`` (docs/kinematics.md, "Tolerances"): a row that subtracts two
+  numbers of size X cannot be resolved below about ε·X, e.g. a wheel angle of 1065 rad (one ulp is
+  2.3e-13 rad) or a chassis position 2 km from the origin.
 
 The groups mirror the paper (docs/kinematics.md derives every row):
 
@@ -76,6 +80,14 @@ class Constraint(ABC):
     def gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """γ (size,); needs :meth:`Kinematics.update_velocity`."""
 
+    def scale(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """Magnitude of the quantities each row subtracts (size,), in the row's unit.
+
+        The round-off of Φ_i is a few ε·scale_i. The default, zeros, suits rows of O(1) terms only
+        (the absolute tolerance alone applies); rows whose terms grow along a run override it.
+        """
+        return np.zeros(self.size)
+
 
 class ContactConstraint(Constraint):
     """Tyre–ground contact: Φ_i = gap(B_i, a) for the four wheels (rows 'contact_10'…'contact_13').
@@ -103,6 +115,16 @@ class ContactConstraint(Constraint):
     def residual(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """Signed gaps of the four tyres (m)."""
         return self._geometry(k).gap
+
+    def scale(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """|B|·|n| + |n·B − gap| (m): the terms of n·B and the offset it is compared with.
+
+        On a plane n·x = d that is Σ|B_j n_j| + |d + R·c|: on flat ground about the tyre radius,
+        on a slope it grows with the distance travelled.
+        """
+        g = self._geometry(k)
+        nb = np.einsum("ki,ki->k", k.B, g.normal)
+        return np.einsum("ki,ki->k", np.abs(k.B), np.abs(g.normal)) + np.abs(nb - g.gap)
 
     def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """Rows g_Bᵀ·J_B + (a × g_a)ᵀ·J_ω."""
@@ -146,6 +168,10 @@ class _LinearConstraint(Constraint):
     def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """The constant selector."""
         return self.C
+
+    def scale(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """|C|·|q_joints| (rad): the joint angles the row adds up, e.g. the wheel spins."""
+        return np.abs(self._qsel) @ np.abs(k.q)
 
 
 class RollingConstraint(_LinearConstraint):
@@ -198,6 +224,11 @@ class DriverConstraint(Constraint):
         """θ_w(q) − θ_w(t), wrapped to (−π, π] (rad)."""
         return wrap_to_pi(self._angles(k)[:, 1] - s.wheel_angles)
 
+    def scale(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """|θ_w(q)| + |θ_w(t)| (rad): the principal angle and the unbounded target it is wrapped
+        against (one ulp of θ = 1065 rad is 2.3e-13 rad)."""
+        return np.abs(self._angles(k)[:, 1]) + np.abs(s.wheel_angles)
+
     def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """θ rows of E⁻¹·J_ω for wheels 6 and 8."""
         Einv = rate_matrix_inverse(self._angles(k), "zxy")
@@ -233,6 +264,12 @@ class ChassisConstraint(Constraint):
         """Position (m) and wrapped angle (rad) errors."""
         e1 = angles_from_matrix(k.R1, "zyx")
         return np.concatenate([k.p1 - s.position, wrap_to_pi(e1 - s.euler)])
+
+    def scale(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """|p₁| + |p*| (m) and |e₁| + |e*| (rad), per row: the chassis far from the origin, and the
+        yaw target that grows by 2π per lap of a circle."""
+        e1 = angles_from_matrix(k.R1, "zyx")
+        return np.concatenate([np.abs(k.p1) + np.abs(s.position), np.abs(e1) + np.abs(s.euler)])
 
     def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """[J_lin; E⁻¹·J_ω]."""
@@ -282,6 +319,10 @@ class ConstraintSet:
     def gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """Stacked γ."""
         return np.concatenate([c.gamma(k, s) for c in self.constraints])
+
+    def scale(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """Stacked row scales (see :meth:`Constraint.scale`)."""
+        return np.concatenate([c.scale(k, s) for c in self.constraints])
 
 
 def standard_constraints(robot: RobotModel, terrain: Terrain) -> ConstraintSet:

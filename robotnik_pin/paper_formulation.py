@@ -50,11 +50,13 @@ from .modes import MotionSample, PathMotion
 from .points import COORDINATES, NUM_POINTS
 from .rotations import angles_from_matrix, matrix_from_angles, wrap_to_pi
 from .solvers import (
+    ROUNDOFF,
     AccelerationResult,
     PositionResult,
     VelocityResult,
-    largest_rows,
+    diagnose,
     linear_converged,
+    row_tolerance,
     singular_rows,
 )
 from .trajectory import Trajectory, TrajectoryRecorder
@@ -74,6 +76,7 @@ __all__ = [
     "printed_variant_analysis",
     "simulate_paper",
     "variable_index",
+    "variable_names",
 ]
 
 NUM_VARIABLES = 6 * NUM_POINTS  # 102
@@ -90,6 +93,17 @@ def variable_index(point: int, coordinate: str) -> int:
 
 #: Names of the 102 variables, as the CSV columns: ``x_1, y_1, ..., psi_17``.
 VARIABLE_NAMES = tuple(f"{c}_{i}" for i in range(1, NUM_POINTS + 1) for c in COORDINATES)
+
+
+def variable_names() -> list[str]:
+    """Names of the 102 variables in the formulation's order: ``x_1, y_1, z_1, phi_1, theta_1,
+    psi_1, x_2, …, psi_17`` (point-major, coordinates x, y, z, φ, θ, ψ; m and rad).
+
+    Name ``k`` is variable ``q[k]`` (0-based), as :func:`variable_index` gives it.
+    """
+    return list(VARIABLE_NAMES)
+
+
 #: The DOF: spin θ of the rear wheels 6 and 8, q[34] and q[46] (0-based).
 DOF_INDICES = (variable_index(6, "theta"), variable_index(8, "theta"))
 _DOF = np.array(DOF_INDICES)
@@ -344,6 +358,7 @@ class _Newton:
     message: str = ""
     rows: list[str] = field(default_factory=list)
     singular: bool = False
+    roundoff: bool = False  # stalled at the round-off level of its rows (not a geometric failure)
 
 
 class PaperFormulation:
@@ -470,6 +485,7 @@ class PaperFormulation:
                            (_ROW_ROLL, "psi")):
             L[row, variable_index(1, coord)] = 1.0
         self.template = L
+        self._abs_template = np.abs(L)
         self._J = L.copy()  # working Jacobian: nonlinear entries are overwritten at each call
 
         # Flat indices (row·102 + column) of the nonlinear entries of Φ_q, in the order in which
@@ -590,6 +606,36 @@ class PaperFormulation:
         phi[_ROW_PITCH] -= sm.euler[1]
         phi[_ROW_ROLL] -= sm.euler[2]
         return phi
+
+    def _scale(self, st: _State, sm: MotionSample) -> np.ndarray:
+        """Magnitude of the quantities each row subtracts (100,), in the row's unit.
+
+        |L|·|q| for the linear terms (positions of the points, the angles of the tyre, rolling and
+        chassis rows), plus the magnitudes of the other terms: the rotated body vectors, R for the
+        tyre points, 1 for the axes rows (unit vectors), |G| + h for the chassis rows, |z0|, and the
+        heading, pitch and roll targets. The Newton tolerance of row i is tol + c·ε·scale_i.
+        """
+        W, ps, h, z0 = st.W, st.path, self.cm_height, abs(self.ground_height)
+        sc = self._abs_template @ np.abs(st.q)
+        sc[_B_PT] += np.abs(W[_V_B])
+        sc[_C_PT] += np.abs(W[_V_C1]) + np.abs(W[_V_CR])
+        sc[_AX_ROWS] += 1.0
+        sc[_T_PT] += self.radius * np.abs(st.u)
+        c1 = np.abs(W[_V_EZ])
+        sc[_ROW_X1] += abs(ps.G[0]) + h * c1[0]
+        sc[_ROW_Y1] += abs(ps.G[1]) + h * c1[1]
+        sc[_D_Z] += z0
+        sc[_ROW_Z1] += z0 + h * c1[2]
+        sc[_ROW_YAW] += abs(ps.heading)
+        sc[_ROW_PITCH] += abs(sm.euler[1])
+        sc[_ROW_ROLL] += abs(sm.euler[2])
+        return sc
+
+    def row_scale(self, q: np.ndarray, t: float) -> np.ndarray:
+        """Row scales (100,) at (q, t): see :meth:`_scale` and docs/paper-formulation.md."""
+        q = self._check_q(q)
+        sm = self.sample(t)
+        return self._scale(self._state(q, sm), sm)
 
     def _jacobian(self, st: _State) -> np.ndarray:
         """Φ_q in the internal buffer (its nonlinear entries are overwritten at the next call)."""
@@ -786,27 +832,35 @@ class PaperFormulation:
         return x, float(np.max(np.abs(r)))
 
     def _newton(self, q0: np.ndarray, sm: MotionSample, tol: float,
-                max_iterations: int) -> tuple[_Newton, _State | None]:
+                max_iterations: int, roundoff: float = ROUNDOFF) -> tuple[_Newton, _State | None]:
+        """Newton on the reduced system until |Φ_i| ≤ tol + c·ε·scale_i for every row."""
         q = np.array(q0, dtype=float)
         q[_DOF] = sm.wheel_angles
         history: list[float] = []
         st = None
         lu = None
         phi = np.zeros(NUM_EQUATIONS)
+
+        def failed(it: int, norm: float, reason: str, st: _State | None) -> _Newton:
+            scale = self._scale(st, sm) if st is not None else np.zeros(NUM_EQUATIONS)
+            msg, rows, at_roundoff = diagnose(phi, scale, tol, ROW_NAMES, reason,
+                                              roundoff=roundoff)
+            return _Newton(q, False, it, norm, history, None, msg, rows, roundoff=at_roundoff)
+
         for it in range(max_iterations + 1):
             st = self._state(q, sm)
             phi = self._residual(st, sm)
             norm = float(np.max(np.abs(phi)))
             history.append(norm)
             if not math.isfinite(norm):
-                return _Newton(q, False, it, norm, history, None, *largest_rows(
-                    np.nan_to_num(phi, nan=np.inf), ROW_NAMES, "residual is not finite")), None
-            converged = norm <= tol
+                return failed(it, norm, "residual is not finite", None), None
+            converged = norm <= tol or bool(np.all(np.abs(phi) <= row_tolerance(
+                self._scale(st, sm), tol, roundoff)))
             if not converged and it == max_iterations:
                 break
             if not converged and it >= 3 and norm > 1e3 * max(history[0], tol):
-                return _Newton(q, False, it, norm, history, None,
-                               *largest_rows(phi, ROW_NAMES, "Newton diverged")), st
+                return failed(it, norm, f"Newton diverged (‖Φ‖∞ grew from {history[0]:.3e} to "
+                                        f"{norm:.3e})", st), st
             J = self._jacobian(st)
             if converged and lu is not None:
                 lu.stale = True  # factors at the previous iterate, O(‖Δq‖) away
@@ -820,9 +874,8 @@ class PaperFormulation:
             if converged:
                 return _Newton(q, True, it, norm, history, lu), st
             q[_DEP] -= self._lu_solve(lu, phi)
-        return _Newton(q, False, max_iterations, history[-1], history, None, *largest_rows(
-            phi, ROW_NAMES, f"no convergence in {max_iterations} iterations "
-                            f"(‖Φ‖∞ = {history[-1]:.3e} > {tol:.1e})")), st
+        return failed(max_iterations, history[-1], f"no convergence in {max_iterations} "
+                                                   f"iterations (‖Φ‖∞ = {history[-1]:.3e})", st), st
 
     def unreachable_wheels(self, t: float, samples: int = 721) -> list[int]:
         """Wheels (6..9) whose tyre cannot touch the ground at ``t`` within the rocker range.
@@ -852,28 +905,41 @@ class PaperFormulation:
         return out
 
     def _raise(self, res: _Newton, t: float) -> NoReturn:
-        """Raise the project's error for a failed Newton solve (never returns)."""
+        """Raise the project's error for a failed Newton solve (never returns).
+
+        A stall at the round-off level of its rows is a ConvergenceError that says so; a wheel
+        "cannot reach the ground" only when :meth:`unreachable_wheels` shows it (its tyre stays off
+        the ground over the whole rocker range at the mode's chassis pose): GroundReachError naming
+        the wheel and its contact rows; otherwise SingularJacobianError or ConvergenceError with
+        the rows furthest above their tolerance.
+        """
         err: type[ConvergenceError | SingularJacobianError | GroundReachError]
         err = SingularJacobianError if res.singular else ConvergenceError
-        message = res.message
-        wheels = self.unreachable_wheels(t)
+        message, rows = res.message, list(res.rows)
+        wheels = [] if res.roundoff else self.unreachable_wheels(t)
         if wheels:
             err = GroundReachError
-            message = f"wheel(s) {', '.join(map(str, wheels))} cannot reach the ground ({message})"
-        raise err(message, q=res.q, rows=res.rows, history=res.history, time=t)
+            message = (f"wheel(s) {', '.join(map(str, wheels))} cannot reach the ground: with the "
+                       f"chassis at the mode's pose its tyre stays off the ground over the whole "
+                       f"range of its rocker ({message})")
+            contact = [r for w in wheels for r in (f"ground_{w + 8}_z", f"ground_{w + 8}_height")]
+            rows = contact + [r for r in rows if r not in contact]
+        raise err(message, q=res.q, rows=rows, history=res.history, time=t)
 
     def solve_position(self, q0: np.ndarray, t: float, *, tol: float = 1e-12,
-                       max_iterations: int = 25,
+                       roundoff: float = ROUNDOFF, max_iterations: int = 25,
                        raise_on_failure: bool = False) -> PositionResult:
         """Newton–Raphson on the reduced system (eq. 29 with the DOF columns removed).
 
         The DOF θ6, θ8 of ``q0`` are replaced by the inputs at ``t``; the other 100 variables are
-        iterated, Φ_q,dep·Δ = −Φ, until ‖Φ‖∞ ≤ ``tol``.
+        iterated, Φ_q,dep·Δ = −Φ, until |Φ_i| ≤ ``tol`` + c·ε·scale_i for every row
+        (:meth:`row_scale`; docs/paper-formulation.md, "Tolerances").
 
         Args:
             q0: Initial guess (102,).
             t: Time (s).
-            tol: Tolerance on ‖Φ‖∞.
+            tol: Absolute tolerance, the floor of every row's.
+            roundoff: c of :func:`~robotnik_pin.solvers.row_tolerance`; 0 leaves ``tol`` alone.
             max_iterations: Largest number of Newton steps.
             raise_on_failure: Raise instead of returning an unconverged result.
 
@@ -888,7 +954,7 @@ class PaperFormulation:
         """
         q0 = self._check_q(q0, "q0")
         sm = self.sample(t)
-        res, st = self._newton(q0, sm, tol, max_iterations)
+        res, st = self._newton(q0, sm, tol, max_iterations, roundoff)
         if not res.converged and raise_on_failure:
             self._raise(res, float(t))
         J = self._jacobian(st).copy() if st is not None else None
@@ -1059,7 +1125,8 @@ def equation_breakdown(robot: RobotModel, motion: PathMotion, t: float = 0.0) ->
 
     Returns:
         A dict with ``groups`` (each: ``key``, ``name``, ``count``, ``rows`` (first, last, 1-based),
-        ``printed``, ``row_names``), ``equations`` (100), ``variables`` (102), ``dof`` (names,
+        ``printed``, ``row_names``), ``equations`` (100), ``variables`` (102),
+        ``variable_names`` (the 102 names of :func:`variable_names`, in order), ``dof`` (names,
         0-based indices), ``time``, ``mode``, ``residual`` (‖Φ‖∞ at the solution), ``reduced`` and
         ``full``: rank, condition number and extreme singular values of the 100 × 100 reduced and
         the 100 × 102 full Jacobian.
@@ -1073,6 +1140,7 @@ def equation_breakdown(robot: RobotModel, motion: PathMotion, t: float = 0.0) ->
                    for g in GROUPS],
         "equations": NUM_EQUATIONS,
         "variables": NUM_VARIABLES,
+        "variable_names": variable_names(),
         "dof": {"names": [VARIABLE_NAMES[i] for i in DOF_INDICES], "indices": list(DOF_INDICES)},
         "time": float(t),
         "mode": pf.sample(t).mode,

@@ -33,6 +33,8 @@ __all__ = [
 ]
 
 _TWO_PI = 2.0 * np.pi
+#: 2π − float(2π) (2.449e-16): with it, n·2π is exact to about one ulp for any number of turns n.
+_TWO_PI_LOW = 2.4492935982947064e-16
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -255,7 +257,9 @@ def unwrap_angles(angles: np.ndarray, rates: np.ndarray, dt: float) -> np.ndarra
 
     Each sample is shifted by the multiple of 2π that brings it nearest to the previous sample
     advanced by the trapezoidal increment of its rate, so that a wheel turning faster than π per step
-    still unwraps correctly.
+    still unwraps correctly. The turns are counted as integers and multiplied once by 2π, split in
+    float(2π) and its remainder, so that the result stays within about one ulp of the exact angle
+    after any number of turns (a running sum of float(2π) would drift by ~ulp per turn).
 
     Args:
         angles: (N, ...) principal angles, time along axis 0.
@@ -267,7 +271,7 @@ def unwrap_angles(angles: np.ndarray, rates: np.ndarray, dt: float) -> np.ndarra
         return angles.copy()
     measured = np.diff(angles, axis=0)
     expected = 0.5 * dt * (rates[1:] + rates[:-1])
-    shift = _TWO_PI * np.round((expected - measured) / _TWO_PI)
+    turns = np.cumsum(np.round((expected - measured) / _TWO_PI), axis=0)  # integers, exact
     out = angles.copy()
-    out[1:] += np.cumsum(shift, axis=0)
+    out[1:] += turns * _TWO_PI + turns * _TWO_PI_LOW
     return out

@@ -13,7 +13,7 @@ import pytest
 from numpy.polynomial import Polynomial
 
 from robotnik_pin.cases import case_motion
-from robotnik_pin.exceptions import GroundReachError, InputError, ModeError
+from robotnik_pin.exceptions import ConvergenceError, GroundReachError, InputError, ModeError
 from robotnik_pin.model import load_robot
 from robotnik_pin.modes import PathMotion, PolynomialInputs
 from robotnik_pin.paper_formulation import (
@@ -28,6 +28,7 @@ from robotnik_pin.paper_formulation import (
     printed_variant_analysis,
     simulate_paper,
     variable_index,
+    variable_names,
 )
 from robotnik_pin.paths import Clothoid, Line
 from robotnik_pin.trajectory import csv_columns, simulate, time_grid
@@ -112,6 +113,55 @@ def test_equation_breakdown(robot):
     assert b["reduced"]["shape"] == (100, 100) and b["reduced"]["rank"] == 100
     assert b["full"]["shape"] == (100, 102) and b["full"]["rank"] == 100
     assert b["reduced"]["condition"] < 1e3
+
+
+def test_variable_names_in_the_breakdown(robot):
+    """The 102 names, point-major x, y, z, φ, θ, ψ: the position columns of the CSV, in order."""
+    names = variable_names()
+    positions = [c for c in csv_columns()[1:] if not c.startswith("d")]
+    assert names == positions and len(names) == NUM_VARIABLES == len(set(names))
+    assert names[:7] == ["x_1", "y_1", "z_1", "phi_1", "theta_1", "psi_1", "x_2"]
+    assert names[-1] == "psi_17"
+    assert [names[i] for i in DOF_INDICES] == ["theta_6", "theta_8"]
+    for i, name in enumerate(names):
+        coord, point = name.rsplit("_", 1)
+        assert variable_index(int(point), coord) == i
+    motion = case_motion("A", robot.params, duration=DURATION).motion
+    assert equation_breakdown(robot, motion, t=0.5)["variable_names"] == names
+
+
+def test_roundoff_stall_is_a_convergence_error(robot):
+    """tol = 1e-17 without the scale term: Newton stalls at ~1e-16 on rows of O(1) metres.
+
+    A ConvergenceError that says round-off and names the rows, not a GroundReachError; with the row
+    scales (the default) the same tolerance is met.
+    """
+    spec = case_motion("C", robot.params, duration=DURATION)
+    pf = PaperFormulation(robot, spec.motion)
+    guess = pf.initial_guess(0.5)
+    with pytest.raises(ConvergenceError) as err:
+        pf.solve_position(guess, 0.5, tol=1e-17, roundoff=0.0, raise_on_failure=True)
+    assert not isinstance(err.value, GroundReachError)
+    msg = str(err.value)
+    assert "stalled at the round-off level of rows" in msg and "cannot reach" not in msg
+    assert err.value.rows and all(r in ROW_NAMES and r in msg for r in err.value.rows)
+    assert np.max(np.abs(pf.residual(err.value.q, 0.5))) < 1e-15
+    assert pf.solve_position(guess, 0.5, tol=1e-17, raise_on_failure=True).converged
+
+
+def test_row_scale_grows_with_the_distance(robot):
+    """Rows that subtract positions or spins scale with them; the axes rows stay O(1)."""
+    spec = case_motion("A", robot.params, duration=1000.0)
+    pf = PaperFormulation(robot, spec.motion)
+    t = 900.0
+    q = pf.solve_position(pf.initial_guess(t), t, raise_on_failure=True).q
+    sc = pf.row_scale(q, t)
+    x1, theta = robot.params.wheel_radius * 6.0 * t, 6.0 * t  # closed forms of case A
+    row = {n: i for i, n in enumerate(ROW_NAMES)}
+    assert 2 * x1 <= sc[row["revolute_C2_x"]] <= 2 * x1 + 2.0  # x1 + x2 + rotated vectors
+    assert 2 * theta <= sc[row["rolling_7"]] <= 2 * theta + 1e-9  # θ7 + θ6
+    assert 2 * theta <= sc[row["tyre_10_theta"]] <= 2 * theta + 1e-9  # θ6 − θ of point 10
+    assert sc[row["revolute_B6_axis1"]] <= 2.0
 
 
 def test_geometry_comes_from_the_model(robot):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -16,8 +18,14 @@ from robotnik_pin.exceptions import (
 )
 from robotnik_pin.kinematics import Kinematics
 from robotnik_pin.model import robot_from_parameters
-from robotnik_pin.solvers import solve_position
+from robotnik_pin.modes import PathMotion, PolynomialInputs
+from robotnik_pin.paper_formulation import PaperFormulation
+from robotnik_pin.paths import Line
+from robotnik_pin.solvers import ROUNDOFF, solve_position
 from robotnik_pin.trajectory import _initial_guess, simulate, time_grid
+
+
+EPS = np.finfo(float).eps
 
 
 def _problem(robot, case="C", t=1.0):
@@ -59,13 +67,96 @@ def test_singular_jacobian_is_reported_with_rows(robot):
 
 
 def test_wheel_that_cannot_reach_the_ground(robot):
-    """A huge roll gain leans the chassis so far that the inner rockers cannot reach."""
+    """A huge roll gain leans the chassis so far that the inner rockers cannot reach.
+
+    The wheels named are those the paper formulation's own scan (Rodrigues rotations of its own
+    geometry) finds unreachable, and the error names their contact rows.
+    """
     p = robot.params.with_overrides({"driving": {"roll_gain": 3.0}})
     r = robot_from_parameters(p)
     spec = case_motion("C", p)
-    with pytest.raises(GroundReachError, match="ground") as err:
+    with pytest.raises(GroundReachError, match="cannot reach the ground") as err:
         simulate(r, spec.motion, time_grid(0.1, 0.01))
-    assert err.value.rows
+    named = re.match(r"t = 0 s: wheel\(s\) ([\d, ]+) cannot", str(err.value))
+    assert named, str(err.value)
+    wheels = [int(w) for w in named.group(1).split(", ")]
+    assert wheels == PaperFormulation(r, spec.motion).unreachable_wheels(0.0) and wheels
+    contact = {6: "contact_10", 7: "contact_11", 8: "contact_12", 9: "contact_13"}
+    assert [contact[w] for w in wheels] == err.value.rows[:len(wheels)]
+    assert "round-off" not in str(err.value)
+
+
+def test_chassis_above_reach_is_a_ground_reach_error(robot):
+    """The mode's CM 0.5 m up (the robot's rest height is far lower): no tyre touches."""
+    params = robot.params.with_overrides({"chassis": {"cm_height": 0.5, "height": 0.4}})
+    motion = PathMotion(params, Line(length=5.0), PolynomialInputs([0, 6], [0, 6]),
+                        mode="a.1.2.2")
+    with pytest.raises(GroundReachError, match=r"wheel\(s\) 6, 7, 8, 9 cannot reach") as err:
+        simulate(robot, motion, time_grid(0.05, 0.01))
+    assert "above the ground" in str(err.value)
+
+
+def _case_sample(robot, case, t, duration=200.0):
+    spec = case_motion(case, robot.params, duration=duration)
+    return (Kinematics(robot), standard_constraints(robot, spec.motion.terrain),
+            spec.motion.sample(t))
+
+
+@pytest.mark.parametrize(("case", "t"), [("A", 177.5), ("B", 87.3)])
+def test_roundoff_stall_is_a_convergence_error(robot, case, t):
+    """The issue's failures: θ ≈ 1065 rad, where one ulp (2.3e-13) exceeds tol = 1e-13.
+
+    With the absolute test alone (roundoff = 0) Newton stalls on the driver rows: a
+    ConvergenceError that says round-off, never a GroundReachError (case B used to blame wheel 8).
+    With the row scales (the default) the same solve converges.
+    """
+    kin, cs, sample = _case_sample(robot, case, t)
+    q0 = _initial_guess(robot, sample)
+    with pytest.raises(ConvergenceError) as err:
+        solve_position(kin, cs, sample, q0, tol=1e-13, roundoff=0.0, raise_on_failure=True)
+    assert not isinstance(err.value, GroundReachError)
+    msg = str(err.value)
+    assert "stalled at the round-off level of rows" in msg and "cannot reach" not in msg
+    assert set(err.value.rows) == {"driver_6", "driver_8"}, msg
+    theta = sample.wheel_angles[0]
+    assert 1000.0 < theta < 1100.0 and np.spacing(theta) > 1e-13  # the premise
+    res = solve_position(kin, cs, sample, q0, tol=1e-13, raise_on_failure=True)
+    assert res.converged
+    # the driver rows' tolerance: tol + c·ε·(|θ principal| + |θ*|) ≤ tol + c·ε·(π + θ*)
+    driver = np.abs(res_phi(kin, cs, sample, res.q)[-2:])
+    assert np.all(driver <= 1e-13 + ROUNDOFF * EPS * (np.pi + theta))
+
+
+def res_phi(kin, cs, sample, q):
+    kin.update(q)
+    return cs.residual(kin, sample)
+
+
+def test_tolerance_below_roundoff_names_the_rows(robot):
+    """tol = 1e-17 with no scale term: far below what double resolves at θ ≈ 1065 rad."""
+    kin, cs, sample = _case_sample(robot, "A", 177.5)
+    q0 = _initial_guess(robot, sample)
+    res = solve_position(kin, cs, sample, q0, tol=1e-17, roundoff=0.0)
+    assert not res.converged and "round-off" in res.message
+    assert res.rows and all(r in cs.row_names for r in res.rows)
+    for r in res.rows:
+        assert r in res.message
+    # the row scales keep even tol = 1e-17 meaningful: it converges to a few ulps of each row
+    assert solve_position(kin, cs, sample, q0, tol=1e-17).converged
+
+
+def test_newton_quadratic_far_from_the_origin(robot):
+    """At t = 3000 s on case C's circle (θ8 ≈ 20 000 rad, yaw ≈ −990 rad): e_{k+1} ≤ C·e_k²."""
+    kin, cs, sample = _case_sample(robot, "C", 3000.0, duration=3010.0)
+    assert sample.wheel_angles[1] > 2e4 and sample.euler[0] < -980.0
+    res = solve_position(kin, cs, sample, _initial_guess(robot, sample), tol=1e-13,
+                         raise_on_failure=True)
+    h = res.history
+    print("‖Φ‖∞ per iteration:", " → ".join(f"{x:.2e}" for x in h))
+    steps = [(h[i], h[i + 1]) for i in range(len(h) - 1) if h[i + 1] > 1e-11]
+    assert len(h) >= 3 and len(steps) >= 1
+    for ek, ek1 in steps:
+        assert ek1 <= 10.0 * ek * ek, h
 
 
 def test_nan_configuration_is_a_convergence_error(robot):
