@@ -340,7 +340,11 @@ def solve_position(
     q = np.array(q0, dtype=float)
     history: list[float] = []
     J = None
-    opts = {"tol": tol, "roundoff": roundoff, "raise_": raise_on_failure}
+
+    def fail(res: PositionResult, kind: str, reason: str) -> PositionResult:
+        return _fail(res, kin, constraints, sample, kind, reason, tol=tol, roundoff=roundoff,
+                     raise_=raise_on_failure)
+
     for it in range(max_iterations + 1):
         kin.update(q)
         phi = constraints.residual(kin, sample)
@@ -349,8 +353,7 @@ def solve_position(
         J = constraints.jacobian(kin, sample)
         if not np.isfinite(norm):
             res = PositionResult(q, False, it, norm, history, J)
-            return _fail(res, kin, constraints, sample, "unconverged", "residual is not finite",
-                         **opts)
+            return fail(res, "unconverged", "residual is not finite")
         if norm <= tol or bool(np.all(np.abs(phi) <= row_tolerance(
                 constraints.scale(kin, sample), tol, roundoff))):
             return PositionResult(q, True, it, norm, history, J)
@@ -358,22 +361,19 @@ def solve_position(
             break
         if it >= 3 and norm > 1e3 * max(history[0], tol):
             res = PositionResult(q, False, it, norm, history, J)
-            return _fail(res, kin, constraints, sample, "diverged",
-                         f"Newton diverged (‖Φ‖∞ grew from {history[0]:.3e} to {norm:.3e})",
-                         **opts)
+            return fail(res, "diverged",
+                        f"Newton diverged (‖Φ‖∞ grew from {history[0]:.3e} to {norm:.3e})")
         cond = np.linalg.cond(J) if it == 0 or norm > 1e-6 else 1.0
         if not np.isfinite(cond) or cond > _COND_LIMIT:
             res = PositionResult(q, False, it, norm, history, J,
                                  rows=singular_rows(J, constraints.row_names))
-            return _fail(res, kin, constraints, sample, "singular",
-                         f"singular constraint Jacobian (condition number {cond:.3e}, rows "
-                         f"{', '.join(res.rows)})", **opts)
+            return fail(res, "singular", f"singular constraint Jacobian (condition number "
+                                         f"{cond:.3e}, rows {', '.join(res.rows)})")
         dq = np.linalg.solve(J, -phi)
         q = pin.integrate(model, q, dq)
     res = PositionResult(q, False, max_iterations, history[-1], history, J)
-    return _fail(res, kin, constraints, sample, "unconverged",
-                 f"no convergence in {max_iterations} iterations (‖Φ‖∞ = {history[-1]:.3e})",
-                 **opts)
+    return fail(res, "unconverged",
+                f"no convergence in {max_iterations} iterations (‖Φ‖∞ = {history[-1]:.3e})")
 
 
 def solve_velocity(kin: Kinematics, constraints: ConstraintSet, sample: MotionSample,

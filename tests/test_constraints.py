@@ -9,6 +9,8 @@ import pytest
 from robotnik_pin.cases import case_motion
 from robotnik_pin.constraints import ConstraintSet, standard_constraints
 from robotnik_pin.kinematics import Kinematics
+from robotnik_pin.solvers import solve_position
+from robotnik_pin.trajectory import _initial_guess
 
 GROUPS = ("contact", "rolling", "chassis", "driver")
 
@@ -103,3 +105,34 @@ def test_groups_and_counts(robot):
     assert [c.name for c in cs.constraints] == list(GROUPS)
     assert cs.size == robot.nv == 14
     assert cs.row_names[:4] == ("contact_10", "contact_11", "contact_12", "contact_13")
+
+
+def test_row_scales_are_the_magnitudes_subtracted(robot):
+    """At t = 3000 s of case C (far from the origin in yaw and spin), against closed forms.
+
+    Driver rows: |θ principal| + |θ*| ∈ [θ*, θ* + π] with θ* = K·t; rolling rows: the sum of the
+    |q| of the four joints; chassis rows: |p₁| + |p*| and |e₁| + |e*|, here near 2|p*|, 2|e*|;
+    contact rows on flat ground: |B_z| + |R·c| ≤ 2 R + small.
+    """
+    spec = case_motion("C", robot.params, duration=3010.0)
+    sample = spec.motion.sample(3000.0)
+    cs = standard_constraints(robot, spec.motion.terrain)
+    kin = Kinematics(robot)
+    q = solve_position(kin, cs, sample, _initial_guess(robot, sample), tol=1e-13,
+                       raise_on_failure=True).q
+    kin.update(q)
+    sc = dict(zip(cs.row_names, cs.scale(kin, sample), strict=True))
+    p = robot.params
+    V = 6.0  # rad/s: v/R of case C's default speed
+    for row, K in (("driver_6", V * (1 - p.track / 4.0)), ("driver_8", V * (1 + p.track / 4.0))):
+        assert K * 3000.0 - 1e-9 <= sc[row] <= K * 3000.0 + np.pi + 1e-9
+    for row, (front, rear) in (("rolling_7", (7, 6)), ("rolling_9", (9, 8))):
+        joints = [robot.corner(w) for w in (front, rear)]
+        expected = sum(abs(q[c.rocker_q]) + abs(q[c.wheel_q]) for c in joints)
+        assert sc[row] == pytest.approx(expected, rel=1e-15)
+    yaw = 6.0 * p.wheel_radius * 3000.0 / 2.0  # |φ*| = s/R_c
+    assert yaw <= sc["chassis_phi"] <= yaw + np.pi
+    for i, row in enumerate(("chassis_x", "chassis_y", "chassis_z")):
+        assert sc[row] == pytest.approx(2 * abs(sample.position[i]), abs=1e-9)
+    for row in ("contact_10", "contact_11", "contact_12", "contact_13"):
+        assert p.wheel_radius <= sc[row] <= 2.1 * p.wheel_radius

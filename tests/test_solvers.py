@@ -24,7 +24,6 @@ from robotnik_pin.paths import Line
 from robotnik_pin.solvers import ROUNDOFF, solve_position
 from robotnik_pin.trajectory import _initial_guess, simulate, time_grid
 
-
 EPS = np.finfo(float).eps
 
 
