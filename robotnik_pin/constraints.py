@@ -225,9 +225,9 @@ class DriverConstraint(Constraint):
         return wrap_to_pi(self._angles(k)[:, 1] - s.wheel_angles)
 
     def scale(self, k: Kinematics, s: MotionSample) -> np.ndarray:
-        """|θ_w(q)| + |θ_w(t)| (rad): the principal angle and the unbounded target it is wrapped
-        against (one ulp of θ = 1065 rad is 2.3e-13 rad)."""
-        return np.abs(self._angles(k)[:, 1]) + np.abs(s.wheel_angles)
+        """π + |θ_w(t)| (rad): the principal angle θ_w(q) (at most π) and the unbounded target it
+        is wrapped against (one ulp of θ = 1065 rad is 2.3e-13 rad)."""
+        return np.pi + np.abs(s.wheel_angles)
 
     def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """θ rows of E⁻¹·J_ω for wheels 6 and 8."""
@@ -266,10 +266,9 @@ class ChassisConstraint(Constraint):
         return np.concatenate([k.p1 - s.position, wrap_to_pi(e1 - s.euler)])
 
     def scale(self, k: Kinematics, s: MotionSample) -> np.ndarray:
-        """|p₁| + |p*| (m) and |e₁| + |e*| (rad), per row: the chassis far from the origin, and the
-        yaw target that grows by 2π per lap of a circle."""
-        e1 = angles_from_matrix(k.R1, "zyx")
-        return np.concatenate([np.abs(k.p1) + np.abs(s.position), np.abs(e1) + np.abs(s.euler)])
+        """|p₁| + |p*| (m) and π + |e*| (rad; the principal e₁ is at most π), per row: the chassis
+        far from the origin, and the yaw target that grows by 2π per lap of a circle."""
+        return np.concatenate([np.abs(k.p1) + np.abs(s.position), np.pi + np.abs(s.euler)])
 
     def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """[J_lin; E⁻¹·J_ω]."""

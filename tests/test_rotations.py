@@ -57,3 +57,18 @@ def test_unwrap_follows_a_fast_spin():
     principal = np.angle(np.exp(1j * true))
     out = unwrap_angles(principal, np.full_like(t, rate), 0.01)
     np.testing.assert_allclose(out, true, atol=1e-9)
+
+
+@pytest.mark.parametrize(("rate", "dt", "steps"), [(6.0, 1.0, 10_000), (-5.3, 0.1, 20_000)])
+def test_unwrap_stays_within_an_ulp_after_many_turns(rate, dt, steps):
+    """θ = rate·t over up to 9500 turns: the unwrapped angle is K·t to ≤ 2 ulps at every sample.
+
+    A running sum of float(2π) drifts by about an ulp per turn; integer turns times 2π (split in
+    float(2π) and its remainder) do not.
+    """
+    t = dt * np.arange(steps + 1)
+    theta = rate * t
+    principal = np.arctan2(np.sin(theta), np.cos(theta))  # libm: accurate for any argument
+    out = unwrap_angles(principal, np.full_like(t, rate), dt)
+    ulps = np.abs(out - theta) / np.spacing(np.maximum(np.abs(theta), np.pi))
+    assert ulps.max() <= 2.0, ulps.max()
