@@ -238,8 +238,8 @@ def unreachable_wheels(kin: Kinematics, constraints: ConstraintSet, sample: Moti
     model = robot.model
     data = model.createData()
     R1 = matrix_from_angles(np.asarray(sample.euler, dtype=float), "zyx")
-    root = pin.SE3(R1, np.asarray(sample.position, dtype=float)) * \
-        model.frames[robot.chassis_frame].placement.inverse()
+    chassis = pin.SE3(R1, np.asarray(sample.position, dtype=float))  # point 1 at the mode's pose
+    root = chassis * model.frames[robot.chassis_frame].placement.inverse()
     q = robot.rest_configuration()
     q[:3] = root.translation
     q[3:7] = pin.Quaternion(root.rotation).coeffs()
@@ -256,8 +256,7 @@ def unreachable_wheels(kin: Kinematics, constraints: ConstraintSet, sample: Moti
             q[c.rocker_q] = beta[j]
         pin.framesForwardKinematics(model, data, q)
         B[j] = [data.oMf[c.wheel_frame].translation for c in robot.corners]
-    axis = np.broadcast_to(root.rotation @ model.frames[robot.chassis_frame].placement.rotation
-                           [:, 1], (B.size // 3, 3))
+    axis = np.broadcast_to(R1[:, 1], (B.size // 3, 3))  # the wheel axes: the chassis y axis
     gap = contact.terrain.disc_contact(B.reshape(-1, 3), axis, contact.radius).gap
     gap = gap.reshape(samples, -1)
     out = {}
