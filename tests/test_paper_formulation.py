@@ -435,7 +435,10 @@ def test_wheels_cannot_reach_the_ground(robot):
     params = robot.params.with_overrides({"chassis": {"cm_height": 0.5, "height": 0.4}})
     motion = PathMotion(params, Line(length=5.0), PolynomialInputs([0, 6], [0, 6]),
                         mode="a.1.2.2")
-    with pytest.raises(GroundReachError):
+    pattern = r"wheel\(s\) 6, 7, 8, 9 cannot reach the ground"
+    with pytest.raises(GroundReachError, match=pattern):
         simulate(robot, motion, time_grid(0.05, DT))
-    with pytest.raises(GroundReachError):
+    with pytest.raises(GroundReachError, match=pattern) as err:
         simulate_paper(robot, motion, time_grid(0.05, DT))
+    assert err.value.rows[:2] == ["ground_14_z", "ground_14_height"]
+    assert "round-off" not in str(err.value)
