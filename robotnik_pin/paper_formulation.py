@@ -31,7 +31,7 @@ as printed in the paper.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, NoReturn
 
@@ -57,7 +57,13 @@ from .solvers import (
     linear_converged,
     singular_rows,
 )
-from .trajectory import Trajectory, TrajectoryRecorder
+from .trajectory import (
+    DEFAULT_CHUNK_SIZE,
+    Trajectory,
+    TrajectoryCollector,
+    TrajectoryRecorder,
+    TrajectorySink,
+)
 
 __all__ = [
     "DOF_INDICES",
@@ -73,6 +79,7 @@ __all__ = [
     "printed_variant",
     "printed_variant_analysis",
     "simulate_paper",
+    "simulate_paper_to",
     "variable_index",
 ]
 
@@ -964,12 +971,14 @@ def simulate_paper(
     name: str = "paper",
     tol: float = 1e-12,
     progress: Callable[[int, int], None] | None = None,
+    chunk_size: int = DEFAULT_CHUNK_SIZE,
 ) -> Trajectory:
     """Direct kinematics with the paper's 102-variable formulation at every time of ``times``.
 
     At each time: the position problem by Newton–Raphson on the reduced 100 × 100 system,
     warm-started from q + q̇·Δt + ½q̈·Δt² of the previous configuration (the DOF set to the inputs),
-    then the velocity and acceleration problems with the same LU factors.
+    then the velocity and acceleration problems with the same LU factors. The loop is
+    :func:`simulate_paper_to` with one in-memory collector.
 
     Args:
         robot: The robot model (geometry).
@@ -978,6 +987,7 @@ def simulate_paper(
         name: Label of the result.
         tol: Newton tolerance on ‖Φ‖∞.
         progress: Called as ``progress(k, N)`` after each configuration.
+        chunk_size: Configurations per chunk of the loop (the result does not depend on it).
 
     Returns:
         A :class:`~robotnik_pin.trajectory.Trajectory` whose ``q``, ``v``, ``a`` are the (N, 102)
@@ -989,41 +999,76 @@ def simulate_paper(
         ConvergenceError, SingularJacobianError: a solve failed.
         GroundReachError: a wheel cannot reach the ground or a rocker leaves its range.
     """
-    rec = TrajectoryRecorder(times, NUM_VARIABLES, NUM_VARIABLES)
-    times = rec.times
-    pf = PaperFormulation(robot, motion)
-    N = times.size
-    lo, hi = pf.rocker_limits[:, 0], pf.rocker_limits[:, 1]
-    for k in range(N):
-        t = float(times[k])
-        sm = motion.sample(t)
-        pf._sample = sm
-        if k == 0:
-            guess = pf.initial_guess(t)
-        else:
-            dt = rec.step(k)
-            guess = rec.q[k - 1] + rec.v[k - 1] * dt + (0.5 * dt * dt) * rec.a[k - 1]
-        pos, st = pf._newton(guess, sm, tol, 40 if k == 0 else 25)
-        if not pos.converged or st is None or pos.lu is None:
-            pf._raise(pos, t)
-        q = pos.q
-        qr = pf.rocker_angles(q, st.R)
-        bad = np.nonzero((qr < lo) | (qr > hi))[0]
-        if bad.size:
-            names = [robot.corners[int(b)].corner.rocker_joint for b in bad]
-            raise GroundReachError(
-                f"joint(s) {', '.join(names)} beyond their limits to keep the wheels on the "
-                f"ground: {qr[bad]} rad", q=q, rows=names, time=t)
-        J = pf._J
-        vel = pf._velocity(J, pos.lu, sm)
-        acc = pf._acceleration(st, J, pos.lu, vel.v, sm)
-        rec.record(k, q, vel.v, acc.a, iterations=pos.iterations, residual=pos.norm,
-                   velocity_residual=vel.residual_norm, acceleration_residual=acc.residual_norm,
-                   sample=sm, history=pos.history)
-        if progress is not None:
-            progress(k + 1, N)
-    table = np.stack([X.reshape(N, NUM_POINTS, 6) for X in (rec.q, rec.v, rec.a)], axis=1)
-    return rec.finish(table, name)
+    collector = TrajectoryCollector()
+    simulate_paper_to(robot, motion, times, [collector], name=name, tol=tol, progress=progress,
+                      chunk_size=chunk_size)
+    return collector.trajectory()
+
+
+def _paper_table(n: int, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+    return np.stack([X.reshape(n, NUM_POINTS, 6) for X in (q, v, a)], axis=1)
+
+
+def simulate_paper_to(
+    robot: RobotModel,
+    motion: PathMotion,
+    times: np.ndarray,
+    sinks: Sequence[TrajectorySink],
+    *,
+    name: str = "paper",
+    tol: float = 1e-12,
+    progress: Callable[[int, int], None] | None = None,
+    chunk_size: int = DEFAULT_CHUNK_SIZE,
+) -> None:
+    """:func:`simulate_paper` streamed to ``sinks`` in chunks (memory: one chunk).
+
+    Args:
+        robot, motion, times, name, tol, progress, chunk_size: As :func:`simulate_paper`.
+        sinks: Receivers of the chunks (:class:`~robotnik_pin.trajectory.TrajectorySink`);
+            closed at the end, also on failure.
+
+    Raises:
+        As :func:`simulate_paper`.
+    """
+    rec = TrajectoryRecorder(times, NUM_VARIABLES, NUM_VARIABLES, sinks=sinks, table=_paper_table,
+                             name=name, chunk_size=chunk_size)
+    try:
+        times = rec.times
+        pf = PaperFormulation(robot, motion)
+        N = times.size
+        lo, hi = pf.rocker_limits[:, 0], pf.rocker_limits[:, 1]
+        for k in range(N):
+            t = float(times[k])
+            sm = motion.sample(t)
+            pf._sample = sm
+            if k == 0:
+                guess = pf.initial_guess(t)
+            else:
+                dt = rec.step(k)
+                q0, v0, a0 = rec.previous()
+                guess = q0 + v0 * dt + (0.5 * dt * dt) * a0
+            pos, st = pf._newton(guess, sm, tol, 40 if k == 0 else 25)
+            if not pos.converged or st is None or pos.lu is None:
+                pf._raise(pos, t)
+            q = pos.q
+            qr = pf.rocker_angles(q, st.R)
+            bad = np.nonzero((qr < lo) | (qr > hi))[0]
+            if bad.size:
+                names = [robot.corners[int(b)].corner.rocker_joint for b in bad]
+                raise GroundReachError(
+                    f"joint(s) {', '.join(names)} beyond their limits to keep the wheels on the "
+                    f"ground: {qr[bad]} rad", q=q, rows=names, time=t)
+            J = pf._J
+            vel = pf._velocity(J, pos.lu, sm)
+            acc = pf._acceleration(st, J, pos.lu, vel.v, sm)
+            rec.record(k, q, vel.v, acc.a, iterations=pos.iterations, residual=pos.norm,
+                       velocity_residual=vel.residual_norm,
+                       acceleration_residual=acc.residual_norm, sample=sm, history=pos.history)
+            if progress is not None:
+                progress(k + 1, N)
+        rec.finish()
+    finally:
+        rec.close()
 
 
 # ----------------------------------------------------------------------------------------------

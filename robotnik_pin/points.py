@@ -24,7 +24,10 @@ from .terrain import Terrain
 __all__ = [
     "COORDINATES",
     "NUM_POINTS",
+    "AngleUnwrapper",
     "PointKinematics",
+    "empty_point_kinematics",
+    "fill_point_kinematics",
     "point_kinematics",
     "point_placements",
     "points_table",
@@ -34,6 +37,9 @@ __all__ = [
 NUM_POINTS = 17
 COORDINATES = ("x", "y", "z", "phi", "theta", "psi")
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_TWO_PI = 2.0 * np.pi
+_SEQUENCE_POINTS = {seq: [i for i, s in enumerate(POINT_ANGLE_SEQUENCE) if s == seq]
+                    for seq in ("zyx", "zxy")}
 
 
 @dataclass
@@ -60,15 +66,40 @@ class PointKinematics:
 def point_kinematics(robot: RobotModel, terrain: Terrain, q: np.ndarray, v: np.ndarray,
                      a: np.ndarray) -> PointKinematics:
     """Kinematics of the 17 points at (q, v, a). Overwrites ``robot.data``."""
+    pk = empty_point_kinematics(())
+    fill_point_kinematics(robot, terrain, q, v, a, pk, ())
+    return pk
+
+
+def empty_point_kinematics(shape: tuple[int, ...]) -> PointKinematics:
+    """Zero-filled :class:`PointKinematics` with leading axes ``shape`` (a buffer to fill)."""
+    vec = (*shape, NUM_POINTS, 3)
+    return PointKinematics(np.zeros(vec), np.zeros((*shape, NUM_POINTS, 3, 3)), np.zeros(vec),
+                           np.zeros(vec), np.zeros(vec), np.zeros(vec))
+
+
+def fill_point_kinematics(robot: RobotModel, terrain: Terrain, q: np.ndarray, v: np.ndarray,
+                          a: np.ndarray, out: PointKinematics, index: int | tuple[()]) -> None:
+    """Write the kinematics of the 17 points at (q, v, a) into ``out[index]``, in place.
+
+    Every entry of ``out[index]`` is overwritten, so a buffer can be reused from one configuration
+    (or one chunk of a trajectory) to the next. Overwrites ``robot.data``.
+
+    Args:
+        robot: The robot.
+        terrain: The ground (contact points 10–17).
+        q: Configuration (15,).
+        v: Velocity (14,).
+        a: Acceleration (14,).
+        out: Buffer whose arrays have leading axes that ``index`` selects, e.g. (chunk, 17, 3).
+        index: Row of the buffer (``()`` for a buffer of one configuration).
+    """
     m, d = robot.model, robot.data
     pin.forwardKinematics(m, d, q, v, a)
     pin.updateFramePlacements(m, d)
-    pos = np.zeros((NUM_POINTS, 3))
-    rot = np.zeros((NUM_POINTS, 3, 3))
-    vel = np.zeros((NUM_POINTS, 3))
-    omg = np.zeros((NUM_POINTS, 3))
-    acc = np.zeros((NUM_POINTS, 3))
-    alp = np.zeros((NUM_POINTS, 3))
+    pos, rot = out.position[index], out.rotation[index]
+    vel, omg = out.velocity[index], out.omega[index]
+    acc, alp = out.acceleration[index], out.alpha[index]
     for i, fid in enumerate(robot.point_frames):
         M = d.oMf[fid]
         pos[i] = M.translation
@@ -89,15 +120,69 @@ def point_kinematics(robot: RobotModel, terrain: Terrain, q: np.ndarray, v: np.n
         pos[block], vel[block], acc[block] = geo.point, Ad, Add
     rot[9:13], omg[9:13], alp[9:13] = rot[wheels], omg[wheels], alp[wheels]
     rot[13:17] = np.eye(3)
-    return PointKinematics(pos, rot, vel, omg, acc, alp)
+    omg[13:17] = 0.0
+    alp[13:17] = 0.0
 
 
-def points_table(pk: PointKinematics, dt: float | None = None) -> np.ndarray:
+class AngleUnwrapper:
+    """Unwraps angles in time chunk by chunk, exactly as :func:`rotations.unwrap_angles` does at once.
+
+    Each sample is shifted by the multiple of 2π that brings it nearest to the previous sample
+    advanced by the trapezoidal increment of its rate. The last principal angle and rate of a chunk
+    and the running sum of the shifts are carried to the next, and the shifts are summed in the
+    same order as ``np.cumsum`` over the whole series, so that any chunking gives the same bits.
+
+    Args:
+        dt: Sampling step (s).
+    """
+
+    def __init__(self, dt: float) -> None:
+        self.dt = dt
+        self._last: tuple[np.ndarray, np.ndarray] | None = None  # principal angles, rates
+        self._shift: np.ndarray | None = None  # running sum of the shifts
+
+    def __call__(self, angles: np.ndarray, rates: np.ndarray) -> np.ndarray:
+        """The next chunk, unwrapped.
+
+        Args:
+            angles: (n, ...) principal angles of the chunk, time along axis 0 (rad).
+            rates: (n, ...) their time derivatives (rad/s).
+        """
+        angles = np.asarray(angles, float)
+        out = angles.copy()
+        if angles.shape[0] == 0:
+            return out
+        if self._last is None:
+            ext_a, ext_r, rows = angles, rates, slice(1, None)
+        else:
+            ext_a = np.concatenate([self._last[0][None], angles])
+            ext_r = np.concatenate([self._last[1][None], rates])
+            rows = slice(0, None)
+        measured = np.diff(ext_a, axis=0)
+        expected = 0.5 * self.dt * (ext_r[1:] + ext_r[:-1])
+        shift = _TWO_PI * np.round((expected - measured) / _TWO_PI)
+        if shift.shape[0]:
+            if self._shift is None:
+                total = np.cumsum(shift, axis=0)
+            else:
+                total = np.cumsum(np.concatenate([self._shift[None], shift]), axis=0)[1:]
+            out[rows] += total
+            self._shift = total[-1].copy()
+        self._last = angles[-1].copy(), np.array(rates[-1], float)
+        return out
+
+
+def points_table(pk: PointKinematics, dt: float | None = None, *,
+                 unwrappers: dict[str, AngleUnwrapper] | None = None) -> np.ndarray:
     """The paper's table from point kinematics with a leading time axis.
 
     Args:
         pk: Point kinematics, arrays of shape (N, 17, ...).
         dt: Sampling step (s) for unwrapping the angles in time; ``None`` leaves them principal.
+        unwrappers: For a trajectory computed in chunks: one :class:`AngleUnwrapper` per angle
+            sequence (``"zyx"``, ``"zxy"``), created here on the first chunk and carried to the
+            next call (``dt`` then unused after the first). The result is the same, bit for bit,
+            as one call on the whole trajectory.
 
     Returns:
         (N, 3, 17, 6): [:, 0] positions, [:, 1] velocities, [:, 2] accelerations of
@@ -109,10 +194,12 @@ def points_table(pk: PointKinematics, dt: float | None = None) -> np.ndarray:
     out[:, 1, :, :3] = pk.velocity
     out[:, 2, :, :3] = pk.acceleration
     for seq in ("zyx", "zxy"):
-        idx = [i for i, s in enumerate(POINT_ANGLE_SEQUENCE) if s == seq]
+        idx = _SEQUENCE_POINTS[seq]
         e = angles_from_matrix(pk.rotation[:, idx], seq)
         ed, edd = angle_rates(e, pk.omega[:, idx], pk.alpha[:, idx], seq)
-        if dt is not None:
+        if unwrappers is not None and dt is not None:
+            e = unwrappers.setdefault(seq, AngleUnwrapper(dt))(e, ed)
+        elif dt is not None:
             e = unwrap_angles(e, ed, dt)
         out[:, 0, idx, 3:] = e
         out[:, 1, idx, 3:] = ed

@@ -8,9 +8,9 @@ solver reports, and the paper's table of the 17 significant points.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import cast
+from typing import Protocol, cast, runtime_checkable
 
 import numpy as np
 import pandas as pd
@@ -22,11 +22,32 @@ from .kinematics import Kinematics
 from .limits import check_run_size
 from .model import RobotModel
 from .modes import PathMotion
-from .points import COORDINATES, NUM_POINTS, point_kinematics, points_table
+from .points import (
+    COORDINATES,
+    NUM_POINTS,
+    AngleUnwrapper,
+    PointKinematics,
+    empty_point_kinematics,
+    fill_point_kinematics,
+    points_table,
+)
 from .solvers import solve_acceleration, solve_position, solve_velocity
 
-__all__ = ["Trajectory", "TrajectoryRecorder", "check_times", "csv_columns", "simulate",
-           "time_grid"]
+__all__ = [
+    "DEFAULT_CHUNK_SIZE",
+    "DEFAULT_PLOT_POINTS",
+    "RunningSummary",
+    "Trajectory",
+    "TrajectoryCollector",
+    "TrajectoryRecorder",
+    "TrajectorySink",
+    "check_times",
+    "chunk_rows",
+    "csv_columns",
+    "simulate",
+    "simulate_to",
+    "time_grid",
+]
 
 QUANTITIES = ("position", "velocity", "acceleration")
 _PREFIX = {"position": "", "velocity": "d", "acceleration": "dd"}
@@ -162,49 +183,253 @@ def check_times(times: np.ndarray) -> np.ndarray:
     return times
 
 
+#: Configurations per chunk of a streamed run: the memory of the solver loop is this many rows.
+DEFAULT_CHUNK_SIZE = 2048
+#: Largest number of configurations of the decimated copy drawn in the figures (plus the last).
+DEFAULT_PLOT_POINTS = 20_000
+
+
+@runtime_checkable
+class TrajectorySink(Protocol):
+    """Receives a run chunk by chunk (see :class:`TrajectoryRecorder`).
+
+    ``open`` is called once before the first chunk, ``write`` once per chunk in time order (the
+    chunk is a :class:`Trajectory` of consecutive configurations whose arrays are reused buffers,
+    valid only during the call: a sink copies what it keeps), and ``close`` once at the end,
+    also when the run fails.
+    """
+
+    def open(self, times: np.ndarray, name: str) -> None:
+        """Start a run of ``times`` (the whole grid, s) labelled ``name``."""
+
+    def write(self, start: int, chunk: Trajectory) -> None:
+        """Configurations ``start`` … ``start + len(chunk.t) − 1`` of the run."""
+
+    def close(self) -> None:
+        """End of the run (success or failure)."""
+
+
+class TrajectoryCollector:
+    """Sink that keeps the run in memory: all of it, or an evenly spaced subset for figures.
+
+    Args:
+        max_points: ``None`` keeps every configuration (:func:`simulate`'s result). Otherwise at
+            most ``max_points`` evenly spaced configurations, plus the last one: a decimated copy
+            of bounded size, whatever the length of the run.
+        history: Keep the Newton history of the kept configurations.
+    """
+
+    def __init__(self, max_points: int | None = None, *, history: bool = True) -> None:
+        if max_points is not None and max_points < 1:
+            raise InputError(f"must be a positive number, got {max_points}", name="max_points")
+        self.max_points = max_points
+        self.history = history
+        self._rows: np.ndarray = np.zeros(0, dtype=int)
+        self._arrays: dict[str, np.ndarray] = {}
+        self._history: list[list[float]] = []
+        self._times: np.ndarray = np.zeros(0)
+        self._name = "trajectory"
+
+    def open(self, times: np.ndarray, name: str) -> None:
+        """Choose the kept configurations of the run."""
+        n = times.size
+        if self.max_points is None or n <= self.max_points + 1:
+            self._rows = np.arange(n)
+        else:
+            step = -(-(n - 1) // self.max_points)  # ceil: at most max_points + 1 rows
+            self._rows = np.unique(np.append(np.arange(0, n, step), n - 1))
+        self._times, self._name = times, name
+        self._arrays, self._history = {}, []
+
+    def write(self, start: int, chunk: Trajectory) -> None:
+        """Copy the kept rows of the chunk."""
+        n = chunk.t.size
+        lo, hi = np.searchsorted(self._rows, [start, start + n])
+        dest = slice(int(lo), int(hi))
+        local = self._rows[dest] - start
+        for key in _ARRAY_FIELDS:
+            src = getattr(chunk, key)
+            if key not in self._arrays:
+                self._arrays[key] = np.zeros((self._rows.size, *src.shape[1:]), dtype=src.dtype)
+            self._arrays[key][dest] = src[local]
+        if self.history:
+            self._history.extend(list(chunk.newton_history[int(i)]) for i in local)
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    def trajectory(self) -> Trajectory:
+        """The kept configurations as a :class:`Trajectory`.
+
+        Raises:
+            InputError: no run was recorded.
+        """
+        if not self._arrays:
+            raise InputError("no configuration was recorded", name="trajectory")
+        arr = self._arrays
+        return Trajectory(self._times[self._rows], arr["q"], arr["v"], arr["a"], arr["table"],
+                          arr["iterations"], arr["residual"], arr["velocity_residual"],
+                          arr["acceleration_residual"], arr["modes"], arr["sections"],
+                          self._history, self._name)
+
+
+class RunningSummary:
+    """Sink that keeps only the solver summary of the run (running maxima and sums).
+
+    :meth:`summary` equals :meth:`Trajectory.solver_summary` of the whole run.
+    """
+
+    def __init__(self) -> None:
+        self.open(np.zeros(0), "")
+
+    def open(self, times: np.ndarray, name: str) -> None:
+        """Reset the statistics."""
+        self.configurations = 0
+        self.iteration_sum = 0
+        self.max_iterations = 0
+        self.max_residual = self.max_velocity_residual = self.max_acceleration_residual = -np.inf
+
+    def write(self, start: int, chunk: Trajectory) -> None:
+        """Fold the chunk into the statistics."""
+        self.configurations += int(chunk.t.size)
+        self.iteration_sum += int(chunk.iterations.sum())
+        self.max_iterations = max(self.max_iterations, int(chunk.iterations.max()))
+        self.max_residual = max(self.max_residual, float(chunk.residual.max()))
+        self.max_velocity_residual = max(self.max_velocity_residual,
+                                         float(chunk.velocity_residual.max()))
+        self.max_acceleration_residual = max(self.max_acceleration_residual,
+                                             float(chunk.acceleration_residual.max()))
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    def summary(self) -> dict[str, float]:
+        """Max residuals and mean/max Newton iterations, as :meth:`Trajectory.solver_summary`."""
+        return {
+            "configurations": self.configurations,
+            "max_residual": self.max_residual,
+            "max_velocity_residual": self.max_velocity_residual,
+            "max_acceleration_residual": self.max_acceleration_residual,
+            "mean_iterations": (self.iteration_sum / self.configurations
+                                if self.configurations else float("nan")),
+            "max_iterations": self.max_iterations,
+        }
+
+
+_ARRAY_FIELDS = ("q", "v", "a", "table", "iterations", "residual", "velocity_residual",
+                 "acceleration_residual", "modes", "sections")
+
+
+def chunk_rows(chunk_size: int, n: int) -> int:
+    """Rows of the chunk buffers of a run of ``n`` configurations: min(chunk_size, n).
+
+    Raises:
+        InputError: ``chunk_size`` is not a positive integer.
+    """
+    if isinstance(chunk_size, bool) or not isinstance(chunk_size, int | np.integer) \
+            or chunk_size < 1:
+        raise InputError(f"must be a positive integer, got {chunk_size!r}", name="chunk_size")
+    return int(min(chunk_size, n))
+
+
 class TrajectoryRecorder:
-    """Per-configuration storage of a solver loop, shared by both formulations.
+    """Chunked storage of a solver loop, shared by both formulations.
+
+    The loop records configuration k with :meth:`record`; every ``chunk_size`` configurations (and
+    at :meth:`finish`) the chunk's table is computed by ``table`` and the chunk is handed to every
+    sink, then the buffers are reused. The memory is therefore that of one chunk, whatever the
+    length of the run; what is kept is up to the sinks.
 
     Args:
         times: The time grid (checked with :func:`check_times`).
         nq: Size of a configuration vector.
         nv: Size of a velocity vector.
+        sinks: Receivers of the chunks (:class:`TrajectorySink`).
+        table: ``table(n, q, v, a)`` → (n, 3, 17, 6) table of the n configurations of the chunk
+            (q, v, a: its (n, nq), (n, nv), (n, nv) arrays).
+        name: Label of the run.
+        chunk_size: Configurations per chunk.
     """
 
-    def __init__(self, times: np.ndarray, nq: int, nv: int) -> None:
+    def __init__(self, times: np.ndarray, nq: int, nv: int, *,
+                 sinks: Sequence[TrajectorySink],
+                 table: Callable[[int, np.ndarray, np.ndarray, np.ndarray], np.ndarray],
+                 name: str = "trajectory", chunk_size: int = DEFAULT_CHUNK_SIZE) -> None:
         self.times = check_times(times)
-        n = self.times.size
-        self.q = np.zeros((n, nq))
-        self.v = np.zeros((n, nv))
-        self.a = np.zeros((n, nv))
-        self.iterations = np.zeros(n, dtype=int)
-        self.residual = np.zeros(n)
-        self.velocity_residual = np.zeros(n)
-        self.acceleration_residual = np.zeros(n)
-        self.modes = np.empty(n, dtype=object)
-        self.sections = np.zeros(n, dtype=int)
+        c = chunk_rows(chunk_size, self.times.size)
+        self.chunk_size = c
+        self.sinks = list(sinks)
+        self.name = name
+        self._table = table
+        self.q = np.zeros((c, nq))
+        self.v = np.zeros((c, nv))
+        self.a = np.zeros((c, nv))
+        self.iterations = np.zeros(c, dtype=int)
+        self.residual = np.zeros(c)
+        self.velocity_residual = np.zeros(c)
+        self.acceleration_residual = np.zeros(c)
+        self.modes = np.empty(c, dtype=object)
+        self.sections = np.zeros(c, dtype=int)
         self.history: list[list[float]] = []
+        self._start = 0  # index in the run of row 0 of the buffers
+        self.slot = 0  # row of the buffers the next configuration goes to
+        for sink in self.sinks:
+            sink.open(self.times, name)
 
     def step(self, k: int) -> float:
         """Time from configuration k − 1 to k (s); 0 for k = 0."""
         return float(self.times[k] - self.times[k - 1]) if k > 0 else 0.0
 
+    def previous(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q, v, a) of the last recorded configuration (rows of the buffers, not copies)."""
+        j = (self.slot - 1) % self.chunk_size
+        return self.q[j], self.v[j], self.a[j]
+
     def record(self, k: int, q: np.ndarray, v: np.ndarray, a: np.ndarray, *, iterations: int,
                residual: float, velocity_residual: float, acceleration_residual: float,
                sample, history: list[float]) -> None:
-        """Store configuration k and its solver report."""
-        self.q[k], self.v[k], self.a[k] = q, v, a
-        self.iterations[k], self.residual[k] = iterations, residual
-        self.velocity_residual[k] = velocity_residual
-        self.acceleration_residual[k] = acceleration_residual
-        self.modes[k], self.sections[k] = sample.mode, sample.section
+        """Store configuration k and its solver report; hand the chunk on once it is full."""
+        j = self.slot
+        if k != self._start + j:
+            raise InputError(f"configuration {k} recorded out of order (expected "
+                             f"{self._start + j})", name="k")
+        self.q[j], self.v[j], self.a[j] = q, v, a
+        self.iterations[j], self.residual[j] = iterations, residual
+        self.velocity_residual[j] = velocity_residual
+        self.acceleration_residual[j] = acceleration_residual
+        self.modes[j], self.sections[j] = sample.mode, sample.section
         self.history.append(history)
+        self.slot += 1
+        if self.slot == self.chunk_size:
+            self.flush()
 
-    def finish(self, table: np.ndarray, name: str) -> Trajectory:
-        """The :class:`Trajectory` of the recorded configurations and their table."""
-        return Trajectory(self.times, self.q, self.v, self.a, table, self.iterations,
-                          self.residual, self.velocity_residual, self.acceleration_residual,
-                          self.modes, self.sections, self.history, name)
+    def flush(self) -> None:
+        """Compute the table of the recorded rows and hand them to the sinks."""
+        n = self.slot
+        if n == 0:
+            return
+        rows = slice(0, n)
+        q, v, a = self.q[rows], self.v[rows], self.a[rows]
+        chunk = Trajectory(self.times[self._start:self._start + n], q, v, a,
+                           self._table(n, q, v, a), self.iterations[rows], self.residual[rows],
+                           self.velocity_residual[rows], self.acceleration_residual[rows],
+                           self.modes[rows], self.sections[rows], self.history, self.name)
+        for sink in self.sinks:
+            sink.write(self._start, chunk)
+        self._start += n
+        self.slot = 0
+        self.history = []
+
+    def finish(self) -> None:
+        """Hand on the last chunk and close the sinks."""
+        self.flush()
+        self.close()
+
+    def close(self) -> None:
+        """Close every sink (also after a failure), each at most once."""
+        sinks, self.sinks = self.sinks, []
+        for sink in sinks:
+            sink.close()
 
 
 def _initial_guess(robot: RobotModel, sample) -> np.ndarray:
@@ -238,8 +463,12 @@ def simulate(
     name: str = "trajectory",
     progress: Callable[[int, int], None] | None = None,
     tol: float = 1e-13,
+    chunk_size: int = DEFAULT_CHUNK_SIZE,
 ) -> Trajectory:
-    """Solve the direct kinematics at every time of ``times``.
+    """Solve the direct kinematics at every time of ``times``, kept whole in memory.
+
+    The same loop as :func:`simulate_to` with one :class:`TrajectoryCollector`; the result does not
+    depend on ``chunk_size``, to the last bit.
 
     Args:
         robot: The robot model.
@@ -249,26 +478,90 @@ def simulate(
         name: Label of the result.
         progress: Called as ``progress(k, N)`` after each configuration.
         tol: Newton tolerance on ‖Φ‖∞.
+        chunk_size: Configurations per chunk of the loop.
 
     Raises:
         InputError, ModeError: bad inputs; SolverError subclasses: a solve failed
         (GroundReachError when a rocker leaves its range or a wheel cannot touch the ground).
     """
-    rec = TrajectoryRecorder(times, robot.nq, robot.nv)
+    collector = TrajectoryCollector()
+    simulate_to(robot, motion, times, [collector], constraints=constraints, name=name,
+                progress=progress, tol=tol, chunk_size=chunk_size)
+    return collector.trajectory()
+
+
+def simulate_to(
+    robot: RobotModel,
+    motion: PathMotion,
+    times: np.ndarray,
+    sinks: Sequence[TrajectorySink],
+    *,
+    constraints: ConstraintSet | None = None,
+    name: str = "trajectory",
+    progress: Callable[[int, int], None] | None = None,
+    tol: float = 1e-13,
+    chunk_size: int = DEFAULT_CHUNK_SIZE,
+) -> None:
+    """Solve the direct kinematics at every time of ``times``, streamed to ``sinks`` in chunks.
+
+    At each time: the position problem (Newton, warm-started from the previous configuration
+    advanced by its velocity and acceleration), then the velocity and acceleration problems; the
+    raw kinematics of the 17 points go into the chunk's buffers, and the paper's table is computed
+    once per chunk (angles unwrapped across chunks). Memory: one chunk, whatever the length.
+
+    Args:
+        robot: The robot model.
+        motion: The driving mode closure (chassis targets and wheel inputs).
+        times: Increasing, evenly spaced times (s).
+        sinks: Receivers of the chunks (:class:`TrajectorySink`); closed at the end, also on
+            failure.
+        constraints: Constraint set; default :func:`standard_constraints` on the motion's terrain.
+        name: Label of the run.
+        progress: Called as ``progress(k, N)`` after each configuration.
+        tol: Newton tolerance on ‖Φ‖∞.
+        chunk_size: Configurations per chunk.
+
+    Raises:
+        InputError, ModeError: bad inputs; SolverError subclasses: a solve failed
+        (GroundReachError when a rocker leaves its range or a wheel cannot touch the ground).
+    """
+    times = check_times(times)
+    dt = float(times[1] - times[0]) if times.size > 1 else None
+    raw = empty_point_kinematics((chunk_rows(chunk_size, times.size),))
+    unwrappers: dict[str, AngleUnwrapper] = {}
+
+    def table(n: int, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        pk = PointKinematics(*(getattr(raw, f)[:n] for f in _PK_FIELDS))
+        return points_table(pk, dt, unwrappers=unwrappers)
+
+    rec = TrajectoryRecorder(times, robot.nq, robot.nv, sinks=sinks, table=table, name=name,
+                             chunk_size=chunk_size)
+    try:
+        _solve_loop(robot, motion, rec, raw, constraints, progress, tol)
+        rec.finish()
+    finally:
+        rec.close()
+
+
+_PK_FIELDS = ("position", "rotation", "velocity", "omega", "acceleration", "alpha")
+
+
+def _solve_loop(robot: RobotModel, motion: PathMotion, rec: TrajectoryRecorder,
+                raw: PointKinematics, constraints: ConstraintSet | None,
+                progress: Callable[[int, int], None] | None, tol: float) -> None:
     times = rec.times
     cs = constraints if constraints is not None else standard_constraints(robot, motion.terrain)
     kin = Kinematics(robot)
     N = times.size
     lower, upper = robot.joint_limits()
-    pks = []
     for k, t in enumerate(times):
         sample = motion.sample(float(t))
         if k == 0:
             guess = _initial_guess(robot, sample)
         else:
             h = rec.step(k)
-            guess = pin.integrate(robot.model, rec.q[k - 1],
-                                  rec.v[k - 1] * h + 0.5 * rec.a[k - 1] * h * h)
+            q0, v0, a0 = rec.previous()
+            guess = pin.integrate(robot.model, q0, v0 * h + 0.5 * a0 * h * h)
         pos = solve_position(kin, cs, sample, guess, tol=tol, raise_on_failure=True,
                              max_iterations=40 if k == 0 else 25)
         q = pos.q
@@ -281,14 +574,9 @@ def simulate(
         J = cast(np.ndarray, pos.jacobian)  # set: the solve converged
         vel = solve_velocity(kin, cs, sample, J)
         acc = solve_acceleration(kin, cs, sample, J, vel.v)
+        fill_point_kinematics(robot, motion.terrain, q, vel.v, acc.a, raw, rec.slot)
         rec.record(k, q, vel.v, acc.a, iterations=pos.iterations, residual=pos.residual_norm,
                    velocity_residual=vel.residual_norm, acceleration_residual=acc.residual_norm,
                    sample=sample, history=pos.history)
-        pks.append(point_kinematics(robot, motion.terrain, q, vel.v, acc.a))
         if progress is not None:
             progress(k + 1, N)
-    stacked = type(pks[0])(*(np.stack([getattr(p, f) for p in pks]) for f in
-                             ("position", "rotation", "velocity", "omega", "acceleration",
-                              "alpha")))
-    dt = float(times[1] - times[0]) if N > 1 else None
-    return rec.finish(points_table(stacked, dt), name)
