@@ -21,14 +21,10 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from .exceptions import RobotnikError
-
-if TYPE_CHECKING:
-    from .trajectory import Trajectory
 
 __all__ = ["main"]
 
@@ -93,9 +89,9 @@ def _path_xy(motion):
     return plan_view(motion).xy
 
 
-def _print_result(headline: str, modes: str, traj: Trajectory, paths: list[Path]) -> None:
-    """One summary line of a solved run, then the files written."""
-    summary = traj.solver_summary()
+def _print_result(headline: str, modes: str, summary: Mapping[str, float],
+                  paths: list[Path]) -> None:
+    """One summary line of a solved run (its solver summary), then the files written."""
     print(f"{headline}: {summary['configurations']} configurations, mode(s) {modes}, "
           f"max |Φ| = {summary['max_residual']:.2e}, "
           f"mean Newton iterations {summary['mean_iterations']:.2f}")
@@ -105,40 +101,44 @@ def _print_result(headline: str, modes: str, traj: Trajectory, paths: list[Path]
 
 def _cmd_case(args: argparse.Namespace) -> int:
     from .cases import case_motion
-    from .outputs import write_trajectory_outputs
-    from .trajectory import simulate
+    from .outputs import StreamSolver, run_to_files
+    from .trajectory import simulate_to
 
     robot = _robot(args)
     spec = case_motion(args.case, robot.params, duration=args.duration, velocity=args.velocity,
                        radius=args.radius)
     times = _case_times(spec, args)
     stem = f"case_{spec.name}"
-    solver: Callable[..., Trajectory] = simulate
+    solver: StreamSolver = simulate_to
     if args.formulation == "paper":
-        from .paper_formulation import simulate_paper
+        from .paper_formulation import simulate_paper_to
 
-        solver = simulate_paper
-    traj = solver(robot, spec.motion, times, name=stem,
-                  progress=Progress(f"case {spec.name} ({args.formulation})"))
+        solver = simulate_paper_to
     path_xy = _path_xy(spec.motion) if spec.name == "D" else None
-    paths = write_trajectory_outputs(traj, args.out, stem, title=spec.title,
-                                     panel=spec.name.lower(), path_xy=path_xy,
-                                     parquet=args.parquet)
-    _print_result(f"{spec.title} [{args.formulation} formulation]", spec.mode, traj, paths)
+    result = run_to_files(solver, robot, spec.motion, times, args.out, stem, title=spec.title,
+                          panel=spec.name.lower(), path_xy=path_xy, parquet=args.parquet,
+                          progress=Progress(f"case {spec.name} ({args.formulation})"))
+    _print_result(f"{spec.title} [{args.formulation} formulation]", spec.mode, result.summary,
+                  result.paths)
     return 0
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .outputs import write_trajectory_outputs
+    from .outputs import run_to_files
     from .parameters import load_parameters
     from .scenario import load_scenario
+    from .trajectory import simulate_to
 
     sc = load_scenario(args.scenario)
     base = load_parameters(args.parameters) if args.parameters is not None else None
-    traj = sc.run(params=base, progress=Progress(sc.name))
-    paths = write_trajectory_outputs(traj, args.out, sc.name, title=f"Scenario {sc.name}",
-                                     path_xy=sc.plan_view().xy, parquet=args.parquet)
-    _print_result(f"scenario {sc.name}", ", ".join(dict.fromkeys(sc.modes)), traj, paths)
+    robot = sc.robot(base)
+    motion = sc.motion(sc.parameters(base))
+    result = run_to_files(simulate_to, robot, motion, sc.times(), args.out,
+                          sc.name, title=f"Scenario {sc.name}", path_xy=sc.plan_view().xy,
+                          parquet=args.parquet, name=f"scenario_{sc.name}",
+                          progress=Progress(sc.name))
+    _print_result(f"scenario {sc.name}", ", ".join(dict.fromkeys(sc.modes)), result.summary,
+                  result.paths)
     return 0
 
 
