@@ -1,0 +1,79 @@
+"""Streamed outputs: the chunked CSV is byte for byte the whole-trajectory CSV; Parquet and the
+figures' decimated copy carry the same numbers; the CLI's summary comes from the stream."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from robotnik_pin.cases import case_motion
+from robotnik_pin.outputs import CsvSink, ParquetSink, run_to_files, write_csv
+from robotnik_pin.paper_formulation import simulate_paper, simulate_paper_to
+from robotnik_pin.scenario import plan_view
+from robotnik_pin.trajectory import csv_columns, simulate, simulate_to, time_grid
+
+
+@pytest.fixture(scope="module")
+def case_d(robot):
+    """Case D's first 4 s (every section kind starts early; 401 configurations)."""
+    spec = case_motion("D", robot.params)
+    times = spec.times(0.01)[:401]
+    return spec, times, simulate(robot, spec.motion, times, name="case_D")
+
+
+@pytest.mark.parametrize("chunk", [1, 7, 2048])
+def test_chunked_csv_is_byte_identical(robot, case_d, tmp_path, chunk):
+    spec, times, whole = case_d
+    write_csv(whole, tmp_path / "whole.csv")
+    simulate_to(robot, spec.motion, times, [CsvSink(tmp_path / "chunked.csv")], name="case_D",
+                chunk_size=chunk)
+    assert (tmp_path / "chunked.csv").read_bytes() == (tmp_path / "whole.csv").read_bytes()
+
+
+def test_csv_reads_back_to_the_same_doubles(case_d, tmp_path):
+    _, _, whole = case_d
+    frame = pd.read_csv(write_csv(whole, tmp_path / "t.csv"), dtype=float)
+    assert list(frame.columns) == csv_columns()
+    # 17 significant digits read back to the same doubles (a −0 may come back as 0).
+    np.testing.assert_array_equal(frame.to_numpy(), whole.to_csv_frame().to_numpy())
+
+
+def test_parquet_stream_holds_the_table(robot, case_d, tmp_path):
+    pytest.importorskip("pyarrow")
+    spec, times, whole = case_d
+    simulate_to(robot, spec.motion, times, [ParquetSink(tmp_path / "t.parquet")], chunk_size=64)
+    back = pd.read_parquet(tmp_path / "t.parquet")
+    pd.testing.assert_frame_equal(back, whole.to_csv_frame(), check_exact=True)
+
+
+def test_run_to_files_pinocchio(robot, case_d, tmp_path):
+    spec, times, whole = case_d
+    write_csv(whole, tmp_path / "reference.csv")
+    out = tmp_path / "out"
+    res = run_to_files(simulate_to, robot, spec.motion, times, out, "case_D", title=spec.title,
+                       panel="d", path_xy=plan_view(spec.motion).xy, chunk_size=50,
+                       plot_points=40)
+    assert [p.name for p in res.paths] == ["case_D.csv", "case_D.png", "case_D_path.png"]
+    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in res.paths)
+    assert (out / "case_D.csv").read_bytes() == (tmp_path / "reference.csv").read_bytes()
+    for png in res.paths[1:]:
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert res.summary == whole.solver_summary()
+    d = res.trajectory
+    assert d.t.size <= 41 and d.t[-1] == times[-1]
+    rows = np.searchsorted(times, d.t)
+    np.testing.assert_array_equal(d.table, whole.table[rows])
+    np.testing.assert_array_equal(d.sections, whole.sections[rows])
+
+
+def test_run_to_files_paper_formulation(robot, tmp_path):
+    spec = case_motion("A", robot.params, duration=1.0)
+    times = time_grid(1.0, 0.01)
+    whole = simulate_paper(robot, spec.motion, times, name="case_A")
+    write_csv(whole, tmp_path / "reference.csv")
+    res = run_to_files(simulate_paper_to, robot, spec.motion, times, tmp_path / "out", "case_A",
+                       chunk_size=9, parquet=False)
+    assert (tmp_path / "out" / "case_A.csv").read_bytes() == \
+        (tmp_path / "reference.csv").read_bytes()
+    assert res.summary == whole.solver_summary()

@@ -1,0 +1,138 @@
+"""The chunked solver loop: any chunking gives the same trajectory, to the last bit.
+
+Independent references: the table built the unchunked way (per-configuration
+``point_kinematics``, stacked, then ``points_table`` once with ``rotations.unwrap_angles``), and
+``rotations.unwrap_angles`` on whole series for the chunked angle unwrapper.
+"""
+
+from __future__ import annotations
+
+import tracemalloc
+
+import numpy as np
+import pytest
+
+from robotnik_pin.cases import case_motion
+from robotnik_pin.exceptions import InputError
+from robotnik_pin.paper_formulation import simulate_paper
+from robotnik_pin.points import AngleUnwrapper, PointKinematics, point_kinematics, points_table
+from robotnik_pin.rotations import unwrap_angles
+from robotnik_pin.trajectory import (
+    RunningSummary,
+    Trajectory,
+    TrajectoryCollector,
+    simulate,
+    simulate_to,
+    time_grid,
+)
+
+FIELDS = ("t", "q", "v", "a", "table", "iterations", "residual", "velocity_residual",
+          "acceleration_residual", "sections")
+
+
+def assert_same_bits(a: Trajectory, b: Trajectory) -> None:
+    """Every array of ``a`` and ``b`` has the same dtype, shape and bytes."""
+    for f in FIELDS:
+        x, y = getattr(a, f), getattr(b, f)
+        assert x.dtype == y.dtype and x.shape == y.shape, f
+        assert x.tobytes() == y.tobytes(), f"{f} differs"
+    assert list(a.modes) == list(b.modes)
+    assert a.newton_history == b.newton_history
+    assert a.name == b.name
+
+
+@pytest.fixture(scope="module")
+def case_c(robot):
+    """Case C for 3 s at dt = 0.01 s (301 configurations), one chunk: the wheels' spin angles wrap
+    past ±π about every second, so chunk boundaries fall around wraps."""
+    spec = case_motion("C", robot.params, duration=3.0)
+    times = time_grid(3.0, 0.01)
+    return spec, times, simulate(robot, spec.motion, times, name="C", chunk_size=10_000)
+
+
+def test_table_matches_the_unchunked_construction(robot, case_c):
+    spec, times, tr = case_c
+    pks = [point_kinematics(robot, spec.motion.terrain, q, v, a)
+           for q, v, a in zip(tr.q, tr.v, tr.a, strict=True)]
+    stacked = PointKinematics(*(np.stack([getattr(p, f) for p in pks]) for f in
+                                ("position", "rotation", "velocity", "omega", "acceleration",
+                                 "alpha")))
+    reference = points_table(stacked, float(times[1] - times[0]))
+    assert reference.tobytes() == tr.table.tobytes()
+    # The run crosses the ±π wrap of the wheel spin several times and stays continuous.
+    theta6 = tr.column("theta_6")
+    assert theta6[-1] - theta6[0] > 4 * np.pi
+    assert np.max(np.abs(np.diff(theta6))) < 0.1
+
+
+@pytest.mark.parametrize("chunk", [1, 7, 64])
+def test_chunking_does_not_change_a_bit(robot, case_c, chunk):
+    spec, times, whole = case_c
+    assert_same_bits(simulate(robot, spec.motion, times, name="C", chunk_size=chunk), whole)
+
+
+def test_paper_formulation_chunking_does_not_change_a_bit(robot):
+    spec = case_motion("C", robot.params, duration=1.0)
+    times = time_grid(1.0, 0.01)
+    whole = simulate_paper(robot, spec.motion, times, name="C", chunk_size=1000)
+    assert_same_bits(simulate_paper(robot, spec.motion, times, name="C", chunk_size=7), whole)
+
+
+def test_angle_unwrapper_equals_unwrap_angles_on_any_split(rng):
+    # A fast spin (up to ±3 rad per step, beyond π per step at times) sampled principal.
+    n, dt = 500, 0.01
+    rates = rng.uniform(-300.0, 300.0, size=(n, 4, 3))
+    true = np.cumsum(rates * dt, axis=0)
+    principal = np.angle(np.exp(1j * true))
+    principal[0, 0, 0] = -0.0  # a signed zero stays as it is
+    reference = unwrap_angles(principal, rates, dt)
+    for splits in ([1] * 20, [0, 7, 1, 250], [499], [2, 2, 3]):
+        un = AngleUnwrapper(dt)
+        parts, start = [], 0
+        for size in [*splits, n]:
+            stop = min(start + size, n)
+            parts.append(un(principal[start:stop], rates[start:stop]))
+            start = stop
+            if start == n:
+                break
+        assert np.concatenate(parts).tobytes() == reference.tobytes()
+
+
+def test_collector_decimates_and_summary_streams(robot, case_c):
+    spec, times, whole = case_c
+    full, dec, summary = TrajectoryCollector(), TrajectoryCollector(50), RunningSummary()
+    simulate_to(robot, spec.motion, times, [full, dec, summary], name="C", chunk_size=7)
+    assert_same_bits(full.trajectory(), whole)
+    d = dec.trajectory()
+    n = times.size
+    step = int(np.ceil((n - 1) / 50))
+    rows = np.unique(np.append(np.arange(0, n, step), n - 1))
+    assert d.t.size == rows.size <= 51 and d.t[0] == times[0] and d.t[-1] == times[-1]
+    np.testing.assert_array_equal(d.table, whole.table[rows])
+    np.testing.assert_array_equal(d.q, whole.q[rows])
+    assert list(d.modes) == list(whole.modes[rows]) and d.newton_history == [
+        whole.newton_history[i] for i in rows]
+    assert summary.summary() == whole.solver_summary()
+
+
+def test_memory_does_not_grow_with_the_run(robot):
+    spec = case_motion("A", robot.params, duration=16.0)
+
+    def peak(duration: float) -> int:
+        tracemalloc.start()
+        simulate_to(robot, spec.motion, time_grid(duration, 0.01), [RunningSummary()],
+                    chunk_size=100)
+        peak_bytes = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        return peak_bytes
+
+    short, long = peak(4.0), peak(16.0)
+    # 4× the configurations (401 → 1601); an in-memory run would need ≈ 4× the memory.
+    assert long < 1.25 * short + 200_000, (short, long)
+
+
+def test_bad_chunk_size_is_refused(robot, case_c):
+    spec, times, _ = case_c
+    for bad in (0, -3, 2.5, True):
+        with pytest.raises(InputError, match="chunk_size"):
+            simulate(robot, spec.motion, times[:3], chunk_size=bad)
