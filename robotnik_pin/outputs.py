@@ -5,7 +5,7 @@ CLI writes.
 
 - :func:`run_to_files` solves and writes at once, streaming: each chunk of configurations goes to
   the CSV (and Parquet) file as soon as it is computed, and into a decimated in-memory copy of at
-  most :data:`~robotnik_pin.trajectory.DEFAULT_PLOT_POINTS` configurations (plus the last) from
+  most :data:`~robotnik_pin.trajectory.DEFAULT_PLOT_POINTS` (10 000) configurations (plus the last) from
   which the figures are drawn. Peak memory is bounded whatever the length of the run.
 - :func:`write_trajectory_outputs` writes a :class:`~robotnik_pin.trajectory.Trajectory` already
   in memory.

@@ -186,7 +186,7 @@ def check_times(times: np.ndarray) -> np.ndarray:
 #: Configurations per chunk of a streamed run: the memory of the solver loop is this many rows.
 DEFAULT_CHUNK_SIZE = 2048
 #: Largest number of configurations of the decimated copy drawn in the figures (plus the last).
-DEFAULT_PLOT_POINTS = 20_000
+DEFAULT_PLOT_POINTS = 10_000
 
 
 @runtime_checkable
