@@ -36,6 +36,7 @@ from .trajectory import (
     Trajectory,
     TrajectoryCollector,
     TrajectorySink,
+    csv_columns,
 )
 
 __all__ = [
@@ -87,30 +88,41 @@ class CsvSink:
     """Sink appending each chunk's rows to a CSV file, as :func:`write_csv` writes the whole run.
 
     Same columns (:func:`~robotnik_pin.trajectory.csv_columns`), same float format, header once:
-    the file is byte for byte the one :func:`write_csv` writes for the same run. The file is
-    written in place (inside a staging folder when used by :func:`run_to_files`).
+    the file is byte for byte the one :func:`write_csv` (pandas) writes for the same run. Rows are
+    formatted with one ``%`` operation per row (about ten times faster than pandas, which formats
+    value by value); a chunk holding a NaN goes through pandas, which writes NaN as an empty
+    field. The file is written in place (inside a staging folder when used by
+    :func:`run_to_files`).
 
     Args:
         path: The CSV file (created or truncated on ``open``).
     """
 
+    #: Rows formatted per ``write`` call on the file (bounds the temporary strings).
+    BLOCK_ROWS = 256
+
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         self._fh: IO[str] | None = None
-        self._header = True
+        self._row = ",".join([CSV_FLOAT_FORMAT] * len(csv_columns())) + "\n"
 
     def open(self, times: np.ndarray, name: str) -> None:
-        """Create the file."""
+        """Create the file and write the header."""
         self._fh = open(self.path, "w", newline="", encoding="utf-8")
-        self._header = True
+        self._fh.write(",".join(csv_columns()) + "\n")
 
     def write(self, start: int, chunk: Trajectory) -> None:
-        """Append the chunk's rows (the header before the first)."""
+        """Append the chunk's rows."""
         if self._fh is None:
             raise RobotnikError(f"{self.path}: CSV sink written before it was opened")
-        chunk.to_csv_frame().to_csv(self._fh, index=False, header=self._header,
-                                    float_format=CSV_FLOAT_FORMAT)
-        self._header = False
+        data = chunk.csv_array()
+        if np.isnan(data).any():
+            chunk.to_csv_frame().to_csv(self._fh, index=False, header=False,
+                                        float_format=CSV_FLOAT_FORMAT)
+            return
+        row = self._row
+        for b in range(0, data.shape[0], self.BLOCK_ROWS):
+            self._fh.write("".join([row % tuple(r) for r in data[b:b + self.BLOCK_ROWS].tolist()]))
 
     def close(self) -> None:
         """Close the file."""

@@ -157,6 +157,15 @@ class Trajectory:
                     data[f"{_PREFIX[quantity]}{c}_{i + 1}"] = self.table[:, qi, i, ci]
         return pd.DataFrame(data, columns=csv_columns())
 
+    def csv_array(self) -> np.ndarray:
+        """(N, 307) the CSV's numbers in the order of :func:`csv_columns` (a new array)."""
+        n = self.t.size
+        out = np.empty((n, 1 + 3 * NUM_POINTS * len(COORDINATES)))
+        out[:, 0] = self.t
+        # table[k, quantity, point, coordinate] → columns ordered (point, coordinate, quantity)
+        out[:, 1:] = self.table.transpose(0, 2, 3, 1).reshape(n, -1)
+        return out
+
     def solver_summary(self) -> dict[str, float]:
         """Max residuals and mean/max Newton iterations."""
         return {

@@ -11,7 +11,7 @@ from robotnik_pin.cases import case_motion
 from robotnik_pin.outputs import CsvSink, ParquetSink, run_to_files, write_csv
 from robotnik_pin.paper_formulation import simulate_paper, simulate_paper_to
 from robotnik_pin.scenario import plan_view
-from robotnik_pin.trajectory import csv_columns, simulate, simulate_to, time_grid
+from robotnik_pin.trajectory import Trajectory, csv_columns, simulate, simulate_to, time_grid
 
 
 @pytest.fixture(scope="module")
@@ -29,6 +29,30 @@ def test_chunked_csv_is_byte_identical(robot, case_d, tmp_path, chunk):
     simulate_to(robot, spec.motion, times, [CsvSink(tmp_path / "chunked.csv")], name="case_D",
                 chunk_size=chunk)
     assert (tmp_path / "chunked.csv").read_bytes() == (tmp_path / "whole.csv").read_bytes()
+
+
+def test_csv_sink_formats_every_kind_of_double_as_pandas(tmp_path, rng):
+    n = 40
+    table = rng.standard_normal((n, 3, 17, 6)) * 10.0 ** rng.integers(-300, 300, (n, 3, 17, 6))
+    table[0, 0, 0, :] = [-0.0, 0.0, 5e-324, -np.inf, np.inf, 1e308]
+    table[1, 1, 2, 3] = 0.1
+    t = np.arange(n) * 0.1
+    z = np.zeros(n)
+    chunk = Trajectory(t, np.zeros((n, 15)), np.zeros((n, 14)), np.zeros((n, 14)), table,
+                       z.astype(int), z, z, z, np.array(["a.2.2"] * n, dtype=object),
+                       z.astype(int), [[] for _ in range(n)], "x")
+    np.testing.assert_array_equal(chunk.csv_array(), chunk.to_csv_frame().to_numpy())
+    with_nan = Trajectory(**{**chunk.__dict__, "table": table.copy()})
+    with_nan.table[5, 2, 16, 5] = np.nan
+    for i, tr in enumerate((chunk, with_nan)):
+        sink = CsvSink(tmp_path / f"s{i}.csv")
+        sink.open(t, "x")
+        sink.write(0, tr)
+        sink.write(n, tr)  # two chunks: the header once
+        sink.close()
+        tr.to_csv_frame().pipe(lambda f: pd.concat([f, f])).to_csv(
+            tmp_path / f"p{i}.csv", index=False, float_format="%.17g")
+        assert (tmp_path / f"s{i}.csv").read_bytes() == (tmp_path / f"p{i}.csv").read_bytes()
 
 
 def test_csv_reads_back_to_the_same_doubles(case_d, tmp_path):
