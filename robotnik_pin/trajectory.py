@@ -226,13 +226,18 @@ class TrajectoryCollector:
             most ``max_points`` evenly spaced configurations, plus the last one: a decimated copy
             of bounded size, whatever the length of the run.
         history: Keep the Newton history of the kept configurations.
+        max_memory: Memory limit of a whole run kept in memory (bytes; default
+            :data:`~robotnik_pin.limits.DEFAULT_MAX_MEMORY`), checked on ``open`` with
+            :func:`~robotnik_pin.limits.check_run_size` before anything is solved.
     """
 
-    def __init__(self, max_points: int | None = None, *, history: bool = True) -> None:
+    def __init__(self, max_points: int | None = None, *, history: bool = True,
+                 max_memory: float | None = None) -> None:
         if max_points is not None and max_points < 1:
             raise InputError(f"must be a positive number, got {max_points}", name="max_points")
         self.max_points = max_points
         self.history = history
+        self.max_memory = max_memory
         self._rows: np.ndarray = np.zeros(0, dtype=int)
         self._arrays: dict[str, np.ndarray] = {}
         self._history: list[list[float]] = []
@@ -240,8 +245,15 @@ class TrajectoryCollector:
         self._name = "trajectory"
 
     def open(self, times: np.ndarray, name: str) -> None:
-        """Choose the kept configurations of the run."""
+        """Choose the kept configurations of the run.
+
+        Raises:
+            InputError: the whole run kept in memory would exceed ``max_memory``.
+        """
         n = times.size
+        if self.max_points is None:  # the number of configurations is checked by the grids
+            check_run_size(n, in_memory=True, max_configurations=n, max_memory=self.max_memory,
+                           name="times")
         if self.max_points is None or n <= self.max_points + 1:
             self._rows = np.arange(n)
         else:
@@ -473,6 +485,7 @@ def simulate(
     progress: Callable[[int, int], None] | None = None,
     tol: float = 1e-13,
     chunk_size: int = DEFAULT_CHUNK_SIZE,
+    max_memory: float | None = None,
 ) -> Trajectory:
     """Solve the direct kinematics at every time of ``times``, kept whole in memory.
 
@@ -488,12 +501,17 @@ def simulate(
         progress: Called as ``progress(k, N)`` after each configuration.
         tol: Newton tolerance on ‖Φ‖∞.
         chunk_size: Configurations per chunk of the loop.
+        max_memory: Memory limit of the result (bytes, default
+            :data:`~robotnik_pin.limits.DEFAULT_MAX_MEMORY`); a longer run is refused before the
+            solve (stream it to files with :func:`simulate_to` or
+            :func:`~robotnik_pin.outputs.run_to_files` instead).
 
     Raises:
-        InputError, ModeError: bad inputs; SolverError subclasses: a solve failed
-        (GroundReachError when a rocker leaves its range or a wheel cannot touch the ground).
+        InputError, ModeError: bad inputs (also a run above ``max_memory``); SolverError
+        subclasses: a solve failed (GroundReachError when a rocker leaves its range or a wheel
+        cannot touch the ground).
     """
-    collector = TrajectoryCollector()
+    collector = TrajectoryCollector(max_memory=max_memory)
     simulate_to(robot, motion, times, [collector], constraints=constraints, name=name,
                 progress=progress, tol=tol, chunk_size=chunk_size)
     return collector.trajectory()

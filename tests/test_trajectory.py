@@ -136,3 +136,17 @@ def test_bad_chunk_size_is_refused(robot, case_c):
     for bad in (0, -3, 2.5, True):
         with pytest.raises(InputError, match="chunk_size"):
             simulate(robot, spec.motion, times[:3], chunk_size=bad)
+
+
+def test_a_whole_run_above_the_memory_limit_is_refused_before_the_solve(robot, case_c):
+    spec, times, _ = case_c
+    calls = []
+    # 301 configurations × BYTES_PER_CONFIGURATION_MEMORY exceed 1 MB: refused, nothing solved.
+    with pytest.raises(InputError, match="in memory"):
+        simulate(robot, spec.motion, times, max_memory=1e6,
+                 progress=lambda k, n: calls.append(k))
+    assert calls == []
+    # Streamed, the same run is accepted (its memory does not grow with its length).
+    summary = RunningSummary()
+    simulate_to(robot, spec.motion, times[:20], [summary])
+    assert summary.configurations == 20
