@@ -311,12 +311,17 @@ def write_trajectory_outputs(
     if path_xy is not None:
         figures.append((f"{stem}_path.png", path_figure(traj, path_xy, title)))
     with OutputGroup(out) as group:
-        frame = traj.to_csv_frame()
-        frame.to_csv(group.path(f"{stem}.csv"), index=False, float_format=CSV_FLOAT_FORMAT)
+        sink = CsvSink(group.path(f"{stem}.csv"))
+        sink.open(traj.t, traj.name)
+        try:
+            sink.write(0, traj)
+        finally:
+            sink.close()
         for fname, fig in figures:
             save_figure(fig, group.path(fname))
         if parquet:
-            frame.to_parquet(group.path(f"{stem}.parquet"), index=False, engine="pyarrow")
+            traj.to_csv_frame().to_parquet(group.path(f"{stem}.parquet"), index=False,
+                                           engine="pyarrow")
         for fname, content in (extra or {}).items():
             target = group.path(fname)
             if isinstance(content, bytes):

@@ -7,6 +7,7 @@ its writes. The truth is the old files' bytes, kept before the run, and the fold
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -268,8 +269,9 @@ def test_sigkill_while_streaming_the_csv(tmp_path):
     def csv_growing():
         for stage in _stages(out):
             csv = stage / "case_C.csv"
-            if csv.exists() and csv.stat().st_size > 0:
-                return stage
+            with contextlib.suppress(FileNotFoundError):
+                if csv.stat().st_size > len("t,x_1,dx_1"):  # rows after the header
+                    return stage
         return None
 
     stage = _wait_for(proc, csv_growing)
@@ -288,7 +290,10 @@ def test_sigkill_while_saving_the_figure(tmp_path):
 
     def png_temp():
         for stage in _stages(out):
-            temps = [p for p in stage.iterdir() if p.name.startswith(".case_C.png.robotnik-")]
+            try:
+                temps = [p for p in stage.iterdir() if p.name.startswith(".case_C.png.robotnik-")]
+            except FileNotFoundError:  # committed and removed meanwhile: the poll fails below
+                continue
             if temps:
                 return stage
         return None

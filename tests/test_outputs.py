@@ -8,7 +8,13 @@ import pandas as pd
 import pytest
 
 from robotnik_pin.cases import case_motion
-from robotnik_pin.outputs import CsvSink, ParquetSink, run_to_files, write_csv
+from robotnik_pin.outputs import (
+    CsvSink,
+    ParquetSink,
+    run_to_files,
+    write_csv,
+    write_trajectory_outputs,
+)
 from robotnik_pin.paper_formulation import simulate_paper, simulate_paper_to
 from robotnik_pin.scenario import plan_view
 from robotnik_pin.trajectory import Trajectory, csv_columns, simulate, simulate_to, time_grid
@@ -101,3 +107,17 @@ def test_run_to_files_paper_formulation(robot, tmp_path):
     assert (tmp_path / "out" / "case_A.csv").read_bytes() == \
         (tmp_path / "reference.csv").read_bytes()
     assert res.summary == whole.solver_summary()
+
+
+def test_streamed_and_in_memory_outputs_are_the_same_files(robot, case_d, tmp_path):
+    spec, times, whole = case_d
+    path_xy = plan_view(spec.motion).xy
+    mem = write_trajectory_outputs(whole, tmp_path / "mem", "case_D", title="D", panel="d",
+                                   path_xy=path_xy)
+    res = run_to_files(simulate_to, robot, spec.motion, times, tmp_path / "stream", "case_D",
+                       title="D", panel="d", path_xy=path_xy, chunk_size=100)
+    write_csv(whole, tmp_path / "reference.csv")
+    assert mem[0].read_bytes() == (tmp_path / "reference.csv").read_bytes()
+    assert res.trajectory.t.size == times.size  # nothing decimated: the same figures
+    for a, b in zip(mem, res.paths, strict=True):
+        assert a.name == b.name and a.read_bytes() == b.read_bytes(), a.name
