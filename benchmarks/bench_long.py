@@ -1,9 +1,11 @@
 """Long-run benchmark: 10⁶ configurations through the CLI's streaming path, with peak memory.
 
-Runs one of the paper's cases (default case C, the circle, at dt = 0.001 s: 10⁶ configurations are
-1000 s of driving, 660 m) through :func:`robotnik_pin.outputs.run_to_files`, the function the
-``case`` and ``run`` commands call: the table is streamed in chunks to the chosen sink, the figure
-is drawn from the decimated copy, and the files are staged and committed as the CLI does.
+Runs one of the paper's cases (default case C, the circle, at dt = 10⁻⁴ s: 10⁶ configurations are
+100 s of driving, 66 m, within the distance the solver's absolute tolerance allowed before issue 8;
+``--dt 0.001`` drives 1000 s, 660 m, once the tolerances hold at any distance) through
+:func:`robotnik_pin.outputs.run_to_files`, the function the ``case`` and ``run`` commands call:
+the table is streamed in chunks to the chosen sink, the figure is drawn from the decimated copy,
+and the files are staged and committed as the CLI does.
 
 Reports:
 
@@ -17,8 +19,11 @@ Reports:
 
 Usage::
 
-    python benchmarks/bench_long.py [--configurations 1000000] [--case C] [--dt 0.001]
+    python benchmarks/bench_long.py [--configurations 1000000] [--case C] [--dt 1e-4]
         [--sink csv|parquet|none] [--out DIR] [--formulation pinocchio|paper]
+
+The figures of the closing note of issue 8 were measured with the defaults (and with
+``--configurations 100000``).
 
 Without ``--out`` the files go to a temporary folder that is removed at the end.
 """
@@ -63,7 +68,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--configurations", type=int, default=1_000_000)
     ap.add_argument("--case", default="C", choices=["A", "B", "C"])
-    ap.add_argument("--dt", type=float, default=0.001)
+    ap.add_argument("--dt", type=float, default=1e-4)
     ap.add_argument("--sink", choices=["csv", "parquet", "none"], default="csv")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--formulation", choices=["pinocchio", "paper"], default="pinocchio")
