@@ -82,7 +82,7 @@ def _owner_alive(pid: int, path: Path) -> bool:
     start after ``path`` was last modified (a pid reused by a later process is not the owner).
     """
     if pid == os.getpid():
-        return str(path.absolute()) in _ACTIVE
+        return str(path.resolve()) in _ACTIVE
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -205,7 +205,7 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
                                dir=target.parent)
     os.close(fd)
     tmp_path = Path(tmp)
-    key = str(tmp_path.absolute())
+    key = str(tmp_path.resolve())
     _ACTIVE.add(key)
     try:
         yield tmp_path
@@ -270,7 +270,7 @@ class OutputGroup:
         except OSError as exc:
             raise OutputError(f"cannot create the output folder ({exc.strerror or exc})",
                               path=self.folder) from None
-        _ACTIVE.add(str(self.stage.absolute()))
+        _ACTIVE.add(str(self.stage.resolve()))
         return self
 
     def path(self, name: str) -> Path:
@@ -338,7 +338,7 @@ class OutputGroup:
                     (stage / name).exists() for name in self._names)
                 if not leftover:  # a committed stage with files left is for the next run
                     shutil.rmtree(stage, ignore_errors=True)
-                _ACTIVE.discard(str(stage.absolute()))
+                _ACTIVE.discard(str(stage.resolve()))
             self.stage = None
 
 

@@ -304,3 +304,13 @@ def test_sigkill_while_saving_the_figure(tmp_path):
     assert (stage / "case_C.csv").stat().st_size > 1000  # the whole CSV was staged
     assert_old_intact(out, extra=(stage.name,))
     _rerun_and_check(out)
+
+
+def test_a_live_group_of_this_process_survives_another_groups_clean_up(tmp_path):
+    (tmp_path / "b").mkdir()
+    with OutputGroup(tmp_path / "a") as outer:
+        outer.path("one.csv").write_text("1\n")
+        with OutputGroup(tmp_path / "b" / ".." / "a") as inner:  # same folder, other spelling
+            inner.path("two.csv").write_text("2\n")
+        assert outer.stage is not None and (outer.stage / "one.csv").exists()
+    assert listing(tmp_path / "a") == ["one.csv", "two.csv"]
