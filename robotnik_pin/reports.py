@@ -2,11 +2,15 @@
 
 ``robotnik-pin report [--out DIR] [--quick]``:
 
-1. executes each notebook of ``notebooks/`` with nbclient in a fresh kernel, in a staging folder
-   beside ``DIR`` (the notebooks write their CSV, PNG, animation and summary files there);
-2. converts each executed notebook to one HTML page (nbconvert, figures embedded);
+1. executes each notebook of ``notebooks/`` with nbclient in a fresh kernel (over IPC sockets, not
+   TCP), in a staging folder beside ``DIR`` (the notebooks write their CSV, PNG, animation and
+   summary files there);
+2. converts each executed notebook to one HTML page (nbconvert's ``lab`` template, figures
+   embedded) that references nothing outside the report: no require.js, MathJax, mermaid or
+   widget script from a CDN (the notebooks need none of them), so every page opens offline;
 3. writes ``index.html`` linking every page, table and animation, with a one-line summary per case;
-4. only then moves every file into ``DIR``, each with an atomic ``os.replace``.
+4. only then moves every file it wrote into ``DIR``, each with an atomic ``os.replace``. Files of
+   ``DIR`` that the build does not write (e.g. ``reports/README.md``) are left alone.
 
 A notebook that fails stops the build with its name, cell and error; ``DIR`` is left as it was.
 """
@@ -21,16 +25,21 @@ import shutil
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
 
 from .exceptions import RobotnikError
 from .io import atomic_write_text
+from .reporting import FILE_LABELS
+from .timing import DEFINITION
 
-__all__ = ["NOTEBOOKS", "ReportError", "build_report", "notebook_paths"]
+__all__ = ["KEPT", "NOTEBOOKS", "ReportError", "build_report", "notebook_paths"]
 
 _ANSI = re.compile(r"\x1b\[[0-9;]*m")
+
+#: Files of the output folder that the build never writes, e.g. ``reports/README.md`` in a clone.
+KEPT = frozenset({"README.md"})
 
 #: The report's notebooks, in the order of the index.
 NOTEBOOKS = ("robot", "case_A", "case_B", "case_C", "case_D", "paper_formulation")
@@ -54,6 +63,7 @@ def notebook_paths(names: Sequence[str] = NOTEBOOKS) -> list[Path]:
 
 def _execute(path: Path, workdir: Path, quick: bool, timeout: int):
     import nbformat
+    from jupyter_client.manager import KernelManager
     from nbclient import NotebookClient
     from nbclient.exceptions import CellExecutionError
 
@@ -61,7 +71,11 @@ def _execute(path: Path, workdir: Path, quick: bool, timeout: int):
     env_backup = {k: os.environ.get(k) for k in ("ROBOTNIK_REPORT_DIR", "ROBOTNIK_REPORT_QUICK")}
     os.environ["ROBOTNIK_REPORT_DIR"] = str(workdir)
     os.environ["ROBOTNIK_REPORT_QUICK"] = "1" if quick else "0"
-    client = NotebookClient(nb, timeout=timeout, kernel_name="python3",
+    # IPC (Unix sockets in a private folder) instead of TCP on localhost: nothing listens on a
+    # port, and ipykernel has no reason for its "running over TCP without encryption" warning.
+    sockets = tempfile.mkdtemp(prefix="robotnik-kernel-")
+    km = KernelManager(kernel_name="python3", transport="ipc", ip=os.path.join(sockets, "k"))
+    client = NotebookClient(nb, km=km, timeout=timeout, kernel_name="python3",
                             resources={"metadata": {"path": str(workdir)}})
     try:
         client.execute()
@@ -74,6 +88,7 @@ def _execute(path: Path, workdir: Path, quick: bool, timeout: int):
         raise ReportError(f"{last[-1] if last else repr(exc)} (in `{source}`)",
                           notebook=path.stem, cell=cell) from exc
     finally:
+        shutil.rmtree(sockets, ignore_errors=True)
         for k, v in env_backup.items():
             if v is None:
                 os.environ.pop(k, None)
@@ -82,55 +97,85 @@ def _execute(path: Path, workdir: Path, quick: bool, timeout: int):
     return nb
 
 
+#: nbconvert's ``lab`` page without the blocks that load scripts from a CDN: require.js,
+#: MathJax, mermaid and the widget manager (the notebooks use neither math, diagrams nor
+#: widgets), so that a page references nothing outside the report.
+_OFFLINE_TEMPLATE = """{%- extends 'index.html.j2' -%}
+{%- block html_head_js -%}{%- endblock html_head_js -%}
+{%- block jupyter_widgets -%}{%- endblock jupyter_widgets -%}
+{%- block html_head_js_mathjax -%}{%- endblock html_head_js_mathjax -%}
+{%- block html_head_js_mermaidjs -%}{%- endblock html_head_js_mermaidjs -%}
+"""
+
+
 def _to_html(nb, title: str) -> str:
+    from jinja2 import DictLoader
     from nbconvert import HTMLExporter
 
-    exporter = HTMLExporter(template_name="lab")
+    exporter = HTMLExporter(template_name="lab", template_file="robotnik_offline.html.j2",
+                            extra_loaders=[DictLoader({"robotnik_offline.html.j2":
+                                                       _OFFLINE_TEMPLATE})])
     exporter.exclude_input_prompt = True
     exporter.exclude_output_prompt = True
     body, _ = exporter.from_notebook_node(nb, resources={"metadata": {"name": title}})
     return body
 
 
-def _fmt_pose(pose: dict[str, float]) -> str:
-    return (f"x {pose['x']:.3f} m, y {pose['y']:.3f} m, z {pose['z']:.3f} m, "
-            f"φ {pose['phi']:.3f} rad")
+_PAGE_TITLES = {"robot": "The robot", "case_A": "Case A", "case_B": "Case B", "case_C": "Case C",
+                "case_D": "Case D", "paper_formulation": "The paper's formulation"}
 
 
 def _index(pages: list[str], summaries: list[dict], files: list[str], quick: bool) -> str:
     rows = []
+    linked = {f"{s['name']}.html" for s in summaries}
+    runs = sorted({int(s.get("timing_runs", 0)) for s in summaries}) or [0]
     for s in summaries:
-        links = " · ".join(f'<a href="{html.escape(f)}">{html.escape(role)}</a>'
-                           for role, f in sorted(s["files"].items()) if role != "summary")
+        links = " · ".join(f'<a href="{html.escape(f)}">{html.escape(FILE_LABELS.get(role, role))}</a>'
+                           for role, f in s["files"].items() if role != "summary")
+        linked.update(f for role, f in s["files"].items() if role != "summary")
+        name = s["name"]
+        pose = "".join(f"<td class=n>{s['final_pose'][c]:.3f}</td>"
+                       for c in ("x", "y", "z", "phi"))
         rows.append(
-            f"<tr><td><a href=\"{html.escape(s['name'])}.html\">{html.escape(s['title'])}</a></td>"
-            f"<td>{html.escape(s['mode'])}</td><td>{s['duration']:.2f} s</td>"
-            f"<td>{html.escape(_fmt_pose(s['final_pose']))}</td>"
-            f"<td>{s['max_residual']:.1e}</td><td>{s['mean_iterations']:.2f}</td>"
-            f"<td>{s['us_per_configuration']:.0f}</td><td>{links}</td></tr>")
-    page_links = "\n".join(f'<li><a href="{html.escape(p)}">{html.escape(p[:-5])}</a></li>'
-                           for p in pages)
+            f'<tr><td><a href="{html.escape(name)}.html">'
+            f"{html.escape(_PAGE_TITLES.get(name, name))}</a><br>"
+            f"<small>{html.escape(s['title'])}</small></td>"
+            f"<td>{html.escape(s['mode'])}</td><td class=n>{s['duration']:.2f}</td>"
+            f"<td class=n>{int(s['configurations']):d}</td>{pose}"
+            f"<td class=n>{s['max_residual']:.1e}</td><td class=n>{s['mean_iterations']:.2f}</td>"
+            f"<td class=n>{s['us_per_configuration']:.0f}</td><td>{links}</td></tr>")
+    page_links = "\n".join(
+        f'<li><a href="{html.escape(p)}">{html.escape(_PAGE_TITLES.get(p[:-5], p[:-5]))}</a></li>'
+        for p in pages)
     other = "\n".join(f'<li><a href="{html.escape(f)}">{html.escape(f)}</a></li>'
-                      for f in files)
+                      for f in files if f not in linked)
     mode = " (quick: short durations)" if quick else ""
+    definition = DEFINITION.format(runs=" or ".join(str(r) for r in runs))
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>robotnik_pin reports</title>
-<style>body{{font-family:sans-serif;margin:2em;max-width:75em}}table{{border-collapse:collapse}}
-td,th{{border:1px solid #ccc;padding:.3em .6em;text-align:left}}th{{background:#eee}}</style>
+<style>body{{font-family:sans-serif;margin:2em;max-width:80em}}table{{border-collapse:collapse}}
+td,th{{border:1px solid #ccc;padding:.3em .6em;text-align:left;vertical-align:top}}
+th{{background:#eee}}td.n{{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}}
+.note{{color:#444;font-size:.9em;max-width:60em}}</style>
 </head><body>
 <h1>robotnik_pin — reports{html.escape(mode)}</h1>
 <p>Built {html.escape(time.strftime('%Y-%m-%d %H:%M:%S'))}.
 Each page is an executed notebook; the figures are the PNG files the CLI writes.</p>
 <h2>Cases</h2>
-<table><tr><th>case</th><th>mode</th><th>duration</th><th>final pose of rod 1</th>
-<th>max ‖Φ‖∞</th><th>mean Newton iterations</th><th>µs / configuration</th><th>files</th></tr>
+<table><tr><th rowspan=2>case</th><th rowspan=2>driving mode(s)</th>
+<th rowspan=2>duration [s]</th><th rowspan=2>configurations</th>
+<th colspan=4>final pose of rod 1 (chassis CM)</th><th rowspan=2>max ‖Φ‖∞ [m, rad]</th>
+<th rowspan=2>mean Newton iterations</th><th rowspan=2>µs per configuration</th>
+<th rowspan=2>files</th></tr>
+<tr><th>x [m]</th><th>y [m]</th><th>z [m]</th><th>φ [rad]</th></tr>
 {chr(10).join(rows)}
 </table>
+<p class="note">{html.escape(definition)}</p>
 <h2>Pages</h2>
 <ul>
 {page_links}
 </ul>
-<h2>All files</h2>
+<h2>Other files</h2>
 <ul>
 {other}
 </ul>
@@ -143,22 +188,25 @@ def build_report(
     *,
     quick: bool = False,
     notebooks: Sequence[Path] | None = None,
-    progress: Callable[[str], None] | None = None,
+    progress: bool | None = None,
     timeout: int = 1800,
 ) -> Path:
     """Execute the notebooks and write the report into ``out``; returns ``out/index.html``.
 
     Args:
-        out: Output directory (created).
+        out: Output directory (created). Files in it that the build does not write are kept.
         quick: Short durations (CI).
         notebooks: Notebook files; default :func:`notebook_paths`.
-        progress: Called with one line per step; default prints to stderr.
+        progress: A progress bar over the notebooks on stderr (tqdm); ``None``: only when
+            stderr is a terminal.
         timeout: Per-cell timeout (s).
 
     Raises:
         ReportError: a notebook failed (its name, cell and error); ``out`` is left untouched.
     """
-    say = progress or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    from tqdm import tqdm
+
+    show = sys.stderr.isatty() if progress is None else bool(progress)
     out = Path(out).resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
     paths = list(notebooks) if notebooks is not None else notebook_paths()
@@ -168,24 +216,22 @@ def build_report(
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}-staging-", dir=out.parent))
     try:
         pages = []
-        t_all = time.perf_counter()
-        for k, path in enumerate(paths, 1):
-            t0 = time.perf_counter()
-            say(f"[{k}/{len(paths)}] executing {path.name} ...")
-            nb = _execute(path, staging, quick, timeout)
-            page = f"{path.stem}.html"
-            (staging / page).write_text(_to_html(nb, path.stem))
-            pages.append(page)
-            say(f"[{k}/{len(paths)}] {path.name} done in {time.perf_counter() - t0:.1f} s")
+        with tqdm(paths, desc="report", unit="notebook", file=sys.stderr, disable=not show,
+                  dynamic_ncols=True) as bar:
+            for path in bar:
+                bar.set_postfix_str(path.name)
+                nb = _execute(path, staging, quick, timeout)
+                page = f"{path.stem}.html"
+                (staging / page).write_text(_to_html(nb, path.stem))
+                pages.append(page)
         summaries = [json.loads(p.read_text()) for p in sorted(staging.glob("*.summary.json"))]
         files = sorted(p.name for p in staging.iterdir() if p.is_file()
                        and p.name not in pages and not p.name.endswith(".summary.json"))
         atomic_write_text(staging / "index.html", _index(pages, summaries, files, quick))
         out.mkdir(parents=True, exist_ok=True)
         for p in sorted(staging.iterdir()):
-            if p.is_file():
+            if p.is_file() and p.name not in KEPT:
                 os.replace(p, out / p.name)
-        say(f"report written to {out / 'index.html'} in {time.perf_counter() - t_all:.1f} s")
         return out / "index.html"
     finally:
         shutil.rmtree(staging, ignore_errors=True)
