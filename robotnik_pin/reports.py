@@ -63,9 +63,9 @@ def notebook_paths(names: Sequence[str] = NOTEBOOKS) -> list[Path]:
 
 def _execute(path: Path, workdir: Path, quick: bool, timeout: int):
     import nbformat
-    from jupyter_client.manager import KernelManager
     from nbclient import NotebookClient
     from nbclient.exceptions import CellExecutionError
+    from traitlets.config import Config
 
     nb = nbformat.read(path, as_version=4)
     env_backup = {k: os.environ.get(k) for k in ("ROBOTNIK_REPORT_DIR", "ROBOTNIK_REPORT_QUICK")}
@@ -73,9 +73,10 @@ def _execute(path: Path, workdir: Path, quick: bool, timeout: int):
     os.environ["ROBOTNIK_REPORT_QUICK"] = "1" if quick else "0"
     # IPC (Unix sockets in a private folder) instead of TCP on localhost: nothing listens on a
     # port, and ipykernel has no reason for its "running over TCP without encryption" warning.
+    # The client owns (starts and shuts down) the kernel manager it makes from this config.
     sockets = tempfile.mkdtemp(prefix="robotnik-kernel-")
-    km = KernelManager(kernel_name="python3", transport="ipc", ip=os.path.join(sockets, "k"))
-    client = NotebookClient(nb, km=km, timeout=timeout, kernel_name="python3",
+    config = Config({"KernelManager": {"transport": "ipc", "ip": os.path.join(sockets, "k")}})
+    client = NotebookClient(nb, timeout=timeout, kernel_name="python3", config=config,
                             resources={"metadata": {"path": str(workdir)}})
     try:
         client.execute()

@@ -10,7 +10,9 @@ the README of ``reports/`` kept; a failing notebook leaves the report as it was.
 from __future__ import annotations
 
 import base64
+import html
 import json
+import os
 import re
 import shutil
 import statistics
@@ -342,7 +344,7 @@ def test_index_shows_human_labels(quick_report):
     text = index.read_text()
     for key in ("path_png", "summary", ">csv<", ">png<", ">animation<", "phi", "final_pose"):
         assert key not in text, key
-    anchors = re.findall(r'<a href="[^"]*">([^<]*)</a>', text)
+    anchors = [html.unescape(a) for a in re.findall(r'<a href="[^"]*">([^<]*)</a>', text)]
     labels = set(FILE_LABELS.values())
     assert {"table (CSV)", "the paper's graphs (PNG)", "path seen from above (PNG)",
             "animation (HTML)"} <= set(anchors)
@@ -458,11 +460,25 @@ def test_every_page_loads_offline_in_chromium(quick_report, tmp_path):
 # --------------------------------------------------------------------------------------------------
 
 
+def _kernel_children() -> list[str]:
+    """Command lines of the ipykernel processes whose parent is this process (Linux /proc)."""
+    found = []
+    for proc in Path("/proc").iterdir():
+        try:
+            ppid = int((proc / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            cmd = (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid == os.getpid() and "ipykernel" in cmd:
+            found.append(cmd)
+    return found
+
+
 def test_build_shows_progress_and_no_kernel_warning(tmp_path, capfd):
     """A tqdm bar on stderr when asked, nothing when not; no "TCP without encryption" warning.
 
     The control: the same notebook run by a plain nbclient client (TCP) prints the warning on
-    the same stderr, so the capture would see it.
+    the same stderr, so the capture would see it. The build leaves no kernel running.
     """
     from nbclient import NotebookClient
 
@@ -471,6 +487,7 @@ def test_build_shows_progress_and_no_kernel_warning(tmp_path, capfd):
     assert "without encryption" in capfd.readouterr().err
 
     build_report(tmp_path / "a", notebooks=[nb_path], progress=True)
+    assert _kernel_children() == []  # the build shut its kernel down
     err = capfd.readouterr().err
     assert "1/1" in err and "notebook" in err and "100%" in err
     assert "without encryption" not in err
