@@ -140,7 +140,7 @@ def _index(pages: list[str], summaries: list[dict], files: list[str], quick: boo
         rows.append(
             f'<tr><td><a href="{html.escape(name)}.html">'
             f"{html.escape(_PAGE_TITLES.get(name, name))}</a><br>"
-            f"<small>{html.escape(s['title'])}</small></td>"
+            f"<small>{html.escape(re.sub(r'^Case [A-Z]: ', '', s['title']))}</small></td>"
             f"<td>{html.escape(s['mode'])}</td><td class=n>{s['duration']:.2f}</td>"
             f"<td class=n>{int(s['configurations']):d}</td>{pose}"
             f"<td class=n>{s['max_residual']:.1e}</td><td class=n>{s['mean_iterations']:.2f}</td>"
