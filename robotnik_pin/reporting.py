@@ -28,7 +28,7 @@ import os
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import pandas as pd
@@ -48,6 +48,7 @@ __all__ = [
     "TIMING_RUNS",
     "ZERO_BELOW",
     "CaseRun",
+    "ReadableFrame",
     "ReportContext",
     "case_run",
     "context",
@@ -105,9 +106,37 @@ def default_output_dir() -> Path:
     return cwd / "robotnik_pin-output"
 
 
+class ReadableFrame(pd.DataFrame):
+    """A DataFrame displayed with a fixed number of decimals in every float column.
+
+    Attributes:
+        decimals: Decimals shown (the values are rounded to as many by :func:`readable`).
+    """
+
+    _metadata: ClassVar[list[str]] = ["decimals"]
+    decimals: int = DECIMALS
+
+    @property
+    def _constructor(self):
+        return ReadableFrame
+
+    def _format_float(self, x: float) -> str:
+        return f"{x:.{self.decimals}f}"
+
+    def _repr_html_(self) -> str:
+        return self.to_html(notebook=True, float_format=self._format_float,
+                            max_rows=pd.get_option("display.max_rows"),
+                            max_cols=pd.get_option("display.max_columns"))
+
+    def __repr__(self) -> str:
+        return self.to_string(float_format=self._format_float,
+                              max_rows=pd.get_option("display.max_rows"),
+                              max_cols=pd.get_option("display.max_columns"))
+
+
 def readable(frame: pd.DataFrame, quantity: str | None = None, decimals: int = DECIMALS
-             ) -> pd.DataFrame:
-    """A copy of ``frame`` rounded for reading.
+             ) -> ReadableFrame:
+    """A copy of ``frame`` rounded for reading, displayed with ``decimals`` decimals.
 
     Float columns are rounded to ``decimals`` decimals, with magnitudes below
     :data:`ZERO_BELOW` (and −0) shown as 0; other columns are left as they are. With
@@ -115,7 +144,8 @@ def readable(frame: pd.DataFrame, quantity: str | None = None, decimals: int = D
     coordinates (``x`` … ``psi``) are renamed with their symbol and unit, e.g. ``x [m]``,
     ``φ [rad/s]``. An index named ``t`` becomes ``t [s]``.
     """
-    out = frame.copy()
+    out = ReadableFrame(frame.copy())
+    out.decimals = int(decimals)
     for col in out.columns:
         values = out[col]
         if pd.api.types.is_float_dtype(values):

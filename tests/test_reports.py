@@ -150,8 +150,10 @@ def test_readable_rounds_and_labels():
     np.testing.assert_array_equal(out["x [m/s]"].to_numpy(), [0.0, 0.123457, 0.0])
     np.testing.assert_array_equal(out["φ [rad/s]"].to_numpy(), [1.0, 0.0, 0.0])
     assert not np.signbit(out["x [m/s]"].to_numpy()).any()  # no "-0.000000"
-    text = out.to_html()
-    assert "e-" not in text and "0.123457" in text
+    text = out._repr_html_()  # what a notebook shows: every float with 6 decimals
+    assert "e-" not in text and "<td>0.123457</td>" in text
+    assert "<td>1.000000</td>" in text and "<td>0.000000</td>" in text and "-0.0" not in text
+    assert "1.000000" in repr(out)
     assert raw["x"].iloc[1] == 0.1234567891  # the input is untouched
 
 
@@ -368,6 +370,12 @@ def test_case_page_tables_are_readable(quick_report):
     stats = re.search(r"<th>configurations</th>\s*<td>([^<]*)</td>", page)
     assert stats and stats.group(1) == "201"
     assert "{" not in "".join(cells)  # no dict printed raw
+    point_tables = [t for t in tables if "x [m/s]" in t or "x [m]" in t]
+    assert len(point_tables) >= 2
+    for t in point_tables:  # a stated precision: 6 decimals in every cell of every point table
+        values = [c for c in re.findall(r"<td>([^<]*)</td>", t)
+                  if re.fullmatch(r"[-+0-9.e]+", c.strip())]
+        assert values and all(re.fullmatch(r"-?\d+\.\d{6}", v) for v in values), values[:20]
     assert "µs per configuration: wall time of one simulate() call" in page
 
 
