@@ -4,7 +4,7 @@
 
 1. executes each notebook of ``notebooks/`` with nbclient in a fresh kernel (over IPC sockets, not
    TCP), in a staging folder beside ``DIR`` (the notebooks write their CSV, PNG, animation and
-   summary files there);
+   summary files there; a staging folder left by a killed build is removed by the next one);
 2. converts each executed notebook to one HTML page (nbconvert's ``lab`` template, figures
    embedded) that references nothing outside the report: no require.js, MathJax, mermaid or
    widget script from a CDN (the notebooks need none of them), so every page opens offline;
@@ -184,6 +184,32 @@ Each page is an executed notebook; the figures are the PNG files the CLI writes.
 """
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # somebody else's process
+        return True
+    return True
+
+
+def _remove_stale_staging(out: Path) -> list[Path]:
+    """Remove staging folders of builds into ``out`` whose process is gone (killed mid-build).
+
+    A staging folder is named ``.<out name>-staging-<pid>-<random>``; one whose pid is alive
+    belongs to a build still running and is left alone.
+    """
+    removed = []
+    pattern = re.compile(rf"\.{re.escape(out.name)}-staging-(\d+)-[^/]+")
+    for p in out.parent.glob(f".{out.name}-staging-*"):
+        m = pattern.fullmatch(p.name)
+        if p.is_dir() and m and not _alive(int(m.group(1))):
+            shutil.rmtree(p, ignore_errors=True)
+            removed.append(p)
+    return removed
+
+
 def build_report(
     out: str | Path = "reports",
     *,
@@ -214,7 +240,9 @@ def build_report(
     for p in paths:
         if not p.is_file():
             raise ReportError("notebook file not found", notebook=str(p))
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}-staging-", dir=out.parent))
+    _remove_stale_staging(out)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}-staging-{os.getpid()}-",
+                                    dir=out.parent))
     try:
         pages = []
         with tqdm(paths, desc="report", unit="notebook", file=sys.stderr, disable=not show,

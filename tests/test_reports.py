@@ -539,6 +539,45 @@ def test_reports_folder_in_the_clone():
     assert "robotnik-pin report" in text and "index.html" in text
 
 
+def test_killed_build_leaves_the_report_and_the_next_build_cleans_up(tmp_path):
+    """SIGKILL a real build (and its kernel) in the middle of a notebook.
+
+    The output folder is byte for byte as it was; the staging folder the killed build left is
+    removed by the next build, which leaves no staging folder of its own and a new report; the
+    staging folder of a build still running (this process's pid) is left alone.
+    """
+    import signal
+
+    out = tmp_path / "reports"
+    out.mkdir()
+    (out / "index.html").write_bytes(b"the good report")
+    slow = _tiny_notebook(tmp_path / "slow.ipynb",
+                          "from pathlib import Path\nPath('partial.csv').write_text('half')",
+                          "import time\ntime.sleep(120)")
+    code = ("from pathlib import Path\nfrom robotnik_pin.reports import build_report\n"
+            f"build_report(Path({str(out)!r}), notebooks=[Path({str(slow)!r})], progress=False)")
+    proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while not list(tmp_path.glob(".reports-staging-*/partial.csv")):
+            assert proc.poll() is None and time.monotonic() < deadline, "the build did not start"
+            time.sleep(0.2)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    left = list(tmp_path.glob(".reports-staging-*"))
+    assert len(left) == 1 and (left[0] / "partial.csv").is_file()
+    assert [p.name for p in out.iterdir()] == ["index.html"]
+    assert (out / "index.html").read_bytes() == b"the good report"
+    running = tmp_path / f".reports-staging-{os.getpid()}-running"
+    running.mkdir()
+    build_report(out, notebooks=[_tiny_notebook(tmp_path / "ok.ipynb", "1")], progress=False)
+    assert list(tmp_path.glob(".reports-staging-*")) == [running]
+    assert sorted(p.name for p in out.iterdir()) == ["index.html", "ok.html"]
+    assert (out / "index.html").read_bytes() != b"the good report"
+
+
 def test_failing_notebook_leaves_the_report_as_it_was(tmp_path):
     out = tmp_path / "reports"
     out.mkdir()
