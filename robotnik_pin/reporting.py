@@ -338,16 +338,15 @@ def case_run(robot: RobotModel, case: CaseSpec, trajectory: Trajectory | None = 
     Args:
         robot: The robot (loaded ``with_geometry=True`` for the animation).
         case: The case, from :func:`robotnik_pin.cases.case_motion`.
-        trajectory: Its solution on ``time_grid(case.duration, dt)``; solved here when ``None``.
+        trajectory: Its solution (on any grid: the timing solves the same grid); solved here on
+            ``case.times(dt)`` when ``None``.
         ctx: Report context; default :func:`context`.
         dt: Time step (s) of the grid.
         runs: ``simulate`` calls timed (:func:`robotnik_pin.timing.time_simulation`).
     """
-    from .trajectory import time_grid
-
     ctx = ctx or context()
     stem = f"case_{case.name}"
-    times = trajectory.t if trajectory is not None else time_grid(case.duration, dt)
+    times = trajectory.t if trajectory is not None else case.times(dt)
     timing = time_simulation(robot, case.motion, times, runs=runs, name=stem)
     traj = trajectory if trajectory is not None else timing.trajectory
     path_xy = None
@@ -517,14 +516,13 @@ def crosscheck(ctx: ReportContext | None = None, runs: int = TIMING_RUNS
 
     from .paper_formulation import simulate_paper
     from .plots import save_figure
-    from .trajectory import time_grid
 
     ctx = ctx or context()
     robot = load_robot()
     rows, curves = [], {}
     for case in "ABCD":
         spec = case_motion(case, robot.params, duration=ctx.duration(None, case))
-        times = time_grid(spec.duration, DT)
+        times = spec.times(DT)
         ours = time_simulation(robot, spec.motion, times, runs=runs)
         paper = time_simulation(robot, spec.motion, times, runs=runs, simulator=simulate_paper)
         a = ours.trajectory.to_csv_frame().to_numpy()

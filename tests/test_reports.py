@@ -72,8 +72,9 @@ def test_notebooks_are_shipped_in_the_package():
 def test_case_notebooks_show_the_api_a_user_adapts(case):
     nb = nbformat.read(REPO / "notebooks" / f"case_{case}.ipynb", as_version=4)
     code = "\n".join(c.source for c in nb.cells if c.cell_type == "code")
+    grid = "case.times(0.01)" if case == "D" else "rp.time_grid(case.duration, 0.01)"
     for call in ("rp.load_robot(", f'rp.case_motion("{case}"', "rp.simulate(robot, case.motion",
-                 "rp.time_grid(", "traj.to_frame()", "traj.q[k], traj.v[k], traj.a[k]",
+                 grid, "traj.to_frame()", "traj.q[k], traj.v[k], traj.a[k]",
                  "pin.forwardKinematics(model, data, q, v, a)", "pin.centerOfMass(",
                  "pin.rnea(model, data, q, v, a)", "data.oMf[wheel]"):
         assert call in code, (case, call)
