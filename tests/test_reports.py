@@ -81,6 +81,25 @@ def test_case_notebooks_show_the_api_a_user_adapts(case):
     assert "run_case(" not in code  # the one-call helper hides the API: not in the notebooks
 
 
+@pytest.mark.parametrize("case", "ABCD")
+def test_case_notebook_solves_the_full_case(case, tmp_path, monkeypatch):
+    """The notebook's first code cell (the API) at full length, as `robotnik-pin report` runs it.
+
+    The grid covers the case's whole duration (A–C 10 s, D its whole path) in steps of 0.01 s.
+    """
+    monkeypatch.setenv("ROBOTNIK_REPORT_DIR", str(tmp_path))
+    monkeypatch.setenv("ROBOTNIK_REPORT_QUICK", "0")
+    nb = nbformat.read(REPO / "notebooks" / f"case_{case}.ipynb", as_version=4)
+    first = next(c.source for c in nb.cells if c.cell_type == "code")
+    namespace: dict[str, Any] = {}
+    exec(compile(first, f"case_{case}.ipynb", "exec"), namespace)
+    traj, duration = namespace["traj"], namespace["case"].duration
+    assert duration == (pytest.approx(19.9, abs=0.01) if case == "D" else 10.0)  # docs/cases.md
+    np.testing.assert_allclose(np.diff(traj.t), 0.01, rtol=0, atol=1e-12)
+    assert traj.t[0] == 0.0 and traj.t[-1] <= duration + 1e-9 < traj.t[-1] + 0.01
+    assert traj.residual.max() <= 1e-10
+
+
 def test_jupyter_lab_runs_from_the_install():
     """`jupyter lab` works after `pip install -e '.[dev]'`: the script beside the interpreter."""
     jupyter = Path(sys.executable).parent / "jupyter"
