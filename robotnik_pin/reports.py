@@ -38,6 +38,8 @@ __all__ = ["KEPT", "NOTEBOOKS", "ReportError", "build_report", "notebook_paths"]
 
 _ANSI = re.compile(r"\x1b\[[0-9;]*m")
 
+_SOCKETS = "robotnik-kernel-"  # prefix of the kernels' socket folders in the temporary directory
+
 #: Files of the output folder that the build never writes, e.g. ``reports/README.md`` in a clone.
 KEPT = frozenset({"README.md"})
 
@@ -74,7 +76,7 @@ def _execute(path: Path, workdir: Path, quick: bool, timeout: int):
     # IPC (Unix sockets in a private folder) instead of TCP on localhost: nothing listens on a
     # port, and ipykernel has no reason for its "running over TCP without encryption" warning.
     # The client owns (starts and shuts down) the kernel manager it makes from this config.
-    sockets = tempfile.mkdtemp(prefix="robotnik-kernel-")
+    sockets = tempfile.mkdtemp(prefix=f"{_SOCKETS}{os.getpid()}-")
     config = Config({"KernelManager": {"transport": "ipc", "ip": os.path.join(sockets, "k")}})
     client = NotebookClient(nb, timeout=timeout, kernel_name="python3", config=config,
                             resources={"metadata": {"path": str(workdir)}})
@@ -194,15 +196,16 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def _remove_stale_staging(out: Path) -> list[Path]:
-    """Remove staging folders of builds into ``out`` whose process is gone (killed mid-build).
+def _remove_stale(folder: Path, prefix: str) -> list[Path]:
+    """Remove the folders ``<prefix><pid>-<random>`` of ``folder`` whose process is gone.
 
-    A staging folder is named ``.<out name>-staging-<pid>-<random>``; one whose pid is alive
-    belongs to a build still running and is left alone.
+    Such folders are a build's staging folder (beside the output folder) and its kernels'
+    socket folders (in the temporary directory); a build killed mid-way leaves them. One whose
+    pid is alive belongs to a build still running and is left alone.
     """
     removed = []
-    pattern = re.compile(rf"\.{re.escape(out.name)}-staging-(\d+)-[^/]+")
-    for p in out.parent.glob(f".{out.name}-staging-*"):
+    pattern = re.compile(rf"{re.escape(prefix)}(\d+)-[^/]+")
+    for p in folder.glob(f"{prefix}*"):
         m = pattern.fullmatch(p.name)
         if p.is_dir() and m and not _alive(int(m.group(1))):
             shutil.rmtree(p, ignore_errors=True)
@@ -240,7 +243,8 @@ def build_report(
     for p in paths:
         if not p.is_file():
             raise ReportError("notebook file not found", notebook=str(p))
-    _remove_stale_staging(out)
+    _remove_stale(out.parent, f".{out.name}-staging-")
+    _remove_stale(Path(tempfile.gettempdir()), _SOCKETS)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}-staging-{os.getpid()}-",
                                     dir=out.parent))
     try:

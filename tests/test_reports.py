@@ -524,7 +524,7 @@ def test_build_shows_progress_and_no_kernel_warning(tmp_path, capfd):
     assert capfd.readouterr().err == ""
     build_report(tmp_path / "c", notebooks=[nb_path])  # None: stderr is not a terminal here
     assert capfd.readouterr().err == ""
-    assert not list(Path(tempfile.gettempdir()).glob("robotnik-kernel-*"))
+    assert not list(Path(tempfile.gettempdir()).glob(f"robotnik-kernel-{os.getpid()}-*"))
 
 
 def test_build_never_replaces_the_readme(tmp_path):
@@ -562,9 +562,10 @@ def test_reports_folder_in_the_clone():
 def test_killed_build_leaves_the_report_and_the_next_build_cleans_up(tmp_path):
     """SIGKILL a real build (and its kernel) in the middle of a notebook.
 
-    The output folder is byte for byte as it was; the staging folder the killed build left is
-    removed by the next build, which leaves no staging folder of its own and a new report; the
-    staging folder of a build still running (this process's pid) is left alone.
+    The output folder is byte for byte as it was; the staging folder and the kernel socket
+    folder the killed build left are removed by the next build, which leaves no staging folder of
+    its own and a new report; the staging folder of a build still running (this process's pid) is
+    left alone.
     """
     import signal
 
@@ -588,12 +589,15 @@ def test_killed_build_leaves_the_report_and_the_next_build_cleans_up(tmp_path):
         proc.wait(timeout=30)
     left = list(tmp_path.glob(".reports-staging-*"))
     assert len(left) == 1 and (left[0] / "partial.csv").is_file()
+    sockets = list(Path(tempfile.gettempdir()).glob(f"robotnik-kernel-{proc.pid}-*"))
+    assert len(sockets) == 1  # the killed build's kernel sockets
     assert [p.name for p in out.iterdir()] == ["index.html"]
     assert (out / "index.html").read_bytes() == b"the good report"
     running = tmp_path / f".reports-staging-{os.getpid()}-running"
     running.mkdir()
     build_report(out, notebooks=[_tiny_notebook(tmp_path / "ok.ipynb", "1")], progress=False)
     assert list(tmp_path.glob(".reports-staging-*")) == [running]
+    assert not sockets[0].exists()
     assert sorted(p.name for p in out.iterdir()) == ["index.html", "ok.html"]
     assert (out / "index.html").read_bytes() != b"the good report"
 
