@@ -160,10 +160,10 @@ def _output_names(stem: str, *, path_png: bool, parquet: bool) -> list[str]:
     return names
 
 
-def _path_xy(motion):
+def _plan(motion):
     from .scenario import plan_view
 
-    return plan_view(motion).xy
+    return plan_view(motion)
 
 
 def _print_result(headline: str, modes: str, summary: Mapping[str, float],
@@ -192,12 +192,12 @@ def _cmd_case(args: argparse.Namespace) -> int:
         from .paper_formulation import simulate_paper_to
 
         solver = simulate_paper_to
-    path_xy = _path_xy(spec.motion) if spec.name == "D" else None
-    names = _output_names(stem, path_png=path_xy is not None, parquet=args.parquet)
+    plan = _plan(spec.motion) if spec.name == "D" else None
+    names = _output_names(stem, path_png=plan is not None, parquet=args.parquet)
     with (_output_folder(args.out, names),
           progress_bar(f"case {spec.name} ({args.formulation})", args.quiet) as progress):
         result = run_to_files(solver, robot, spec.motion, times, args.out, stem,
-                              title=spec.title, panel=spec.name.lower(), path_xy=path_xy,
+                              title=spec.title, panel=spec.name.lower(), path=plan,
                               parquet=args.parquet, progress=progress)
     _print_result(f"{spec.title} [{args.formulation} formulation]", spec.mode, result.summary,
                   result.paths)
@@ -220,7 +220,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     with (_output_folder(args.out, names),
           progress_bar(sc.name, args.quiet) as progress):
         result = run_to_files(simulate_to, robot, motion, times, args.out, sc.name,
-                              title=f"Scenario {sc.name}", path_xy=sc.plan_view().xy,
+                              title=f"Scenario {sc.name}", path=sc.plan_view(),
                               parquet=args.parquet, name=f"scenario_{sc.name}",
                               progress=progress)
     _print_result(f"scenario {sc.name}", ", ".join(dict.fromkeys(sc.modes)), result.summary,
@@ -260,7 +260,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
     from .reports import build_report
 
     prepare_output_dir(args.out, option="--out")  # before executing any notebook
-    index = build_report(args.out, quick=args.quick, progress=not args.quiet)
+    index = build_report(args.out, quick=args.quick, progress=False if args.quiet else None)
     print(index)
     return 0
 

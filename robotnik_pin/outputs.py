@@ -29,6 +29,7 @@ from .io import OutputGroup, atomic_path
 from .model import RobotModel
 from .modes import PathMotion
 from .plots import case_figure, path_figure, save_figure
+from .scenario import PlanView
 from .trajectory import (
     DEFAULT_CHUNK_SIZE,
     DEFAULT_PLOT_POINTS,
@@ -209,7 +210,7 @@ def run_to_files(
     *,
     title: str | None = None,
     panel: str = "",
-    path_xy: np.ndarray | None = None,
+    path: PlanView | np.ndarray | None = None,
     parquet: bool = False,
     csv: bool = True,
     progress: Callable[[int, int], None] | None = None,
@@ -234,7 +235,8 @@ def run_to_files(
         stem: File name stem.
         title: Figure title (default: the run's name).
         panel: Letter of the panel labels of the six graphs.
-        path_xy: (M, 2) requested path: also draw ``<stem>_path.png``.
+        path: The requested path, a :class:`~robotnik_pin.scenario.PlanView` (the figure then
+            labels each section with its kind) or an (M, 2) array: also draw ``<stem>_path.png``.
         parquet: Also write ``<stem>.parquet`` (needs pyarrow; checked before the solve).
         csv: Write ``<stem>.csv`` (``False``: figures only, for benchmarks).
         progress: ``progress(k, N)`` after each configuration.
@@ -259,7 +261,7 @@ def run_to_files(
         if csv:
             sinks.append(CsvSink(group.path(f"{stem}.csv")))
         png = group.path(f"{stem}.png")
-        path_png = group.path(f"{stem}_path.png") if path_xy is not None else None
+        path_png = group.path(f"{stem}_path.png") if path is not None else None
         if parquet:
             sinks.append(ParquetSink(group.path(f"{stem}.parquet")))
         t0 = time.perf_counter()
@@ -269,7 +271,7 @@ def run_to_files(
         traj = decimated.trajectory()
         save_figure(case_figure(traj, title, panel), png)
         if path_png is not None:
-            save_figure(path_figure(traj, path_xy, title), path_png)
+            save_figure(path_figure(traj, path, title), path_png)
         for fname, content in (extra or {}).items():
             target = group.path(fname)
             if isinstance(content, bytes):
@@ -292,13 +294,13 @@ def write_trajectory_outputs(
     *,
     title: str | None = None,
     panel: str = "",
-    path_xy: np.ndarray | None = None,
+    path: PlanView | np.ndarray | None = None,
     parquet: bool = False,
     extra: Mapping[str, str | bytes] | None = None,
 ) -> list[Path]:
     """Write ``out/<stem>.csv`` and ``out/<stem>.png`` (the paper's six graphs) of a trajectory.
 
-    When ``path_xy`` is given (a path of several sections), also ``out/<stem>_path.png``: the path
+    When ``path`` is given (a path of several sections), also ``out/<stem>_path.png``: the path
     seen from above, coloured by section. With ``parquet``, also ``out/<stem>.parquet`` (the CSV's
     table); ``extra`` adds files ``{name: content}``. The files appear together or not at all.
 
@@ -308,8 +310,8 @@ def write_trajectory_outputs(
     if parquet:
         _require_pyarrow()
     figures = [(f"{stem}.png", case_figure(traj, title, panel))]
-    if path_xy is not None:
-        figures.append((f"{stem}_path.png", path_figure(traj, path_xy, title)))
+    if path is not None:
+        figures.append((f"{stem}_path.png", path_figure(traj, path, title)))
     with OutputGroup(out) as group:
         sink = CsvSink(group.path(f"{stem}.csv"))
         sink.open(traj.t, traj.name)

@@ -18,13 +18,12 @@ import numpy as np
 import pinocchio as pin
 
 from .model import POINT_ANGLE_SEQUENCE, RobotModel
-from .rotations import angle_rates, angles_from_matrix, cross, unwrap_angles
+from .rotations import AngleUnwrapper, angle_rates, angles_from_matrix, cross, unwrap_angles
 from .terrain import Terrain
 
 __all__ = [
     "COORDINATES",
     "NUM_POINTS",
-    "AngleUnwrapper",
     "PointKinematics",
     "empty_point_kinematics",
     "fill_point_kinematics",
@@ -37,7 +36,6 @@ __all__ = [
 NUM_POINTS = 17
 COORDINATES = ("x", "y", "z", "phi", "theta", "psi")
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-_TWO_PI = 2.0 * np.pi
 _SEQUENCE_POINTS = {seq: [i for i, s in enumerate(POINT_ANGLE_SEQUENCE) if s == seq]
                     for seq in ("zyx", "zxy")}
 
@@ -122,54 +120,6 @@ def fill_point_kinematics(robot: RobotModel, terrain: Terrain, q: np.ndarray, v:
     rot[13:17] = np.eye(3)
     omg[13:17] = 0.0
     alp[13:17] = 0.0
-
-
-class AngleUnwrapper:
-    """Unwraps angles in time chunk by chunk, exactly as :func:`rotations.unwrap_angles` does at once.
-
-    Each sample is shifted by the multiple of 2π that brings it nearest to the previous sample
-    advanced by the trapezoidal increment of its rate. The last principal angle and rate of a chunk
-    and the running sum of the shifts are carried to the next, and the shifts are summed in the
-    same order as ``np.cumsum`` over the whole series, so that any chunking gives the same bits.
-
-    Args:
-        dt: Sampling step (s).
-    """
-
-    def __init__(self, dt: float) -> None:
-        self.dt = dt
-        self._last: tuple[np.ndarray, np.ndarray] | None = None  # principal angles, rates
-        self._shift: np.ndarray | None = None  # running sum of the shifts
-
-    def __call__(self, angles: np.ndarray, rates: np.ndarray) -> np.ndarray:
-        """The next chunk, unwrapped.
-
-        Args:
-            angles: (n, ...) principal angles of the chunk, time along axis 0 (rad).
-            rates: (n, ...) their time derivatives (rad/s).
-        """
-        angles = np.asarray(angles, float)
-        out = angles.copy()
-        if angles.shape[0] == 0:
-            return out
-        if self._last is None:
-            ext_a, ext_r, rows = angles, rates, slice(1, None)
-        else:
-            ext_a = np.concatenate([self._last[0][None], angles])
-            ext_r = np.concatenate([self._last[1][None], rates])
-            rows = slice(0, None)
-        measured = np.diff(ext_a, axis=0)
-        expected = 0.5 * self.dt * (ext_r[1:] + ext_r[:-1])
-        shift = _TWO_PI * np.round((expected - measured) / _TWO_PI)
-        if shift.shape[0]:
-            if self._shift is None:
-                total = np.cumsum(shift, axis=0)
-            else:
-                total = np.cumsum(np.concatenate([self._shift[None], shift]), axis=0)[1:]
-            out[rows] += total
-            self._shift = total[-1].copy()
-        self._last = angles[-1].copy(), np.array(rates[-1], float)
-        return out
 
 
 def points_table(pk: PointKinematics, dt: float | None = None, *,

@@ -349,13 +349,13 @@ def case_run(robot: RobotModel, case: CaseSpec, trajectory: Trajectory | None = 
     times = trajectory.t if trajectory is not None else case.times(dt)
     timing = time_simulation(robot, case.motion, times, runs=runs, name=stem)
     traj = trajectory if trajectory is not None else timing.trajectory
-    path_xy = None
+    plan = None
     if case.scenario is not None:
         from .scenario import plan_view
 
-        path_xy = plan_view(case.motion).xy
+        plan = plan_view(case.motion)
     written = write_trajectory_outputs(traj, ctx.out, stem, title=case.title,
-                                       panel=case.name.lower(), path_xy=path_xy)
+                                       panel=case.name.lower(), path=plan)
     by_name = {Path(p).name: Path(p) for p in written}
     files = {role: by_name[n] for role, n in (("csv", f"{stem}.csv"), ("png", f"{stem}.png"),
                                               ("path_png", f"{stem}_path.png"),

@@ -20,6 +20,7 @@ import math
 import numpy as np
 
 __all__ = [
+    "AngleUnwrapper",
     "angle_rates",
     "angles_from_matrix",
     "cross",
@@ -252,26 +253,63 @@ def omega_from_rates(
     return omega, alpha
 
 
-def unwrap_angles(angles: np.ndarray, rates: np.ndarray, dt: float) -> np.ndarray:
-    """Make angles continuous in time by adding multiples of 2π.
+class AngleUnwrapper:
+    """Makes angles continuous in time by adding multiples of 2π, chunk by chunk.
 
     Each sample is shifted by the multiple of 2π that brings it nearest to the previous sample
     advanced by the trapezoidal increment of its rate, so that a wheel turning faster than π per step
-    still unwraps correctly. The turns are counted as integers and multiplied once by 2π, split in
-    float(2π) and its remainder, so that the result stays within about one ulp of the exact angle
-    after any number of turns (a running sum of float(2π) would drift by ~ulp per turn).
+    still unwraps correctly. The turns are counted as integers (exact) and multiplied once by 2π,
+    split in float(2π) and its remainder, so that the result stays within about one ulp of the exact
+    angle after any number of turns (a running sum of float(2π) drifts by ~ulp per turn). The last
+    principal angle and rate of a chunk and the integer turn count are carried to the next chunk, so
+    any chunking gives the same bits as one call on the whole series.
+
+    Args:
+        dt: Sampling step (s).
+    """
+
+    def __init__(self, dt: float) -> None:
+        self.dt = dt
+        self._last: tuple[np.ndarray, np.ndarray] | None = None  # principal angles, rates
+        self._turns: np.ndarray | None = None  # turns added to the last sample (integers)
+
+    def __call__(self, angles: np.ndarray, rates: np.ndarray) -> np.ndarray:
+        """The next chunk, unwrapped.
+
+        Args:
+            angles: (n, ...) principal angles of the chunk, time along axis 0 (rad).
+            rates: (n, ...) their time derivatives (rad/s).
+        """
+        angles = np.asarray(angles, float)
+        rates = np.asarray(rates, float)
+        out = angles.copy()
+        if angles.shape[0] == 0:
+            return out
+        if self._last is None:
+            ext_a, ext_r, rows = angles, rates, slice(1, None)
+        else:
+            ext_a = np.concatenate([self._last[0][None], angles])
+            ext_r = np.concatenate([self._last[1][None], rates])
+            rows = slice(0, None)
+        measured = np.diff(ext_a, axis=0)
+        expected = 0.5 * self.dt * (ext_r[1:] + ext_r[:-1])
+        steps = np.round((expected - measured) / _TWO_PI)  # integers, exact in float64
+        if steps.shape[0]:
+            if self._turns is not None:
+                steps[0] += self._turns
+            turns = np.cumsum(steps, axis=0)
+            out[rows] += turns * _TWO_PI + turns * _TWO_PI_LOW
+            self._turns = turns[-1].copy()
+        self._last = angles[-1].copy(), rates[-1].copy()
+        return out
+
+
+def unwrap_angles(angles: np.ndarray, rates: np.ndarray, dt: float) -> np.ndarray:
+    """Make a whole series of angles continuous in time (:class:`AngleUnwrapper` in one call).
 
     Args:
         angles: (N, ...) principal angles, time along axis 0.
         rates: (N, ...) their time derivatives.
         dt: Sampling step (s).
     """
-    angles = np.asarray(angles, float)
-    if angles.shape[0] < 2:
-        return angles.copy()
-    measured = np.diff(angles, axis=0)
-    expected = 0.5 * dt * (rates[1:] + rates[:-1])
-    turns = np.cumsum(np.round((expected - measured) / _TWO_PI), axis=0)  # integers, exact
-    out = angles.copy()
-    out[1:] += turns * _TWO_PI + turns * _TWO_PI_LOW
-    return out
+    return AngleUnwrapper(dt)(angles, rates)

@@ -25,12 +25,12 @@ from .modes import PathMotion
 from .points import (
     COORDINATES,
     NUM_POINTS,
-    AngleUnwrapper,
     PointKinematics,
     empty_point_kinematics,
     fill_point_kinematics,
     points_table,
 )
+from .rotations import AngleUnwrapper
 from .solvers import solve_acceleration, solve_position, solve_velocity
 
 __all__ = [

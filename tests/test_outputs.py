@@ -82,7 +82,7 @@ def test_run_to_files_pinocchio(robot, case_d, tmp_path):
     write_csv(whole, tmp_path / "reference.csv")
     out = tmp_path / "out"
     res = run_to_files(simulate_to, robot, spec.motion, times, out, "case_D", title=spec.title,
-                       panel="d", path_xy=plan_view(spec.motion).xy, chunk_size=50,
+                       panel="d", path=plan_view(spec.motion), chunk_size=50,
                        plot_points=40)
     assert [p.name for p in res.paths] == ["case_D.csv", "case_D.png", "case_D_path.png"]
     assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in res.paths)
@@ -113,9 +113,9 @@ def test_streamed_and_in_memory_outputs_are_the_same_files(robot, case_d, tmp_pa
     spec, times, whole = case_d
     path_xy = plan_view(spec.motion).xy
     mem = write_trajectory_outputs(whole, tmp_path / "mem", "case_D", title="D", panel="d",
-                                   path_xy=path_xy)
+                                   path=path_xy)
     res = run_to_files(simulate_to, robot, spec.motion, times, tmp_path / "stream", "case_D",
-                       title="D", panel="d", path_xy=path_xy, chunk_size=100)
+                       title="D", panel="d", path=path_xy, chunk_size=100)
     write_csv(whole, tmp_path / "reference.csv")
     assert mem[0].read_bytes() == (tmp_path / "reference.csv").read_bytes()
     assert res.trajectory.t.size == times.size  # nothing decimated: the same figures

@@ -15,8 +15,8 @@ import pytest
 from robotnik_pin.cases import case_motion
 from robotnik_pin.exceptions import InputError
 from robotnik_pin.paper_formulation import simulate_paper
-from robotnik_pin.points import AngleUnwrapper, PointKinematics, point_kinematics, points_table
-from robotnik_pin.rotations import unwrap_angles
+from robotnik_pin.points import PointKinematics, point_kinematics, points_table
+from robotnik_pin.rotations import AngleUnwrapper, unwrap_angles
 from robotnik_pin.trajectory import (
     RunningSummary,
     Trajectory,
