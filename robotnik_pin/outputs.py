@@ -272,13 +272,18 @@ def run_to_files(
         save_figure(case_figure(traj, title, panel), png)
         if path_png is not None:
             save_figure(path_figure(traj, path, title), path_png)
-        for fname, content in (extra or {}).items():
-            target = group.path(fname)
-            if isinstance(content, bytes):
-                target.write_bytes(content)
-            else:
-                target.write_text(content, encoding="utf-8")
+        _write_extra(group, extra)
     return RunResult(_in_order(group.paths, stem), summary.summary(), traj, seconds)
+
+
+def _write_extra(group: OutputGroup, extra: Mapping[str, str | bytes] | None) -> None:
+    """Stage the extra files ``{file name: content}`` of a run (bytes, or text as UTF-8)."""
+    for fname, content in (extra or {}).items():
+        target = group.path(fname)
+        if isinstance(content, bytes):
+            target.write_bytes(content)
+        else:
+            target.write_text(content, encoding="utf-8")
 
 
 def _in_order(paths: list[Path], stem: str) -> list[Path]:
@@ -324,10 +329,5 @@ def write_trajectory_outputs(
         if parquet:
             traj.to_csv_frame().to_parquet(group.path(f"{stem}.parquet"), index=False,
                                            engine="pyarrow")
-        for fname, content in (extra or {}).items():
-            target = group.path(fname)
-            if isinstance(content, bytes):
-                target.write_bytes(content)
-            else:
-                target.write_text(content, encoding="utf-8")
+        _write_extra(group, extra)
     return _in_order(group.paths, stem)
