@@ -1,8 +1,8 @@
 """Long-run benchmark: 10⁶ configurations through the CLI's streaming path, with peak memory.
 
-Runs one of the paper's cases (default case C, the circle, at dt = 10⁻⁴ s: 10⁶ configurations are
-100 s of driving, 66 m, within the distance the solver's absolute tolerance allowed before issue 8;
-``--dt 0.001`` drives 1000 s, 660 m, once the tolerances hold at any distance) through
+Runs one of the paper's cases (default case C, the circle, at dt = 10⁻³ s: 10⁶ configurations are
+1000 s of driving, 660 m and 330 laps, far past the 117 m at which the old absolute Newton
+tolerance stopped every run) through
 :func:`robotnik_pin.outputs.run_to_files`, the function the ``case`` and ``run`` commands call:
 the table is streamed in chunks to the chosen sink, the figure is drawn from the decimated copy,
 and the files are staged and committed as the CLI does.
@@ -11,15 +11,18 @@ Reports:
 
 - wall time of the whole call (solve + streamed writes + figures + commit), and of the solve with
   the streamed writes alone;
-- µs per configuration = that whole wall time / number of configurations (everything a user
-  waits for per configuration of ``robotnik-pin case``);
+- the wall time per configuration written = that whole wall time / number of configurations
+  (everything a user waits for per configuration of ``robotnik-pin case``). This is not the
+  project's "µs per configuration" (:mod:`robotnik_pin.timing`: the solve alone, median of
+  several runs, quoted by ``bench_cases.py`` and the reports); with ``--sink none`` the two
+  measure nearly the same work;
 - peak RSS of the process (``resource.getrusage(RUSAGE_SELF).ru_maxrss``), and the RSS before the
   run (Python, numpy, Pinocchio, matplotlib and the robot loaded), so the growth is visible;
 - the size of the CSV (or Parquet) file.
 
 Usage::
 
-    python benchmarks/bench_long.py [--configurations 1000000] [--case C] [--dt 1e-4]
+    python benchmarks/bench_long.py [--configurations 1000000] [--case C] [--dt 1e-3]
         [--sink csv|parquet|none] [--out DIR] [--formulation pinocchio|paper]
 
 The figures of the closing note of issue 8 were measured with the defaults (and with
@@ -68,7 +71,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--configurations", type=int, default=1_000_000)
     ap.add_argument("--case", default="C", choices=["A", "B", "C"])
-    ap.add_argument("--dt", type=float, default=1e-4)
+    ap.add_argument("--dt", type=float, default=1e-3)
     ap.add_argument("--sink", choices=["csv", "parquet", "none"], default="csv")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--formulation", choices=["pinocchio", "paper"], default="pinocchio")
@@ -99,7 +102,9 @@ def main() -> None:
           f"{s['configurations']} configurations, sink {args.sink}")
     print(f"  wall time        {wall:9.1f} s   (solve + streamed writes {result.seconds:.1f} s, "
           f"figures and commit {wall - result.seconds:.1f} s)")
-    print(f"  per configuration {wall / n * 1e6:8.1f} µs  (whole run_to_files call / N)")
+    print(f"  wall time per configuration written {wall / n * 1e6:8.1f} µs  "
+          "(whole run_to_files call / N; not the solve-only µs per configuration of "
+          "robotnik_pin.timing)")
     print(f"  peak RSS         {_peak_rss_mb():9.0f} MB  (before the run: {rss0:.0f} MB)")
     for suffix in (".csv", ".parquet"):
         if suffix in sizes:
