@@ -30,7 +30,8 @@ from .exceptions import (
 from .model import RobotModel, load_robot, load_robot_wrapper, robot_from_parameters
 from .modes import MODES, DrivingMode, PathMotion, PolynomialInputs, WheelInputs
 from .motion import SpeedProfile, SpeedSegment, drive
-from .paper_formulation import PaperFormulation, equation_breakdown, simulate_paper
+from .paper_analysis import equation_breakdown
+from .paper_formulation import PaperFormulation, simulate_paper
 from .parameters import RobotParameters, default_parameters, load_parameters
 from .paths import Arc, Clothoid, CompositePath, Line
 from .scenario import Scenario, load_scenario

@@ -269,7 +269,8 @@ def _cmd_equations(args: argparse.Namespace) -> int:
     import json
 
     from .cases import mode_example
-    from .paper_formulation import VARIABLE_NAMES, equation_breakdown
+    from .paper_analysis import equation_breakdown
+    from .paper_formulation import VARIABLE_NAMES
 
     robot = _robot(args)
     motion = mode_example(args.mode, robot.params)

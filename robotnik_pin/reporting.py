@@ -442,7 +442,7 @@ def points_scene(robot: RobotModel, ctx: ReportContext | None = None,
 def equation_table(robot: RobotModel, mode: str = "a.1.2.2") -> tuple[pd.DataFrame, dict]:
     """The 40/24/16/16/4 breakdown of the paper's system for a mode, and the raw breakdown."""
     from .cases import mode_example
-    from .paper_formulation import equation_breakdown
+    from .paper_analysis import equation_breakdown
 
     info = equation_breakdown(robot, mode_example(mode, robot.params), t=0.5)
     rows = [{"group": f"({g['key']}) {g['name']}", "equations": g["count"],
@@ -468,7 +468,7 @@ def jacobian_table(info: dict) -> pd.DataFrame:
 
 def printed_system_findings(robot: RobotModel) -> pd.DataFrame:
     """Rank and conditioning of the system as printed versus the consistent one (case A)."""
-    from .paper_formulation import equation_breakdown, printed_variant_analysis
+    from .paper_analysis import equation_breakdown, printed_variant_analysis
 
     motion = case_motion("A", robot.params).motion
     ours = equation_breakdown(robot, motion, t=0.5)

@@ -3,7 +3,8 @@
 Independent checks: the analytic Φ_q, Φ_t and Φ̇_q·q̇ against central finite differences of Φ and
 Φ_q; the solved trajectories against the Pinocchio formulation (a different set of coordinates,
 constraints and solvers); the velocities and accelerations against finite differences of the
-solved positions; Newton's quadratic convergence; the rank deficiency of the system as printed.
+solved positions; Newton's quadratic convergence. The rank analysis and the system as printed are
+tested in tests/test_paper_analysis.py.
 """
 
 from __future__ import annotations
@@ -24,8 +25,6 @@ from robotnik_pin.paper_formulation import (
     ROW_NAMES,
     VARIABLE_NAMES,
     PaperFormulation,
-    equation_breakdown,
-    printed_variant_analysis,
     simulate_paper,
     variable_index,
     variable_names,
@@ -100,22 +99,7 @@ def test_counts_and_layout(robot):
         variable_index(18, "x")
 
 
-def test_equation_breakdown(robot):
-    motion = case_motion("C", robot.params, duration=DURATION).motion
-    b = equation_breakdown(robot, motion, t=0.5)
-    print({g["key"]: (g["count"], g["rows"]) for g in b["groups"]})
-    print("reduced", b["reduced"]["rank"], b["reduced"]["condition"])
-    print("full", b["full"]["rank"], b["full"]["condition"])
-    assert [g["count"] for g in b["groups"]] == [40, 24, 16, 16, 4]
-    assert b["variables"] == 102 and b["equations"] == 100
-    assert b["dof"]["names"] == ["theta_6", "theta_8"]
-    assert b["residual"] < 1e-12
-    assert b["reduced"]["shape"] == (100, 100) and b["reduced"]["rank"] == 100
-    assert b["full"]["shape"] == (100, 102) and b["full"]["rank"] == 100
-    assert b["reduced"]["condition"] < 1e3
-
-
-def test_variable_names_in_the_breakdown(robot):
+def test_variable_names():
     """The 102 names, point-major x, y, z, φ, θ, ψ: the position columns of the CSV, in order."""
     names = variable_names()
     positions = [c for c in csv_columns()[1:] if not c.startswith("d")]
@@ -126,8 +110,6 @@ def test_variable_names_in_the_breakdown(robot):
     for i, name in enumerate(names):
         coord, point = name.rsplit("_", 1)
         assert variable_index(int(point), coord) == i
-    motion = case_motion("A", robot.params, duration=DURATION).motion
-    assert equation_breakdown(robot, motion, t=0.5)["variable_names"] == names
 
 
 def test_roundoff_stall_is_a_convergence_error(robot):
@@ -374,25 +356,6 @@ def test_newton_converges_quadratically(robot, solved):
         assert ek1 <= 10.0 * ek * ek, (ek, ek1)
 
 
-def test_printed_system_is_rank_deficient(robot):
-    motion = case_motion("A", robot.params, duration=DURATION).motion
-    a = printed_variant_analysis(robot, motion, t=0.5, dtheta=0.1)
-    rc, pa = a["rolling_chassis"], a["printed_axes"]
-    print("printed (eq. 8 ×4, eqs. 9–12): reduced rank", rc["reduced"]["rank"],
-          "smallest σ", rc["reduced"]["smallest_singular_values"], "full rank", rc["full"]["rank"])
-    print("  left null rows", rc["left_null_rows"])
-    print("  lsq θ6 = θ8:", rc["lsq_equal"], " θ8 = θ6 + 0.1:", rc["lsq_unequal"])
-    print("printed Φ4/Φ5 too: reduced rank", pa["reduced"]["rank"], "full", pa["full"]["rank"])
-    assert rc["reduced"]["rank"] == 99 and rc["reduced"]["singular_value_min"] < 1e-12
-    assert rc["full"]["rank"] == 100
-    assert rc["null_y_overlap"] > 1 - 1e-9  # the free direction: y translation of everything
-    assert {"rolling_6_eq8", "rolling_8_eq8"} <= set(rc["left_null_rows"])  # redundant pair
-    assert rc["lsq_equal"]["max"] < 1e-12  # θ6 = θ8: consistent (but y1 arbitrary)
-    assert rc["lsq_unequal"]["max"] > 1e-4  # θ6 ≠ θ8: no solution
-    assert pa["reduced"]["rank"] == 91
-    assert a["printed_tyre_residual"] > 0.1  # Φ45–47 as printed: a point turning with the tyre
-
-
 # ------------------------------------------------------------------------------------------------
 # Bad inputs
 # ------------------------------------------------------------------------------------------------
@@ -411,8 +374,6 @@ def test_unequal_rear_wheels_in_straight_mode(robot):
     pf = PaperFormulation(robot, motion)
     with pytest.raises(ModeError):
         pf.solve_position(np.zeros(NUM_VARIABLES), 0.05)
-    with pytest.raises(ModeError):
-        equation_breakdown(robot, motion)
 
 
 def test_invalid_arguments(robot):
