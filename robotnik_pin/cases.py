@@ -25,11 +25,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from .exceptions import InputError, ModeError
-from .limits import check_run_size
 from .modes import PathMotion, PolynomialInputs
 from .parameters import RobotParameters
 from .paths import Arc, Line
 from .scenario import Scenario, example_scenario
+from .validation import beyond_curvature_limit, check_number, curvature_message, uniform_times
 
 __all__ = ["CASES", "CASE_D_SCENARIO", "CaseSpec", "case_motion"]
 
@@ -74,6 +74,8 @@ class CaseSpec:
     def times(self, dt: float = DEFAULT_DT, *, max_configurations: int | None = None) -> np.ndarray:
         """Times 0, dt, … up to the last multiple of dt not after :attr:`duration` (s).
 
+        The grid is :func:`~robotnik_pin.validation.uniform_times` with the floor end rule.
+
         Raises:
             InputError: ``dt`` not a positive finite number, larger than the duration, or more
                 configurations than ``max_configurations`` (:mod:`robotnik_pin.limits`).
@@ -81,16 +83,13 @@ class CaseSpec:
         dt = _finite_positive(dt, "dt")
         if dt > self.duration:
             raise InputError(f"must not exceed the duration {self.duration:.6g} s", name="dt")
-        check_run_size(self.duration / dt + 1, max_configurations=max_configurations,
-                       name="duration/dt")
-        n = math.floor(self.duration / dt + 1e-9)
-        return dt * np.arange(n + 1)
+        return uniform_times(0.0, self.duration, dt, end="floor",
+                             error=lambda m: InputError(m, name="dt"),
+                             max_configurations=max_configurations)
 
 
 def _finite_positive(value: float, name: str) -> float:
-    if not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
-        raise InputError(f"must be a positive finite number, got {value!r}", name=name)
-    return float(value)
+    return check_number(value, lambda m: InputError(m, name=name), positive=True)
 
 
 def case_motion(
@@ -153,9 +152,8 @@ def case_motion(
         raise InputError(f"{rc:.6g} m is outside the range (a/2, {MAX_RADIUS:g}] m; drive a "
                          "straight line (case A) for larger radii", name="radius")
     a = params.track
-    if rc <= a / 2:
-        raise ModeError(f"curve radius R_c = {rc:g} m must exceed a/2 = {a / 2:g} m (the inner "
-                        f"wheel would stop or turn backwards)", mode="a.2.2")
+    if beyond_curvature_limit(1.0 / rc, params.half_track):
+        raise ModeError(curvature_message(1.0 / rc, params.half_track), mode="a.2.2")
     V = v / R  # the paper's V, a wheel angular speed (rad/s)
     inputs = PolynomialInputs([0.0, V - V * a / (2 * rc)], [0.0, V + V * a / (2 * rc)])
     path = Arc(length=v * duration + 1.0, curvature=-1.0 / rc)

@@ -123,13 +123,15 @@ def _check_parquet(args: argparse.Namespace) -> None:
 
 
 def _positive(text: str) -> float:
+    """An option's positive finite number (:func:`~robotnik_pin.validation.check_number`); argparse
+    names the option in its error."""
+    from .validation import check_number
+
     try:
         value = float(text)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from exc
-    if not value > 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text}")
-    return value
+    return check_number(value, argparse.ArgumentTypeError, positive=True)
 
 
 def _robot(args: argparse.Namespace, with_geometry: bool = False):

@@ -48,6 +48,7 @@ from .parameters import RobotParameters
 from .paths import CompositePath, Section
 from .rotations import cross, matrix_from_angles, omega_from_rates
 from .terrain import FlatTerrain, Terrain
+from .validation import REAL_TYPES, beyond_curvature_limit, check_number, curvature_message
 
 __all__ = [
     "MODES",
@@ -298,14 +299,10 @@ class PathMotion:
                             f"({_SURFACES[self.declared.surface]}) is not implemented",
                             mode=self.declared.code)
         kmax = float(path.max_abs_curvature())
-        if kmax * params.half_track >= 1.0 - 1e-12:
-            raise ModeError(
-                f"curve radius R_c = {1 / kmax:.6g} m is not larger than a/2 = "
-                f"{params.half_track:.6g} m: the inner wheel would stop or turn backwards",
-                mode=self.declared.code if self.declared else None)
-        self.t0 = float(t0)
-        if not math.isfinite(self.t0):
-            raise InputError("must be finite", name="t0")
+        if beyond_curvature_limit(kmax, params.half_track):
+            raise ModeError(curvature_message(kmax, params.half_track),
+                            mode=self.declared.code if self.declared else None)
+        self.t0 = check_number(t0, lambda m: InputError(m, name="t0"), types=REAL_TYPES)
         d0 = inputs.derivatives(self.t0)
         self._check_finite(d0, self.t0)
         R = params.wheel_radius

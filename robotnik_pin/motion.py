@@ -35,6 +35,7 @@ from .exceptions import InputError, ScenarioError
 from .modes import PathMotion, WheelInputs
 from .parameters import RobotParameters
 from .paths import CompositePath, Section
+from .validation import SCALAR_TYPES, check_number
 
 __all__ = ["MOTIONS", "PathInputs", "SpeedProfile", "SpeedSegment", "drive"]
 
@@ -45,14 +46,11 @@ MOTIONS = {"traction": 1.0, "constant": 0.0, "braking": -1.0}
 _T_SLACK = 1e-9
 
 
-def _finite(value: float, key: str, section: int | None) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise ScenarioError(f"must be a number, got {type(value).__name__} {value!r}",
-                            section=section, key=key)
-    number = float(value)
-    if not math.isfinite(number):
-        raise ScenarioError(f"must be finite, got {number!r}", section=section, key=key)
-    return number
+def _finite(value: float, key: str, section: int | None, *, positive: bool = False) -> float:
+    """``value`` as a finite (``positive``: and > 0) float
+    (:func:`~robotnik_pin.validation.check_number`), or a ScenarioError naming the section and key."""
+    return check_number(value, lambda m: ScenarioError(m, section=section, key=key),
+                        types=SCALAR_TYPES, positive=positive)
 
 
 @dataclass(frozen=True)
@@ -112,9 +110,7 @@ class SpeedProfile:
             if not isinstance(seg, SpeedSegment):
                 raise ScenarioError(f"expected a SpeedSegment, got {type(seg).__name__}",
                                     section=i, key="section")
-            length = _finite(seg.length, "length", i)
-            if length <= 0.0:
-                raise ScenarioError(f"must be positive, got {length!r} m", section=i, key="length")
+            length = _finite(seg.length, "length", i, positive=True)
             acc = _finite(seg.acceleration, "acceleration", i)
             square = v * v + 2.0 * acc * length
             if (square <= 0.0 or math.sqrt(square) <= 0.0) and acc >= 0.0:

@@ -19,6 +19,7 @@ from typing import Any
 
 from .exceptions import ParameterError
 from .io import parse_toml, read_toml
+from .validation import check_number
 
 __all__ = [
     "DEFAULT_PARAMETERS_FILE",
@@ -187,21 +188,9 @@ class RobotParameters:
 
 
 def _check_value(value: Any, dotted: str, rng: Range, source: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ParameterError(
-            f"expected a number, got {type(value).__name__} {value!r}", key=dotted, source=source
-        )
-    try:
-        value = float(value)
-    except OverflowError:  # a TOML integer beyond the float range
-        raise ParameterError(f"an integer of {len(str(abs(value)))} digits is outside the range "
-                             f"{rng}", key=dotted, source=source) from None
-    if not math.isfinite(value):
-        raise ParameterError(f"must be finite, got {value}", key=dotted, source=source)
-    if value not in rng:
-        raise ParameterError(f"{value:.6g} is outside the range {rng}", key=dotted,
-                             source=source)
-    return value
+    """``value`` as a float inside ``rng`` (:func:`~robotnik_pin.validation.check_number`), or a
+    ParameterError naming the dotted key and the file."""
+    return check_number(value, lambda m: ParameterError(m, key=dotted, source=source), within=rng)
 
 
 def _check_geometry(p: RobotParameters) -> None:

@@ -26,7 +26,6 @@ from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from numbers import Real
 from typing import Any, ClassVar
 
 import numpy as np
@@ -34,6 +33,7 @@ from numpy.typing import ArrayLike
 from scipy.special import fresnel
 
 from .exceptions import PathError
+from .validation import REAL_TYPES, check_number
 
 __all__ = [
     "Arc",
@@ -115,21 +115,10 @@ def _real(
     positive: bool = False,
     nonzero: bool = False,
 ) -> float:
-    """Return ``value`` as a finite float, or raise :class:`PathError` naming section and key."""
-    if isinstance(value, bool) or not isinstance(value, Real | np.integer | np.floating):
-        raise PathError(
-            f"must be a real number, got {value!r} ({type(value).__name__})",
-            section=section,
-            key=key,
-        )
-    number = float(value)
-    if not math.isfinite(number):
-        raise PathError(f"must be finite, got {number!r}", section=section, key=key)
-    if positive and number <= 0.0:
-        raise PathError(f"must be positive, got {number!r}", section=section, key=key)
-    if nonzero and number == 0.0:
-        raise PathError("must be nonzero", section=section, key=key)
-    return number
+    """Return ``value`` as a finite float (:func:`~robotnik_pin.validation.check_number`), or raise
+    :class:`PathError` naming section and key."""
+    return check_number(value, lambda m: PathError(m, section=section, key=key), types=REAL_TYPES,
+                        positive=positive, nonzero=nonzero)
 
 
 def _point(value: Any, key: str, *, section: int | None = None) -> tuple[float, float]:

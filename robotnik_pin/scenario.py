@@ -41,11 +41,16 @@ import numpy as np
 
 from .exceptions import InputError, ParameterError, PathError, ScenarioError
 from .io import read_toml
-from .limits import check_run_size
 from .modes import PathMotion, mode_code
 from .motion import MOTIONS, PathInputs, SpeedProfile, SpeedSegment, drive
 from .parameters import RobotParameters, default_parameters
 from .paths import CompositePath
+from .validation import (
+    beyond_curvature_limit,
+    check_number,
+    curvature_message,
+    uniform_times,
+)
 
 if TYPE_CHECKING:
     from .model import RobotModel
@@ -270,10 +275,10 @@ class Scenario:
 def _times(t0: float, t1: float, dt: float, *, max_configurations: int | None = None,
            source: str | None = None) -> np.ndarray:
     where = f"{source}: duration/dt" if source else "duration/dt"
-    check_run_size((t1 - t0) / dt + 1, max_configurations=max_configurations,
-                   name=f"{where} ({t1 - t0:.6g} s / {dt:.6g} s)")
-    n = math.floor((t1 - t0) / dt + 1e-9)
-    return t0 + dt * np.arange(n + 1)
+    return uniform_times(t0, t1 - t0, dt, end="floor",
+                         error=lambda m: ScenarioError(m, key="dt", source=source),
+                         max_configurations=max_configurations,
+                         size_name=f"{where} ({t1 - t0:.6g} s / {dt:.6g} s)")
 
 
 def check_name(name: Any, source: str | None = None) -> str:
@@ -312,11 +317,11 @@ def _apply_overrides(base: RobotParameters, overrides: Mapping[str, Any],
 
 
 def _check_curvature(path: CompositePath, params: RobotParameters, source: str | None) -> None:
-    """Refuse |κ| ≥ 2/a (R_c ≤ a/2): the inner wheel would stop or turn backwards."""
-    limit = 1.0 / params.half_track
+    """Refuse |κ| ≥ 2/a (R_c ≤ a/2, :func:`~robotnik_pin.validation.beyond_curvature_limit`): the
+    inner wheel would stop or turn backwards. The error names the section and key that set κ."""
     for i, sec in enumerate(path.sections):
         k = max(abs(sec.curvature_start), abs(sec.curvature_end))
-        if k * params.half_track < 1.0 - 1e-12:
+        if not beyond_curvature_limit(k, params.half_track):
             continue
         section: int | None = i
         if sec.kind == "arc":
@@ -327,10 +332,8 @@ def _check_curvature(path: CompositePath, params: RobotParameters, source: str |
             section, key = None, "start.curvature"
         else:  # unreachable: the previous section ends with this curvature and was checked
             section, key = i - 1, "curvature_end"
-        raise ScenarioError(
-            f"|κ| = {k:.6g} 1/m is not below 2/a = {limit:.6g} 1/m (curve radius {1 / k:.6g} m "
-            f"≤ a/2 = {params.half_track:.6g} m): the inner wheel would stop or turn backwards",
-            section=section, key=key, source=source)
+        raise ScenarioError(curvature_message(k, params.half_track), section=section, key=key,
+                            source=source)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -340,24 +343,10 @@ def _check_curvature(path: CompositePath, params: RobotParameters, source: str |
 
 def _number(value: Any, key: str, section: int | None, source: str | None, *,
             positive: bool = False, nonnegative: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ScenarioError(f"must be a number, got {type(value).__name__} {value!r}",
-                            section=section, key=key, source=source)
-    try:
-        number = float(value)
-    except OverflowError:  # an integer beyond the float range
-        raise ScenarioError(f"an integer of {len(str(abs(value)))} digits is beyond any "
-                            "meaningful value", section=section, key=key, source=source) from None
-    if not math.isfinite(number):
-        raise ScenarioError(f"must be finite, got {number!r}", section=section, key=key,
-                            source=source)
-    if positive and number <= 0.0:
-        raise ScenarioError(f"must be positive, got {number!r}", section=section, key=key,
-                            source=source)
-    if nonnegative and number < 0.0:
-        raise ScenarioError(f"must not be negative, got {number!r}", section=section, key=key,
-                            source=source)
-    return number
+    """``value`` as a finite float (:func:`~robotnik_pin.validation.check_number`), or a
+    ScenarioError naming the section, key and file."""
+    return check_number(value, lambda m: ScenarioError(m, section=section, key=key, source=source),
+                        positive=positive, nonnegative=nonnegative)
 
 
 def _bounded(value: float, limit: float, unit: str, key: str, section: int | None,
@@ -698,9 +687,8 @@ def _sample_piece(path: CompositePath, s0: float, s1: float, spacing: float) -> 
 
 
 def _check_spacing(spacing: float) -> None:
-    if isinstance(spacing, bool) or not (isinstance(spacing, int | float)
-                                         and math.isfinite(spacing) and spacing > 0):
-        raise InputError(f"must be a positive number of metres, got {spacing!r}", name="spacing")
+    """Refuse a plan-view spacing (m) that is no positive finite number (InputError ``spacing``)."""
+    check_number(spacing, lambda m: InputError(m, name="spacing"), positive=True)
 
 
 def _plan_from_profile(path: CompositePath, profile: SpeedProfile, spacing: float) -> PlanView:

@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .exceptions import InputError
+from .validation import REAL_TYPES, check_number
 
 __all__ = ["DiscContact", "FlatTerrain", "PlaneTerrain", "Terrain"]
 
@@ -166,7 +167,7 @@ class FlatTerrain(PlaneTerrain):
     """Flat horizontal ground at height ``height`` (m): the paper's surface a."""
 
     def __init__(self, height: float = 0.0) -> None:
-        if not np.isfinite(height):
-            raise InputError(f"must be finite, got {height}", name="terrain.height")
-        super().__init__((0.0, 0.0, 1.0), (0.0, 0.0, float(height)))
-        self.ground_height = float(height)
+        height = check_number(height, lambda m: InputError(m, name="terrain.height"),
+                              types=REAL_TYPES)
+        super().__init__((0.0, 0.0, 1.0), (0.0, 0.0, height))
+        self.ground_height = height

@@ -32,6 +32,7 @@ from .points import (
 )
 from .rotations import AngleUnwrapper
 from .solvers import solve_acceleration, solve_position, solve_velocity
+from .validation import REAL_TYPES, check_number, uniform_times
 
 __all__ = [
     "DEFAULT_CHUNK_SIZE",
@@ -67,7 +68,9 @@ def csv_columns() -> list[str]:
 
 def time_grid(duration: float, dt: float, t0: float = 0.0, *,
               max_configurations: int | None = None) -> np.ndarray:
-    """Times t0, t0 + dt, …, t0 + duration (inclusive).
+    """Times t0, t0 + dt, …, t0 + duration (inclusive: the duration is a whole number of steps).
+
+    The grid is :func:`~robotnik_pin.validation.uniform_times` with the inclusive end rule.
 
     Args:
         duration: Length of the grid (s).
@@ -77,18 +80,16 @@ def time_grid(duration: float, dt: float, t0: float = 0.0, *,
             :data:`~robotnik_pin.limits.DEFAULT_MAX_CONFIGURATIONS`).
 
     Raises:
-        InputError: non-finite or non-positive duration or dt, dt > duration, or more
-            configurations than the limit (checked before anything is allocated).
+        InputError: duration or dt not a positive finite number (named), a duration that is no
+            positive multiple of dt (named ``dt``), or more configurations than the limit
+            (checked before anything is allocated).
     """
-    for name, val in (("duration", duration), ("dt", dt)):
-        if not np.isfinite(val) or val <= 0:
-            raise InputError(f"must be a positive finite number of seconds, got {val}", name=name)
-    check_run_size(duration / dt + 1, max_configurations=max_configurations, name="duration/dt")
-    n = round(duration / dt)
-    if n < 1 or abs(n * dt - duration) > 1e-9 * max(1.0, duration):
-        raise InputError(f"duration {duration} s must be a positive multiple of dt = {dt} s",
-                         name="dt")
-    return t0 + dt * np.arange(n + 1)
+    duration = check_number(duration, lambda m: InputError(m, name="duration"), types=REAL_TYPES,
+                            positive=True)
+    dt = check_number(dt, lambda m: InputError(m, name="dt"), types=REAL_TYPES, positive=True)
+    return uniform_times(t0, duration, dt, end="inclusive",
+                         error=lambda m: InputError(m, name="dt"),
+                         max_configurations=max_configurations)
 
 
 @dataclass

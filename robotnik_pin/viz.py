@@ -66,6 +66,7 @@ from .io import atomic_write_text
 from .model import RobotModel
 from .terrain import Terrain
 from .trajectory import Trajectory
+from .validation import REAL_TYPES, check_number
 
 __all__ = [
     "DEFAULT_ROOT",
@@ -185,8 +186,7 @@ def keyframe_indices(t: np.ndarray, fps: float, max_frames: int) -> np.ndarray:
     Raises:
         InputError: ``fps`` or ``max_frames`` out of range.
     """
-    if not (isinstance(fps, int | float) and math.isfinite(fps) and fps > 0):
-        raise InputError(f"must be a positive finite number, got {fps!r}", name="fps")
+    check_number(fps, lambda m: InputError(m, name="fps"), positive=True)
     if not isinstance(max_frames, int) or max_frames < 2:
         raise InputError(f"must be an integer ≥ 2, got {max_frames!r}", name="max_frames")
     t = np.asarray(t, dtype=float)
@@ -806,10 +806,10 @@ class Viewer:
             if not isinstance(trajectory_or_q, Trajectory):
                 raise InputError("dt is required for an array of configurations", name="dt")
             dt = trajectory_or_q.dt
-        if not (math.isfinite(dt) and dt >= 0):
-            raise InputError(f"must be a non-negative finite time step, got {dt}", name="dt")
-        if not (math.isfinite(max_fps) and max_fps > 0):
-            raise InputError(f"must be positive, got {max_fps}", name="max_fps")
+        dt = check_number(dt, lambda m: InputError(m, name="dt"), types=REAL_TYPES,
+                          nonnegative=True)
+        max_fps = check_number(max_fps, lambda m: InputError(m, name="max_fps"), types=REAL_TYPES,
+                               positive=True)
         step = max(1, math.ceil(1.0 / (dt * max_fps))) if dt > 0 else 1
         keep = np.arange(0, q.shape[0], step)
         if keep[-1] != q.shape[0] - 1:
