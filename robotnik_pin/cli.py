@@ -123,13 +123,15 @@ def _check_parquet(args: argparse.Namespace) -> None:
 
 
 def _positive(text: str) -> float:
+    """An option's positive finite number (:func:`~robotnik_pin.validation.check_number`); argparse
+    names the option in its error."""
+    from .validation import check_number
+
     try:
         value = float(text)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from exc
-    if not value > 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text}")
-    return value
+    return check_number(value, argparse.ArgumentTypeError, positive=True)
 
 
 def _robot(args: argparse.Namespace, with_geometry: bool = False):
@@ -269,7 +271,8 @@ def _cmd_equations(args: argparse.Namespace) -> int:
     import json
 
     from .cases import mode_example
-    from .paper_formulation import VARIABLE_NAMES, equation_breakdown
+    from .paper_analysis import equation_breakdown
+    from .paper_formulation import VARIABLE_NAMES
 
     robot = _robot(args)
     motion = mode_example(args.mode, robot.params)
