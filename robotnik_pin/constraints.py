@@ -216,9 +216,16 @@ class DriverConstraint(Constraint):
 
     def __init__(self, robot: RobotModel) -> None:
         del robot
+        self._cache_key: tuple[int, int] | None = None
+        self._cache = np.zeros((2, 3))
 
     def _angles(self, k: Kinematics) -> np.ndarray:
-        return angles_from_matrix(k.Rw[list(self._WHEELS)], "zxy")
+        """Z-X-Y angles of wheels 6 and 8, computed once per :meth:`Kinematics.update`."""
+        key = (id(k), k.version)
+        if self._cache_key != key:
+            self._cache = angles_from_matrix(k.Rw[list(self._WHEELS)], "zxy")
+            self._cache_key = key
+        return self._cache
 
     def residual(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """θ_w(q) − θ_w(t), wrapped to (−π, π] (rad)."""
@@ -259,10 +266,20 @@ class ChassisConstraint(Constraint):
 
     def __init__(self, robot: RobotModel) -> None:
         del robot
+        self._cache_key: tuple[int, int] | None = None
+        self._cache = np.zeros(3)
+
+    def _angles(self, k: Kinematics) -> np.ndarray:
+        """Z-Y-X angles of the chassis, computed once per :meth:`Kinematics.update`."""
+        key = (id(k), k.version)
+        if self._cache_key != key:
+            self._cache = angles_from_matrix(k.R1, "zyx")
+            self._cache_key = key
+        return self._cache
 
     def residual(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """Position (m) and wrapped angle (rad) errors."""
-        e1 = angles_from_matrix(k.R1, "zyx")
+        e1 = self._angles(k)
         return np.concatenate([k.p1 - s.position, wrap_to_pi(e1 - s.euler)])
 
     def scale(self, k: Kinematics, s: MotionSample) -> np.ndarray:
@@ -272,7 +289,7 @@ class ChassisConstraint(Constraint):
 
     def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """[J_lin; E⁻¹·J_ω]."""
-        e1 = angles_from_matrix(k.R1, "zyx")
+        e1 = self._angles(k)
         return np.vstack([k.J1[:3], rate_matrix_inverse(e1, "zyx") @ k.J1[3:]])
 
     def phi_t(self, k: Kinematics, s: MotionSample) -> np.ndarray:
@@ -281,7 +298,7 @@ class ChassisConstraint(Constraint):
 
     def gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """(p̈* − p̈₀, ë* − E⁻¹(α₀ − Ė·ė₁))."""
-        e1 = angles_from_matrix(k.R1, "zyx")
+        e1 = self._angles(k)
         _, ang = angle_rates(e1, k.omega1, k.alpha1_0, "zyx")
         return np.concatenate([s.acceleration - k.p1dd0, s.euler_acceleration - ang])
 

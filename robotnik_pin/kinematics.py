@@ -12,6 +12,8 @@ The call order is explicit (DESIGN §9: Jacobian getters on stale data return ol
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pinocchio as pin
 
@@ -21,6 +23,9 @@ from .rotations import cross
 __all__ = ["Kinematics"]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+#: Versions of every Kinematics object come from one counter: (id, version) names an update even
+#: after a Kinematics object is freed and another one gets its id.
+_VERSIONS = itertools.count(1)
 
 
 class Kinematics:
@@ -54,13 +59,14 @@ class Kinematics:
         self.wheel_frames = tuple(c.wheel_frame for c in robot.corners)
         self.chassis_frame = robot.chassis_frame
         self._zero_v = np.zeros(robot.nv)
-        #: Incremented by every :meth:`update`, so that constraints can cache per configuration.
+        #: Changed by every :meth:`update` (increasing, never reused), so that constraints can cache
+        #: per configuration.
         self.version = 0
 
     def update(self, q: np.ndarray) -> Kinematics:
         """Compute placements and Jacobians at ``q``."""
         m, d = self.model, self.data
-        self.version += 1
+        self.version = next(_VERSIONS)
         pin.computeJointJacobians(m, d, q)
         pin.updateFramePlacements(m, d)
         self.q = np.array(q, dtype=float)

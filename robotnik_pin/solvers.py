@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg import lapack
 
 from .constraints import ChassisConstraint, ConstraintSet, ContactConstraint
 from .exceptions import (
@@ -36,9 +37,11 @@ __all__ = [
     "ROUNDOFF",
     "ROUNDOFF_LEVEL",
     "AccelerationResult",
+    "LUFactors",
     "PositionResult",
     "VelocityResult",
     "diagnose",
+    "factor_jacobian",
     "largest_rows",
     "linear_converged",
     "roundoff_level",
@@ -375,20 +378,55 @@ def solve_position(
                 f"no convergence in {max_iterations} iterations (‖Φ‖∞ = {history[-1]:.3e})")
 
 
+#: LU factors of Φ_q from :func:`factor_jacobian`: (packed L and U, pivots); ``None`` when singular.
+LUFactors = tuple[np.ndarray, np.ndarray] | None
+
+
+def factor_jacobian(jacobian: np.ndarray) -> LUFactors:
+    """LU factors of the square Φ_q (LAPACK ``getrf``), to solve for v and a with one factoring.
+
+    Returns ``None`` when ``getrf`` reports an exact zero pivot; the solves then fall back to
+    ``np.linalg.solve`` and raise its error, as before.
+    """
+    lu, piv, info = lapack.dgetrf(jacobian)
+    return (lu, piv) if info == 0 else None
+
+
+def _lu_solve(jacobian: np.ndarray, factors: LUFactors, rhs: np.ndarray) -> np.ndarray:
+    if factors is None:
+        return np.linalg.solve(jacobian, rhs)
+    x, info = lapack.dgetrs(factors[0], factors[1], rhs)
+    if info != 0:  # pragma: no cover - getrs only fails on bad arguments
+        return np.linalg.solve(jacobian, rhs)
+    return x
+
+
 def solve_velocity(kin: Kinematics, constraints: ConstraintSet, sample: MotionSample,
-                   jacobian: np.ndarray) -> VelocityResult:
-    """Solve Φ_q·v = −Φ_t at the configuration last passed to ``kin.update``."""
+                   jacobian: np.ndarray, *, factors: LUFactors = None) -> VelocityResult:
+    """Solve Φ_q·v = −Φ_t at the configuration last passed to ``kin.update``.
+
+    Args:
+        factors: LU factors of ``jacobian`` (:func:`factor_jacobian`), shared with
+            :func:`solve_acceleration` so that Φ_q is factored once per configuration; default:
+            a fresh ``np.linalg.solve``.
+    """
     rhs = -constraints.phi_t(kin, sample)
-    v = np.linalg.solve(jacobian, rhs)
+    v = _lu_solve(jacobian, factors, rhs)
     res = float(np.max(np.abs(jacobian @ v - rhs)))
     return VelocityResult(v, res, linear_converged(res, rhs))
 
 
 def solve_acceleration(kin: Kinematics, constraints: ConstraintSet, sample: MotionSample,
-                       jacobian: np.ndarray, v: np.ndarray) -> AccelerationResult:
-    """Solve Φ_q·a = γ at (q, v); runs ``kin.update_velocity(v)``."""
+                       jacobian: np.ndarray, v: np.ndarray, *,
+                       factors: LUFactors = None) -> AccelerationResult:
+    """Solve Φ_q·a = γ at (q, v); runs ``kin.update_velocity(v)``.
+
+    Args:
+        factors: LU factors of ``jacobian`` (:func:`factor_jacobian`); default: a fresh
+            ``np.linalg.solve``.
+    """
     kin.update_velocity(v)
     rhs = constraints.gamma(kin, sample)
-    a = np.linalg.solve(jacobian, rhs)
+    a = _lu_solve(jacobian, factors, rhs)
     res = float(np.max(np.abs(jacobian @ a - rhs)))
     return AccelerationResult(a, res, linear_converged(res, rhs))

@@ -31,7 +31,7 @@ from .points import (
     points_table,
 )
 from .rotations import AngleUnwrapper
-from .solvers import solve_acceleration, solve_position, solve_velocity
+from .solvers import factor_jacobian, solve_acceleration, solve_position, solve_velocity
 
 __all__ = [
     "DEFAULT_CHUNK_SIZE",
@@ -599,8 +599,9 @@ def _solve_loop(robot: RobotModel, motion: PathMotion, rec: TrajectoryRecorder,
                 f"joint(s) {', '.join(names)} beyond their limits to keep the wheels on the "
                 f"ground: {q[7 + bad]} rad", q=q, rows=names, time=float(t))
         J = cast(np.ndarray, pos.jacobian)  # set: the solve converged
-        vel = solve_velocity(kin, cs, sample, J)
-        acc = solve_acceleration(kin, cs, sample, J, vel.v)
+        lu = factor_jacobian(J)  # one LU of Φ_q for both linear solves
+        vel = solve_velocity(kin, cs, sample, J, factors=lu)
+        acc = solve_acceleration(kin, cs, sample, J, vel.v, factors=lu)
         fill_point_kinematics(robot, motion.terrain, q, vel.v, acc.a, raw, rec.slot)
         rec.record(k, q, vel.v, acc.a, iterations=pos.iterations, residual=pos.residual_norm,
                    velocity_residual=vel.residual_norm, acceleration_residual=acc.residual_norm,

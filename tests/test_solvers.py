@@ -187,3 +187,32 @@ def test_linear_results_report_convergence(robot):
     assert not linear_converged(float("nan"), np.ones(3))
     assert not linear_converged(1e-6, np.ones(3))
     assert linear_converged(1e-12, np.ones(3))
+
+
+def test_one_lu_serves_velocity_and_acceleration(robot):
+    """The shared LU factors give v and a that satisfy Φ_q·v = −Φ_t and Φ_q·a = γ to round-off,
+    and agree with independent dense solves of the same systems to 1e-12."""
+    from robotnik_pin.solvers import factor_jacobian, solve_acceleration, solve_velocity
+
+    kin, cs, sample = _problem(robot)
+    pos = solve_position(kin, cs, sample, _initial_guess(robot, sample))
+    J = pos.jacobian
+    lu = factor_jacobian(J)
+    assert lu is not None
+    vel = solve_velocity(kin, cs, sample, J, factors=lu)
+    rhs_v = -cs.phi_t(kin, sample)
+    assert np.max(np.abs(J @ vel.v - rhs_v)) <= 1e-12 * (1 + np.max(np.abs(rhs_v)))
+    assert np.allclose(vel.v, np.linalg.lstsq(J, rhs_v, rcond=None)[0], rtol=0, atol=1e-12)
+    acc = solve_acceleration(kin, cs, sample, J, vel.v, factors=lu)
+    rhs_a = cs.gamma(kin, sample)
+    assert np.max(np.abs(J @ acc.a - rhs_a)) <= 1e-12 * (1 + np.max(np.abs(rhs_a)))
+    assert np.allclose(acc.a, np.linalg.lstsq(J, rhs_a, rcond=None)[0], rtol=0, atol=1e-12)
+
+
+def test_singular_matrix_has_no_lu_factors():
+    from robotnik_pin.solvers import factor_jacobian
+
+    J = np.eye(4)
+    J[2] = J[1]  # two equal rows: an exact zero pivot
+    assert factor_jacobian(J) is None
+    assert factor_jacobian(np.eye(4)) is not None
