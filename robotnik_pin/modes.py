@@ -43,7 +43,7 @@ from typing import cast
 
 import numpy as np
 
-from .exceptions import InputError, ModeError
+from .exceptions import InputError, ModeError, RobotnikError
 from .parameters import RobotParameters
 from .paths import CompositePath, Section
 from .rotations import cross, matrix_from_angles, omega_from_rates
@@ -52,6 +52,7 @@ from .terrain import FlatTerrain, Terrain
 __all__ = [
     "MODES",
     "DrivingMode",
+    "MotionGrid",
     "MotionSample",
     "PathMotion",
     "PolynomialInputs",
@@ -264,6 +265,62 @@ class MotionSample:
         return float(self.s_derivs[1])
 
 
+@dataclass(frozen=True)
+class MotionGrid:
+    """:class:`MotionSample` fields on a time grid, with a leading time axis (n rows).
+
+    Made by :meth:`PathMotion.sample_grid`; row k equals ``PathMotion.sample(t[k])`` bit for bit.
+    Only the rows that the per-time sample accepts are here: ``valid`` ≤ ``len(times)`` rows
+    (the grid stops before the first time that :meth:`PathMotion.sample` might refuse, which then
+    raises the error from the per-time call).
+
+    Attributes:
+        t: (n,) times (s).
+        mode: (n,) mode codes (object array of str).
+        section: (n,) path-section indices.
+        s_derivs: (n, 5) (s, ṡ, s̈, s⃛, s⁗) of G (m, m/s, …).
+        curvature: (n,) path curvature (1/m).
+        wheel_angles, wheel_rates, wheel_accelerations: (n, 2) (θ6, θ8) and derivatives.
+        position, velocity, acceleration: (n, 3) chassis CM target and derivatives, world.
+        euler, euler_rate, euler_acceleration: (n, 3) target Z-Y-X angles and derivatives.
+    """
+
+    t: np.ndarray
+    mode: np.ndarray
+    section: np.ndarray
+    s_derivs: np.ndarray
+    curvature: np.ndarray
+    wheel_angles: np.ndarray
+    wheel_rates: np.ndarray
+    wheel_accelerations: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    euler: np.ndarray
+    euler_rate: np.ndarray
+    euler_acceleration: np.ndarray
+
+    @property
+    def valid(self) -> int:
+        """Number of rows (times from the start of the grid that were sampled)."""
+        return int(self.t.size)
+
+    def row(self, k: int) -> MotionSample:
+        """Row ``k`` as a :class:`MotionSample` (its arrays are views of the grid's)."""
+        return MotionSample(
+            t=float(self.t[k]), mode=self.mode[k], section=int(self.section[k]),
+            s_derivs=self.s_derivs[k], curvature=float(self.curvature[k]),
+            wheel_angles=self.wheel_angles[k], wheel_rates=self.wheel_rates[k],
+            wheel_accelerations=self.wheel_accelerations[k], position=self.position[k],
+            velocity=self.velocity[k], acceleration=self.acceleration[k], euler=self.euler[k],
+            euler_rate=self.euler_rate[k], euler_acceleration=self.euler_acceleration[k])
+
+
+def _math_map(fn, x: np.ndarray) -> np.ndarray:
+    """``fn`` (a ``math`` function) element by element: the per-time code's scalar libm values."""
+    return np.array([fn(v) for v in x.tolist()], dtype=float).reshape(x.shape)
+
+
 class PathMotion:
     """Flat-ground driving along a path, closed by the driving modes (see module docstring).
 
@@ -457,6 +514,160 @@ class PathMotion:
             position=G + h * c, velocity=Gd + h * cd, acceleration=Gdd + h * cdd,
             euler=e, euler_rate=ed, euler_acceleration=edd,
         )
+
+    def _response_grid(self, times: np.ndarray) -> np.ndarray:
+        """:meth:`response` at many times, (n, 3, 2), row k bit for bit ``response(times[k])``.
+
+        Times are grouped by the number of smooth pieces of their window, so that every group's
+        quadrature has the shapes, and the batched products the per-slice BLAS calls, of the
+        per-time evaluation.
+        """
+        tau = self._tau
+        hist = self._history
+        out = np.zeros((times.size, 3, 2))
+        steady = times <= self.t0
+        out[steady, 0] = hist
+        moving = np.nonzero(~steady)[0]
+        if moving.size == 0:
+            return out
+        t_all = times[moving]
+        lo_all = np.maximum(t_all - tau, self.t0)
+        br = self._breaks
+        first = np.searchsorted(br, lo_all, side="right")
+        pieces = np.searchsorted(br, t_all, side="left") - first + 1
+        R = self.params.wheel_radius
+        for n_pieces in np.unique(pieces):
+            sel = np.nonzero(pieces == n_pieces)[0]
+            t, m = t_all[sel], sel.size
+            edges = np.empty((m, int(n_pieces) + 1))
+            edges[:, 0] = lo_all[sel]
+            edges[:, 1:-1] = br[first[sel, None] + np.arange(int(n_pieces) - 1)]
+            edges[:, -1] = t
+            mid = 0.5 * (edges[:, 1:] + edges[:, :-1])
+            half = 0.5 * (edges[:, 1:] - edges[:, :-1])
+            nodes = (mid[:, :, None] + half[:, :, None] * _GL_X).reshape(m, -1)
+            u = np.concatenate([nodes, t[:, None]], axis=1)
+            w = (half[:, :, None] * _GL_W).reshape(m, -1)
+            x = (t[:, None] - u[:, :-1]) / tau
+            xm = 1.0 - x
+            kern = np.stack([
+                (30.0 / tau) * x * x * xm * xm,
+                (60.0 / tau**2) * x * xm * (1.0 - 2.0 * x),
+                (60.0 / tau**3) * (1.0 - 6.0 * x + 6.0 * x * x),
+            ], axis=1) * w[:, None, :]
+            D = self.inputs.derivatives_at(u.reshape(-1)).reshape(m, u.shape[1], 5, 2)
+            s = R * (D[..., 0, 0] + D[..., 0, 1]) / 2 - self._s_offset
+            v = R * (D[..., 1, 0] + D[..., 1, 1]) / 2
+            acc = R * (D[..., 2, 0] + D[..., 2, 1]) / 2
+            f = np.stack([v * v * self._curvature(s), acc], axis=-1)
+            ref = f[:, -1]
+            o = np.zeros((m, 3, 2))
+            o[:, 0] = ref
+            o += kern @ (f[:, :-1] - ref[:, None, :])
+            x_h = (t - self.t0) / tau
+            near = np.nonzero(x_h < 1.0)[0]
+            if near.size:  # the history f(t0) fills σ ∈ [t − t0, τ]
+                xh = x_h[near]
+                xm_h = 1.0 - xh
+                tail = np.stack([
+                    1.0 - _math_map(lambda z: z**3, xh) * (10.0 - 15.0 * xh + 6.0 * xh * xh),
+                    -(30.0 / tau) * xh * xh * xm_h * xm_h,
+                    -(60.0 / tau**2) * xh * xm_h * (1.0 - 2.0 * xh),
+                ], axis=1)
+                o[near] += tail[:, :, None] * (hist - ref[near])[:, None, :]
+            out[moving[sel]] = o
+        return out
+
+    def sample_grid(self, times: np.ndarray) -> MotionGrid:
+        """:meth:`sample` at every time of ``times``, vectorised: row k equals ``sample(times[k])``
+        bit for bit.
+
+        The grid stops before the first time that :meth:`sample` might refuse (non-finite time or
+        input, G off the path, a mode mismatch, inputs that do not turn with the path; also any
+        error of the batched input evaluation): call :meth:`sample` there for its error.
+
+        Args:
+            times: (n,) times (s).
+        """
+        times = np.asarray(times, dtype=float).reshape(-1)
+        n = times.size
+        p = self.params
+        R, a, h = p.wheel_radius, p.track, p.cm_height
+        length = float(self.path.length)
+        finite = np.isfinite(times)
+        n = int(np.argmin(finite)) if not finite.all() else n
+        try:
+            D = self.inputs.derivatives_at(times[:n]).reshape(n, 5, 2)
+        except RobotnikError:
+            n = 0
+            D = np.zeros((0, 5, 2))
+        sd = R * (D[:, :, 0] + D[:, :, 1]) / 2
+        sd[:, 0] -= self._s_offset
+        ok = np.all(np.isfinite(D), axis=(1, 2)) & (sd[:, 0] >= -1e-9) & (sd[:, 0] <= length + 1e-9)
+        n = int(np.argmin(ok)) if not ok.all() else n
+        times, D, sd = times[:n], D[:n], sd[:n]
+        s, v, acc = sd[:, 0], sd[:, 1], sd[:, 2]
+        P = self.path.evaluate(np.minimum(np.maximum(s, 0.0), length))
+        sec = np.asarray(P.section, dtype=int).reshape(n)
+        kappa = np.asarray(P.curvature, dtype=float).reshape(n)
+        dk = np.asarray(P.dcurvature, dtype=float).reshape(n)
+        heading = np.asarray(P.heading, dtype=float).reshape(n)
+        T = np.asarray(P.tangent, float).reshape(n, 2)
+        N = np.asarray(P.normal, float).reshape(n, 2)
+        line = [self._kind(i) == "line" for i in sec.tolist()]
+        codes = np.array([mode_code(ln, hd, ac) for ln, hd, ac in
+                          zip(line, heading.tolist(), acc.tolist(), strict=True)], dtype=object)
+        yaw_w = R * (D[:, 0, 0] - D[:, 0, 1]) / a - self._yaw_offset
+        rate_w = R * (D[:, 1, 0] - D[:, 1, 1]) / a
+        tol = 1e-9 * (1.0 + np.abs(heading - self._h0))
+        ok = ((np.abs(yaw_w - (heading - self._h0)) <= tol)
+              & (np.abs(rate_w - kappa * v) <= 1e-9 * (1.0 + np.abs(kappa * v))))
+        if self.declared is not None:
+            ok &= codes == self.declared.code
+        if not ok.all():
+            n = int(np.argmin(ok))
+        rows = slice(0, n)
+        times, D, sd, s, v, acc = times[rows], D[rows], sd[rows], s[rows], v[rows], acc[rows]
+        sec, kappa, dk, heading, T, N, codes = (sec[rows], kappa[rows], dk[rows], heading[rows],
+                                                T[rows], N[rows], codes[rows])
+        P_pos = np.asarray(P.position, float).reshape(-1, 2)[rows]
+
+        kb, kp = p.roll_gain, p.pitch_gain
+        f = self._response_grid(times)
+        e = np.stack([heading, -kp * f[:, 0, 1], kb * f[:, 0, 0]], axis=1)
+        ed = np.stack([kappa * v, -kp * f[:, 1, 1], kb * f[:, 1, 0]], axis=1)
+        edd = np.stack([dk * v * v + kappa * acc, -kp * f[:, 2, 1], kb * f[:, 2, 0]], axis=1)
+        zg = self.terrain.ground_height
+        zero = np.zeros(n)
+        G = np.stack([P_pos[:, 0], P_pos[:, 1], np.full(n, float(zg))], axis=1)
+        Tz = np.stack([T[:, 0], T[:, 1], zero], axis=1)
+        Nz = np.stack([N[:, 0], N[:, 1], zero], axis=1)
+        Gd = Tz * v[:, None]
+        Gdd = Tz * acc[:, None] + Nz * kappa[:, None] * v[:, None] * v[:, None]
+        # The chassis z axis, ω and α as matrix_from_angles / omega_from_rates on one time
+        # (Z-Y-X; scalar libm trigonometry, the same products, the same 3×3 BLAS calls).
+        cf, sf = _math_map(math.cos, e[:, 0]), _math_map(math.sin, e[:, 0])
+        ct, st = _math_map(math.cos, e[:, 1]), _math_map(math.sin, e[:, 1])
+        cp, sp = _math_map(math.cos, e[:, 2]), _math_map(math.sin, e[:, 2])
+        c = np.stack([cf * st * cp + sf * sp, sf * st * cp - cf * sp, ct * cp], axis=1)
+        E = np.zeros((n, 3, 3))
+        E[:, 0, 1], E[:, 0, 2] = -sf, cf * ct
+        E[:, 1, 1], E[:, 1, 2] = cf, sf * ct
+        E[:, 2, 0], E[:, 2, 2] = 1.0, -st
+        w = (E @ ed[:, :, None])[:, :, 0]
+        f1, t1, p1 = ed[:, 0], ed[:, 1], ed[:, 2]
+        Edot_ed = np.stack([
+            -t1 * cf * f1 + p1 * (-sf * ct * f1 - cf * st * t1),
+            -t1 * sf * f1 + p1 * (cf * ct * f1 - sf * st * t1),
+            -p1 * ct * t1], axis=1)
+        al = (E @ edd[:, :, None])[:, :, 0] + Edot_ed
+        cd = cross(w, c)
+        cdd = cross(al, c) + cross(w, cd)
+        return MotionGrid(
+            t=times, mode=codes, section=sec, s_derivs=sd, curvature=kappa,
+            wheel_angles=D[:, 0], wheel_rates=D[:, 1], wheel_accelerations=D[:, 2],
+            position=G + h * c, velocity=Gd + h * cd, acceleration=Gdd + h * cdd,
+            euler=e, euler_rate=ed, euler_acceleration=edd)
 
     def _kind(self, sec: int) -> str:
         return self.path.sections[sec].kind

@@ -283,8 +283,13 @@ class Section(ABC):
         k0 = self.curvature_start
         c = self.dcurvature
         heading = self.heading + k0 * s + 0.5 * c * s * s
-        local = np.exp(1j * self.heading) * self._local_position(s)
-        position = np.stack([self.start[0] + local.real, self.start[1] + local.imag], axis=-1)
+        # Rotate by the start heading in real arithmetic (four products, no fused multiply-add):
+        # the same bits for one arc length as for an array of them.
+        rot = np.exp(1j * self.heading)
+        local = self._local_position(s)
+        x = rot.real * local.real - rot.imag * local.imag
+        y = rot.real * local.imag + rot.imag * local.real
+        position = np.stack([self.start[0] + x, self.start[1] + y], axis=-1)
         return PathPoint(
             s=s,
             position=position,

@@ -21,7 +21,7 @@ from .exceptions import GroundReachError, InputError
 from .kinematics import Kinematics
 from .limits import check_run_size
 from .model import RobotModel
-from .modes import PathMotion
+from .modes import MotionGrid, PathMotion
 from .points import (
     COORDINATES,
     NUM_POINTS,
@@ -581,8 +581,19 @@ def _solve_loop(robot: RobotModel, motion: PathMotion, rec: TrajectoryRecorder,
     kin = Kinematics(robot)
     N = times.size
     lower, upper = robot.joint_limits()
+    # The motion sampled vectorised, one chunk of times at a time (rows equal motion.sample(t)
+    # bit for bit); from the first time the grid stops at, the per-time call (and its error).
+    sample_grid = getattr(motion, "sample_grid", None)
+    grid: MotionGrid | None = None
+    grid_start = grid_end = 0
     for k, t in enumerate(times):
-        sample = motion.sample(float(t))
+        if sample_grid is not None and k >= grid_end:
+            grid_start, grid_end = k, min(k + rec.chunk_size, N)
+            grid = sample_grid(times[grid_start:grid_end])
+        if grid is not None and k - grid_start < grid.valid:
+            sample = grid.row(k - grid_start)
+        else:
+            sample = motion.sample(float(t))
         if k == 0:
             guess = _initial_guess(robot, sample)
         else:

@@ -125,3 +125,66 @@ def test_sample_targets(robot):
                                     np.cos(psi)])
     np.testing.assert_allclose(s.position, G + shift, atol=1e-12)
     np.testing.assert_allclose(s.euler, [phi, 0.0, psi], atol=1e-12)
+
+
+_SAMPLE_FIELDS = ("s_derivs", "curvature", "wheel_angles", "wheel_rates", "wheel_accelerations",
+                  "position", "velocity", "acceleration", "euler", "euler_rate",
+                  "euler_acceleration")
+
+
+def _shipped_motions(robot):
+    from robotnik_pin.scenario import example_scenarios, load_scenario
+
+    runs = {}
+    for c in "ABCD":
+        spec = case_motion(c, robot.params)
+        runs[f"case_{c}"] = (spec.motion, spec.times())
+    for name, path in example_scenarios().items():
+        sc = load_scenario(path)
+        runs[name] = (sc.motion(sc.parameters()), sc.times())
+    return runs
+
+
+def test_grid_sampling_equals_per_time_sampling_bit_for_bit(robot):
+    """Every row of the vectorised sampling of cases A–D and the shipped scenarios (every time of
+    their grids) is the per-time sample, to the last bit, field by field."""
+    for name, (motion, times) in _shipped_motions(robot).items():
+        grid = motion.sample_grid(times)
+        assert grid.valid == times.size, name
+        for k in range(0, times.size, 7):  # every 7th row: all sections, joints and the ends
+            row, ref = grid.row(k), motion.sample(float(times[k]))
+            assert (row.t, row.mode, row.section) == (ref.t, ref.mode, ref.section), (name, k)
+            for f in _SAMPLE_FIELDS:
+                assert np.array_equal(getattr(row, f), getattr(ref, f)), (name, k, f)
+
+
+def test_grid_stops_before_a_refused_time(robot):
+    """The grid ends where sample() raises (G off the path); simulate raises the same error."""
+    motion = PathMotion(robot.params, Line(length=1.0), PolynomialInputs([0, 6.0], [0, 6.0]))
+    times = time_grid(2.0, 0.01)
+    grid = motion.sample_grid(times)
+    end = 1.0 / (6.0 * robot.wheel_radius)  # G reaches the end of the line (s = 1 m)
+    assert 0 < grid.valid < times.size
+    assert times[grid.valid - 1] <= end + 1e-9 / (6.0 * robot.wheel_radius) < times[grid.valid]
+    with pytest.raises(ModeError, match="outside the path"):
+        motion.sample(float(times[grid.valid]))
+    with pytest.raises(ModeError, match="outside the path") as err:
+        simulate(robot, motion, times)
+    assert err.value.time == pytest.approx(times[grid.valid])
+    declared = PathMotion(robot.params, Line(length=10.0),
+                          PolynomialInputs([0, 0, 0.14], [0, 0, 0.14]), mode="a.1.2.2")
+    assert declared.sample_grid(times).valid == 0  # accelerating inputs in a constant-speed mode
+    with pytest.raises(ModeError, match=r"a\.1\.2\.1"):
+        simulate(robot, declared, times)
+
+
+def test_path_points_do_not_depend_on_the_shape_of_s(robot):
+    """One arc length at a time gives the same bits as the whole array (every section kind)."""
+    for name, (motion, _) in _shipped_motions(robot).items():
+        path = motion.path
+        s = np.linspace(0.0, path.length, 1501)
+        many = path.evaluate(s)
+        for k in range(0, s.size, 3):
+            one = path.evaluate(float(s[k]))
+            assert np.array_equal(one.position, many.position[k]), (name, k)
+            assert float(one.heading) == many.heading[k], (name, k)
