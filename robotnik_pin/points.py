@@ -25,6 +25,7 @@ __all__ = [
     "COORDINATES",
     "NUM_POINTS",
     "PointKinematics",
+    "contact_point_kinematics",
     "empty_point_kinematics",
     "fill_point_kinematics",
     "point_kinematics",
@@ -77,7 +78,8 @@ def empty_point_kinematics(shape: tuple[int, ...]) -> PointKinematics:
 
 
 def fill_point_kinematics(robot: RobotModel, terrain: Terrain, q: np.ndarray, v: np.ndarray,
-                          a: np.ndarray, out: PointKinematics, index: int | tuple[()]) -> None:
+                          a: np.ndarray, out: PointKinematics, index: int | tuple[()], *,
+                          contacts: bool = True) -> None:
     """Write the kinematics of the 17 points at (q, v, a) into ``out[index]``, in place.
 
     Every entry of ``out[index]`` is overwritten, so a buffer can be reused from one configuration
@@ -91,6 +93,8 @@ def fill_point_kinematics(robot: RobotModel, terrain: Terrain, q: np.ndarray, v:
         a: Acceleration (14,).
         out: Buffer whose arrays have leading axes that ``index`` selects, e.g. (chunk, 17, 3).
         index: Row of the buffer (``()`` for a buffer of one configuration).
+        contacts: Also points 10–17; ``False`` writes points 1–9 only, for
+            :func:`contact_point_kinematics` to complete many rows at once.
     """
     m, d = robot.model, robot.data
     pin.forwardKinematics(m, d, q, v, a)
@@ -106,20 +110,51 @@ def fill_point_kinematics(robot: RobotModel, terrain: Terrain, q: np.ndarray, v:
         fa = pin.getFrameClassicalAcceleration(m, d, fid, _LWA)
         vel[i], omg[i] = fv.linear, fv.angular
         acc[i], alp[i] = fa.linear, fa.angular
-    axis = rot[0][:, 1]
-    ad = cross(omg[0], axis)
-    add = cross(alp[0], axis) + cross(omg[0], ad)
+    if contacts:
+        contact_point_kinematics(robot, terrain, out, index)
+
+
+def contact_point_kinematics(robot: RobotModel, terrain: Terrain, pk: PointKinematics,
+                             index: int | slice | tuple[()] = ()) -> None:
+    """Fill points 10–17 of ``pk[index]`` from its points 1 and 6–9, vectorised over the rows.
+
+    Points 10–13 are the tyre contact points A of wheels 6–9 (:meth:`Terrain.disc_contact` of the
+    axle points about the chassis y axis a) with the time derivatives of
+    :meth:`Terrain.contact_point_rates` (ȧ = ω₁ × a, ä = α₁ × a + ω₁ × (ω₁ × a)), and their
+    wheel's orientation; points 14–17 are the same points on the ground, orientation identity.
+
+    Args:
+        robot: The robot (tyre radius).
+        terrain: The ground.
+        pk: Point kinematics whose points 1–9 are filled, leading axes (...).
+        index: Rows of ``pk`` to complete (default: all).
+    """
+    pos, rot = pk.position[index], pk.rotation[index]
+    vel, omg = pk.velocity[index], pk.omega[index]
+    acc, alp = pk.acceleration[index], pk.alpha[index]
+    lead = pos.shape[:-2]
+    axis = rot[..., 0, :, 1]
+    ad = cross(omg[..., 0, :], axis)
+    add = cross(alp[..., 0, :], axis) + cross(omg[..., 0, :], ad)
     wheels = slice(5, 9)
-    geo = terrain.disc_contact(pos[wheels], np.broadcast_to(axis, (4, 3)), robot.wheel_radius)
-    Ad, Add = terrain.contact_point_rates(geo, vel[wheels], acc[wheels],
-                                          np.broadcast_to(ad, (4, 3)),
-                                          np.broadcast_to(add, (4, 3)))
+
+    def per_wheel(x: np.ndarray) -> np.ndarray:  # (..., 3) → (rows·4, 3), one row per tyre
+        return np.broadcast_to(x[..., None, :], (*lead, 4, 3)).reshape(-1, 3)
+
+    geo = terrain.disc_contact(pos[..., wheels, :].reshape(-1, 3), per_wheel(axis),
+                               robot.wheel_radius)
+    Ad, Add = terrain.contact_point_rates(geo, vel[..., wheels, :].reshape(-1, 3),
+                                          acc[..., wheels, :].reshape(-1, 3), per_wheel(ad),
+                                          per_wheel(add))
+    point, Ad, Add = (x.reshape(*lead, 4, 3) for x in (geo.point, Ad, Add))
     for block in (slice(9, 13), slice(13, 17)):
-        pos[block], vel[block], acc[block] = geo.point, Ad, Add
-    rot[9:13], omg[9:13], alp[9:13] = rot[wheels], omg[wheels], alp[wheels]
-    rot[13:17] = np.eye(3)
-    omg[13:17] = 0.0
-    alp[13:17] = 0.0
+        pos[..., block, :], vel[..., block, :], acc[..., block, :] = point, Ad, Add
+    rot[..., 9:13, :, :], omg[..., 9:13, :], alp[..., 9:13, :] = (rot[..., wheels, :, :],
+                                                                 omg[..., wheels, :],
+                                                                 alp[..., wheels, :])
+    rot[..., 13:17, :, :] = np.eye(3)
+    omg[..., 13:17, :] = 0.0
+    alp[..., 13:17, :] = 0.0
 
 
 def points_table(pk: PointKinematics, dt: float | None = None, *,

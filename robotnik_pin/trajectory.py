@@ -26,6 +26,7 @@ from .points import (
     COORDINATES,
     NUM_POINTS,
     PointKinematics,
+    contact_point_kinematics,
     empty_point_kinematics,
     fill_point_kinematics,
     points_table,
@@ -559,6 +560,7 @@ def simulate_to(
 
     def table(n: int, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
         pk = PointKinematics(*(getattr(raw, f)[:n] for f in _PK_FIELDS))
+        contact_point_kinematics(robot, motion.terrain, pk)  # points 10–17 of the whole chunk
         return points_table(pk, dt, unwrappers=unwrappers)
 
     rec = TrajectoryRecorder(times, robot.nq, robot.nv, sinks=sinks, table=table, name=name,
@@ -613,7 +615,8 @@ def _solve_loop(robot: RobotModel, motion: PathMotion, rec: TrajectoryRecorder,
         lu = factor_jacobian(J)  # one LU of Φ_q for both linear solves
         vel = solve_velocity(kin, cs, sample, J, factors=lu)
         acc = solve_acceleration(kin, cs, sample, J, vel.v, factors=lu)
-        fill_point_kinematics(robot, motion.terrain, q, vel.v, acc.a, raw, rec.slot)
+        fill_point_kinematics(robot, motion.terrain, q, vel.v, acc.a, raw, rec.slot,
+                              contacts=False)
         rec.record(k, q, vel.v, acc.a, iterations=pos.iterations, residual=pos.residual_norm,
                    velocity_residual=vel.residual_norm, acceleration_residual=acc.residual_norm,
                    sample=sample, history=pos.history)
