@@ -217,15 +217,19 @@ class DriverConstraint(Constraint):
     def __init__(self, robot: RobotModel) -> None:
         del robot
         self._cache_key: tuple[int, int] | None = None
-        self._cache = np.zeros((2, 3))
+        self._cache = (np.zeros((2, 3)), np.zeros((2, 3, 3)))
 
-    def _angles(self, k: Kinematics) -> np.ndarray:
-        """Z-X-Y angles of wheels 6 and 8, computed once per :meth:`Kinematics.update`."""
+    def _angles_and_inverse(self, k: Kinematics) -> tuple[np.ndarray, np.ndarray]:
+        """Z-X-Y angles e_w of wheels 6 and 8 and E(e_w)⁻¹, once per :meth:`Kinematics.update`."""
         key = (id(k), k.version)
         if self._cache_key != key:
-            self._cache = angles_from_matrix(k.Rw[list(self._WHEELS)], "zxy")
+            e = angles_from_matrix(k.Rw[list(self._WHEELS)], "zxy")
+            self._cache = (e, rate_matrix_inverse(e, "zxy"))
             self._cache_key = key
         return self._cache
+
+    def _angles(self, k: Kinematics) -> np.ndarray:
+        return self._angles_and_inverse(k)[0]
 
     def residual(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """θ_w(q) − θ_w(t), wrapped to (−π, π] (rad)."""
@@ -238,7 +242,7 @@ class DriverConstraint(Constraint):
 
     def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """θ rows of E⁻¹·J_ω for wheels 6 and 8."""
-        Einv = rate_matrix_inverse(self._angles(k), "zxy")
+        Einv = self._angles_and_inverse(k)[1]
         return np.einsum("kj,kjn->kn", Einv[:, 1], k.Jw_ang[list(self._WHEELS)])
 
     def phi_t(self, k: Kinematics, s: MotionSample) -> np.ndarray:
@@ -247,9 +251,9 @@ class DriverConstraint(Constraint):
 
     def gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """θ̈_w(t) − [E⁻¹(α_w,0 − Ė·ė_w)]_θ."""
-        e = self._angles(k)
+        e, Einv = self._angles_and_inverse(k)
         idx = list(self._WHEELS)
-        _, edd0 = angle_rates(e, k.omega_w[idx], k.alpha_w0[idx], "zxy")
+        _, edd0 = angle_rates(e, k.omega_w[idx], k.alpha_w0[idx], "zxy", inverse=Einv)
         return s.wheel_accelerations - cast(np.ndarray, edd0)[:, 1]
 
 
@@ -267,15 +271,19 @@ class ChassisConstraint(Constraint):
     def __init__(self, robot: RobotModel) -> None:
         del robot
         self._cache_key: tuple[int, int] | None = None
-        self._cache = np.zeros(3)
+        self._cache = (np.zeros(3), np.eye(3))
 
-    def _angles(self, k: Kinematics) -> np.ndarray:
-        """Z-Y-X angles of the chassis, computed once per :meth:`Kinematics.update`."""
+    def _angles_and_inverse(self, k: Kinematics) -> tuple[np.ndarray, np.ndarray]:
+        """Z-Y-X angles e₁ of the chassis and E(e₁)⁻¹, once per :meth:`Kinematics.update`."""
         key = (id(k), k.version)
         if self._cache_key != key:
-            self._cache = angles_from_matrix(k.R1, "zyx")
+            e1 = angles_from_matrix(k.R1, "zyx")
+            self._cache = (e1, rate_matrix_inverse(e1, "zyx"))
             self._cache_key = key
         return self._cache
+
+    def _angles(self, k: Kinematics) -> np.ndarray:
+        return self._angles_and_inverse(k)[0]
 
     def residual(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """Position (m) and wrapped angle (rad) errors."""
@@ -289,8 +297,8 @@ class ChassisConstraint(Constraint):
 
     def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """[J_lin; E⁻¹·J_ω]."""
-        e1 = self._angles(k)
-        return np.vstack([k.J1[:3], rate_matrix_inverse(e1, "zyx") @ k.J1[3:]])
+        Einv = self._angles_and_inverse(k)[1]
+        return np.vstack([k.J1[:3], Einv @ k.J1[3:]])
 
     def phi_t(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """−(ṗ*, ė*)."""
@@ -298,8 +306,8 @@ class ChassisConstraint(Constraint):
 
     def gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """(p̈* − p̈₀, ë* − E⁻¹(α₀ − Ė·ė₁))."""
-        e1 = self._angles(k)
-        _, ang = angle_rates(e1, k.omega1, k.alpha1_0, "zyx")
+        e1, Einv = self._angles_and_inverse(k)
+        _, ang = angle_rates(e1, k.omega1, k.alpha1_0, "zyx", inverse=Einv)
         return np.concatenate([s.acceleration - k.p1dd0, s.euler_acceleration - ang])
 
 

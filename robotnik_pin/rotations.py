@@ -201,20 +201,25 @@ def rate_matrix_dot_rates(e: np.ndarray, ed: np.ndarray, seq: str) -> np.ndarray
     phi, theta, psi = e[..., 0], e[..., 1], e[..., 2]
     fd, td, pd = ed[..., 0], ed[..., 1], ed[..., 2]
     cf, sf = np.cos(phi), np.sin(phi)
-    z = np.zeros_like(phi)
+    out = np.empty(np.broadcast_shapes(e.shape, np.shape(ed)))
+    # θ̇·(∂E/∂θ-column terms) + ψ̇·(…), column by column; the zero entries are kept as products
+    # (x·0) so that every value is the one of the stacked (θ̇·d₂ + ψ̇·d₃) form, to the bit.
     if seq == "zyx":
         ct, st = np.cos(theta), np.sin(theta)
-        d2 = np.stack([-cf * fd, -sf * fd, z], -1)
-        d3 = np.stack([-sf * ct * fd - cf * st * td, cf * ct * fd - sf * st * td, -ct * td], -1)
-        return td[..., None] * d2 + pd[..., None] * d3
+        out[..., 0] = td * (-cf * fd) + pd * (-sf * ct * fd - cf * st * td)
+        out[..., 1] = td * (-sf * fd) + pd * (cf * ct * fd - sf * st * td)
+        out[..., 2] = td * 0.0 + pd * (-ct * td)
+        return out
     cp, sp = np.cos(psi), np.sin(psi)
-    d2 = np.stack([-cf * cp * fd + sf * sp * pd, -sf * cp * fd - cf * sp * pd, cp * pd], -1)
-    d3 = np.stack([-sf * fd, cf * fd, z], -1)
-    return td[..., None] * d2 + pd[..., None] * d3
+    out[..., 0] = td * (-cf * cp * fd + sf * sp * pd) + pd * (-sf * fd)
+    out[..., 1] = td * (-sf * cp * fd - cf * sp * pd) + pd * (cf * fd)
+    out[..., 2] = td * (cp * pd) + pd * 0.0
+    return out
 
 
 def angle_rates(
-    e: np.ndarray, omega: np.ndarray, alpha: np.ndarray | None = None, seq: str = "zyx"
+    e: np.ndarray, omega: np.ndarray, alpha: np.ndarray | None = None, seq: str = "zyx", *,
+    inverse: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Angle rates ė and accelerations ë from world angular velocity and acceleration.
 
@@ -223,12 +228,13 @@ def angle_rates(
         omega: World angular velocity (..., 3), rad/s.
         alpha: World angular acceleration (..., 3), rad/s², or ``None``.
         seq: ``"zyx"`` or ``"zxy"``.
+        inverse: ``rate_matrix_inverse(e, seq)`` when the caller has it already.
 
     Returns:
         ``(ė, ë)``; ``ë`` is ``None`` when ``alpha`` is.
     """
     e = np.asarray(e, float)
-    Einv = rate_matrix_inverse(e, seq)
+    Einv = rate_matrix_inverse(e, seq) if inverse is None else inverse
     ed = (Einv @ np.asarray(omega, float)[..., None])[..., 0]
     if alpha is None:
         return ed, None

@@ -108,6 +108,7 @@ class PlaneTerrain(Terrain):
             raise InputError(f"normal must point upwards, got {n}", name="terrain.normal")
         self.n = n / norm
         self.d = float(self.n @ p0)
+        self._nn = np.outer(self.n, self.n)  # n·nᵀ, of every disc's ∂²gap/∂a²
 
     def height(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
         """z of the plane at (x, y)."""
@@ -125,17 +126,18 @@ class PlaneTerrain(Terrain):
         s = axes @ n
         c = np.sqrt(1.0 - s * s)
         u = (n[None, :] - s[:, None] * axes) / c[:, None]
-        nn = np.broadcast_to(n, (k, 3))
+        nn = np.empty((k, 3))
+        nn[:] = n
         zeros = np.zeros((k, 3, 3))
         return DiscContact(
             gap=centers @ n - self.d - radius * c,
             point=centers - radius * u,
-            normal=nn.copy(),
+            normal=nn,
             g_B=nn.copy(),
             g_a=(radius * s / c)[:, None] * nn,
             g_BB=zeros,
             g_Ba=zeros,
-            g_aa=(radius / c**3)[:, None, None] * np.outer(n, n)[None],
+            g_aa=(radius / c**3)[:, None, None] * self._nn[None],
             radius=radius,
             axis=axes,
         )
