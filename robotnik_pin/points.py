@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from .kinematics import Kinematics
 from .model import POINT_ANGLE_SEQUENCE, RobotModel
 from .rotations import AngleUnwrapper, angle_rates, angles_from_matrix, cross, unwrap_angles
 from .terrain import Terrain
@@ -28,6 +29,7 @@ __all__ = [
     "contact_point_kinematics",
     "empty_point_kinematics",
     "fill_point_kinematics",
+    "fill_point_kinematics_from_jacobians",
     "point_kinematics",
     "point_placements",
     "points_table",
@@ -112,6 +114,48 @@ def fill_point_kinematics(robot: RobotModel, terrain: Terrain, q: np.ndarray, v:
         acc[i], alp[i] = fa.linear, fa.angular
     if contacts:
         contact_point_kinematics(robot, terrain, out, index)
+
+
+def fill_point_kinematics_from_jacobians(kin: Kinematics, a: np.ndarray, out: PointKinematics,
+                                         index: int | tuple[()]) -> None:
+    """Points 1–9 of ``out[index]`` at (q, v, a) from the Jacobians and drift terms of ``kin``.
+
+    The velocity of point i is J_i·v and its classical acceleration J_i·a + (its classical
+    acceleration at a = 0), with J_i its ``LOCAL_WORLD_ALIGNED`` frame Jacobian: the chassis and
+    wheel Jacobians and drifts that :meth:`Kinematics.update` and
+    :meth:`Kinematics.update_velocity` hold already, plus the four rocker CMs' from the same
+    ``robot.data``. No second forward-kinematics pass. Points 10–17 are left to
+    :func:`contact_point_kinematics`.
+
+    Args:
+        kin: Kinematics after ``update(q)`` then ``update_velocity(v)``, the last calls on
+            ``robot.data``.
+        a: Acceleration (14,).
+        out: Buffer with leading axes that ``index`` selects.
+        index: Row of the buffer.
+    """
+    robot, m, d = kin.robot, kin.model, kin.data
+    pos, rot = out.position[index], out.rotation[index]
+    vel, omg = out.velocity[index], out.omega[index]
+    acc, alp = out.acceleration[index], out.alpha[index]
+    J = np.empty((9, 6, robot.nv))
+    drift = np.empty((9, 6))
+    J[0] = kin.J1
+    drift[0, :3], drift[0, 3:] = kin.p1dd0, kin.alpha1_0
+    for r, c in enumerate(robot.corners, start=1):
+        M = d.oMf[c.rocker_frame]
+        pos[r], rot[r] = M.translation, M.rotation
+        J[r] = pin.getFrameJacobian(m, d, c.rocker_frame, _LWA)
+        fa = pin.getFrameClassicalAcceleration(m, d, c.rocker_frame, _LWA)
+        drift[r, :3], drift[r, 3:] = fa.linear, fa.angular
+    J[5:9, :3], J[5:9, 3:] = kin.JB, kin.Jw_ang
+    drift[5:9, :3], drift[5:9, 3:] = kin.Bdd0, kin.alpha_w0
+    pos[0], rot[0] = kin.p1, kin.R1
+    pos[5:9], rot[5:9] = kin.B, kin.Rw
+    V = J @ kin.v
+    A = J @ a + drift
+    vel[:9], omg[:9] = V[:, :3], V[:, 3:]
+    acc[:9], alp[:9] = A[:, :3], A[:, 3:]
 
 
 def contact_point_kinematics(robot: RobotModel, terrain: Terrain, pk: PointKinematics,

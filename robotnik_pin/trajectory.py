@@ -28,7 +28,7 @@ from .points import (
     PointKinematics,
     contact_point_kinematics,
     empty_point_kinematics,
-    fill_point_kinematics,
+    fill_point_kinematics_from_jacobians,
     points_table,
 )
 from .rotations import AngleUnwrapper
@@ -615,8 +615,7 @@ def _solve_loop(robot: RobotModel, motion: PathMotion, rec: TrajectoryRecorder,
         lu = factor_jacobian(J)  # one LU of Φ_q for both linear solves
         vel = solve_velocity(kin, cs, sample, J, factors=lu)
         acc = solve_acceleration(kin, cs, sample, J, vel.v, factors=lu)
-        fill_point_kinematics(robot, motion.terrain, q, vel.v, acc.a, raw, rec.slot,
-                              contacts=False)
+        fill_point_kinematics_from_jacobians(kin, acc.a, raw, rec.slot)  # at (q, v) of kin
         rec.record(k, q, vel.v, acc.a, iterations=pos.iterations, residual=pos.residual_norm,
                    velocity_residual=vel.residual_norm, acceleration_residual=acc.residual_norm,
                    sample=sample, history=pos.history)

@@ -1,7 +1,8 @@
 """The chunked solver loop: any chunking gives the same trajectory, to the last bit.
 
-Independent references: the table built the unchunked way (per-configuration
-``point_kinematics``, stacked, then ``points_table`` once with ``rotations.unwrap_angles``), and
+Independent references: the table built the unchunked way (per-configuration point kinematics,
+stacked, then ``points_table`` once with ``rotations.unwrap_angles``; the frame getters'
+``point_kinematics`` for the Jacobian-based point rates of the loop), and
 ``rotations.unwrap_angles`` on whole series for the chunked angle unwrapper.
 """
 
@@ -14,8 +15,16 @@ import pytest
 
 from robotnik_pin.cases import case_motion
 from robotnik_pin.exceptions import InputError
+from robotnik_pin.kinematics import Kinematics
 from robotnik_pin.paper_formulation import simulate_paper
-from robotnik_pin.points import PointKinematics, point_kinematics, points_table
+from robotnik_pin.points import (
+    PointKinematics,
+    contact_point_kinematics,
+    empty_point_kinematics,
+    fill_point_kinematics_from_jacobians,
+    point_kinematics,
+    points_table,
+)
 from robotnik_pin.rotations import AngleUnwrapper, unwrap_angles
 from robotnik_pin.trajectory import (
     RunningSummary,
@@ -50,19 +59,50 @@ def case_c(robot):
     return spec, times, simulate(robot, spec.motion, times, name="C", chunk_size=10_000)
 
 
+def _per_configuration(robot, terrain, tr, *, jacobians: bool) -> PointKinematics:
+    """The 17 points configuration by configuration, stacked: from the frame getters after a
+    forward-kinematics pass at (q, v, a) (``point_kinematics``), or from the Jacobians and drift
+    terms of a :class:`Kinematics` updated at (q, v)."""
+    kin = Kinematics(robot)
+    pks = []
+    for q, v, a in zip(tr.q, tr.v, tr.a, strict=True):
+        if jacobians:
+            pk = empty_point_kinematics(())
+            kin.update(q).update_velocity(v)
+            fill_point_kinematics_from_jacobians(kin, a, pk, ())
+            contact_point_kinematics(robot, terrain, pk)
+        else:
+            pk = point_kinematics(robot, terrain, q, v, a)
+        pks.append(pk)
+    return PointKinematics(*(np.stack([getattr(p, f) for p in pks]) for f in
+                             ("position", "rotation", "velocity", "omega", "acceleration",
+                              "alpha")))
+
+
 def test_table_matches_the_unchunked_construction(robot, case_c):
     spec, times, tr = case_c
-    pks = [point_kinematics(robot, spec.motion.terrain, q, v, a)
-           for q, v, a in zip(tr.q, tr.v, tr.a, strict=True)]
-    stacked = PointKinematics(*(np.stack([getattr(p, f) for p in pks]) for f in
-                                ("position", "rotation", "velocity", "omega", "acceleration",
-                                 "alpha")))
+    stacked = _per_configuration(robot, spec.motion.terrain, tr, jacobians=True)
     reference = points_table(stacked, float(times[1] - times[0]))
     assert reference.tobytes() == tr.table.tobytes()
     # The run crosses the ±π wrap of the wheel spin several times and stays continuous.
     theta6 = tr.column("theta_6")
     assert theta6[-1] - theta6[0] > 4 * np.pi
     assert np.max(np.abs(np.diff(theta6))) < 0.1
+
+
+def test_point_rates_from_jacobians_equal_the_frame_getters(robot, case_c):
+    """J·v and J·a + drift give the frame getters' velocities and accelerations (after their own
+    forward-kinematics pass at (q, v, a)) of all 17 points to 1e-12, positions and rotations to
+    the bit."""
+    spec, _, tr = case_c
+    fast = _per_configuration(robot, spec.motion.terrain, tr, jacobians=True)
+    ref = _per_configuration(robot, spec.motion.terrain, tr, jacobians=False)
+    assert fast.position.tobytes() == ref.position.tobytes()
+    assert fast.rotation.tobytes() == ref.rotation.tobytes()
+    for f in ("velocity", "omega", "acceleration", "alpha"):
+        x, y = getattr(fast, f), getattr(ref, f)
+        assert np.max(np.abs(x - y)) <= 1e-12, f
+        assert np.max(np.abs(y)) > 0.1, f  # the case moves: the comparison is not of zeros
 
 
 @pytest.mark.parametrize("chunk", [1, 7, 64])
