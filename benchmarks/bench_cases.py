@@ -11,7 +11,7 @@ formulation is timed beside the Pinocchio one.
 
 Usage::
 
-    python benchmarks/bench_cases.py [--runs 7] [--duration 2.0] [--dt 0.01] [--cases ABCD]
+    python benchmarks/bench_cases.py [--runs 7] [--duration 2.0] [--dt 0.01] [--cases ACD]
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=7, help="simulate() calls per figure (median)")
     ap.add_argument("--duration", type=float, default=2.0, help="simulated time per case (s)")
     ap.add_argument("--dt", type=float, default=0.01, help="time step (s)")
-    ap.add_argument("--cases", default="AC", help="paper cases to time, e.g. ABCD")
+    ap.add_argument("--cases", default="ACD", help="paper cases to time, e.g. ABCD")
     args = ap.parse_args()
     robot = load_robot()
     times = time_grid(args.duration, args.dt)
