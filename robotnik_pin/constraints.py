@@ -222,9 +222,9 @@ class DriverConstraint(Constraint):
     def _angles_and_inverse(self, k: Kinematics) -> tuple[np.ndarray, np.ndarray]:
         """Z-X-Y angles e_w of wheels 6 and 8 and E(e_w)⁻¹, once per :meth:`Kinematics.update`."""
         key = (id(k), k.version)
-        if self._cache_key != key:
-            e = angles_from_matrix(k.Rw[list(self._WHEELS)], "zxy")
-            self._cache = (e, rate_matrix_inverse(e, "zxy"))
+        if self._cache_key != key:  # wheel by wheel: the scalar (math) branches are faster
+            e = np.array([angles_from_matrix(k.Rw[w], "zxy") for w in self._WHEELS])
+            self._cache = (e, np.array([rate_matrix_inverse(row, "zxy") for row in e]))
             self._cache_key = key
         return self._cache
 
@@ -252,9 +252,10 @@ class DriverConstraint(Constraint):
     def gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """θ̈_w(t) − [E⁻¹(α_w,0 − Ė·ė_w)]_θ."""
         e, Einv = self._angles_and_inverse(k)
-        idx = list(self._WHEELS)
-        _, edd0 = angle_rates(e, k.omega_w[idx], k.alpha_w0[idx], "zxy", inverse=Einv)
-        return s.wheel_accelerations - cast(np.ndarray, edd0)[:, 1]
+        edd0 = [cast(np.ndarray, angle_rates(e[i], k.omega_w[w], k.alpha_w0[w], "zxy",
+                                             inverse=Einv[i])[1])[1]
+                for i, w in enumerate(self._WHEELS)]
+        return s.wheel_accelerations - np.array(edd0)
 
 
 class ChassisConstraint(Constraint):
