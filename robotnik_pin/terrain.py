@@ -42,6 +42,8 @@ class DiscContact:
         g_aa: (k, 3, 3) ∂²gap/∂a².
         radius: Disc radius R (m).
         axis: (k, 3) disc axes a.
+        linear_in_centre: ``g_BB`` and ``g_Ba`` are zero (a plane: the gap is linear in B), so
+            :meth:`second_order` skips their terms.
     """
 
     gap: np.ndarray
@@ -54,12 +56,16 @@ class DiscContact:
     g_aa: np.ndarray
     radius: float
     axis: np.ndarray
+    linear_in_centre: bool = False
 
     def second_order(self, Bd: np.ndarray, ad: np.ndarray) -> np.ndarray:
         """Quadratic velocity term of the gap's second derivative, (k,).
 
-        d²gap/dt² = g_B·B̈ + g_a·ä + Ḃᵀg_BB·Ḃ + 2·Ḃᵀg_Ba·ȧ + ȧᵀg_aa·ȧ; this returns the last three.
+        d²gap/dt² = g_B·B̈ + g_a·ä + Ḃᵀg_BB·Ḃ + 2·Ḃᵀg_Ba·ȧ + ȧᵀg_aa·ȧ; this returns the last three
+        (only the last when ``linear_in_centre``: the others are exact zeros there).
         """
+        if self.linear_in_centre:
+            return np.einsum("ki,kij,kj->k", ad, self.g_aa, ad)
         return (np.einsum("ki,kij,kj->k", Bd, self.g_BB, Bd)
                 + 2.0 * np.einsum("ki,kij,kj->k", Bd, self.g_Ba, ad)
                 + np.einsum("ki,kij,kj->k", ad, self.g_aa, ad))
@@ -140,6 +146,7 @@ class PlaneTerrain(Terrain):
             g_aa=(radius / c**3)[:, None, None] * self._nn[None],
             radius=radius,
             axis=axes,
+            linear_in_centre=True,
         )
 
     def contact_point_rates(

@@ -136,3 +136,31 @@ def test_row_scales_are_the_magnitudes_subtracted(robot):
         assert sc[row] == pytest.approx(2 * abs(sample.position[i]), abs=1e-9)
     for row in ("contact_10", "contact_11", "contact_12", "contact_13"):
         assert p.wheel_radius <= sc[row] <= 2.1 * p.wheel_radius
+
+
+def test_plane_gap_second_derivative_against_finite_differences(rng):
+    """On a sloping plane, d²gap/dt² = g_B·B̈ + g_a·ä + second_order(Ḃ, ȧ) (the plane's shortcut:
+    only the ȧᵀg_aa·ȧ term) matches a central second difference of the gap to 1e-6."""
+    from robotnik_pin.terrain import PlaneTerrain
+
+    terrain = PlaneTerrain(normal=(0.1, -0.2, 1.0), point=(0.0, 0.0, 0.05))
+    B0, B1, B2 = rng.normal(size=(3, 4, 3))
+    w0, w1 = rng.normal(size=(2, 4, 3)) * 0.5
+
+    def state(t):
+        B = B0 + B1 * t + B2 * t * t
+        raw = np.array([0.1, 1.0, 0.05]) + w0 * t + w1 * t * t  # axis a(t) = raw/|raw|
+        return B, raw / np.linalg.norm(raw, axis=1, keepdims=True)
+
+    t, h = 0.3, 1e-4
+    B, a = state(t)
+    geo = terrain.disc_contact(B, a, 0.1)
+    assert geo.linear_in_centre
+    gaps = [terrain.disc_contact(*state(t + d), 0.1).gap for d in (-h, 0.0, h)]
+    fd2 = (gaps[0] - 2 * gaps[1] + gaps[2]) / h**2
+    fd1 = [(state(t + h)[i] - state(t - h)[i]) / (2 * h) for i in (0, 1)]
+    fdd = [(state(t + h)[i] - 2 * state(t)[i] + state(t - h)[i]) / h**2 for i in (0, 1)]
+    analytic = (np.einsum("ki,ki->k", geo.g_B, fdd[0]) + np.einsum("ki,ki->k", geo.g_a, fdd[1])
+                + geo.second_order(fd1[0], fd1[1]))
+    assert np.max(np.abs(analytic - fd2)) <= 1e-6 * (1 + np.max(np.abs(fd2)))
+    assert np.max(np.abs(geo.second_order(fd1[0], fd1[1]))) > 1e-3  # the term is not trivial
