@@ -97,14 +97,16 @@ class Kinematics:
         self.Bdd0 = np.array([acc.linear for acc in accs])
         self.alpha_w0 = np.array([acc.angular for acc in accs])
         self.omega_w = np.einsum("kij,j->ki", self.Jw_ang, self.v)
+        self._axis_rate = cross(self.omega1, self.axis)
+        self._axis_drift = cross(self.alpha1_0, self.axis) + cross(self.omega1, self._axis_rate)
         return self
 
     @property
     def axis_rate(self) -> np.ndarray:
-        """ȧ = ω₁ × a (3,)."""
-        return cross(self.omega1, self.axis)
+        """ȧ = ω₁ × a (3,) (computed by :meth:`update_velocity`; a copy)."""
+        return self._axis_rate.copy()
 
     @property
     def axis_drift_acceleration(self) -> np.ndarray:
-        """Part of ä at zero generalised acceleration: α₀ × a + ω₁ × (ω₁ × a)."""
-        return cross(self.alpha1_0, self.axis) + cross(self.omega1, self.axis_rate)
+        """Part of ä at zero generalised acceleration: α₀ × a + ω₁ × (ω₁ × a) (3,; a copy)."""
+        return self._axis_drift.copy()
