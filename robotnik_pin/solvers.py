@@ -145,7 +145,7 @@ class AccelerationResult:
 
 def linear_converged(residual: float, rhs: np.ndarray) -> bool:
     """A linear solve's residual is finite and ≤ LINEAR_TOL·(1 + ‖rhs‖∞)."""
-    return bool(np.isfinite(residual)) and residual <= LINEAR_TOL * (1.0 + float(np.max(np.abs(rhs))))
+    return bool(np.isfinite(residual)) and residual <= LINEAR_TOL * (1.0 + float(np.abs(rhs).max()))
 
 
 def singular_rows(J: np.ndarray, names: tuple[str, ...], k: int = 3) -> list[str]:
@@ -350,7 +350,7 @@ def solve_position(
     for it in range(max_iterations + 1):
         kin.update(q)
         phi = constraints.residual(kin, sample)
-        norm = float(np.max(np.abs(phi))) if phi.size else 0.0
+        norm = float(np.abs(phi).max()) if phi.size else 0.0
         history.append(norm)
         J = constraints.jacobian(kin, sample)
         if not np.isfinite(norm):
@@ -412,7 +412,7 @@ def solve_velocity(kin: Kinematics, constraints: ConstraintSet, sample: MotionSa
     """
     rhs = -constraints.phi_t(kin, sample)
     v = _lu_solve(jacobian, factors, rhs)
-    res = float(np.max(np.abs(jacobian @ v - rhs)))
+    res = float(np.abs(jacobian @ v - rhs).max())
     return VelocityResult(v, res, linear_converged(res, rhs))
 
 
@@ -428,5 +428,5 @@ def solve_acceleration(kin: Kinematics, constraints: ConstraintSet, sample: Moti
     kin.update_velocity(v)
     rhs = constraints.gamma(kin, sample)
     a = _lu_solve(jacobian, factors, rhs)
-    res = float(np.max(np.abs(jacobian @ a - rhs)))
+    res = float(np.abs(jacobian @ a - rhs).max())
     return AccelerationResult(a, res, linear_converged(res, rhs))
