@@ -12,6 +12,8 @@ The call order is explicit (DESIGN §9: Jacobian getters on stale data return ol
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pinocchio as pin
 
@@ -21,6 +23,9 @@ from .rotations import cross
 __all__ = ["Kinematics"]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+#: Versions of every Kinematics object come from one counter: (id, version) names an update even
+#: after a Kinematics object is freed and another one gets its id.
+_VERSIONS = itertools.count(1)
 
 
 class Kinematics:
@@ -54,13 +59,14 @@ class Kinematics:
         self.wheel_frames = tuple(c.wheel_frame for c in robot.corners)
         self.chassis_frame = robot.chassis_frame
         self._zero_v = np.zeros(robot.nv)
-        #: Incremented by every :meth:`update`, so that constraints can cache per configuration.
+        #: Changed by every :meth:`update` (increasing, never reused), so that constraints can cache
+        #: per configuration.
         self.version = 0
 
     def update(self, q: np.ndarray) -> Kinematics:
         """Compute placements and Jacobians at ``q``."""
         m, d = self.model, self.data
-        self.version += 1
+        self.version = next(_VERSIONS)
         pin.computeJointJacobians(m, d, q)
         pin.updateFramePlacements(m, d)
         self.q = np.array(q, dtype=float)
@@ -91,14 +97,16 @@ class Kinematics:
         self.Bdd0 = np.array([acc.linear for acc in accs])
         self.alpha_w0 = np.array([acc.angular for acc in accs])
         self.omega_w = np.einsum("kij,j->ki", self.Jw_ang, self.v)
+        self._axis_rate = cross(self.omega1, self.axis)
+        self._axis_drift = cross(self.alpha1_0, self.axis) + cross(self.omega1, self._axis_rate)
         return self
 
     @property
     def axis_rate(self) -> np.ndarray:
-        """ȧ = ω₁ × a (3,)."""
-        return cross(self.omega1, self.axis)
+        """ȧ = ω₁ × a (3,) (computed by :meth:`update_velocity`; a copy)."""
+        return self._axis_rate.copy()
 
     @property
     def axis_drift_acceleration(self) -> np.ndarray:
-        """Part of ä at zero generalised acceleration: α₀ × a + ω₁ × (ω₁ × a)."""
-        return cross(self.alpha1_0, self.axis) + cross(self.omega1, self.axis_rate)
+        """Part of ä at zero generalised acceleration: α₀ × a + ω₁ × (ω₁ × a) (3,; a copy)."""
+        return self._axis_drift.copy()

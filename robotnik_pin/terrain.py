@@ -43,6 +43,8 @@ class DiscContact:
         g_aa: (k, 3, 3) ∂²gap/∂a².
         radius: Disc radius R (m).
         axis: (k, 3) disc axes a.
+        linear_in_centre: ``g_BB`` and ``g_Ba`` are zero (a plane: the gap is linear in B), so
+            :meth:`second_order` skips their terms.
     """
 
     gap: np.ndarray
@@ -55,12 +57,16 @@ class DiscContact:
     g_aa: np.ndarray
     radius: float
     axis: np.ndarray
+    linear_in_centre: bool = False
 
     def second_order(self, Bd: np.ndarray, ad: np.ndarray) -> np.ndarray:
         """Quadratic velocity term of the gap's second derivative, (k,).
 
-        d²gap/dt² = g_B·B̈ + g_a·ä + Ḃᵀg_BB·Ḃ + 2·Ḃᵀg_Ba·ȧ + ȧᵀg_aa·ȧ; this returns the last three.
+        d²gap/dt² = g_B·B̈ + g_a·ä + Ḃᵀg_BB·Ḃ + 2·Ḃᵀg_Ba·ȧ + ȧᵀg_aa·ȧ; this returns the last three
+        (only the last when ``linear_in_centre``: the others are exact zeros there).
         """
+        if self.linear_in_centre:
+            return np.einsum("ki,kij,kj->k", ad, self.g_aa, ad)
         return (np.einsum("ki,kij,kj->k", Bd, self.g_BB, Bd)
                 + 2.0 * np.einsum("ki,kij,kj->k", Bd, self.g_Ba, ad)
                 + np.einsum("ki,kij,kj->k", ad, self.g_aa, ad))
@@ -109,6 +115,7 @@ class PlaneTerrain(Terrain):
             raise InputError(f"normal must point upwards, got {n}", name="terrain.normal")
         self.n = n / norm
         self.d = float(self.n @ p0)
+        self._nn = np.outer(self.n, self.n)  # n·nᵀ, of every disc's ∂²gap/∂a²
 
     def height(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
         """z of the plane at (x, y)."""
@@ -126,19 +133,21 @@ class PlaneTerrain(Terrain):
         s = axes @ n
         c = np.sqrt(1.0 - s * s)
         u = (n[None, :] - s[:, None] * axes) / c[:, None]
-        nn = np.broadcast_to(n, (k, 3))
+        nn = np.empty((k, 3))
+        nn[:] = n
         zeros = np.zeros((k, 3, 3))
         return DiscContact(
             gap=centers @ n - self.d - radius * c,
             point=centers - radius * u,
-            normal=nn.copy(),
+            normal=nn,
             g_B=nn.copy(),
             g_a=(radius * s / c)[:, None] * nn,
             g_BB=zeros,
             g_Ba=zeros,
-            g_aa=(radius / c**3)[:, None, None] * np.outer(n, n)[None],
+            g_aa=(radius / c**3)[:, None, None] * self._nn[None],
             radius=radius,
             axis=axes,
+            linear_in_centre=True,
         )
 
     def contact_point_rates(

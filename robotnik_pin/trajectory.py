@@ -21,17 +21,18 @@ from .exceptions import GroundReachError, InputError
 from .kinematics import Kinematics
 from .limits import check_run_size
 from .model import RobotModel
-from .modes import PathMotion
+from .modes import MotionGrid, PathMotion
 from .points import (
     COORDINATES,
     NUM_POINTS,
     PointKinematics,
+    contact_point_kinematics,
     empty_point_kinematics,
-    fill_point_kinematics,
+    fill_point_kinematics_from_jacobians,
     points_table,
 )
 from .rotations import AngleUnwrapper
-from .solvers import solve_acceleration, solve_position, solve_velocity
+from .solvers import factor_jacobian, solve_acceleration, solve_position, solve_velocity
 from .validation import REAL_TYPES, check_number, uniform_times
 
 __all__ = [
@@ -560,6 +561,7 @@ def simulate_to(
 
     def table(n: int, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
         pk = PointKinematics(*(getattr(raw, f)[:n] for f in _PK_FIELDS))
+        contact_point_kinematics(robot, motion.terrain, pk)  # points 10–17 of the whole chunk
         return points_table(pk, dt, unwrappers=unwrappers)
 
     rec = TrajectoryRecorder(times, robot.nq, robot.nv, sinks=sinks, table=table, name=name,
@@ -582,8 +584,19 @@ def _solve_loop(robot: RobotModel, motion: PathMotion, rec: TrajectoryRecorder,
     kin = Kinematics(robot)
     N = times.size
     lower, upper = robot.joint_limits()
+    # The motion sampled vectorised, one chunk of times at a time (rows equal motion.sample(t)
+    # bit for bit); from the first time the grid stops at, the per-time call (and its error).
+    sample_grid = getattr(motion, "sample_grid", None)
+    grid: MotionGrid | None = None
+    grid_start = grid_end = 0
     for k, t in enumerate(times):
-        sample = motion.sample(float(t))
+        if sample_grid is not None and k >= grid_end:
+            grid_start, grid_end = k, min(k + rec.chunk_size, N)
+            grid = sample_grid(times[grid_start:grid_end])
+        if grid is not None and k - grid_start < grid.valid:
+            sample = grid.row(k - grid_start)
+        else:
+            sample = motion.sample(float(t))
         if k == 0:
             guess = _initial_guess(robot, sample)
         else:
@@ -600,9 +613,10 @@ def _solve_loop(robot: RobotModel, motion: PathMotion, rec: TrajectoryRecorder,
                 f"joint(s) {', '.join(names)} beyond their limits to keep the wheels on the "
                 f"ground: {q[7 + bad]} rad", q=q, rows=names, time=float(t))
         J = cast(np.ndarray, pos.jacobian)  # set: the solve converged
-        vel = solve_velocity(kin, cs, sample, J)
-        acc = solve_acceleration(kin, cs, sample, J, vel.v)
-        fill_point_kinematics(robot, motion.terrain, q, vel.v, acc.a, raw, rec.slot)
+        lu = factor_jacobian(J)  # one LU of Φ_q for both linear solves
+        vel = solve_velocity(kin, cs, sample, J, factors=lu)
+        acc = solve_acceleration(kin, cs, sample, J, vel.v, factors=lu)
+        fill_point_kinematics_from_jacobians(kin, acc.a, raw, rec.slot)  # at (q, v) of kin
         rec.record(k, q, vel.v, acc.a, iterations=pos.iterations, residual=pos.residual_norm,
                    velocity_residual=vel.residual_norm, acceleration_residual=acc.residual_norm,
                    sample=sample, history=pos.history)
