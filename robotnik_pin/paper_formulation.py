@@ -45,7 +45,7 @@ from .exceptions import (
     URDFError,
 )
 from .model import RobotModel
-from .modes import MotionSample, PathMotion
+from .modes import MotionGrid, MotionSample, PathMotion
 from .points import COORDINATES, NUM_POINTS
 from .rotations import angles_from_matrix, matrix_from_angles, wrap_to_pi
 from .solvers import (
@@ -1098,9 +1098,17 @@ def simulate_paper_to(
         pf = PaperFormulation(robot, motion)
         N = times.size
         lo, hi = pf.rocker_limits[:, 0], pf.rocker_limits[:, 1]
+        grid: MotionGrid | None = None
+        grid_start = grid_end = 0
         for k in range(N):
             t = float(times[k])
-            sm = motion.sample(t)
+            if k >= grid_end:  # the motion sampled per chunk (row k = motion.sample(t) to the bit)
+                grid_start, grid_end = k, min(k + rec.chunk_size, N)
+                grid = motion.sample_grid(times[grid_start:grid_end])
+            if grid is not None and k - grid_start < grid.valid:
+                sm = grid.row(k - grid_start)
+            else:  # where the grid stops: the per-time sample, for its error
+                sm = motion.sample(t)
             pf._sample = sm
             if k == 0:
                 guess = pf.initial_guess(t)
