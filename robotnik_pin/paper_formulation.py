@@ -199,6 +199,28 @@ def _row_names() -> tuple[str, ...]:
 ROW_NAMES = _row_names()
 
 
+# Elimination of points 10..17 (docs/paper-formulation.md, "Solving"): the 48 variables of the
+# tyre and ground points are explicit in rows (b), the first three rows of each pair (c) and the
+# angle rows (d); what remains is a 52 × 52 system in the 52 dependent variables of points 1..9.
+_NY = 6 * 9  # variables of points 1..9
+_YDEP = _DEP[_DEP < _NY]  # (52,) dependent variables of points 1..9
+#: Rows of the reduced 52 × 52 system: (a), the rolling rows, (e) as they are, and in place of the
+#: height rows (d) the z rows of (b) (restricted to points 1..9: n·A = z0 with A = B − R·u).
+_S_ROWS = np.concatenate([np.arange(40), _ROLL4, np.arange(96, 100), _T_PT[:, 2]])
+_S_FLAT = (_S_ROWS[:, None] * NUM_VARIABLES + _YDEP[None, :]).ravel()
+_S_DOF_FLAT = (_S_ROWS[:, None] * NUM_VARIABLES + _DOF[None, :]).ravel()
+_T_FLAT = (_T_PT.ravel()[:, None] * NUM_VARIABLES + np.arange(_NY)[None, :]).ravel()
+_T_ROWS = _T_PT.ravel()
+_TANG_ROWS = _T_ANG.ravel()
+_G_ROWS = _G_PT.ravel()
+_DANG_ROWS = _D_ANG.ravel()
+_PC = (6 * (9 + _K)[:, None] + np.arange(3)).ravel()  # positions of the tyre points 10..13
+_EC = _PC + 3  # their angles
+_EW = (6 * (5 + _K)[:, None] + np.arange(3, 6)).ravel()  # angles of the wheels 6..9
+_PG = _PC + 24  # positions of the ground points 14..17
+_EG = _EC + 24  # their angles
+
+
 def _pos(i: int) -> np.ndarray:
     return 6 * (i - 1) + np.arange(3)
 
@@ -803,8 +825,9 @@ class PaperFormulation:
     # Solvers
     # ------------------------------------------------------------------------------------------
     def _factor(self, J: np.ndarray, check: bool) -> tuple[_LU | None, float]:
-        """LU of the reduced Jacobian (DOF columns removed), and its reciprocal condition."""
-        JdT = J[:, _DEP].T  # Fortran-ordered view of the reduced Jacobian's transpose
+        """LU of the 52 × 52 system left by eliminating points 10..17 from the reduced Jacobian
+        (DOF columns removed), and its reciprocal condition (1-norm estimate)."""
+        JdT = J.take(_S_FLAT).reshape(_YDEP.size, _YDEP.size).T  # Fortran-ordered transpose
         anorm = float(np.abs(JdT).sum(axis=0).max()) if check else 0.0
         lu, piv, info = lapack.dgetrf(JdT, overwrite_a=1)
         if info > 0:
@@ -813,23 +836,41 @@ class PaperFormulation:
         return _LU(lu, piv), rcond
 
     @staticmethod
-    def _lu_solve(lu: _LU, b: np.ndarray) -> np.ndarray:
-        return lapack.dgetrs(lu.lu, lu.piv, b, trans=1)[0]
+    def _reduced_solve(J: np.ndarray, lu: _LU, b: np.ndarray,
+                       known: np.ndarray | None) -> np.ndarray:
+        """x (102,) with Φ_q·x = b and x[DOF] = ``known`` (zero if None), by elimination.
+
+        The 52 × 52 factored system gives the dependent variables of points 1..9; the tyre and
+        ground points follow from their explicit rows (docs/paper-formulation.md, "Solving").
+        """
+        x = np.empty(NUM_VARIABLES)
+        rhs = b.take(_S_ROWS)
+        rhs[-4:] += b.take(_D_Z) - b.take(_G_PT[:, 2])
+        if known is None:
+            x[_DOF] = 0.0
+        else:
+            x[_DOF] = known
+            rhs -= J.take(_S_DOF_FLAT).reshape(-1, 2) @ known
+        x[_YDEP] = lapack.dgetrs(lu.lu, lu.piv, rhs, trans=1)[0]
+        pc = J.take(_T_FLAT).reshape(12, _NY) @ x[:_NY] - b.take(_T_ROWS)  # A = B − R·u
+        x[_PC] = pc
+        x[_EC] = x.take(_EW) - b.take(_TANG_ROWS)  # tyre point angles = wheel angles
+        x[_PG] = pc + b.take(_G_ROWS)  # ground point = tyre point
+        x[_EG] = b.take(_DANG_ROWS)  # ground angles = 0
+        return x
 
     def _solve_linear(self, J: np.ndarray, lu: _LU, b: np.ndarray,
                       known: np.ndarray) -> tuple[np.ndarray, float]:
         """Solve Φ_q·x = b with the DOF entries of x known; x (102,) and ‖Φ_q·x − b‖∞."""
-        x = np.empty(NUM_VARIABLES)
-        x[_DOF] = known
-        x[_DEP] = self._lu_solve(lu, b - J[:, _DOF] @ known)
+        x = self._reduced_solve(J, lu, b, known)
         r = b - J @ x
         if lu.stale:  # one step of iterative refinement against the exact Φ_q
-            x[_DEP] += self._lu_solve(lu, r)
+            x += self._reduced_solve(J, lu, r, None)
             r = b - J @ x
             if np.max(np.abs(r)) > 1e-13 * (1.0 + np.max(np.abs(b))):
                 fresh, _ = self._factor(J, check=False)
                 if fresh is not None:
-                    x[_DEP] = self._lu_solve(fresh, b - J[:, _DOF] @ known)
+                    x = self._reduced_solve(J, fresh, b, known)
                     r = b - J @ x
         return x, float(np.max(np.abs(r)))
 
@@ -875,7 +916,7 @@ class PaperFormulation:
                                singular_rows(J[:, _DEP], ROW_NAMES), singular=True), st
             if converged:
                 return _Newton(q, True, it, norm, history, lu), st
-            q[_DEP] -= self._lu_solve(lu, phi)
+            q -= self._reduced_solve(J, lu, phi, None)  # the DOF entries of the step are 0
         return failed(max_iterations, history[-1], f"no convergence in {max_iterations} "
                                                    f"iterations (‖Φ‖∞ = {history[-1]:.3e})", st), st
 

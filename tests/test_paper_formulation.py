@@ -192,6 +192,48 @@ def test_jacobian_against_finite_differences(robot, name, seed):
     assert np.count_nonzero(J) > 300  # not a trivially sparse/zero Jacobian
 
 
+SOLVE_REL_TOL = 1e-12  # elimination of points 10..17 against the dense 100 × 100 solve
+
+
+@pytest.mark.parametrize("name", ["C", "clothoid"])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_elimination_solve_matches_dense_solve(robot, name, seed):
+    """The 52 × 52 solve with points 10..17 eliminated gives the solution of the full reduced
+    100 × 100 system (numpy.linalg.solve), for right-hand sides nonzero in every row."""
+    pf = PaperFormulation(robot, motion_for(name, robot.params))
+    t = 0.6
+    q = _near_solution(pf, t, seed)
+    J = pf.jacobian(q, t)
+    dof, dep = list(DOF_INDICES), [i for i in range(NUM_VARIABLES) if i not in DOF_INDICES]
+    rng = np.random.default_rng(10 + seed)
+    b, known = rng.standard_normal(NUM_EQUATIONS), rng.standard_normal(2)
+    truth = np.empty(NUM_VARIABLES)
+    truth[dof] = known
+    truth[dep] = np.linalg.solve(J[:, dep], b - J[:, dof] @ known)
+    lu, rcond = pf._factor(J, check=True)
+    assert lu is not None and rcond > 1e-8
+    x = pf._reduced_solve(J, lu, b, known)
+    err = np.max(np.abs(x - truth))
+    print(f"{name} seed {seed}: max |x − dense| = {err:.2e} (|x| ≤ {np.max(np.abs(truth)):.2e})")
+    assert err <= SOLVE_REL_TOL * max(1.0, np.max(np.abs(truth)))
+    assert np.max(np.abs(J @ x - b)) <= SOLVE_REL_TOL * max(1.0, np.max(np.abs(b)))
+
+
+def test_solve_velocity_matches_dense_solve(robot):
+    """solve_velocity (elimination) against numpy.linalg.solve of eq. 30 with the full Φ_q."""
+    pf = PaperFormulation(robot, motion_for("C", robot.params))
+    t = 0.6
+    q = pf.solve_position(pf.initial_guess(t), t, max_iterations=40, raise_on_failure=True).q
+    J = pf.jacobian(q, t)
+    dof, dep = list(DOF_INDICES), [i for i in range(NUM_VARIABLES) if i not in DOF_INDICES]
+    rates = pf.dof(t)[1]
+    truth = np.empty(NUM_VARIABLES)
+    truth[dof] = rates
+    truth[dep] = np.linalg.solve(J[:, dep], -pf.phi_t(q, t) - J[:, dof] @ rates)
+    v = pf.solve_velocity(q, t).v
+    assert np.max(np.abs(v - truth)) <= SOLVE_REL_TOL * max(1.0, np.max(np.abs(truth)))
+
+
 def test_phi_t_against_finite_differences(robot):
     pf = PaperFormulation(robot, clothoid_motion(robot.params))
     t, h = 0.6, 1e-5
