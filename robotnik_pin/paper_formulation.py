@@ -360,15 +360,12 @@ class _State:
 
 @dataclass
 class _LU:
-    """LU factors of the transposed reduced Jacobian (LAPACK getrf).
-
-    ``stale`` marks factors of the Jacobian at the previous Newton iterate: the linear solves then
-    refine their answer against the exact Jacobian (the paper reuses the position problem's Φ_q).
-    """
+    """LU factors (LAPACK getrf) of the transposed 52 × 52 system left by eliminating points
+    10..17 from the reduced Jacobian, at the configuration of the last Newton iterate (the
+    velocity and acceleration problems reuse the position problem's factors, as the paper)."""
 
     lu: np.ndarray
     piv: np.ndarray
-    stale: bool = False
 
 
 @dataclass
@@ -599,7 +596,8 @@ class PaperFormulation:
         second = cols[_NINE, _ROT_ORDER[:, 1]]
         third = cols[_NINE, _ROT_ORDER[:, 2]]
         f2 = first + second
-        return f2 + third, _cross(first, second) + _cross(f2, third)
+        pair = _cross(np.stack([first, f2]), np.stack([second, third]))  # both crosses at once
+        return f2 + third, pair[0] + pair[1]
 
     def _state(self, q: np.ndarray, sm: MotionSample) -> _State:
         R, E = self._rotations(q.reshape(NUM_POINTS, 6)[:9, 3:])
@@ -690,8 +688,9 @@ class PaperFormulation:
         W = st.W
         om, al = self._omega_alpha(st.E, qd.reshape(NUM_POINTS, 6)[:9, 3:])
         OM = om[_V_BODY]
-        Wd = _cross(OM, W)  # first derivatives of the world vectors
-        Wdd = _cross(al[_V_BODY], W) + _cross(OM, Wd)  # second, at zero angle accelerations
+        first = _cross(np.stack([OM, al[_V_BODY]]), W)  # ω × w and α₀ × w
+        Wd = first[0]  # first derivatives of the world vectors
+        Wdd = first[1] + _cross(OM, Wd)  # second, at zero angle accelerations
         Q = np.zeros(NUM_EQUATIONS)
         Q[_B_PT] = Wdd[_V_B]
         Q[_C_PT] = Wdd[_V_C1] - Wdd[_V_CR]
@@ -863,16 +862,7 @@ class PaperFormulation:
                       known: np.ndarray) -> tuple[np.ndarray, float]:
         """Solve Φ_q·x = b with the DOF entries of x known; x (102,) and ‖Φ_q·x − b‖∞."""
         x = self._reduced_solve(J, lu, b, known)
-        r = b - J @ x
-        if lu.stale:  # one step of iterative refinement against the exact Φ_q
-            x += self._reduced_solve(J, lu, r, None)
-            r = b - J @ x
-            if np.max(np.abs(r)) > 1e-13 * (1.0 + np.max(np.abs(b))):
-                fresh, _ = self._factor(J, check=False)
-                if fresh is not None:
-                    x = self._reduced_solve(J, fresh, b, known)
-                    r = b - J @ x
-        return x, float(np.max(np.abs(r)))
+        return x, float(np.max(np.abs(b - J @ x)))
 
     def _newton(self, q0: np.ndarray, sm: MotionSample, tol: float,
                 max_iterations: int, roundoff: float = ROUNDOFF) -> tuple[_Newton, _State | None]:
@@ -905,9 +895,6 @@ class PaperFormulation:
                 return failed(it, norm, f"Newton diverged (‖Φ‖∞ grew from {history[0]:.3e} to "
                                         f"{norm:.3e})", st), st
             J = self._jacobian(st)
-            if converged and lu is not None:
-                lu.stale = True  # factors at the previous iterate, O(‖Δq‖) away
-                return _Newton(q, True, it, norm, history, lu), st
             lu, rcond = self._factor(J, check=it == 0 or norm > 1e-6)
             if lu is None or not rcond >= 1.0 / _COND_LIMIT:
                 cond = math.inf if lu is None or rcond == 0.0 else 1.0 / rcond
