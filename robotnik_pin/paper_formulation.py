@@ -290,6 +290,8 @@ _ROT_IDX, _ROT_SGN = _rotation_table()
 #: (φ, ψ, θ). With ω_i = E_i·ė_i in that order, Ė·ė = ω₁ × ω₂ + (ω₁ + ω₂) × ω₃.
 _ROT_ORDER = np.array([[0, 1, 2]] * 5 + [[0, 2, 1]] * 4)
 _NINE = np.arange(9)
+# flat indices in (9, 3, 3) of the second and third columns in rotation order, (2, 9, 3)
+_ROT_LATER = (9 * _NINE[None, :, None] + 3 * _ROT_ORDER.T[1:, :, None] + np.arange(3))
 
 # Body-fixed vectors, world images W = R_body·v (rows of the table built in __init__):
 _V_C1 = slice(0, 4)  # C in the chassis frame (body 1)
@@ -307,6 +309,7 @@ _AX_ROWS = np.concatenate([_B_AX.T.ravel(), _C_AX.T.ravel()])
 _AX_A = np.concatenate([np.tile(np.arange(17, 21), 2), np.tile(np.arange(4, 8), 2)])
 _AX_B = np.concatenate([_V_MBW + np.arange(8), _V_MCR + np.arange(8)])
 _AX_WEIGHTS = np.array([1.0, 2.0, 1.0])[:, None, None]
+_AX_BODIES = np.concatenate([_V_BODY[_AX_A], _V_BODY[_AX_B]])  # bodies of a, then of b
 # Vectors whose −[w]×·E blocks enter Φ_q: B (4), C on the chassis (4), C on the rockers (4),
 # chassis e_z (1), wheel axes (4).
 _SKV = np.concatenate([np.arange(9, 13), np.arange(0, 4), np.arange(13, 17), [_V_EZ],
@@ -593,11 +596,10 @@ class PaperFormulation:
         """ω = E·ė and the angular acceleration at zero angle accelerations Ė·ė, (9, 3) each."""
         cols = E.transpose(0, 2, 1) * rates[:, :, None]  # (9, 3, 3): ω parts of φ̇, θ̇, ψ̇
         first = cols[:, 0]
-        second = cols[_NINE, _ROT_ORDER[:, 1]]
-        third = cols[_NINE, _ROT_ORDER[:, 2]]
-        f2 = first + second
-        pair = _cross(np.stack([first, f2]), np.stack([second, third]))  # both crosses at once
-        return f2 + third, pair[0] + pair[1]
+        later = cols.take(_ROT_LATER)  # (2, 9, 3): the second and third rotations' parts
+        f2 = first + later[0]
+        pair = _cross(np.stack([first, f2]), later)  # both crosses at once
+        return f2 + later[1], pair[0] + pair[1]
 
     def _state(self, q: np.ndarray, sm: MotionSample) -> _State:
         R, E = self._rotations(q.reshape(NUM_POINTS, 6)[:9, 3:])
@@ -673,13 +675,11 @@ class PaperFormulation:
         M *= (self.radius / st.cn)[:, None, None]
         # axes rows (R_i k)·(R_j m): ∂/∂e_i = (a × b)ᵀE_i, ∂/∂e_j = −(a × b)ᵀE_j
         v = _cross(W[_AX_A], W[_AX_B])
-        Da = np.einsum("ni,nij->nj", v, E[_V_BODY[_AX_A]])
-        Db = -np.einsum("ni,nij->nj", v, E[_V_BODY[_AX_B]])
+        D = np.einsum("ni,nij->nj", np.concatenate([v, -v]), E[_AX_BODIES])  # ∂/∂e_i, ∂/∂e_j
         half_r = -0.5 * self._path_radius
         path = (half_r * ps.T[0], half_r * ps.T[0], half_r * ps.T[1], half_r * ps.T[1],
                 half_r * ps.kappa, half_r * ps.kappa)
-        vals = np.concatenate([(NS[:13] * self._sk_scale).ravel(), M.ravel(), Da.ravel(),
-                               Db.ravel(), path])
+        vals = np.concatenate([(NS[:13] * self._sk_scale).ravel(), M.ravel(), D.ravel(), path])
         np.put(self._J, self._flat, vals)
         return self._J
 
@@ -1045,8 +1045,8 @@ class PaperFormulation:
             R = self._rotations(np.asarray(q, float).reshape(NUM_POINTS, 6)[:9, 3:])[0]
         x = self._R1r0[:, :, 0] @ R[0].T  # rest x axis of each rocker, world
         Rr = R[1:5]
-        return np.arctan2(np.einsum("ki,ki->k", x, Rr[:, :, 2]),
-                          np.einsum("ki,ki->k", x, Rr[:, :, 0]))
+        c = np.einsum("ki,kij->kj", x, Rr)  # x·(columns of R_r)
+        return np.arctan2(c[:, 2], c[:, 0])
 
 
 # ----------------------------------------------------------------------------------------------
