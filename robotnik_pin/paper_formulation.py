@@ -75,6 +75,7 @@ __all__ = [
     "VARIABLE_NAMES",
     "EquationGroup",
     "PaperFormulation",
+    "PaperStep",
     "simulate_paper",
     "simulate_paper_to",
     "variable_index",
@@ -383,6 +384,24 @@ class _Newton:
     rows: list[str] = field(default_factory=list)
     singular: bool = False
     roundoff: bool = False  # stalled at the round-off level of its rows (not a geometric failure)
+
+
+@dataclass(frozen=True)
+class PaperStep:
+    """The three problems solved at one time by :meth:`PaperFormulation.solve`.
+
+    Attributes:
+        position: Newton's result: ``q`` (102,), iterations, history of ‖Φ‖∞ and Φ_q (100, 102)
+            at ``q`` (a copy).
+        velocity: q̇ (102,) of eq. 30 and its residual.
+        acceleration: q̈ (102,) of eq. 31 and its residual.
+        rocker_angles: Joint angles (4,) of the rockers 2..5 from their rest angle (rad).
+    """
+
+    position: PositionResult
+    velocity: VelocityResult
+    acceleration: AccelerationResult
+    rocker_angles: np.ndarray
 
 
 class PaperFormulation:
@@ -991,6 +1010,54 @@ class PaperFormulation:
         return PositionResult(res.q, res.converged, res.iterations, res.norm, res.history, J,
                               res.message, res.rows)
 
+    def solve(self, q_guess: np.ndarray, sample: MotionSample, *, tol: float = 1e-12,
+              max_iterations: int = 25) -> PaperStep:
+        """Position, velocity and acceleration at the time of ``sample``, with one set of factors.
+
+        Newton–Raphson from ``q_guess`` (its DOF replaced by the inputs), then eqs. 30 and 31 with
+        the factors of the converged configuration; the rockers are checked against their joint
+        limits. This is one step of :func:`simulate_paper`.
+
+        Args:
+            q_guess: Initial guess (102,).
+            sample: The motion's sample at the time (:meth:`PathMotion.sample` or a row of
+                :meth:`PathMotion.sample_grid`); it becomes the cached sample of that time.
+            tol: Newton tolerance, the floor of every row's (see :meth:`solve_position`).
+            max_iterations: Largest number of Newton steps.
+
+        Returns:
+            A :class:`PaperStep`.
+
+        Raises:
+            InputError: ``q_guess`` is not a finite (102,) vector or ``sample`` not a
+                :class:`~robotnik_pin.modes.MotionSample`.
+            ConvergenceError, SingularJacobianError: the position problem failed.
+            GroundReachError: a wheel cannot reach the ground or a rocker leaves its range.
+        """
+        if not isinstance(sample, MotionSample):
+            raise InputError(f"expected a MotionSample, got {type(sample).__name__}",
+                             name="sample")
+        q_guess = self._check_q(q_guess, "q_guess")
+        self._sample = sample
+        t = float(sample.t)
+        res, st = self._newton(q_guess, sample, tol, max_iterations)
+        if not res.converged or st is None or res.lu is None:
+            self._raise(res, t)
+        q = res.q
+        qr = self.rocker_angles(q, st.R)
+        lo, hi = self.rocker_limits[:, 0], self.rocker_limits[:, 1]
+        bad = np.nonzero((qr < lo) | (qr > hi))[0]
+        if bad.size:
+            names = [self.robot.corners[int(b)].corner.rocker_joint for b in bad]
+            raise GroundReachError(
+                f"joint(s) {', '.join(names)} beyond their limits to keep the wheels on the "
+                f"ground: {qr[bad]} rad", q=q, rows=names, time=t)
+        J = self._J  # Φ_q at q: the last _jacobian call of the Newton loop
+        vel = self._velocity(J, res.lu, sample)
+        acc = self._acceleration(st, J, res.lu, vel.v, sample)
+        pos = PositionResult(q, True, res.iterations, res.norm, res.history, J.copy())
+        return PaperStep(pos, vel, acc, qr)
+
     def solve_velocity(self, q: np.ndarray, t: float) -> VelocityResult:
         """Φ_q·q̇ = −Φ_t with the DOF rates known (eq. 30): q̇ (102,) and ‖Φ_q q̇ + Φ_t‖∞.
 
@@ -1125,7 +1192,6 @@ def simulate_paper_to(
         times = rec.times
         pf = PaperFormulation(robot, motion)
         N = times.size
-        lo, hi = pf.rocker_limits[:, 0], pf.rocker_limits[:, 1]
         grid: MotionGrid | None = None
         grid_start = grid_end = 0
         for k in range(N):
@@ -1137,29 +1203,16 @@ def simulate_paper_to(
                 sm = grid.row(k - grid_start)
             else:  # where the grid stops: the per-time sample, for its error
                 sm = motion.sample(t)
-            pf._sample = sm
             if k == 0:
                 guess = pf.initial_guess(t)
             else:
                 dt = rec.step(k)
                 q0, v0, a0 = rec.previous()
                 guess = q0 + v0 * dt + (0.5 * dt * dt) * a0
-            pos, st = pf._newton(guess, sm, tol, 40 if k == 0 else 25)
-            if not pos.converged or st is None or pos.lu is None:
-                pf._raise(pos, t)
-            q = pos.q
-            qr = pf.rocker_angles(q, st.R)
-            bad = np.nonzero((qr < lo) | (qr > hi))[0]
-            if bad.size:
-                names = [robot.corners[int(b)].corner.rocker_joint for b in bad]
-                raise GroundReachError(
-                    f"joint(s) {', '.join(names)} beyond their limits to keep the wheels on the "
-                    f"ground: {qr[bad]} rad", q=q, rows=names, time=t)
-            J = pf._J
-            vel = pf._velocity(J, pos.lu, sm)
-            acc = pf._acceleration(st, J, pos.lu, vel.v, sm)
-            rec.record(k, q, vel.v, acc.a, iterations=pos.iterations, residual=pos.norm,
-                       velocity_residual=vel.residual_norm,
+            step = pf.solve(guess, sm, tol=tol, max_iterations=40 if k == 0 else 25)
+            pos, vel, acc = step.position, step.velocity, step.acceleration
+            rec.record(k, pos.q, vel.v, acc.a, iterations=pos.iterations,
+                       residual=pos.residual_norm, velocity_residual=vel.residual_norm,
                        acceleration_residual=acc.residual_norm, sample=sm, history=pos.history)
             if progress is not None:
                 progress(k + 1, N)

@@ -398,6 +398,34 @@ def test_newton_converges_quadratically(robot, solved):
         assert ek1 <= 10.0 * ek * ek, (ek, ek1)
 
 
+def test_solve_step_satisfies_the_three_problems(robot, solved):
+    """PaperFormulation.solve from a perturbed guess: Φ = 0, Φ_q·q̇ + Φ_t = 0 and Φ_q·q̈ = γ,
+    each checked with the public Φ, Φ_q, Φ_t and γ at the result; the DOF are the inputs, and
+    the points are where the Pinocchio formulation puts them (1e-9)."""
+    motion, tr, pino = solved["C"]
+    pf = PaperFormulation(robot, motion)
+    k = 40
+    t = float(tr.t[k])
+    guess = tr.q[k] + 1e-4 * np.random.default_rng(3).standard_normal(NUM_VARIABLES)
+    step = pf.solve(guess, motion.sample(t))
+    q, v, a = step.position.q, step.velocity.v, step.acceleration.a
+    J = pf.jacobian(q, t)
+    assert step.position.converged and step.position.iterations >= 1
+    assert np.max(np.abs(pf.residual(q, t))) <= 1e-11
+    assert np.max(np.abs(J @ v + pf.phi_t(q, t))) <= 1e-11
+    assert np.max(np.abs(J @ a - pf.gamma(q, v, t))) <= 1e-10
+    np.testing.assert_array_equal(step.position.jacobian, J)
+    np.testing.assert_allclose(pf.dof(t), [q[list(DOF_INDICES)], v[list(DOF_INDICES)],
+                                           a[list(DOF_INDICES)]], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(q.reshape(17, 6)[:, :3], pino.table[k, 0, :, :3], rtol=0,
+                               atol=AGREE_TOL)
+    assert step.rocker_angles.shape == (4,)
+    with pytest.raises(InputError):
+        pf.solve(guess, t)
+    with pytest.raises(InputError):
+        pf.solve(guess[:-1], motion.sample(t))
+
+
 # ------------------------------------------------------------------------------------------------
 # Bad inputs
 # ------------------------------------------------------------------------------------------------
