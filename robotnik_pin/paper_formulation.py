@@ -21,7 +21,9 @@ the Pinocchio formulation (docs/kinematics.md): both give the same 17-point tabl
 
 :class:`PaperFormulation` evaluates Φ, the analytic Jacobian Φ_q (100 × 102), Φ_t and
 γ = −Φ̇_q·q̇ − 2Φ_qt·q̇ − Φ_tt, and solves the position (Newton–Raphson), velocity and acceleration
-problems with the DOF columns eliminated (eqs. 29–31). :func:`simulate_paper` returns the same
+problems with the DOF columns eliminated (eqs. 29–31) and, before the LU, the 48 variables of
+points 10–17 (a 52 × 52 system; docs/paper-formulation.md, "Solving"). A time step is
+:meth:`PaperFormulation.solve`. :func:`simulate_paper` returns the same
 :class:`~robotnik_pin.trajectory.Trajectory` as :func:`~robotnik_pin.trajectory.simulate`, with
 ``q``, ``v``, ``a`` holding the (N, 102) vectors. The rank and conditioning of this system and of
 the system as printed in the paper are analysed in :mod:`robotnik_pin.paper_analysis`.
@@ -1131,9 +1133,11 @@ def simulate_paper(
 ) -> Trajectory:
     """Direct kinematics with the paper's 102-variable formulation at every time of ``times``.
 
-    At each time: the position problem by Newton–Raphson on the reduced 100 × 100 system,
-    warm-started from q + q̇·Δt + ½q̈·Δt² of the previous configuration (the DOF set to the inputs),
-    then the velocity and acceleration problems with the same LU factors. The loop is
+    At each time (:meth:`PaperFormulation.solve`): the position problem by Newton–Raphson on the
+    reduced 100 × 100 system (solved with points 10–17 eliminated, 52 × 52), warm-started from
+    q + q̇·Δt + ½q̈·Δt² of the previous configuration (the DOF set to the inputs), then the
+    velocity and acceleration problems with the LU factors of the converged configuration. The
+    motion is sampled per chunk (:meth:`~robotnik_pin.modes.PathMotion.sample_grid`). The loop is
     :func:`simulate_paper_to` with one in-memory collector.
 
     Args:
