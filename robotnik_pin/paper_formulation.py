@@ -619,7 +619,7 @@ class PaperFormulation:
         first = cols[:, 0]
         later = cols.take(_ROT_LATER)  # (2, 9, 3): the second and third rotations' parts
         f2 = first + later[0]
-        pair = _cross(np.stack([first, f2]), later)  # both crosses at once
+        pair = _cross(np.array([first, f2]), later)  # both crosses at once
         return f2 + later[1], pair[0] + pair[1]
 
     def _state(self, q: np.ndarray, sm: MotionSample) -> _State:
@@ -709,14 +709,14 @@ class PaperFormulation:
         W = st.W
         om, al = self._omega_alpha(st.E, qd.reshape(NUM_POINTS, 6)[:9, 3:])
         OM = om[_V_BODY]
-        first = _cross(np.stack([OM, al[_V_BODY]]), W)  # ω × w and α₀ × w
+        first = _cross(np.array([OM, al[_V_BODY]]), W)  # ω × w and α₀ × w
         Wd = first[0]  # first derivatives of the world vectors
         Wdd = first[1] + _cross(OM, Wd)  # second, at zero angle accelerations
         Q = np.zeros(NUM_EQUATIONS)
         Q[_B_PT] = Wdd[_V_B]
         Q[_C_PT] = Wdd[_V_C1] - Wdd[_V_CR]
         # axes rows: (a·b)¨ = ä·b + 2ȧ·ḃ + a·b̈
-        S = np.stack([W, Wd, Wdd])
+        S = np.array([W, Wd, Wdd])
         Q[_AX_ROWS] = np.einsum("kni,kni->n", S[:, _AX_A], S[::-1, _AX_B] * _AX_WEIGHTS)
         # tyre points: Ä = B̈ − R·ü with u = w/r, w = n − (n·a)a, r = |w| = c; with ṙ = u·ẇ,
         # u̇ = (ẇ − u ṙ)/r and ü = (ẅ − u (u·ẅ + u̇·ẇ) − 2 u̇ ṙ)/r
@@ -754,7 +754,7 @@ class PaperFormulation:
 
     def _check_q(self, q: np.ndarray, name: str = "q") -> np.ndarray:
         q = np.asarray(q, dtype=float)
-        if q.shape != (NUM_VARIABLES,) or not np.all(np.isfinite(q)):
+        if q.shape != (NUM_VARIABLES,) or not np.isfinite(q).all():
             raise InputError(f"must be a finite vector of {NUM_VARIABLES} numbers, got shape "
                              f"{q.shape}", name=name)
         return q
@@ -883,7 +883,7 @@ class PaperFormulation:
                       known: np.ndarray) -> tuple[np.ndarray, float]:
         """Solve Φ_q·x = b with the DOF entries of x known; x (102,) and ‖Φ_q·x − b‖∞."""
         x = self._reduced_solve(J, lu, b, known)
-        return x, float(np.max(np.abs(b - J @ x)))
+        return x, float(np.abs(b - J @ x).max())
 
     def _newton(self, q0: np.ndarray, sm: MotionSample, tol: float,
                 max_iterations: int, roundoff: float = ROUNDOFF) -> tuple[_Newton, _State | None]:
@@ -904,12 +904,12 @@ class PaperFormulation:
         for it in range(max_iterations + 1):
             st = self._state(q, sm)
             phi = self._residual(st, sm)
-            norm = float(np.max(np.abs(phi)))
+            norm = float(np.abs(phi).max())
             history.append(norm)
             if not math.isfinite(norm):
                 return failed(it, norm, "residual is not finite", None), None
-            converged = norm <= tol or bool(np.all(np.abs(phi) <= row_tolerance(
-                self._scale(st, sm), tol, roundoff)))
+            converged = norm <= tol or bool((np.abs(phi) <= row_tolerance(
+                self._scale(st, sm), tol, roundoff)).all())
             if not converged and it == max_iterations:
                 break
             if not converged and it >= 3 and norm > 1e3 * max(history[0], tol):
