@@ -21,7 +21,9 @@ the Pinocchio formulation (docs/kinematics.md): both give the same 17-point tabl
 
 :class:`PaperFormulation` evaluates Φ, the analytic Jacobian Φ_q (100 × 102), Φ_t and
 γ = −Φ̇_q·q̇ − 2Φ_qt·q̇ − Φ_tt, and solves the position (Newton–Raphson), velocity and acceleration
-problems with the DOF columns eliminated (eqs. 29–31). :func:`simulate_paper` returns the same
+problems with the DOF columns eliminated (eqs. 29–31) and, before the LU, the 48 variables of
+points 10–17 (a 52 × 52 system; docs/paper-formulation.md, "Solving"). A time step is
+:meth:`PaperFormulation.solve`. :func:`simulate_paper` returns the same
 :class:`~robotnik_pin.trajectory.Trajectory` as :func:`~robotnik_pin.trajectory.simulate`, with
 ``q``, ``v``, ``a`` holding the (N, 102) vectors. The rank and conditioning of this system and of
 the system as printed in the paper are analysed in :mod:`robotnik_pin.paper_analysis`.
@@ -45,7 +47,7 @@ from .exceptions import (
     URDFError,
 )
 from .model import RobotModel
-from .modes import MotionSample, PathMotion
+from .modes import MotionGrid, MotionSample, PathMotion
 from .points import COORDINATES, NUM_POINTS
 from .rotations import angles_from_matrix, matrix_from_angles, wrap_to_pi
 from .solvers import (
@@ -75,6 +77,7 @@ __all__ = [
     "VARIABLE_NAMES",
     "EquationGroup",
     "PaperFormulation",
+    "PaperStep",
     "simulate_paper",
     "simulate_paper_to",
     "variable_index",
@@ -199,6 +202,28 @@ def _row_names() -> tuple[str, ...]:
 ROW_NAMES = _row_names()
 
 
+# Elimination of points 10..17 (docs/paper-formulation.md, "Solving"): the 48 variables of the
+# tyre and ground points are explicit in rows (b), the first three rows of each pair (c) and the
+# angle rows (d); what remains is a 52 × 52 system in the 52 dependent variables of points 1..9.
+_NY = 6 * 9  # variables of points 1..9
+_YDEP = _DEP[_DEP < _NY]  # (52,) dependent variables of points 1..9
+#: Rows of the reduced 52 × 52 system: (a), the rolling rows, (e) as they are, and in place of the
+#: height rows (d) the z rows of (b) (restricted to points 1..9: n·A = z0 with A = B − R·u).
+_S_ROWS = np.concatenate([np.arange(40), _ROLL4, np.arange(96, 100), _T_PT[:, 2]])
+_S_FLAT = (_S_ROWS[:, None] * NUM_VARIABLES + _YDEP[None, :]).ravel()
+_S_DOF_FLAT = (_S_ROWS[:, None] * NUM_VARIABLES + _DOF[None, :]).ravel()
+_T_FLAT = (_T_PT.ravel()[:, None] * NUM_VARIABLES + np.arange(_NY)[None, :]).ravel()
+_T_ROWS = _T_PT.ravel()
+_TANG_ROWS = _T_ANG.ravel()
+_G_ROWS = _G_PT.ravel()
+_DANG_ROWS = _D_ANG.ravel()
+_PC = (6 * (9 + _K)[:, None] + np.arange(3)).ravel()  # positions of the tyre points 10..13
+_EC = _PC + 3  # their angles
+_EW = (6 * (5 + _K)[:, None] + np.arange(3, 6)).ravel()  # angles of the wheels 6..9
+_PG = _PC + 24  # positions of the ground points 14..17
+_EG = _EC + 24  # their angles
+
+
 def _pos(i: int) -> np.ndarray:
     return 6 * (i - 1) + np.arange(3)
 
@@ -268,6 +293,8 @@ _ROT_IDX, _ROT_SGN = _rotation_table()
 #: (φ, ψ, θ). With ω_i = E_i·ė_i in that order, Ė·ė = ω₁ × ω₂ + (ω₁ + ω₂) × ω₃.
 _ROT_ORDER = np.array([[0, 1, 2]] * 5 + [[0, 2, 1]] * 4)
 _NINE = np.arange(9)
+# flat indices in (9, 3, 3) of the second and third columns in rotation order, (2, 9, 3)
+_ROT_LATER = (9 * _NINE[None, :, None] + 3 * _ROT_ORDER.T[1:, :, None] + np.arange(3))
 
 # Body-fixed vectors, world images W = R_body·v (rows of the table built in __init__):
 _V_C1 = slice(0, 4)  # C in the chassis frame (body 1)
@@ -285,6 +312,7 @@ _AX_ROWS = np.concatenate([_B_AX.T.ravel(), _C_AX.T.ravel()])
 _AX_A = np.concatenate([np.tile(np.arange(17, 21), 2), np.tile(np.arange(4, 8), 2)])
 _AX_B = np.concatenate([_V_MBW + np.arange(8), _V_MCR + np.arange(8)])
 _AX_WEIGHTS = np.array([1.0, 2.0, 1.0])[:, None, None]
+_AX_BODIES = np.concatenate([_V_BODY[_AX_A], _V_BODY[_AX_B]])  # bodies of a, then of b
 # Vectors whose −[w]×·E blocks enter Φ_q: B (4), C on the chassis (4), C on the rockers (4),
 # chassis e_z (1), wheel axes (4).
 _SKV = np.concatenate([np.arange(9, 13), np.arange(0, 4), np.arange(13, 17), [_V_EZ],
@@ -338,15 +366,12 @@ class _State:
 
 @dataclass
 class _LU:
-    """LU factors of the transposed reduced Jacobian (LAPACK getrf).
-
-    ``stale`` marks factors of the Jacobian at the previous Newton iterate: the linear solves then
-    refine their answer against the exact Jacobian (the paper reuses the position problem's Φ_q).
-    """
+    """LU factors (LAPACK getrf) of the transposed 52 × 52 system left by eliminating points
+    10..17 from the reduced Jacobian, at the configuration of the last Newton iterate (the
+    velocity and acceleration problems reuse the position problem's factors, as the paper)."""
 
     lu: np.ndarray
     piv: np.ndarray
-    stale: bool = False
 
 
 @dataclass
@@ -361,6 +386,24 @@ class _Newton:
     rows: list[str] = field(default_factory=list)
     singular: bool = False
     roundoff: bool = False  # stalled at the round-off level of its rows (not a geometric failure)
+
+
+@dataclass(frozen=True)
+class PaperStep:
+    """The three problems solved at one time by :meth:`PaperFormulation.solve`.
+
+    Attributes:
+        position: Newton's result: ``q`` (102,), iterations, history of ‖Φ‖∞ and Φ_q (100, 102)
+            at ``q`` (a copy).
+        velocity: q̇ (102,) of eq. 30 and its residual.
+        acceleration: q̈ (102,) of eq. 31 and its residual.
+        rocker_angles: Joint angles (4,) of the rockers 2..5 from their rest angle (rad).
+    """
+
+    position: PositionResult
+    velocity: VelocityResult
+    acceleration: AccelerationResult
+    rocker_angles: np.ndarray
 
 
 class PaperFormulation:
@@ -574,10 +617,10 @@ class PaperFormulation:
         """ω = E·ė and the angular acceleration at zero angle accelerations Ė·ė, (9, 3) each."""
         cols = E.transpose(0, 2, 1) * rates[:, :, None]  # (9, 3, 3): ω parts of φ̇, θ̇, ψ̇
         first = cols[:, 0]
-        second = cols[_NINE, _ROT_ORDER[:, 1]]
-        third = cols[_NINE, _ROT_ORDER[:, 2]]
-        f2 = first + second
-        return f2 + third, _cross(first, second) + _cross(f2, third)
+        later = cols.take(_ROT_LATER)  # (2, 9, 3): the second and third rotations' parts
+        f2 = first + later[0]
+        pair = _cross(np.array([first, f2]), later)  # both crosses at once
+        return f2 + later[1], pair[0] + pair[1]
 
     def _state(self, q: np.ndarray, sm: MotionSample) -> _State:
         R, E = self._rotations(q.reshape(NUM_POINTS, 6)[:9, 3:])
@@ -653,13 +696,11 @@ class PaperFormulation:
         M *= (self.radius / st.cn)[:, None, None]
         # axes rows (R_i k)·(R_j m): ∂/∂e_i = (a × b)ᵀE_i, ∂/∂e_j = −(a × b)ᵀE_j
         v = _cross(W[_AX_A], W[_AX_B])
-        Da = np.einsum("ni,nij->nj", v, E[_V_BODY[_AX_A]])
-        Db = -np.einsum("ni,nij->nj", v, E[_V_BODY[_AX_B]])
+        D = np.einsum("ni,nij->nj", np.concatenate([v, -v]), E[_AX_BODIES])  # ∂/∂e_i, ∂/∂e_j
         half_r = -0.5 * self._path_radius
         path = (half_r * ps.T[0], half_r * ps.T[0], half_r * ps.T[1], half_r * ps.T[1],
                 half_r * ps.kappa, half_r * ps.kappa)
-        vals = np.concatenate([(NS[:13] * self._sk_scale).ravel(), M.ravel(), Da.ravel(),
-                               Db.ravel(), path])
+        vals = np.concatenate([(NS[:13] * self._sk_scale).ravel(), M.ravel(), D.ravel(), path])
         np.put(self._J, self._flat, vals)
         return self._J
 
@@ -668,13 +709,14 @@ class PaperFormulation:
         W = st.W
         om, al = self._omega_alpha(st.E, qd.reshape(NUM_POINTS, 6)[:9, 3:])
         OM = om[_V_BODY]
-        Wd = _cross(OM, W)  # first derivatives of the world vectors
-        Wdd = _cross(al[_V_BODY], W) + _cross(OM, Wd)  # second, at zero angle accelerations
+        first = _cross(np.array([OM, al[_V_BODY]]), W)  # ω × w and α₀ × w
+        Wd = first[0]  # first derivatives of the world vectors
+        Wdd = first[1] + _cross(OM, Wd)  # second, at zero angle accelerations
         Q = np.zeros(NUM_EQUATIONS)
         Q[_B_PT] = Wdd[_V_B]
         Q[_C_PT] = Wdd[_V_C1] - Wdd[_V_CR]
         # axes rows: (a·b)¨ = ä·b + 2ȧ·ḃ + a·b̈
-        S = np.stack([W, Wd, Wdd])
+        S = np.array([W, Wd, Wdd])
         Q[_AX_ROWS] = np.einsum("kni,kni->n", S[:, _AX_A], S[::-1, _AX_B] * _AX_WEIGHTS)
         # tyre points: Ä = B̈ − R·ü with u = w/r, w = n − (n·a)a, r = |w| = c; with ṙ = u·ẇ,
         # u̇ = (ẇ − u ṙ)/r and ü = (ẅ − u (u·ẅ + u̇·ẇ) − 2 u̇ ṙ)/r
@@ -712,7 +754,7 @@ class PaperFormulation:
 
     def _check_q(self, q: np.ndarray, name: str = "q") -> np.ndarray:
         q = np.asarray(q, dtype=float)
-        if q.shape != (NUM_VARIABLES,) or not np.all(np.isfinite(q)):
+        if q.shape != (NUM_VARIABLES,) or not np.isfinite(q).all():
             raise InputError(f"must be a finite vector of {NUM_VARIABLES} numbers, got shape "
                              f"{q.shape}", name=name)
         return q
@@ -803,8 +845,9 @@ class PaperFormulation:
     # Solvers
     # ------------------------------------------------------------------------------------------
     def _factor(self, J: np.ndarray, check: bool) -> tuple[_LU | None, float]:
-        """LU of the reduced Jacobian (DOF columns removed), and its reciprocal condition."""
-        JdT = J[:, _DEP].T  # Fortran-ordered view of the reduced Jacobian's transpose
+        """LU of the 52 × 52 system left by eliminating points 10..17 from the reduced Jacobian
+        (DOF columns removed), and its reciprocal condition (1-norm estimate)."""
+        JdT = J.take(_S_FLAT).reshape(_YDEP.size, _YDEP.size).T  # Fortran-ordered transpose
         anorm = float(np.abs(JdT).sum(axis=0).max()) if check else 0.0
         lu, piv, info = lapack.dgetrf(JdT, overwrite_a=1)
         if info > 0:
@@ -813,25 +856,34 @@ class PaperFormulation:
         return _LU(lu, piv), rcond
 
     @staticmethod
-    def _lu_solve(lu: _LU, b: np.ndarray) -> np.ndarray:
-        return lapack.dgetrs(lu.lu, lu.piv, b, trans=1)[0]
+    def _reduced_solve(J: np.ndarray, lu: _LU, b: np.ndarray,
+                       known: np.ndarray | None) -> np.ndarray:
+        """x (102,) with Φ_q·x = b and x[DOF] = ``known`` (zero if None), by elimination.
+
+        The 52 × 52 factored system gives the dependent variables of points 1..9; the tyre and
+        ground points follow from their explicit rows (docs/paper-formulation.md, "Solving").
+        """
+        x = np.empty(NUM_VARIABLES)
+        rhs = b.take(_S_ROWS)
+        rhs[-4:] += b.take(_D_Z) - b.take(_G_PT[:, 2])
+        if known is None:
+            x[_DOF] = 0.0
+        else:
+            x[_DOF] = known
+            rhs -= J.take(_S_DOF_FLAT).reshape(-1, 2) @ known
+        x[_YDEP] = lapack.dgetrs(lu.lu, lu.piv, rhs, trans=1)[0]
+        pc = J.take(_T_FLAT).reshape(12, _NY) @ x[:_NY] - b.take(_T_ROWS)  # A = B − R·u
+        x[_PC] = pc
+        x[_EC] = x.take(_EW) - b.take(_TANG_ROWS)  # tyre point angles = wheel angles
+        x[_PG] = pc + b.take(_G_ROWS)  # ground point = tyre point
+        x[_EG] = b.take(_DANG_ROWS)  # ground angles = 0
+        return x
 
     def _solve_linear(self, J: np.ndarray, lu: _LU, b: np.ndarray,
                       known: np.ndarray) -> tuple[np.ndarray, float]:
         """Solve Φ_q·x = b with the DOF entries of x known; x (102,) and ‖Φ_q·x − b‖∞."""
-        x = np.empty(NUM_VARIABLES)
-        x[_DOF] = known
-        x[_DEP] = self._lu_solve(lu, b - J[:, _DOF] @ known)
-        r = b - J @ x
-        if lu.stale:  # one step of iterative refinement against the exact Φ_q
-            x[_DEP] += self._lu_solve(lu, r)
-            r = b - J @ x
-            if np.max(np.abs(r)) > 1e-13 * (1.0 + np.max(np.abs(b))):
-                fresh, _ = self._factor(J, check=False)
-                if fresh is not None:
-                    x[_DEP] = self._lu_solve(fresh, b - J[:, _DOF] @ known)
-                    r = b - J @ x
-        return x, float(np.max(np.abs(r)))
+        x = self._reduced_solve(J, lu, b, known)
+        return x, float(np.abs(b - J @ x).max())
 
     def _newton(self, q0: np.ndarray, sm: MotionSample, tol: float,
                 max_iterations: int, roundoff: float = ROUNDOFF) -> tuple[_Newton, _State | None]:
@@ -852,21 +904,18 @@ class PaperFormulation:
         for it in range(max_iterations + 1):
             st = self._state(q, sm)
             phi = self._residual(st, sm)
-            norm = float(np.max(np.abs(phi)))
+            norm = float(np.abs(phi).max())
             history.append(norm)
             if not math.isfinite(norm):
                 return failed(it, norm, "residual is not finite", None), None
-            converged = norm <= tol or bool(np.all(np.abs(phi) <= row_tolerance(
-                self._scale(st, sm), tol, roundoff)))
+            converged = norm <= tol or bool((np.abs(phi) <= row_tolerance(
+                self._scale(st, sm), tol, roundoff)).all())
             if not converged and it == max_iterations:
                 break
             if not converged and it >= 3 and norm > 1e3 * max(history[0], tol):
                 return failed(it, norm, f"Newton diverged (‖Φ‖∞ grew from {history[0]:.3e} to "
                                         f"{norm:.3e})", st), st
             J = self._jacobian(st)
-            if converged and lu is not None:
-                lu.stale = True  # factors at the previous iterate, O(‖Δq‖) away
-                return _Newton(q, True, it, norm, history, lu), st
             lu, rcond = self._factor(J, check=it == 0 or norm > 1e-6)
             if lu is None or not rcond >= 1.0 / _COND_LIMIT:
                 cond = math.inf if lu is None or rcond == 0.0 else 1.0 / rcond
@@ -875,7 +924,7 @@ class PaperFormulation:
                                singular_rows(J[:, _DEP], ROW_NAMES), singular=True), st
             if converged:
                 return _Newton(q, True, it, norm, history, lu), st
-            q[_DEP] -= self._lu_solve(lu, phi)
+            q -= self._reduced_solve(J, lu, phi, None)  # the DOF entries of the step are 0
         return failed(max_iterations, history[-1], f"no convergence in {max_iterations} "
                                                    f"iterations (‖Φ‖∞ = {history[-1]:.3e})", st), st
 
@@ -963,6 +1012,54 @@ class PaperFormulation:
         return PositionResult(res.q, res.converged, res.iterations, res.norm, res.history, J,
                               res.message, res.rows)
 
+    def solve(self, q_guess: np.ndarray, sample: MotionSample, *, tol: float = 1e-12,
+              max_iterations: int = 25) -> PaperStep:
+        """Position, velocity and acceleration at the time of ``sample``, with one set of factors.
+
+        Newton–Raphson from ``q_guess`` (its DOF replaced by the inputs), then eqs. 30 and 31 with
+        the factors of the converged configuration; the rockers are checked against their joint
+        limits. This is one step of :func:`simulate_paper`.
+
+        Args:
+            q_guess: Initial guess (102,).
+            sample: The motion's sample at the time (:meth:`PathMotion.sample` or a row of
+                :meth:`PathMotion.sample_grid`); it becomes the cached sample of that time.
+            tol: Newton tolerance, the floor of every row's (see :meth:`solve_position`).
+            max_iterations: Largest number of Newton steps.
+
+        Returns:
+            A :class:`PaperStep`.
+
+        Raises:
+            InputError: ``q_guess`` is not a finite (102,) vector or ``sample`` not a
+                :class:`~robotnik_pin.modes.MotionSample`.
+            ConvergenceError, SingularJacobianError: the position problem failed.
+            GroundReachError: a wheel cannot reach the ground or a rocker leaves its range.
+        """
+        if not isinstance(sample, MotionSample):
+            raise InputError(f"expected a MotionSample, got {type(sample).__name__}",
+                             name="sample")
+        q_guess = self._check_q(q_guess, "q_guess")
+        self._sample = sample
+        t = float(sample.t)
+        res, st = self._newton(q_guess, sample, tol, max_iterations)
+        if not res.converged or st is None or res.lu is None:
+            self._raise(res, t)
+        q = res.q
+        qr = self.rocker_angles(q, st.R)
+        lo, hi = self.rocker_limits[:, 0], self.rocker_limits[:, 1]
+        bad = np.nonzero((qr < lo) | (qr > hi))[0]
+        if bad.size:
+            names = [self.robot.corners[int(b)].corner.rocker_joint for b in bad]
+            raise GroundReachError(
+                f"joint(s) {', '.join(names)} beyond their limits to keep the wheels on the "
+                f"ground: {qr[bad]} rad", q=q, rows=names, time=t)
+        J = self._J  # Φ_q at q: the last _jacobian call of the Newton loop
+        vel = self._velocity(J, res.lu, sample)
+        acc = self._acceleration(st, J, res.lu, vel.v, sample)
+        pos = PositionResult(q, True, res.iterations, res.norm, res.history, J.copy())
+        return PaperStep(pos, vel, acc, qr)
+
     def solve_velocity(self, q: np.ndarray, t: float) -> VelocityResult:
         """Φ_q·q̇ = −Φ_t with the DOF rates known (eq. 30): q̇ (102,) and ‖Φ_q q̇ + Φ_t‖∞.
 
@@ -1017,8 +1114,8 @@ class PaperFormulation:
             R = self._rotations(np.asarray(q, float).reshape(NUM_POINTS, 6)[:9, 3:])[0]
         x = self._R1r0[:, :, 0] @ R[0].T  # rest x axis of each rocker, world
         Rr = R[1:5]
-        return np.arctan2(np.einsum("ki,ki->k", x, Rr[:, :, 2]),
-                          np.einsum("ki,ki->k", x, Rr[:, :, 0]))
+        c = np.einsum("ki,kij->kj", x, Rr)  # x·(columns of R_r)
+        return np.arctan2(c[:, 2], c[:, 0])
 
 
 # ----------------------------------------------------------------------------------------------
@@ -1036,9 +1133,11 @@ def simulate_paper(
 ) -> Trajectory:
     """Direct kinematics with the paper's 102-variable formulation at every time of ``times``.
 
-    At each time: the position problem by Newton–Raphson on the reduced 100 × 100 system,
-    warm-started from q + q̇·Δt + ½q̈·Δt² of the previous configuration (the DOF set to the inputs),
-    then the velocity and acceleration problems with the same LU factors. The loop is
+    At each time (:meth:`PaperFormulation.solve`): the position problem by Newton–Raphson on the
+    reduced 100 × 100 system (solved with points 10–17 eliminated, 52 × 52), warm-started from
+    q + q̇·Δt + ½q̈·Δt² of the previous configuration (the DOF set to the inputs), then the
+    velocity and acceleration problems with the LU factors of the converged configuration. The
+    motion is sampled per chunk (:meth:`~robotnik_pin.modes.PathMotion.sample_grid`). The loop is
     :func:`simulate_paper_to` with one in-memory collector.
 
     Args:
@@ -1097,33 +1196,27 @@ def simulate_paper_to(
         times = rec.times
         pf = PaperFormulation(robot, motion)
         N = times.size
-        lo, hi = pf.rocker_limits[:, 0], pf.rocker_limits[:, 1]
+        grid: MotionGrid | None = None
+        grid_start = grid_end = 0
         for k in range(N):
             t = float(times[k])
-            sm = motion.sample(t)
-            pf._sample = sm
+            if k >= grid_end:  # the motion sampled per chunk (row k = motion.sample(t) to the bit)
+                grid_start, grid_end = k, min(k + rec.chunk_size, N)
+                grid = motion.sample_grid(times[grid_start:grid_end])
+            if grid is not None and k - grid_start < grid.valid:
+                sm = grid.row(k - grid_start)
+            else:  # where the grid stops: the per-time sample, for its error
+                sm = motion.sample(t)
             if k == 0:
                 guess = pf.initial_guess(t)
             else:
                 dt = rec.step(k)
                 q0, v0, a0 = rec.previous()
                 guess = q0 + v0 * dt + (0.5 * dt * dt) * a0
-            pos, st = pf._newton(guess, sm, tol, 40 if k == 0 else 25)
-            if not pos.converged or st is None or pos.lu is None:
-                pf._raise(pos, t)
-            q = pos.q
-            qr = pf.rocker_angles(q, st.R)
-            bad = np.nonzero((qr < lo) | (qr > hi))[0]
-            if bad.size:
-                names = [robot.corners[int(b)].corner.rocker_joint for b in bad]
-                raise GroundReachError(
-                    f"joint(s) {', '.join(names)} beyond their limits to keep the wheels on the "
-                    f"ground: {qr[bad]} rad", q=q, rows=names, time=t)
-            J = pf._J
-            vel = pf._velocity(J, pos.lu, sm)
-            acc = pf._acceleration(st, J, pos.lu, vel.v, sm)
-            rec.record(k, q, vel.v, acc.a, iterations=pos.iterations, residual=pos.norm,
-                       velocity_residual=vel.residual_norm,
+            step = pf.solve(guess, sm, tol=tol, max_iterations=40 if k == 0 else 25)
+            pos, vel, acc = step.position, step.velocity, step.acceleration
+            rec.record(k, pos.q, vel.v, acc.a, iterations=pos.iterations,
+                       residual=pos.residual_norm, velocity_residual=vel.residual_norm,
                        acceleration_residual=acc.residual_norm, sample=sm, history=pos.history)
             if progress is not None:
                 progress(k + 1, N)

@@ -192,6 +192,48 @@ def test_jacobian_against_finite_differences(robot, name, seed):
     assert np.count_nonzero(J) > 300  # not a trivially sparse/zero Jacobian
 
 
+SOLVE_REL_TOL = 1e-12  # elimination of points 10..17 against the dense 100 × 100 solve
+
+
+@pytest.mark.parametrize("name", ["C", "clothoid"])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_elimination_solve_matches_dense_solve(robot, name, seed):
+    """The 52 × 52 solve with points 10..17 eliminated gives the solution of the full reduced
+    100 × 100 system (numpy.linalg.solve), for right-hand sides nonzero in every row."""
+    pf = PaperFormulation(robot, motion_for(name, robot.params))
+    t = 0.6
+    q = _near_solution(pf, t, seed)
+    J = pf.jacobian(q, t)
+    dof, dep = list(DOF_INDICES), [i for i in range(NUM_VARIABLES) if i not in DOF_INDICES]
+    rng = np.random.default_rng(10 + seed)
+    b, known = rng.standard_normal(NUM_EQUATIONS), rng.standard_normal(2)
+    truth = np.empty(NUM_VARIABLES)
+    truth[dof] = known
+    truth[dep] = np.linalg.solve(J[:, dep], b - J[:, dof] @ known)
+    lu, rcond = pf._factor(J, check=True)
+    assert lu is not None and rcond > 1e-8
+    x = pf._reduced_solve(J, lu, b, known)
+    err = np.max(np.abs(x - truth))
+    print(f"{name} seed {seed}: max |x − dense| = {err:.2e} (|x| ≤ {np.max(np.abs(truth)):.2e})")
+    assert err <= SOLVE_REL_TOL * max(1.0, np.max(np.abs(truth)))
+    assert np.max(np.abs(J @ x - b)) <= SOLVE_REL_TOL * max(1.0, np.max(np.abs(b)))
+
+
+def test_solve_velocity_matches_dense_solve(robot):
+    """solve_velocity (elimination) against numpy.linalg.solve of eq. 30 with the full Φ_q."""
+    pf = PaperFormulation(robot, motion_for("C", robot.params))
+    t = 0.6
+    q = pf.solve_position(pf.initial_guess(t), t, max_iterations=40, raise_on_failure=True).q
+    J = pf.jacobian(q, t)
+    dof, dep = list(DOF_INDICES), [i for i in range(NUM_VARIABLES) if i not in DOF_INDICES]
+    rates = pf.dof(t)[1]
+    truth = np.empty(NUM_VARIABLES)
+    truth[dof] = rates
+    truth[dep] = np.linalg.solve(J[:, dep], -pf.phi_t(q, t) - J[:, dof] @ rates)
+    v = pf.solve_velocity(q, t).v
+    assert np.max(np.abs(v - truth)) <= SOLVE_REL_TOL * max(1.0, np.max(np.abs(truth)))
+
+
 def test_phi_t_against_finite_differences(robot):
     pf = PaperFormulation(robot, clothoid_motion(robot.params))
     t, h = 0.6, 1e-5
@@ -354,6 +396,34 @@ def test_newton_converges_quadratically(robot, solved):
     assert len(steps) >= 2
     for ek, ek1 in steps:
         assert ek1 <= 10.0 * ek * ek, (ek, ek1)
+
+
+def test_solve_step_satisfies_the_three_problems(robot, solved):
+    """PaperFormulation.solve from a perturbed guess: Φ = 0, Φ_q·q̇ + Φ_t = 0 and Φ_q·q̈ = γ,
+    each checked with the public Φ, Φ_q, Φ_t and γ at the result; the DOF are the inputs, and
+    the points are where the Pinocchio formulation puts them (1e-9)."""
+    motion, tr, pino = solved["C"]
+    pf = PaperFormulation(robot, motion)
+    k = 40
+    t = float(tr.t[k])
+    guess = tr.q[k] + 1e-4 * np.random.default_rng(3).standard_normal(NUM_VARIABLES)
+    step = pf.solve(guess, motion.sample(t))
+    q, v, a = step.position.q, step.velocity.v, step.acceleration.a
+    J = pf.jacobian(q, t)
+    assert step.position.converged and step.position.iterations >= 1
+    assert np.max(np.abs(pf.residual(q, t))) <= 1e-11
+    assert np.max(np.abs(J @ v + pf.phi_t(q, t))) <= 1e-11
+    assert np.max(np.abs(J @ a - pf.gamma(q, v, t))) <= 1e-10
+    np.testing.assert_array_equal(step.position.jacobian, J)
+    np.testing.assert_allclose(pf.dof(t), [q[list(DOF_INDICES)], v[list(DOF_INDICES)],
+                                           a[list(DOF_INDICES)]], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(q.reshape(17, 6)[:, :3], pino.table[k, 0, :, :3], rtol=0,
+                               atol=AGREE_TOL)
+    assert step.rocker_angles.shape == (4,)
+    with pytest.raises(InputError):
+        pf.solve(guess, t)
+    with pytest.raises(InputError):
+        pf.solve(guess[:-1], motion.sample(t))
 
 
 # ------------------------------------------------------------------------------------------------
