@@ -173,6 +173,8 @@ def _case_d(params: RobotParameters, duration: float | None) -> CaseSpec:
     modes = ", ".join(dict.fromkeys(sc.modes))
     title = (f"Case D: generic driving, {len(sc.sections)} sections (lines, arcs, clothoids), "
              f"{sc.length:.4g} m in {full:.4g} s")
+    if duration < full * (1.0 - 1e-12):
+        title += f"; its first {duration:.4g} s"
     return CaseSpec("D", sc.motion(params), modes, title, duration, sc)
 
 

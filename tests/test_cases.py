@@ -9,7 +9,7 @@ import pytest
 import yourdfpy
 from scipy.optimize import minimize_scalar
 
-from robotnik_pin.cases import K_A, K_B
+from robotnik_pin.cases import K_A, K_B, case_motion
 from robotnik_pin.points import COORDINATES, NUM_POINTS
 
 REPO_URDF = Path(__file__).resolve().parents[1] / "urdf" / "robotnik.urdf"
@@ -206,3 +206,11 @@ def test_point_placements_match_the_frames_and_the_table(robot, solved_cases):
         np.testing.assert_allclose(places[i].translation, tr.table[k, 0, i - 1, :3], atol=1e-12)
     np.testing.assert_allclose(places[10].rotation, places[6].rotation, atol=1e-15)
     np.testing.assert_allclose(places[14].rotation, np.eye(3), atol=0)
+
+
+def test_case_d_title_says_when_the_run_is_shortened(robot):
+    """A shortened case D (the report's --quick: 8 s) says so in its title; the full run does not."""
+    full = case_motion("D", robot.params)
+    short = case_motion("D", robot.params, duration=8.0)
+    assert full.title.endswith("in 19.9 s") and "first" not in full.title
+    assert short.title == full.title + "; its first 8 s"
