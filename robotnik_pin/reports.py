@@ -66,7 +66,7 @@ def notebook_paths(names: Sequence[str] = NOTEBOOKS) -> list[Path]:
 def _execute(path: Path, workdir: Path, quick: bool, timeout: int):
     import nbformat
     from nbclient import NotebookClient
-    from nbclient.exceptions import CellExecutionError
+    from nbclient.exceptions import CellExecutionError, DeadKernelError
     from traitlets.config import Config
 
     nb = nbformat.read(path, as_version=4)
@@ -80,8 +80,18 @@ def _execute(path: Path, workdir: Path, quick: bool, timeout: int):
     config = Config({"KernelManager": {"transport": "ipc", "ip": os.path.join(sockets, "k")}})
     client = NotebookClient(nb, timeout=timeout, kernel_name="python3", config=config,
                             resources={"metadata": {"path": str(workdir)}})
+    # The kernel process's own stderr (not the cells' output, which comes over IOPub) goes to a
+    # log beside its sockets: libzmq's occasional shutdown noise ("Assertion failed: pfd.revents
+    # & POLLIN") stays off the user's terminal, and a kernel that dies is reported with its log.
+    log_path = Path(sockets) / "kernel-stderr.log"
+    log = open(log_path, "wb")  # closed in the finally clause
     try:
-        client.execute()
+        client.execute(stderr=log)
+    except DeadKernelError as exc:
+        log.flush()
+        tail = log_path.read_text(errors="replace").strip().splitlines()[-5:]
+        raise ReportError(f"the kernel died ({exc}); its last words: {' | '.join(tail) or '—'}",
+                          notebook=path.stem) from exc
     except CellExecutionError as exc:
         cell = next((i + 1 for i, c in enumerate(nb.cells) if c.get("cell_type") == "code"
                      and any(o.get("output_type") == "error" for o in c.get("outputs", []))),
@@ -91,6 +101,7 @@ def _execute(path: Path, workdir: Path, quick: bool, timeout: int):
         raise ReportError(f"{last[-1] if last else repr(exc)} (in `{source}`)",
                           notebook=path.stem, cell=cell) from exc
     finally:
+        log.close()
         shutil.rmtree(sockets, ignore_errors=True)
         for k, v in env_backup.items():
             if v is None:

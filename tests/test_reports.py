@@ -616,3 +616,25 @@ def test_failing_notebook_leaves_the_report_as_it_was(tmp_path):
     assert good.read_text() == "the good report"
     assert [p.name for p in out.iterdir()] == ["index.html"]
     assert not list(tmp_path.glob(".reports-staging-*"))
+
+
+def test_the_kernel_process_stderr_stays_off_the_terminal(tmp_path, capfd):
+    """What the kernel process writes to its own fd 2 (libzmq's shutdown noise, say) goes to the
+    kernel's log, not to the user's stderr; the cells' outputs still reach the notebook."""
+    nb_path = _tiny_notebook(tmp_path / "noisy.ipynb",
+                             "import os\nos.write(2, b'LOW-LEVEL' + b' NOISE\\n')\nprint('cell output')")
+    build_report(tmp_path / "out", notebooks=[nb_path], progress=False)
+    assert capfd.readouterr().err == ""
+    page = (tmp_path / "out" / "noisy.html").read_text()
+    assert "cell output" in page and "LOW-LEVEL NOISE" not in page
+
+
+def test_a_dead_kernel_is_reported_with_its_last_words(tmp_path):
+    """A kernel that dies mid-notebook gives ReportError naming the notebook and the kernel's own
+    last stderr lines, and the report folder is not created."""
+    nb_path = _tiny_notebook(tmp_path / "dies.ipynb",
+                             "import os\nos.write(2, b'famous last' + b' words\\n')\nos._exit(3)")
+    with pytest.raises(ReportError, match="dies") as err:
+        build_report(tmp_path / "out", notebooks=[nb_path], progress=False)
+    assert "kernel died" in str(err.value) and "famous last words" in str(err.value)
+    assert not (tmp_path / "out").exists()
