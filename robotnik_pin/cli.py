@@ -115,11 +115,10 @@ def _output_folder(path: Path, files: Sequence[str], option: str = "--out") -> I
 
 
 def _check_parquet(args: argparse.Namespace) -> None:
-    import importlib.util
+    from .outputs import require_pyarrow
 
-    if args.parquet and importlib.util.find_spec("pyarrow") is None:
-        raise RobotnikError("--parquet: Parquet output needs pyarrow: "
-                            "pip install 'robotnik_pin[parquet]'")
+    if args.parquet:
+        require_pyarrow("--parquet")
 
 
 def _positive(text: str) -> float:

@@ -46,6 +46,7 @@ __all__ = [
     "ParquetSink",
     "RunResult",
     "StreamSolver",
+    "require_pyarrow",
     "run_to_files",
     "write_csv",
     "write_parquet",
@@ -56,12 +57,21 @@ __all__ = [
 CSV_FLOAT_FORMAT = "%.17g"
 
 
-def _require_pyarrow() -> None:
-    try:
-        import pyarrow  # noqa: F401
-    except ImportError as exc:
-        raise RobotnikError("Parquet output needs pyarrow: pip install 'robotnik_pin[parquet]'"
-                            ) from exc
+def require_pyarrow(option: str | None = None) -> None:
+    """Refuse Parquet output when pyarrow is missing (checked before any solve).
+
+    Args:
+        option: The option that asked for Parquet (e.g. ``"--parquet"``), named in the error.
+
+    Raises:
+        RobotnikError: pyarrow is not installed (``pip install 'robotnik_pin[parquet]'``).
+    """
+    import importlib.util
+
+    if importlib.util.find_spec("pyarrow") is None:
+        prefix = f"{option}: " if option else ""
+        raise RobotnikError(f"{prefix}Parquet output needs pyarrow: "
+                            "pip install 'robotnik_pin[parquet]'")
 
 
 def write_csv(traj: Trajectory, path: str | Path) -> Path:
@@ -78,7 +88,7 @@ def write_parquet(traj: Trajectory, path: str | Path) -> Path:
     Raises:
         RobotnikError: pyarrow is not installed (``pip install 'robotnik_pin[parquet]'``).
     """
-    _require_pyarrow()
+    require_pyarrow()
     frame = traj.to_csv_frame()
     with atomic_path(path) as tmp:
         frame.to_parquet(tmp, index=False, engine="pyarrow")
@@ -145,7 +155,7 @@ class ParquetSink:
     """
 
     def __init__(self, path: str | Path) -> None:
-        _require_pyarrow()
+        require_pyarrow()
         self.path = Path(path)
         self._writer: Any = None
 
@@ -253,7 +263,7 @@ def run_to_files(
         ModeError, SolverError subclasses: from the solver (nothing is written then).
     """
     if parquet:
-        _require_pyarrow()
+        require_pyarrow()
     summary = RunningSummary()
     decimated = TrajectoryCollector(plot_points, history=False)
     with OutputGroup(out) as group:
@@ -313,7 +323,7 @@ def write_trajectory_outputs(
         The written paths: CSV, PNG, path PNG, Parquet, extra files.
     """
     if parquet:
-        _require_pyarrow()
+        require_pyarrow()
     figures = [(f"{stem}.png", case_figure(traj, title, panel))]
     if path is not None:
         figures.append((f"{stem}_path.png", path_figure(traj, path, title)))
