@@ -1,6 +1,6 @@
 """Time the direct kinematics of the paper's cases: µs per configuration.
 
-"µs per configuration" is the one figure of :mod:`robotnik_pin.timing` (the report's index, case
+"µs per configuration" is the one figure of :mod:`robotnik_pin.views.timing` (the report's index, case
 pages and paper page quote the same): the wall time of one ``simulate`` call (position by Newton,
 velocity, acceleration and the 17-point table at every instant) divided by the number of
 configurations, median of ``--runs`` calls in the same process, without model loading, file
@@ -22,11 +22,11 @@ import time
 
 import pinocchio as pin
 
-from robotnik_pin.cases import case_motion
-from robotnik_pin.model import load_robot
-from robotnik_pin.paper_formulation import simulate_paper
-from robotnik_pin.timing import DEFINITION, time_simulation
-from robotnik_pin.trajectory import simulate, time_grid
+from robotnik_pin.core.trajectory import simulate, time_grid
+from robotnik_pin.paper.cases import case_motion
+from robotnik_pin.paper.formulation import simulate_paper
+from robotnik_pin.robot.model import load_robot
+from robotnik_pin.views.timing import DEFINITION, time_simulation
 
 
 def _baseline_us(robot, repeats: int = 20000) -> float:

@@ -3,7 +3,7 @@
 Runs one of the paper's cases (default case C, the circle, at dt = 10⁻³ s: 10⁶ configurations are
 1000 s of driving, 660 m and 330 laps, far past the 117 m at which the old absolute Newton
 tolerance stopped every run) through
-:func:`robotnik_pin.outputs.run_to_files`, the function the ``case`` and ``run`` commands call:
+:func:`robotnik_pin.views.outputs.run_to_files`, the function the ``case`` and ``run`` commands call:
 the table is streamed in chunks to the chosen sink, the figure is drawn from the decimated copy,
 and the files are staged and committed as the CLI does.
 
@@ -13,7 +13,7 @@ Reports:
   the streamed writes alone;
 - the wall time per configuration written = that whole wall time / number of configurations
   (everything a user waits for per configuration of ``robotnik-pin case``). This is not the
-  project's "µs per configuration" (:mod:`robotnik_pin.timing`: the solve alone, median of
+  project's "µs per configuration" (:mod:`robotnik_pin.views.timing`: the solve alone, median of
   several runs, quoted by ``bench_cases.py`` and the reports); with ``--sink none`` the two
   measure nearly the same work;
 - peak RSS of the process (``resource.getrusage(RUSAGE_SELF).ru_maxrss``), and the RSS before the
@@ -40,10 +40,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from robotnik_pin.cases import case_motion
-from robotnik_pin.model import load_robot
-from robotnik_pin.outputs import StreamSolver, run_to_files
-from robotnik_pin.trajectory import simulate_to, time_grid
+from robotnik_pin.core.trajectory import simulate_to, time_grid
+from robotnik_pin.paper.cases import case_motion
+from robotnik_pin.robot.model import load_robot
+from robotnik_pin.views.outputs import StreamSolver, run_to_files
 
 
 def _peak_rss_mb() -> float:
@@ -84,7 +84,7 @@ def main() -> None:
     times = time_grid((n - 1) * args.dt, args.dt)
     solver: StreamSolver = simulate_to
     if args.formulation == "paper":
-        from robotnik_pin.paper_formulation import simulate_paper_to
+        from robotnik_pin.paper.formulation import simulate_paper_to
 
         solver = simulate_paper_to
     rss0 = _peak_rss_mb()
@@ -104,7 +104,7 @@ def main() -> None:
           f"figures and commit {wall - result.seconds:.1f} s)")
     print(f"  wall time per configuration written {wall / n * 1e6:8.1f} µs  "
           "(whole run_to_files call / N; not the solve-only µs per configuration of "
-          "robotnik_pin.timing)")
+          "robotnik_pin.views.timing)")
     print(f"  peak RSS         {_peak_rss_mb():9.0f} MB  (before the run: {rss0:.0f} MB)")
     for suffix in (".csv", ".parquet"):
         if suffix in sizes:

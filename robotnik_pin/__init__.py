@@ -12,9 +12,9 @@ Quick start::
     wrapper = rp.load_robot_wrapper()   # a pinocchio.RobotWrapper, as example_robot_data.load()
 """
 
-from .cases import case_motion
-from .constraints import ConstraintSet, standard_constraints
-from .exceptions import (
+from robotnik_pin.core.constraints import ConstraintSet, standard_constraints
+from robotnik_pin.core.trajectory import Trajectory, simulate, time_grid
+from robotnik_pin.exceptions import (
     ConvergenceError,
     GroundReachError,
     InputError,
@@ -27,17 +27,17 @@ from .exceptions import (
     SolverError,
     URDFError,
 )
-from .model import RobotModel, load_robot, load_robot_wrapper, robot_from_parameters
-from .modes import MODES, DrivingMode, PathMotion, PolynomialInputs, WheelInputs
-from .motion import SpeedProfile, SpeedSegment, drive
-from .paper_analysis import equation_breakdown
-from .paper_formulation import PaperFormulation, simulate_paper
-from .parameters import RobotParameters, default_parameters, load_parameters
-from .paths import Arc, Clothoid, CompositePath, Line
-from .scenario import Scenario, load_scenario
-from .terrain import FlatTerrain, PlaneTerrain, Terrain
-from .trajectory import Trajectory, simulate, time_grid
-from .urdf_build import build_urdf, shipped_urdf_path
+from robotnik_pin.motion.modes import MODES, DrivingMode, PathMotion, PolynomialInputs, WheelInputs
+from robotnik_pin.motion.paths import Arc, Clothoid, CompositePath, Line
+from robotnik_pin.motion.profiles import SpeedProfile, SpeedSegment, drive
+from robotnik_pin.motion.scenario import Scenario, load_scenario
+from robotnik_pin.paper.analysis import equation_breakdown
+from robotnik_pin.paper.cases import case_motion
+from robotnik_pin.paper.formulation import PaperFormulation, simulate_paper
+from robotnik_pin.robot.model import RobotModel, load_robot, load_robot_wrapper, robot_from_parameters
+from robotnik_pin.robot.parameters import RobotParameters, default_parameters, load_parameters
+from robotnik_pin.robot.urdf_build import build_urdf, shipped_urdf_path
+from robotnik_pin.terrain.planes import FlatTerrain, PlaneTerrain, Terrain
 
 __version__ = "0.1.0"
 

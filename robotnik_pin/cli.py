@@ -15,7 +15,7 @@ Subcommands:
 - ``modes`` — list the paper's driving modes, sorted by code, and which are implemented.
 
 ``case`` and ``run`` take ``--max-configurations N`` (the run size limit,
-:mod:`robotnik_pin.limits`) and ``--quiet``; ``case``, ``run`` and ``report`` show a progress bar
+:mod:`robotnik_pin.util.limits`) and ``--quiet``; ``case``, ``run`` and ``report`` show a progress bar
 (tqdm, on stderr) when stderr is a terminal, unless ``--quiet``.
 
 Every bad input ends in one line ``robotnik-pin: error: …`` on stderr naming the option, key or
@@ -37,7 +37,7 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import NoReturn
 
-from .exceptions import OutputError, RobotnikError
+from robotnik_pin.exceptions import OutputError, RobotnikError
 
 __all__ = ["main"]
 
@@ -98,7 +98,7 @@ def _output_folder(path: Path, files: Sequence[str], option: str = "--out") -> I
     The folders this call creates (``path`` and missing parents) are removed again if the block
     fails and they are still empty, so that a failed run leaves nothing behind.
     """
-    from .io import prepare_output_dir
+    from robotnik_pin.util.io import prepare_output_dir
 
     created = []
     for folder in (path, *path.parents):
@@ -115,16 +115,16 @@ def _output_folder(path: Path, files: Sequence[str], option: str = "--out") -> I
 
 
 def _check_parquet(args: argparse.Namespace) -> None:
-    from .outputs import require_pyarrow
+    from robotnik_pin.views.outputs import require_pyarrow
 
     if args.parquet:
         require_pyarrow("--parquet")
 
 
 def _positive(text: str) -> float:
-    """An option's positive finite number (:func:`~robotnik_pin.validation.check_number`); argparse
+    """An option's positive finite number (:func:`~robotnik_pin.util.validation.check_number`); argparse
     names the option in its error."""
-    from .validation import check_number
+    from robotnik_pin.util.validation import check_number
 
     try:
         value = float(text)
@@ -134,8 +134,8 @@ def _positive(text: str) -> float:
 
 
 def _robot(args: argparse.Namespace, with_geometry: bool = False):
-    from .model import load_robot, robot_from_parameters
-    from .parameters import load_parameters
+    from robotnik_pin.robot.model import load_robot, robot_from_parameters
+    from robotnik_pin.robot.parameters import load_parameters
 
     if getattr(args, "parameters", None) is not None:
         return robot_from_parameters(load_parameters(args.parameters),
@@ -144,7 +144,7 @@ def _robot(args: argparse.Namespace, with_geometry: bool = False):
 
 
 def _case_times(spec, args: argparse.Namespace):
-    from .trajectory import time_grid
+    from robotnik_pin.core.trajectory import time_grid
 
     limit = getattr(args, "max_configurations", None)
     if spec.name == "D":
@@ -162,7 +162,7 @@ def _output_names(stem: str, *, path_png: bool, parquet: bool) -> list[str]:
 
 
 def _plan(motion):
-    from .scenario import plan_view
+    from robotnik_pin.motion.scenario import plan_view
 
     return plan_view(motion)
 
@@ -178,9 +178,9 @@ def _print_result(headline: str, modes: str, summary: Mapping[str, float],
 
 
 def _cmd_case(args: argparse.Namespace) -> int:
-    from .cases import case_motion
-    from .outputs import StreamSolver, run_to_files
-    from .trajectory import simulate_to
+    from robotnik_pin.core.trajectory import simulate_to
+    from robotnik_pin.paper.cases import case_motion
+    from robotnik_pin.views.outputs import StreamSolver, run_to_files
 
     _check_parquet(args)
     robot = _robot(args)
@@ -190,7 +190,7 @@ def _cmd_case(args: argparse.Namespace) -> int:
     stem = f"case_{spec.name}"
     solver: StreamSolver = simulate_to
     if args.formulation == "paper":
-        from .paper_formulation import simulate_paper_to
+        from robotnik_pin.paper.formulation import simulate_paper_to
 
         solver = simulate_paper_to
     plan = _plan(spec.motion) if spec.name == "D" else None
@@ -206,10 +206,10 @@ def _cmd_case(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .outputs import run_to_files
-    from .parameters import load_parameters
-    from .scenario import load_scenario
-    from .trajectory import simulate_to
+    from robotnik_pin.core.trajectory import simulate_to
+    from robotnik_pin.motion.scenario import load_scenario
+    from robotnik_pin.robot.parameters import load_parameters
+    from robotnik_pin.views.outputs import run_to_files
 
     _check_parquet(args)
     sc = load_scenario(args.scenario)
@@ -230,11 +230,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
-    from .cases import case_motion
-    from .trajectory import simulate
+    from robotnik_pin.core.trajectory import simulate
+    from robotnik_pin.paper.cases import case_motion
 
     try:
-        from .viz import view_trajectory
+        from robotnik_pin.views.viz import view_trajectory
     except ImportError as exc:
         print(f"robotnik-pin: error: {exc}", file=sys.stderr)
         return 2
@@ -257,8 +257,8 @@ def _cmd_view(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from .io import prepare_output_dir
-    from .reports import build_report
+    from robotnik_pin.util.io import prepare_output_dir
+    from robotnik_pin.views.reports import build_report
 
     prepare_output_dir(args.out, option="--out")  # before executing any notebook
     index = build_report(args.out, quick=args.quick, progress=False if args.quiet else None)
@@ -269,9 +269,9 @@ def _cmd_report(args: argparse.Namespace) -> int:
 def _cmd_equations(args: argparse.Namespace) -> int:
     import json
 
-    from .cases import mode_example
-    from .paper_analysis import equation_breakdown
-    from .paper_formulation import VARIABLE_NAMES
+    from robotnik_pin.paper.analysis import equation_breakdown
+    from robotnik_pin.paper.cases import mode_example
+    from robotnik_pin.paper.formulation import VARIABLE_NAMES
 
     robot = _robot(args)
     motion = mode_example(args.mode, robot.params)
@@ -301,9 +301,9 @@ def _cmd_equations(args: argparse.Namespace) -> int:
 
 
 def _cmd_urdf(args: argparse.Namespace) -> int:
-    from .io import atomic_write_text, prepare_output_dir
-    from .parameters import load_parameters
-    from .urdf_build import build_urdf, shipped_urdf_path
+    from robotnik_pin.robot.parameters import load_parameters
+    from robotnik_pin.robot.urdf_build import build_urdf, shipped_urdf_path
+    from robotnik_pin.util.io import atomic_write_text, prepare_output_dir
 
     if args.update_shipped and (args.output is not None or args.parameters is not None):
         raise RobotnikError("--update-shipped regenerates the shipped URDF from the shipped "
@@ -325,7 +325,7 @@ def _cmd_urdf(args: argparse.Namespace) -> int:
 
 
 def _cmd_modes(args: argparse.Namespace) -> int:
-    from .modes import MODES
+    from robotnik_pin.motion.modes import MODES
 
     for m in sorted(MODES, key=lambda m: m.code):
         flag = "implemented" if m.implemented else "not implemented"
@@ -335,7 +335,7 @@ def _cmd_modes(args: argparse.Namespace) -> int:
 
 
 def _run_options(p: argparse.ArgumentParser) -> None:
-    from .limits import DEFAULT_MAX_CONFIGURATIONS
+    from robotnik_pin.util.limits import DEFAULT_MAX_CONFIGURATIONS
 
     p.add_argument("--max-configurations", type=_max_configurations, default=None, metavar="N",
                    help="size limit of the run, in configurations (default "

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from robotnik_pin.cases import case_motion
-from robotnik_pin.model import load_robot
-from robotnik_pin.trajectory import simulate, time_grid
+from robotnik_pin.core.trajectory import simulate, time_grid
+from robotnik_pin.paper.cases import case_motion
+from robotnik_pin.robot.model import load_robot
 
 
 @pytest.fixture(scope="session")

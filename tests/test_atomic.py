@@ -19,10 +19,11 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-import robotnik_pin.outputs as outputs
-from robotnik_pin.cases import case_motion
+import robotnik_pin.views.outputs as outputs
+from robotnik_pin.core.trajectory import simulate, simulate_to, time_grid
 from robotnik_pin.exceptions import OutputError
-from robotnik_pin.io import (
+from robotnik_pin.paper.cases import case_motion
+from robotnik_pin.util.io import (
     COMMIT_MARKER,
     STAGE_PREFIX,
     OutputGroup,
@@ -30,8 +31,7 @@ from robotnik_pin.io import (
     atomic_write_text,
     clean_stale,
 )
-from robotnik_pin.outputs import CsvSink, run_to_files, write_trajectory_outputs
-from robotnik_pin.trajectory import simulate, simulate_to, time_grid
+from robotnik_pin.views.outputs import CsvSink, run_to_files, write_trajectory_outputs
 
 CLI = Path(sys.executable).with_name("robotnik-pin")
 OLD = {"case_C.csv": b"t,x_1\n0,1\n", "case_C.png": b"\x89PNG old figure"}

@@ -9,8 +9,8 @@ import pytest
 import yourdfpy
 from scipy.optimize import minimize_scalar
 
-from robotnik_pin.cases import K_A, K_B, case_motion
-from robotnik_pin.points import COORDINATES, NUM_POINTS
+from robotnik_pin.paper.cases import K_A, K_B, case_motion
+from robotnik_pin.robot.points import COORDINATES, NUM_POINTS
 
 REPO_URDF = Path(__file__).resolve().parents[1] / "urdf" / "robotnik.urdf"
 TOL = 1e-10
@@ -96,8 +96,8 @@ def test_residuals_and_contacts(solved_cases, case):
 
 @pytest.fixture(scope="module")
 def case_d(robot):
-    from robotnik_pin.cases import case_motion
-    from robotnik_pin.trajectory import simulate
+    from robotnik_pin.core.trajectory import simulate
+    from robotnik_pin.paper.cases import case_motion
 
     spec = case_motion("D", robot.params)
     return spec, simulate(robot, spec.motion, spec.times(0.01), name="case_D")
@@ -109,7 +109,7 @@ def test_every_wheel_touches_the_ground_per_yourdfpy(solved_cases, case_d, case)
     _, tr = case_d if case == "D" else solved_cases[case]
     urdf = yourdfpy.URDF.load(str(REPO_URDF), load_meshes=False)
     R = 0.11
-    from robotnik_pin.model import load_robot
+    from robotnik_pin.robot.model import load_robot
 
     robot = load_robot()
     m = robot.model
@@ -177,8 +177,8 @@ def test_angles_are_continuous(solved_cases, case):
 
 
 def test_single_configuration_table_matches_the_trajectory(robot, solved_cases):
-    from robotnik_pin.points import significant_points
-    from robotnik_pin.rotations import wrap_to_pi
+    from robotnik_pin.robot.points import significant_points
+    from robotnik_pin.util.rotations import wrap_to_pi
 
     _, tr = solved_cases["C"]
     k = 437
@@ -191,8 +191,8 @@ def test_single_configuration_table_matches_the_trajectory(robot, solved_cases):
 def test_point_placements_match_the_frames_and_the_table(robot, solved_cases):
     import pinocchio as pin
 
-    from robotnik_pin.model import point_frame_name
-    from robotnik_pin.points import point_placements
+    from robotnik_pin.robot.model import point_frame_name
+    from robotnik_pin.robot.points import point_placements
 
     _, tr = solved_cases["C"]
     k = 250

@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 from robotnik_pin.cli import main
-from robotnik_pin.trajectory import csv_columns
+from robotnik_pin.core.trajectory import csv_columns
 
 
 def test_case_writes_csv_and_png(tmp_path, capsys):
@@ -43,7 +43,7 @@ def test_failed_run_keeps_the_good_files(tmp_path, capsys):
     before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
     # A run that fails in the middle: a roll gain so large that a wheel cannot reach the ground.
     params = tmp_path / "bad.toml"
-    from robotnik_pin.parameters import default_parameters
+    from robotnik_pin.robot.parameters import default_parameters
 
     d = default_parameters().to_dict()
     d["driving"]["roll_gain"] = 3.0
@@ -114,7 +114,7 @@ def test_case_d_writes_the_path_from_above(tmp_path):
 
 
 def test_run_scenario(tmp_path):
-    from robotnik_pin.scenario import example_scenarios
+    from robotnik_pin.motion.scenario import example_scenarios
 
     path = example_scenarios()["s-curve"]
     assert main(["run", str(path), "--out", str(tmp_path)]) == 0
@@ -183,8 +183,8 @@ def _package_files() -> dict[str, bytes]:
 
 def test_urdf_without_output_prints_and_writes_nothing(tmp_path):
     """``urdf -p FILE`` without ``-o`` prints the URDF; the installed package is left alone."""
-    from robotnik_pin.parameters import default_parameters, load_parameters
-    from robotnik_pin.urdf_build import build_urdf
+    from robotnik_pin.robot.parameters import default_parameters, load_parameters
+    from robotnik_pin.robot.urdf_build import build_urdf
 
     d = default_parameters().to_dict()
     d["wheel"]["radius"] = 0.12
@@ -203,8 +203,8 @@ def test_urdf_without_output_prints_and_writes_nothing(tmp_path):
 
 
 def test_urdf_to_a_file_and_update_shipped(tmp_path, monkeypatch, capsys):
-    from robotnik_pin import urdf_build
-    from robotnik_pin.parameters import default_parameters
+    from robotnik_pin.robot import urdf_build
+    from robotnik_pin.robot.parameters import default_parameters
 
     out = tmp_path / "sub" / "my.urdf"
     assert main(["urdf", "-o", str(out)]) == 0

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from robotnik_pin.cli import main
-from robotnik_pin.parameters import default_parameters
+from robotnik_pin.robot.parameters import default_parameters
 
 EXE = Path(sys.executable).parent / "robotnik-pin"
 

@@ -6,11 +6,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from robotnik_pin.cases import case_motion
-from robotnik_pin.constraints import ConstraintSet, standard_constraints
-from robotnik_pin.kinematics import Kinematics
-from robotnik_pin.solvers import solve_position
-from robotnik_pin.trajectory import _initial_guess
+from robotnik_pin.core.constraints import ConstraintSet, standard_constraints
+from robotnik_pin.core.kinematics import Kinematics
+from robotnik_pin.core.solvers import solve_position
+from robotnik_pin.core.trajectory import _initial_guess
+from robotnik_pin.paper.cases import case_motion
 
 GROUPS = ("contact", "rolling", "chassis", "driver")
 
@@ -141,7 +141,7 @@ def test_row_scales_are_the_magnitudes_subtracted(robot):
 def test_plane_gap_second_derivative_against_finite_differences(rng):
     """On a sloping plane, d²gap/dt² = g_B·B̈ + g_a·ä + second_order(Ḃ, ȧ) (the plane's shortcut:
     only the ȧᵀg_aa·ȧ term) matches a central second difference of the gap to 1e-6."""
-    from robotnik_pin.terrain import PlaneTerrain
+    from robotnik_pin.terrain.planes import PlaneTerrain
 
     terrain = PlaneTerrain(normal=(0.1, -0.2, 1.0), point=(0.0, 0.0, 0.05))
     B0, B1, B2 = rng.normal(size=(3, 4, 3))

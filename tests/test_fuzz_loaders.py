@@ -25,11 +25,11 @@ import tomli_w
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from robotnik_pin.core.trajectory import simulate
 from robotnik_pin.exceptions import RobotnikError
-from robotnik_pin.model import robot_from_parameters
-from robotnik_pin.parameters import default_parameters, load_parameters, parameter_ranges
-from robotnik_pin.scenario import example_scenarios, load_scenario
-from robotnik_pin.trajectory import simulate
+from robotnik_pin.motion.scenario import example_scenarios, load_scenario
+from robotnik_pin.robot.model import robot_from_parameters
+from robotnik_pin.robot.parameters import default_parameters, load_parameters, parameter_ranges
 
 SETTINGS = settings(derandomize=True, database=None, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])

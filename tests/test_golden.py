@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from robotnik_pin.cases import case_motion
-from robotnik_pin.scenario import example_scenarios, load_scenario
-from robotnik_pin.trajectory import simulate
+from robotnik_pin.core.trajectory import simulate
+from robotnik_pin.motion.scenario import example_scenarios, load_scenario
+from robotnik_pin.paper.cases import case_motion
 
 GOLDEN = json.loads((Path(__file__).parent / "golden" / "paths.json").read_text())
 

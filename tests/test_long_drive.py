@@ -11,11 +11,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from robotnik_pin.cases import case_motion
 from robotnik_pin.cli import main
-from robotnik_pin.paper_formulation import simulate_paper
-from robotnik_pin.solvers import ROUNDOFF
-from robotnik_pin.trajectory import simulate
+from robotnik_pin.core.solvers import ROUNDOFF
+from robotnik_pin.core.trajectory import simulate
+from robotnik_pin.paper.cases import case_motion
+from robotnik_pin.paper.formulation import simulate_paper
 
 EPS = np.finfo(float).eps
 RC = 2.0  # m, case C's default curve radius

@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from robotnik_pin.cases import case_motion
+from robotnik_pin.core.trajectory import simulate, time_grid
 from robotnik_pin.exceptions import InputError, ModeError
-from robotnik_pin.modes import MODES, DrivingMode, PathMotion, PolynomialInputs, mode_code
-from robotnik_pin.paths import Arc, Line
-from robotnik_pin.trajectory import simulate, time_grid
+from robotnik_pin.motion.modes import MODES, DrivingMode, PathMotion, PolynomialInputs, mode_code
+from robotnik_pin.motion.paths import Arc, Line
+from robotnik_pin.paper.cases import case_motion
 
 
 def test_codes_parse_and_round_trip():
@@ -133,7 +133,7 @@ _SAMPLE_FIELDS = ("s_derivs", "curvature", "wheel_angles", "wheel_rates", "wheel
 
 
 def _shipped_motions(robot):
-    from robotnik_pin.scenario import example_scenarios, load_scenario
+    from robotnik_pin.motion.scenario import example_scenarios, load_scenario
 
     runs = {}
     for c in "ABCD":

@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from robotnik_pin.cases import case_motion
+from robotnik_pin.core.trajectory import simulate
 from robotnik_pin.exceptions import InputError, ModeError, ScenarioError
-from robotnik_pin.modes import PolynomialInputs
-from robotnik_pin.motion import PathInputs, SpeedProfile, SpeedSegment, drive
-from robotnik_pin.paths import CompositePath
-from robotnik_pin.rotations import matrix_from_angles, omega_from_rates
-from robotnik_pin.trajectory import simulate
+from robotnik_pin.motion.modes import PolynomialInputs
+from robotnik_pin.motion.paths import CompositePath
+from robotnik_pin.motion.profiles import PathInputs, SpeedProfile, SpeedSegment, drive
+from robotnik_pin.paper.cases import case_motion
+from robotnik_pin.util.rotations import matrix_from_angles, omega_from_rates
 
 V_CLOTHOID = 0.6  # m/s
 L_C = 2.0  # m, clothoid length

@@ -7,17 +7,17 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from robotnik_pin.cases import case_motion
-from robotnik_pin.outputs import (
+from robotnik_pin.core.trajectory import Trajectory, csv_columns, simulate, simulate_to, time_grid
+from robotnik_pin.motion.scenario import plan_view
+from robotnik_pin.paper.cases import case_motion
+from robotnik_pin.paper.formulation import simulate_paper, simulate_paper_to
+from robotnik_pin.views.outputs import (
     CsvSink,
     ParquetSink,
     run_to_files,
     write_csv,
     write_trajectory_outputs,
 )
-from robotnik_pin.paper_formulation import simulate_paper, simulate_paper_to
-from robotnik_pin.scenario import plan_view
-from robotnik_pin.trajectory import Trajectory, csv_columns, simulate, simulate_to, time_grid
 
 
 @pytest.fixture(scope="module")

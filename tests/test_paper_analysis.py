@@ -1,4 +1,4 @@
-"""Tests of the rank analysis and the system as printed (robotnik_pin.paper_analysis).
+"""Tests of the rank analysis and the system as printed (robotnik_pin.paper.analysis).
 
 Independent checks: the counts and rank of the consistent system against the paper's 40/24/16/16/4
 layout and its two DOF; the variable names against the CSV's position columns; the analytic Φ_q of
@@ -12,23 +12,23 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from robotnik_pin.cases import case_motion
+from robotnik_pin.core.trajectory import csv_columns
 from robotnik_pin.exceptions import InputError, ModeError
-from robotnik_pin.modes import PathMotion, PolynomialInputs
-from robotnik_pin.paper_analysis import (
+from robotnik_pin.motion.modes import PathMotion, PolynomialInputs
+from robotnik_pin.motion.paths import Line
+from robotnik_pin.paper.analysis import (
     equation_breakdown,
     printed_row_names,
     printed_variant,
     printed_variant_analysis,
 )
-from robotnik_pin.paper_formulation import (
+from robotnik_pin.paper.cases import case_motion
+from robotnik_pin.paper.formulation import (
     NUM_EQUATIONS,
     NUM_VARIABLES,
     ROW_NAMES,
     PaperFormulation,
 )
-from robotnik_pin.paths import Line
-from robotnik_pin.trajectory import csv_columns
 
 DURATION = 1.0  # s
 FD_REL_TOL = 1e-7  # |analytic − FD| ≤ 1e-7 · max(1, |analytic|max)

@@ -1,4 +1,4 @@
-"""Tests of the paper's 102-variable formulation (robotnik_pin.paper_formulation).
+"""Tests of the paper's 102-variable formulation (robotnik_pin.paper.formulation).
 
 Independent checks: the analytic Φ_q, Φ_t and Φ̇_q·q̇ against central finite differences of Φ and
 Φ_q; the solved trajectories against the Pinocchio formulation (a different set of coordinates,
@@ -13,11 +13,12 @@ import numpy as np
 import pytest
 from numpy.polynomial import Polynomial
 
-from robotnik_pin.cases import case_motion
+from robotnik_pin.core.trajectory import csv_columns, simulate, time_grid
 from robotnik_pin.exceptions import ConvergenceError, GroundReachError, InputError, ModeError
-from robotnik_pin.model import load_robot
-from robotnik_pin.modes import PathMotion, PolynomialInputs
-from robotnik_pin.paper_formulation import (
+from robotnik_pin.motion.modes import PathMotion, PolynomialInputs
+from robotnik_pin.motion.paths import Clothoid, Line
+from robotnik_pin.paper.cases import case_motion
+from robotnik_pin.paper.formulation import (
     DOF_INDICES,
     GROUPS,
     NUM_EQUATIONS,
@@ -29,8 +30,7 @@ from robotnik_pin.paper_formulation import (
     variable_index,
     variable_names,
 )
-from robotnik_pin.paths import Clothoid, Line
-from robotnik_pin.trajectory import csv_columns, simulate, time_grid
+from robotnik_pin.robot.model import load_robot
 
 DURATION = 1.0  # s
 DT = 0.01  # s

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from robotnik_pin.exceptions import ParameterError
-from robotnik_pin.parameters import default_parameters, load_parameters, parameter_ranges
+from robotnik_pin.robot.parameters import default_parameters, load_parameters, parameter_ranges
 
 
 def _toml(tmp_path, text):

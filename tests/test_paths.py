@@ -1,4 +1,4 @@
-"""Tests of robotnik_pin.paths against independent truth (ODE integration, closed-form circles)."""
+"""Tests of robotnik_pin.motion.paths against independent truth (ODE integration, closed-form circles)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 from scipy.integrate import quad, solve_ivp
 
 from robotnik_pin.exceptions import InputError, PathError, RobotnikError
-from robotnik_pin.paths import Arc, Clothoid, CompositePath, Line, PathPoint, Section
+from robotnik_pin.motion.paths import Arc, Clothoid, CompositePath, Line, PathPoint, Section
 
 # --------------------------------------------------------------------------------------------------
 # Independent truth

@@ -14,10 +14,10 @@ import pytest
 from matplotlib.lines import Line2D
 from matplotlib.text import Annotation
 
-from robotnik_pin.cases import case_motion
-from robotnik_pin.plots import path_figure, save_figure, section_labels
-from robotnik_pin.scenario import example_scenarios, plan_view
-from robotnik_pin.trajectory import simulate
+from robotnik_pin.core.trajectory import simulate
+from robotnik_pin.motion.scenario import example_scenarios, plan_view
+from robotnik_pin.paper.cases import case_motion
+from robotnik_pin.views.plots import path_figure, save_figure, section_labels
 
 # The driving modes of case D's nine sections, as the comments of data/scenarios/case-d.toml and
 # the paper's Fig. 15 state them.
@@ -129,7 +129,7 @@ def test_limits_are_cropped_to_the_data(figure_d, case_d):
 
 @pytest.mark.parametrize("name", ["figure-eight", "s-curve", "braking-stop"])
 def test_example_scenarios_draw_and_save(robot, name, tmp_path):
-    from robotnik_pin.scenario import load_scenario
+    from robotnik_pin.motion.scenario import load_scenario
 
     sc = load_scenario(example_scenarios()[name])
     traj = simulate(robot, sc.motion(robot.params), sc.times()[::5], name=name)

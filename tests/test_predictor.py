@@ -13,9 +13,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from robotnik_pin.cases import case_motion
-from robotnik_pin.paper_formulation import simulate_paper
-from robotnik_pin.trajectory import simulate, time_grid
+from robotnik_pin.core.trajectory import simulate, time_grid
+from robotnik_pin.paper.cases import case_motion
+from robotnik_pin.paper.formulation import simulate_paper
 
 
 @pytest.mark.parametrize("solver", [simulate, simulate_paper], ids=["pinocchio", "paper"])

@@ -20,7 +20,7 @@ import pandas as pd
 import pytest
 
 from robotnik_pin.cli import main
-from robotnik_pin.scenario import example_scenarios, load_scenario
+from robotnik_pin.motion.scenario import example_scenarios, load_scenario
 
 HERE = Path(__file__).parent / "golden" / "regression"
 MANIFEST = json.loads((HERE / "manifest.json").read_text())

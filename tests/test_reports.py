@@ -30,10 +30,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from robotnik_pin import reporting, timing
 from robotnik_pin.cli import main
-from robotnik_pin.reporting import FILE_LABELS, readable
-from robotnik_pin.reports import KEPT, NOTEBOOKS, ReportError, build_report, notebook_paths
+from robotnik_pin.views import reporting, timing
+from robotnik_pin.views.reporting import FILE_LABELS, readable
+from robotnik_pin.views.reports import KEPT, NOTEBOOKS, ReportError, build_report, notebook_paths
 
 REPO = Path(__file__).resolve().parents[1]
 IN_CLONE = (REPO / ".git").exists() and shutil.which("git") is not None
@@ -575,7 +575,7 @@ def test_killed_build_leaves_the_report_and_the_next_build_cleans_up(tmp_path):
     slow = _tiny_notebook(tmp_path / "slow.ipynb",
                           "from pathlib import Path\nPath('partial.csv').write_text('half')",
                           "import time\ntime.sleep(120)")
-    code = ("from pathlib import Path\nfrom robotnik_pin.reports import build_report\n"
+    code = ("from pathlib import Path\nfrom robotnik_pin.views.reports import build_report\n"
             f"build_report(Path({str(out)!r}), notebooks=[Path({str(slow)!r})], progress=False)")
     proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -6,7 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from robotnik_pin.rotations import (
+from robotnik_pin.util.rotations import (
     angle_rates,
     angles_from_matrix,
     matrix_from_angles,

@@ -10,12 +10,10 @@ from importlib import resources
 import numpy as np
 import pytest
 
-from robotnik_pin import trajectory as trajectory_module
-from robotnik_pin.cases import CASE_D_SCENARIO, case_motion
+from robotnik_pin.core import trajectory as trajectory_module
+from robotnik_pin.core.trajectory import simulate
 from robotnik_pin.exceptions import InputError, ScenarioError
-from robotnik_pin.points import COORDINATES, NUM_POINTS
-from robotnik_pin.rotations import matrix_from_angles
-from robotnik_pin.scenario import (
+from robotnik_pin.motion.scenario import (
     example_scenario,
     example_scenarios,
     load_scenario,
@@ -23,7 +21,9 @@ from robotnik_pin.scenario import (
     run_scenario,
     scenario_from_dict,
 )
-from robotnik_pin.trajectory import simulate
+from robotnik_pin.paper.cases import CASE_D_SCENARIO, case_motion
+from robotnik_pin.robot.points import COORDINATES, NUM_POINTS
+from robotnik_pin.util.rotations import matrix_from_angles
 
 S_CURVE = '''name = "s-curve"
 dt = 0.01                     # s
@@ -564,7 +564,7 @@ def test_run_size_limit_is_checked_with_the_numbers(monkeypatch):
 
 def test_plan_view_of_a_long_section_is_bounded():
     """A 100 km line at 1 cm spacing would be 10⁷ points; a piece holds at most 20 001."""
-    from robotnik_pin.scenario import MAX_PLAN_POINTS
+    from robotnik_pin.motion.scenario import MAX_PLAN_POINTS
 
     sc = scenario_from_dict({"dt": 10.0, "section": [{"kind": "line", "length": 1e5,
                                                       "speed": 20.0}]})
@@ -575,7 +575,7 @@ def test_plan_view_of_a_long_section_is_bounded():
 
 def test_speed_profile_refuses_a_speed_whose_square_underflows():
     """Found by the fuzz test: v = 5e-324 m/s gives v² = 0, once a ZeroDivisionError."""
-    from robotnik_pin.motion import SpeedProfile, SpeedSegment
+    from robotnik_pin.motion.profiles import SpeedProfile, SpeedSegment
 
     assert 5e-324 * 5e-324 == 0.0
     with pytest.raises(ScenarioError, match="too small") as err:

@@ -8,21 +8,21 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from robotnik_pin.cases import case_motion
-from robotnik_pin.constraints import standard_constraints
+from robotnik_pin.core.constraints import standard_constraints
+from robotnik_pin.core.kinematics import Kinematics
+from robotnik_pin.core.solvers import ROUNDOFF, solve_position
+from robotnik_pin.core.trajectory import _initial_guess, simulate, time_grid
 from robotnik_pin.exceptions import (
     ConvergenceError,
     GroundReachError,
     RobotnikError,
     SingularJacobianError,
 )
-from robotnik_pin.kinematics import Kinematics
-from robotnik_pin.model import robot_from_parameters
-from robotnik_pin.modes import PathMotion, PolynomialInputs
-from robotnik_pin.paper_formulation import PaperFormulation
-from robotnik_pin.paths import Line
-from robotnik_pin.solvers import ROUNDOFF, solve_position
-from robotnik_pin.trajectory import _initial_guess, simulate, time_grid
+from robotnik_pin.motion.modes import PathMotion, PolynomialInputs
+from robotnik_pin.motion.paths import Line
+from robotnik_pin.paper.cases import case_motion
+from robotnik_pin.paper.formulation import PaperFormulation
+from robotnik_pin.robot.model import robot_from_parameters
 
 EPS = np.finfo(float).eps
 
@@ -173,7 +173,7 @@ def test_integrate_keeps_the_quaternion_normalised(robot, solved_cases):
 
 
 def test_linear_results_report_convergence(robot):
-    from robotnik_pin.solvers import solve_acceleration, solve_velocity
+    from robotnik_pin.core.solvers import solve_acceleration, solve_velocity
 
     kin, cs, sample = _problem(robot)
     pos = solve_position(kin, cs, sample, _initial_guess(robot, sample))
@@ -182,7 +182,7 @@ def test_linear_results_report_convergence(robot):
     for res in (pos, vel, acc):
         assert res.converged and res.iterations >= 0 and res.residual_norm <= 1e-12
     assert pos.value is pos.q and vel.value is vel.v and acc.value is acc.a
-    from robotnik_pin.solvers import linear_converged
+    from robotnik_pin.core.solvers import linear_converged
 
     assert not linear_converged(float("nan"), np.ones(3))
     assert not linear_converged(1e-6, np.ones(3))
@@ -192,7 +192,7 @@ def test_linear_results_report_convergence(robot):
 def test_one_lu_serves_velocity_and_acceleration(robot):
     """The shared LU factors give v and a that satisfy Φ_q·v = −Φ_t and Φ_q·a = γ to round-off,
     and agree with independent dense solves of the same systems to 1e-12."""
-    from robotnik_pin.solvers import factor_jacobian, solve_acceleration, solve_velocity
+    from robotnik_pin.core.solvers import factor_jacobian, solve_acceleration, solve_velocity
 
     kin, cs, sample = _problem(robot)
     pos = solve_position(kin, cs, sample, _initial_guess(robot, sample))
@@ -210,7 +210,7 @@ def test_one_lu_serves_velocity_and_acceleration(robot):
 
 
 def test_singular_matrix_has_no_lu_factors():
-    from robotnik_pin.solvers import factor_jacobian
+    from robotnik_pin.core.solvers import factor_jacobian
 
     J = np.eye(4)
     J[2] = J[1]  # two equal rows: an exact zero pivot

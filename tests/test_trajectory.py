@@ -13,20 +13,8 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from robotnik_pin.cases import case_motion
-from robotnik_pin.exceptions import InputError
-from robotnik_pin.kinematics import Kinematics
-from robotnik_pin.paper_formulation import simulate_paper
-from robotnik_pin.points import (
-    PointKinematics,
-    contact_point_kinematics,
-    empty_point_kinematics,
-    fill_point_kinematics_from_jacobians,
-    point_kinematics,
-    points_table,
-)
-from robotnik_pin.rotations import AngleUnwrapper, unwrap_angles
-from robotnik_pin.trajectory import (
+from robotnik_pin.core.kinematics import Kinematics
+from robotnik_pin.core.trajectory import (
     RunningSummary,
     Trajectory,
     TrajectoryCollector,
@@ -34,6 +22,18 @@ from robotnik_pin.trajectory import (
     simulate_to,
     time_grid,
 )
+from robotnik_pin.exceptions import InputError
+from robotnik_pin.paper.cases import case_motion
+from robotnik_pin.paper.formulation import simulate_paper
+from robotnik_pin.robot.points import (
+    PointKinematics,
+    contact_point_kinematics,
+    empty_point_kinematics,
+    fill_point_kinematics_from_jacobians,
+    point_kinematics,
+    points_table,
+)
+from robotnik_pin.util.rotations import AngleUnwrapper, unwrap_angles
 
 FIELDS = ("t", "q", "v", "a", "table", "iterations", "residual", "velocity_residual",
           "acceleration_residual", "sections")

@@ -11,9 +11,9 @@ import pytest
 import yourdfpy
 
 from robotnik_pin.exceptions import URDFError
-from robotnik_pin.model import load_robot
-from robotnik_pin.parameters import default_parameters
-from robotnik_pin.urdf_build import WHEEL_ANGLE_LIMIT, build_urdf, shipped_urdf_path
+from robotnik_pin.robot.model import load_robot
+from robotnik_pin.robot.parameters import default_parameters
+from robotnik_pin.robot.urdf_build import WHEEL_ANGLE_LIMIT, build_urdf, shipped_urdf_path
 
 REPO_URDF = Path(__file__).resolve().parents[1] / "urdf" / "robotnik.urdf"
 

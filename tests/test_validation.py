@@ -1,4 +1,4 @@
-"""Tests of the validation rules written once (robotnik_pin.validation).
+"""Tests of the validation rules written once (robotnik_pin.util.validation).
 
 Expectations are written out by hand: the float each accepted value becomes, the message and the
 context of each refused one, the curvature limit 2/a at a = 0.47 m with its 1e-12 slack, and the
@@ -14,7 +14,7 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from robotnik_pin.cases import case_motion
+from robotnik_pin.core.trajectory import time_grid
 from robotnik_pin.exceptions import (
     InputError,
     ModeError,
@@ -22,12 +22,12 @@ from robotnik_pin.exceptions import (
     PathError,
     ScenarioError,
 )
-from robotnik_pin.modes import PathMotion, PolynomialInputs
-from robotnik_pin.parameters import Range, default_parameters
-from robotnik_pin.paths import Arc
-from robotnik_pin.scenario import scenario_from_dict
-from robotnik_pin.trajectory import time_grid
-from robotnik_pin.validation import (
+from robotnik_pin.motion.modes import PathMotion, PolynomialInputs
+from robotnik_pin.motion.paths import Arc
+from robotnik_pin.motion.scenario import scenario_from_dict
+from robotnik_pin.paper.cases import case_motion
+from robotnik_pin.robot.parameters import Range, default_parameters
+from robotnik_pin.util.validation import (
     NUMBER_TYPES,
     REAL_TYPES,
     SCALAR_TYPES,

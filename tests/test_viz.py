@@ -1,4 +1,4 @@
-"""Tests of robotnik_pin.viz: optional import, the scene it builds, the standalone HTML export
+"""Tests of robotnik_pin.views.viz: optional import, the scene it builds, the standalone HTML export
 (checked statically and in a real headless Chromium with the network shut) and the live viewer.
 """
 
@@ -31,10 +31,10 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import robotnik_pin
-from robotnik_pin.cases import case_motion
+from robotnik_pin.core.trajectory import simulate, time_grid
 from robotnik_pin.exceptions import InputError
-from robotnik_pin.model import load_robot
-from robotnik_pin.trajectory import simulate, time_grid
+from robotnik_pin.paper.cases import case_motion
+from robotnik_pin.robot.model import load_robot
 
 HAS_MESHCAT = importlib.util.find_spec("meshcat") is not None
 needs_meshcat = pytest.mark.skipif(not HAS_MESHCAT, reason="meshcat not installed "
@@ -57,15 +57,16 @@ def _run_python(code: str) -> subprocess.CompletedProcess:
 
 def test_core_imports_without_meshcat():
     """Every module but viz imports with meshcat blocked, and none of them loads meshcat."""
-    modules = sorted(m.name for m in pkgutil.iter_modules(robotnik_pin.__path__)
-                     if m.name != "viz")
-    assert {"trajectory", "cases", "model"} <= set(modules)
+    modules = sorted(m.name for m in pkgutil.walk_packages(robotnik_pin.__path__, "robotnik_pin.")
+                     if m.name != "robotnik_pin.views.viz")
+    assert {"robotnik_pin.core.trajectory", "robotnik_pin.paper.cases",
+            "robotnik_pin.robot.model"} <= set(modules)
     code = (
         "import importlib, sys\n"
         "sys.modules['meshcat'] = None  # any `import meshcat` now raises ImportError\n"
         "import robotnik_pin\n"
         f"for name in {modules!r}:\n"
-        "    importlib.import_module('robotnik_pin.' + name)\n"
+        "    importlib.import_module(name)\n"
         "loaded = [m for m in sys.modules if m == 'meshcat' or m.startswith('meshcat.')]\n"
         "assert loaded == ['meshcat'], loaded  # only our blocking stub\n"
         "print('ok')\n"
@@ -75,7 +76,7 @@ def test_core_imports_without_meshcat():
 
 
 def test_core_does_not_import_meshcat_even_when_installed():
-    out = _run_python("import sys, robotnik_pin, robotnik_pin.trajectory, robotnik_pin.cases\n"
+    out = _run_python("import sys, robotnik_pin, robotnik_pin.core.trajectory, robotnik_pin.paper.cases\n"
                       "print(sorted(m for m in sys.modules if m.startswith('meshcat')))")
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"
@@ -83,7 +84,7 @@ def test_core_does_not_import_meshcat_even_when_installed():
 
 def test_viz_without_meshcat_says_how_to_install():
     out = _run_python("import sys\nsys.modules['meshcat'] = None\n"
-                      "try:\n    import robotnik_pin.viz\n"
+                      "try:\n    import robotnik_pin.views.viz\n"
                       "except ImportError as e:\n    print('ImportError:', e)\n")
     assert out.returncode == 0, out.stderr
     assert out.stdout.startswith("ImportError:")
@@ -99,7 +100,7 @@ def test_viz_without_meshcat_says_how_to_install():
 def viz():
     if not HAS_MESHCAT:
         pytest.skip("meshcat not installed (pip install 'robotnik_pin[viz]')")
-    import robotnik_pin.viz as module
+    import robotnik_pin.views.viz as module
 
     return module
 
@@ -256,7 +257,7 @@ def test_animation_keyframes_are_the_kinematics(exported, robot_geom, case_c):
 
 @needs_meshcat
 def test_terrain_is_drawn_where_it_is(viz, robot_geom, case_c):
-    from robotnik_pin.terrain import PlaneTerrain
+    from robotnik_pin.terrain.planes import PlaneTerrain
 
     slope = PlaneTerrain(normal=(-0.1, 0.0, 1.0))
     cmds = viz.scene_commands(robot_geom, case_c, terrain=slope, fps=5, loop=False)

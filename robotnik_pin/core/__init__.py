@@ -1,0 +1,1 @@
+"""The core: kinematics of one configuration, constraint rows, solvers, trajectories."""

@@ -1,0 +1,624 @@
+"""Direct kinematics along a time grid, and the results it returns.
+
+:func:`simulate` solves, at every instant, the position problem (Newton, warm-started from the
+previous configuration advanced by its velocity and acceleration), then the velocity and the
+acceleration problems, and collects a :class:`Trajectory`: arrays t, q, v, a, the per-configuration
+solver reports, and the paper's table of the 17 significant points.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Protocol, cast, runtime_checkable
+
+import numpy as np
+import pandas as pd
+import pinocchio as pin
+
+from robotnik_pin.core.constraints import ConstraintSet, standard_constraints
+from robotnik_pin.core.kinematics import Kinematics
+from robotnik_pin.core.solvers import factor_jacobian, solve_acceleration, solve_position, solve_velocity
+from robotnik_pin.exceptions import GroundReachError, InputError
+from robotnik_pin.motion.modes import MotionGrid, PathMotion
+from robotnik_pin.robot.model import RobotModel
+from robotnik_pin.robot.points import (
+    COORDINATES,
+    NUM_POINTS,
+    PointKinematics,
+    contact_point_kinematics,
+    empty_point_kinematics,
+    fill_point_kinematics_from_jacobians,
+    points_table,
+)
+from robotnik_pin.util.limits import check_run_size
+from robotnik_pin.util.rotations import AngleUnwrapper
+from robotnik_pin.util.validation import REAL_TYPES, check_number, uniform_times
+
+__all__ = [
+    "DEFAULT_CHUNK_SIZE",
+    "DEFAULT_PLOT_POINTS",
+    "RunningSummary",
+    "Trajectory",
+    "TrajectoryCollector",
+    "TrajectoryRecorder",
+    "TrajectorySink",
+    "check_times",
+    "chunk_rows",
+    "csv_columns",
+    "simulate",
+    "simulate_to",
+    "time_grid",
+]
+
+QUANTITIES = ("position", "velocity", "acceleration")
+_PREFIX = {"position": "", "velocity": "d", "acceleration": "dd"}
+_COLUMN_INDEX = {f"{_PREFIX[quantity]}{c}_{i + 1}": (qi, i, ci)
+                 for i in range(NUM_POINTS) for ci, c in enumerate(COORDINATES)
+                 for qi, quantity in enumerate(QUANTITIES)}
+
+
+def csv_columns() -> list[str]:
+    """CSV column names: ``t``, then ``c_i``, ``dc_i``, ``ddc_i`` for points i = 1..17."""
+    cols = ["t"]
+    for i in range(1, NUM_POINTS + 1):
+        for c in COORDINATES:
+            cols += [f"{c}_{i}", f"d{c}_{i}", f"dd{c}_{i}"]
+    return cols
+
+
+def time_grid(duration: float, dt: float, t0: float = 0.0, *,
+              max_configurations: int | None = None) -> np.ndarray:
+    """Times t0, t0 + dt, …, t0 + duration (inclusive: the duration is a whole number of steps).
+
+    The grid is :func:`~robotnik_pin.util.validation.uniform_times` with the inclusive end rule.
+
+    Args:
+        duration: Length of the grid (s).
+        dt: Step (s).
+        t0: First time (s).
+        max_configurations: Size limit of the run (default
+            :data:`~robotnik_pin.util.limits.DEFAULT_MAX_CONFIGURATIONS`).
+
+    Raises:
+        InputError: duration or dt not a positive finite number (named), a duration that is no
+            positive multiple of dt (named ``dt``), or more configurations than the limit
+            (checked before anything is allocated).
+    """
+    duration = check_number(duration, lambda m: InputError(m, name="duration"), types=REAL_TYPES,
+                            positive=True)
+    dt = check_number(dt, lambda m: InputError(m, name="dt"), types=REAL_TYPES, positive=True)
+    return uniform_times(t0, duration, dt, end="inclusive",
+                         error=lambda m: InputError(m, name="dt"),
+                         max_configurations=max_configurations)
+
+
+@dataclass
+class Trajectory:
+    """Solved kinematics on a time grid.
+
+    Attributes:
+        t: (N,) times (s).
+        q: (N, 15) configurations (free-flyer: position, quaternion x y z w; then joints).
+        v: (N, 14) velocities (free-flyer part in the body frame).
+        a: (N, 14) accelerations.
+        table: (N, 3, 17, 6) the paper's table (see :func:`points.points_table`).
+        iterations: (N,) Newton iterations.
+        residual: (N,) ‖Φ‖∞ at the solution.
+        velocity_residual, acceleration_residual: (N,) residuals of the linear solves.
+        modes: (N,) driving-mode code at each instant.
+        sections: (N,) path-section index at each instant.
+        newton_history: residual norms of every Newton iteration, per configuration.
+        name: Label (e.g. ``case_A``).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    table: np.ndarray
+    iterations: np.ndarray
+    residual: np.ndarray
+    velocity_residual: np.ndarray
+    acceleration_residual: np.ndarray
+    modes: np.ndarray
+    sections: np.ndarray
+    newton_history: list[list[float]] = field(default_factory=list, repr=False)
+    name: str = "trajectory"
+
+    @property
+    def dt(self) -> float:
+        """Sampling step (s)."""
+        return float(self.t[1] - self.t[0]) if self.t.size > 1 else 0.0
+
+    def point(self, i: int, quantity: str = "position") -> np.ndarray:
+        """(N, 6) coordinates of point ``i`` (1..17) for ``quantity`` (position/velocity/acc.)."""
+        return self.table[:, QUANTITIES.index(quantity), i - 1]
+
+    def column(self, name: str) -> np.ndarray:
+        """One CSV column by name, e.g. ``"dx_1"`` or ``"theta_6"``."""
+        if name == "t":
+            return self.t
+        qi, i, c = _COLUMN_INDEX[name]
+        return self.table[:, qi, i, c]
+
+    def to_frame(self) -> pd.DataFrame:
+        """The table as a DataFrame, columns MultiIndex (quantity, point, coordinate), index t."""
+        cols = pd.MultiIndex.from_product(
+            [QUANTITIES, range(1, NUM_POINTS + 1), COORDINATES],
+            names=["quantity", "point", "coordinate"])
+        return pd.DataFrame(self.table.reshape(len(self.t), -1), index=pd.Index(self.t, name="t"),
+                            columns=cols)
+
+    def to_csv_frame(self) -> pd.DataFrame:
+        """The flat CSV layout: ``t``, then ``c_i``, ``dc_i``, ``ddc_i`` for i = 1..17."""
+        data = {"t": self.t}
+        for i in range(NUM_POINTS):
+            for ci, c in enumerate(COORDINATES):
+                for qi, quantity in enumerate(QUANTITIES):
+                    data[f"{_PREFIX[quantity]}{c}_{i + 1}"] = self.table[:, qi, i, ci]
+        return pd.DataFrame(data, columns=csv_columns())
+
+    def csv_array(self) -> np.ndarray:
+        """(N, 307) the CSV's numbers in the order of :func:`csv_columns` (a new array)."""
+        n = self.t.size
+        out = np.empty((n, 1 + 3 * NUM_POINTS * len(COORDINATES)))
+        out[:, 0] = self.t
+        # table[k, quantity, point, coordinate] → columns ordered (point, coordinate, quantity)
+        out[:, 1:] = self.table.transpose(0, 2, 3, 1).reshape(n, -1)
+        return out
+
+    def solver_summary(self) -> dict[str, float]:
+        """Max residuals and mean/max Newton iterations."""
+        return {
+            "configurations": int(self.t.size),
+            "max_residual": float(self.residual.max()),
+            "max_velocity_residual": float(self.velocity_residual.max()),
+            "max_acceleration_residual": float(self.acceleration_residual.max()),
+            "mean_iterations": float(self.iterations.mean()),
+            "max_iterations": int(self.iterations.max()),
+        }
+
+
+def check_times(times: np.ndarray) -> np.ndarray:
+    """The time grid as a float array.
+
+    Raises:
+        InputError: not a non-empty 1-D array of finite, strictly increasing times.
+    """
+    times = np.asarray(times, dtype=float)
+    if times.ndim != 1 or times.size < 1 or not np.all(np.isfinite(times)):
+        raise InputError("must be a non-empty 1-D array of finite times", name="times")
+    if times.size > 1 and np.any(np.diff(times) <= 0):
+        raise InputError("must be strictly increasing", name="times")
+    return times
+
+
+#: Configurations per chunk of a streamed run: the memory of the solver loop is this many rows.
+DEFAULT_CHUNK_SIZE = 2048
+#: Largest number of configurations of the decimated copy drawn in the figures (plus the last).
+DEFAULT_PLOT_POINTS = 10_000
+
+
+@runtime_checkable
+class TrajectorySink(Protocol):
+    """Receives a run chunk by chunk (see :class:`TrajectoryRecorder`).
+
+    ``open`` is called once before the first chunk, ``write`` once per chunk in time order (the
+    chunk is a :class:`Trajectory` of consecutive configurations whose arrays are reused buffers,
+    valid only during the call: a sink copies what it keeps), and ``close`` once at the end,
+    also when the run fails.
+    """
+
+    def open(self, times: np.ndarray, name: str) -> None:
+        """Start a run of ``times`` (the whole grid, s) labelled ``name``."""
+
+    def write(self, start: int, chunk: Trajectory) -> None:
+        """Configurations ``start`` … ``start + len(chunk.t) − 1`` of the run."""
+
+    def close(self) -> None:
+        """End of the run (success or failure)."""
+
+
+class TrajectoryCollector:
+    """Sink that keeps the run in memory: all of it, or an evenly spaced subset for figures.
+
+    Args:
+        max_points: ``None`` keeps every configuration (:func:`simulate`'s result). Otherwise at
+            most ``max_points`` evenly spaced configurations, plus the last one: a decimated copy
+            of bounded size, whatever the length of the run.
+        history: Keep the Newton history of the kept configurations.
+        max_memory: Memory limit of a whole run kept in memory (bytes; default
+            :data:`~robotnik_pin.util.limits.DEFAULT_MAX_MEMORY`), checked on ``open`` with
+            :func:`~robotnik_pin.util.limits.check_run_size` before anything is solved.
+    """
+
+    def __init__(self, max_points: int | None = None, *, history: bool = True,
+                 max_memory: float | None = None) -> None:
+        if max_points is not None and max_points < 1:
+            raise InputError(f"must be a positive number, got {max_points}", name="max_points")
+        self.max_points = max_points
+        self.history = history
+        self.max_memory = max_memory
+        self._rows: np.ndarray = np.zeros(0, dtype=int)
+        self._arrays: dict[str, np.ndarray] = {}
+        self._history: list[list[float]] = []
+        self._times: np.ndarray = np.zeros(0)
+        self._name = "trajectory"
+
+    def open(self, times: np.ndarray, name: str) -> None:
+        """Choose the kept configurations of the run.
+
+        Raises:
+            InputError: the whole run kept in memory would exceed ``max_memory``.
+        """
+        n = times.size
+        if self.max_points is None:  # the number of configurations is checked by the grids
+            check_run_size(n, in_memory=True, max_configurations=n, max_memory=self.max_memory,
+                           name="times")
+        if self.max_points is None or n <= self.max_points + 1:
+            self._rows = np.arange(n)
+        else:
+            step = -(-(n - 1) // self.max_points)  # ceil: at most max_points + 1 rows
+            self._rows = np.unique(np.append(np.arange(0, n, step), n - 1))
+        self._times, self._name = times, name
+        self._arrays, self._history = {}, []
+
+    def write(self, start: int, chunk: Trajectory) -> None:
+        """Copy the kept rows of the chunk."""
+        n = chunk.t.size
+        lo, hi = np.searchsorted(self._rows, [start, start + n])
+        dest = slice(int(lo), int(hi))
+        local = self._rows[dest] - start
+        for key in _ARRAY_FIELDS:
+            src = getattr(chunk, key)
+            if key not in self._arrays:
+                self._arrays[key] = np.zeros((self._rows.size, *src.shape[1:]), dtype=src.dtype)
+            self._arrays[key][dest] = src[local]
+        if self.history:
+            self._history.extend(list(chunk.newton_history[int(i)]) for i in local)
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    def trajectory(self) -> Trajectory:
+        """The kept configurations as a :class:`Trajectory`.
+
+        Raises:
+            InputError: no run was recorded.
+        """
+        if not self._arrays:
+            raise InputError("no configuration was recorded", name="trajectory")
+        arr = self._arrays
+        return Trajectory(self._times[self._rows], arr["q"], arr["v"], arr["a"], arr["table"],
+                          arr["iterations"], arr["residual"], arr["velocity_residual"],
+                          arr["acceleration_residual"], arr["modes"], arr["sections"],
+                          self._history, self._name)
+
+
+class RunningSummary:
+    """Sink that keeps only the solver summary of the run (running maxima and sums).
+
+    :meth:`summary` equals :meth:`Trajectory.solver_summary` of the whole run.
+    """
+
+    def __init__(self) -> None:
+        self.open(np.zeros(0), "")
+
+    def open(self, times: np.ndarray, name: str) -> None:
+        """Reset the statistics."""
+        self.configurations = 0
+        self.iteration_sum = 0
+        self.max_iterations = 0
+        self.max_residual = self.max_velocity_residual = self.max_acceleration_residual = -np.inf
+
+    def write(self, start: int, chunk: Trajectory) -> None:
+        """Fold the chunk into the statistics."""
+        self.configurations += int(chunk.t.size)
+        self.iteration_sum += int(chunk.iterations.sum())
+        self.max_iterations = max(self.max_iterations, int(chunk.iterations.max()))
+        self.max_residual = max(self.max_residual, float(chunk.residual.max()))
+        self.max_velocity_residual = max(self.max_velocity_residual,
+                                         float(chunk.velocity_residual.max()))
+        self.max_acceleration_residual = max(self.max_acceleration_residual,
+                                             float(chunk.acceleration_residual.max()))
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    def summary(self) -> dict[str, float]:
+        """Max residuals and mean/max Newton iterations, as :meth:`Trajectory.solver_summary`."""
+        return {
+            "configurations": self.configurations,
+            "max_residual": self.max_residual,
+            "max_velocity_residual": self.max_velocity_residual,
+            "max_acceleration_residual": self.max_acceleration_residual,
+            "mean_iterations": (self.iteration_sum / self.configurations
+                                if self.configurations else float("nan")),
+            "max_iterations": self.max_iterations,
+        }
+
+
+_ARRAY_FIELDS = ("q", "v", "a", "table", "iterations", "residual", "velocity_residual",
+                 "acceleration_residual", "modes", "sections")
+
+
+def chunk_rows(chunk_size: int, n: int) -> int:
+    """Rows of the chunk buffers of a run of ``n`` configurations: min(chunk_size, n).
+
+    Raises:
+        InputError: ``chunk_size`` is not a positive integer.
+    """
+    if isinstance(chunk_size, bool) or not isinstance(chunk_size, int | np.integer) \
+            or chunk_size < 1:
+        raise InputError(f"must be a positive integer, got {chunk_size!r}", name="chunk_size")
+    return int(min(chunk_size, n))
+
+
+class TrajectoryRecorder:
+    """Chunked storage of a solver loop, shared by both formulations.
+
+    The loop records configuration k with :meth:`record`; every ``chunk_size`` configurations (and
+    at :meth:`finish`) the chunk's table is computed by ``table`` and the chunk is handed to every
+    sink, then the buffers are reused. The memory is therefore that of one chunk, whatever the
+    length of the run; what is kept is up to the sinks.
+
+    Args:
+        times: The time grid (checked with :func:`check_times`).
+        nq: Size of a configuration vector.
+        nv: Size of a velocity vector.
+        sinks: Receivers of the chunks (:class:`TrajectorySink`).
+        table: ``table(n, q, v, a)`` → (n, 3, 17, 6) table of the n configurations of the chunk
+            (q, v, a: its (n, nq), (n, nv), (n, nv) arrays).
+        name: Label of the run.
+        chunk_size: Configurations per chunk.
+    """
+
+    def __init__(self, times: np.ndarray, nq: int, nv: int, *,
+                 sinks: Sequence[TrajectorySink],
+                 table: Callable[[int, np.ndarray, np.ndarray, np.ndarray], np.ndarray],
+                 name: str = "trajectory", chunk_size: int = DEFAULT_CHUNK_SIZE) -> None:
+        self.times = check_times(times)
+        c = chunk_rows(chunk_size, self.times.size)
+        self.chunk_size = c
+        self.sinks = list(sinks)
+        self.name = name
+        self._table = table
+        self.q = np.zeros((c, nq))
+        self.v = np.zeros((c, nv))
+        self.a = np.zeros((c, nv))
+        self.iterations = np.zeros(c, dtype=int)
+        self.residual = np.zeros(c)
+        self.velocity_residual = np.zeros(c)
+        self.acceleration_residual = np.zeros(c)
+        self.modes = np.empty(c, dtype=object)
+        self.sections = np.zeros(c, dtype=int)
+        self.history: list[list[float]] = []
+        self._start = 0  # index in the run of row 0 of the buffers
+        self.slot = 0  # row of the buffers the next configuration goes to
+        for sink in self.sinks:
+            sink.open(self.times, name)
+
+    def step(self, k: int) -> float:
+        """Time from configuration k − 1 to k (s); 0 for k = 0."""
+        return float(self.times[k] - self.times[k - 1]) if k > 0 else 0.0
+
+    def previous(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q, v, a) of the last recorded configuration (rows of the buffers, not copies)."""
+        j = (self.slot - 1) % self.chunk_size
+        return self.q[j], self.v[j], self.a[j]
+
+    def record(self, k: int, q: np.ndarray, v: np.ndarray, a: np.ndarray, *, iterations: int,
+               residual: float, velocity_residual: float, acceleration_residual: float,
+               sample, history: list[float]) -> None:
+        """Store configuration k and its solver report; hand the chunk on once it is full."""
+        j = self.slot
+        if k != self._start + j:
+            raise InputError(f"configuration {k} recorded out of order (expected "
+                             f"{self._start + j})", name="k")
+        self.q[j], self.v[j], self.a[j] = q, v, a
+        self.iterations[j], self.residual[j] = iterations, residual
+        self.velocity_residual[j] = velocity_residual
+        self.acceleration_residual[j] = acceleration_residual
+        self.modes[j], self.sections[j] = sample.mode, sample.section
+        self.history.append(history)
+        self.slot += 1
+        if self.slot == self.chunk_size:
+            self.flush()
+
+    def flush(self) -> None:
+        """Compute the table of the recorded rows and hand them to the sinks."""
+        n = self.slot
+        if n == 0:
+            return
+        rows = slice(0, n)
+        q, v, a = self.q[rows], self.v[rows], self.a[rows]
+        chunk = Trajectory(self.times[self._start:self._start + n], q, v, a,
+                           self._table(n, q, v, a), self.iterations[rows], self.residual[rows],
+                           self.velocity_residual[rows], self.acceleration_residual[rows],
+                           self.modes[rows], self.sections[rows], self.history, self.name)
+        for sink in self.sinks:
+            sink.write(self._start, chunk)
+        self._start += n
+        self.slot = 0
+        self.history = []
+
+    def finish(self) -> None:
+        """Hand on the last chunk and close the sinks."""
+        self.flush()
+        self.close()
+
+    def close(self) -> None:
+        """Close every sink (also after a failure), each at most once."""
+        sinks, self.sinks = self.sinks, []
+        for sink in sinks:
+            sink.close()
+
+
+def _initial_guess(robot: RobotModel, sample) -> np.ndarray:
+    """Chassis at the mode's target pose, rockers at rest, wheels at the driver angles."""
+    q = robot.rest_configuration()
+    q[:3] = sample.position
+    phi, theta, psi = sample.euler
+    R = pin.rpy.rpyToMatrix(psi, theta, phi)
+    q[3:7] = pin.Quaternion(R).coeffs()
+    for c, val in ((robot.corner(6), sample.wheel_angles[0]),
+                   (robot.corner(8), sample.wheel_angles[1]),
+                   (robot.corner(7), sample.wheel_angles[0]),
+                   (robot.corner(9), sample.wheel_angles[1])):
+        q[c.wheel_q] = val - theta
+    return q
+
+
+def _joint_of_q(robot: RobotModel, iq: int) -> str:
+    for jid in range(1, robot.model.njoints):
+        if robot.model.joints[jid].idx_q == iq:
+            return robot.model.names[jid]
+    return f"q[{iq}]"
+
+
+def simulate(
+    robot: RobotModel,
+    motion: PathMotion,
+    times: np.ndarray,
+    *,
+    constraints: ConstraintSet | None = None,
+    name: str = "trajectory",
+    progress: Callable[[int, int], None] | None = None,
+    tol: float = 1e-13,
+    chunk_size: int = DEFAULT_CHUNK_SIZE,
+    max_memory: float | None = None,
+) -> Trajectory:
+    """Solve the direct kinematics at every time of ``times``, kept whole in memory.
+
+    The same loop as :func:`simulate_to` with one :class:`TrajectoryCollector`; the result does not
+    depend on ``chunk_size``, to the last bit.
+
+    Args:
+        robot: The robot model.
+        motion: The driving mode closure (chassis targets and wheel inputs).
+        times: Increasing, evenly spaced times (s).
+        constraints: Constraint set; default :func:`standard_constraints` on the motion's terrain.
+        name: Label of the result.
+        progress: Called as ``progress(k, N)`` after each configuration.
+        tol: Newton tolerance on ‖Φ‖∞.
+        chunk_size: Configurations per chunk of the loop.
+        max_memory: Memory limit of the result (bytes, default
+            :data:`~robotnik_pin.util.limits.DEFAULT_MAX_MEMORY`); a longer run is refused before the
+            solve (stream it to files with :func:`simulate_to` or
+            :func:`~robotnik_pin.views.outputs.run_to_files` instead).
+
+    Raises:
+        InputError, ModeError: bad inputs (also a run above ``max_memory``); SolverError
+        subclasses: a solve failed (GroundReachError when a rocker leaves its range or a wheel
+        cannot touch the ground).
+    """
+    collector = TrajectoryCollector(max_memory=max_memory)
+    simulate_to(robot, motion, times, [collector], constraints=constraints, name=name,
+                progress=progress, tol=tol, chunk_size=chunk_size)
+    return collector.trajectory()
+
+
+def simulate_to(
+    robot: RobotModel,
+    motion: PathMotion,
+    times: np.ndarray,
+    sinks: Sequence[TrajectorySink],
+    *,
+    constraints: ConstraintSet | None = None,
+    name: str = "trajectory",
+    progress: Callable[[int, int], None] | None = None,
+    tol: float = 1e-13,
+    chunk_size: int = DEFAULT_CHUNK_SIZE,
+) -> None:
+    """Solve the direct kinematics at every time of ``times``, streamed to ``sinks`` in chunks.
+
+    At each time: the position problem (Newton, warm-started from the previous configuration
+    advanced by its velocity and acceleration), then the velocity and acceleration problems; the
+    raw kinematics of the 17 points go into the chunk's buffers, and the paper's table is computed
+    once per chunk (angles unwrapped across chunks). Memory: one chunk, whatever the length.
+
+    Args:
+        robot: The robot model.
+        motion: The driving mode closure (chassis targets and wheel inputs).
+        times: Increasing, evenly spaced times (s).
+        sinks: Receivers of the chunks (:class:`TrajectorySink`); closed at the end, also on
+            failure.
+        constraints: Constraint set; default :func:`standard_constraints` on the motion's terrain.
+        name: Label of the run.
+        progress: Called as ``progress(k, N)`` after each configuration.
+        tol: Newton tolerance on ‖Φ‖∞.
+        chunk_size: Configurations per chunk.
+
+    Raises:
+        InputError, ModeError: bad inputs; SolverError subclasses: a solve failed
+        (GroundReachError when a rocker leaves its range or a wheel cannot touch the ground).
+    """
+    times = check_times(times)
+    dt = float(times[1] - times[0]) if times.size > 1 else None
+    raw = empty_point_kinematics((chunk_rows(chunk_size, times.size),))
+    unwrappers: dict[str, AngleUnwrapper] = {}
+
+    def table(n: int, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        pk = PointKinematics(*(getattr(raw, f)[:n] for f in _PK_FIELDS))
+        contact_point_kinematics(robot, motion.terrain, pk)  # points 10–17 of the whole chunk
+        return points_table(pk, dt, unwrappers=unwrappers)
+
+    rec = TrajectoryRecorder(times, robot.nq, robot.nv, sinks=sinks, table=table, name=name,
+                             chunk_size=chunk_size)
+    try:
+        _solve_loop(robot, motion, rec, raw, constraints, progress, tol)
+        rec.finish()
+    finally:
+        rec.close()
+
+
+_PK_FIELDS = ("position", "rotation", "velocity", "omega", "acceleration", "alpha")
+
+
+def _solve_loop(robot: RobotModel, motion: PathMotion, rec: TrajectoryRecorder,
+                raw: PointKinematics, constraints: ConstraintSet | None,
+                progress: Callable[[int, int], None] | None, tol: float) -> None:
+    times = rec.times
+    cs = constraints if constraints is not None else standard_constraints(robot, motion.terrain)
+    kin = Kinematics(robot)
+    N = times.size
+    lower, upper = robot.joint_limits()
+    # The motion sampled vectorised, one chunk of times at a time (rows equal motion.sample(t)
+    # bit for bit); from the first time the grid stops at, the per-time call (and its error).
+    sample_grid = getattr(motion, "sample_grid", None)
+    grid: MotionGrid | None = None
+    grid_start = grid_end = 0
+    for k, t in enumerate(times):
+        if sample_grid is not None and k >= grid_end:
+            grid_start, grid_end = k, min(k + rec.chunk_size, N)
+            grid = sample_grid(times[grid_start:grid_end])
+        if grid is not None and k - grid_start < grid.valid:
+            sample = grid.row(k - grid_start)
+        else:
+            sample = motion.sample(float(t))
+        if k == 0:
+            guess = _initial_guess(robot, sample)
+        else:
+            h = rec.step(k)
+            q0, v0, a0 = rec.previous()
+            guess = pin.integrate(robot.model, q0, v0 * h + 0.5 * a0 * h * h)
+        pos = solve_position(kin, cs, sample, guess, tol=tol, raise_on_failure=True,
+                             max_iterations=40 if k == 0 else 25)
+        q = pos.q
+        bad = np.nonzero((q[7:] < lower[7:]) | (q[7:] > upper[7:]))[0]
+        if bad.size:
+            names = [_joint_of_q(robot, 7 + int(b)) for b in bad]
+            raise GroundReachError(
+                f"joint(s) {', '.join(names)} beyond their limits to keep the wheels on the "
+                f"ground: {q[7 + bad]} rad", q=q, rows=names, time=float(t))
+        J = cast(np.ndarray, pos.jacobian)  # set: the solve converged
+        lu = factor_jacobian(J)  # one LU of Φ_q for both linear solves
+        vel = solve_velocity(kin, cs, sample, J, factors=lu)
+        acc = solve_acceleration(kin, cs, sample, J, vel.v, factors=lu)
+        fill_point_kinematics_from_jacobians(kin, acc.a, raw, rec.slot)  # at (q, v) of kin
+        rec.record(k, q, vel.v, acc.a, iterations=pos.iterations, residual=pos.residual_norm,
+                   velocity_residual=vel.residual_norm, acceleration_residual=acc.residual_norm,
+                   sample=sample, history=pos.history)
+        if progress is not None:
+            progress(k + 1, N)

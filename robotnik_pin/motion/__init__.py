@@ -1,0 +1,1 @@
+"""Motion inputs: paths, driving modes, speed profiles and path-driven wheel inputs, scenarios."""

@@ -1,0 +1,1225 @@
+"""The paper's own formulation: 102 natural coordinates, 100 constraint equations.
+
+The configuration is the paper's vector q ∈ R^102: the 17 significant points in order 1..17, each
+with ``(x, y, z, φ, θ, ψ)`` (world frame, metres and radians). Variable ``6·(i − 1) + k`` (0-based) is
+coordinate ``k`` of point ``i``; the two DOF are the rear-wheel spins θ6 = ``q[34]`` and
+θ8 = ``q[46]``. Orientations: Z-Y-X, R = RotZ(φ)RotY(θ)RotX(ψ), for points 1–5 and 14–17; Z-X-Y,
+R = RotZ(φ)RotX(ψ)RotY(θ), for the wheels 6–9 and the tyre points 10–13 (docs/paper-notes.md §1).
+
+Φ(q, t) ∈ R^100 is grouped as the paper (rows 1-based, as the paper numbers Φ1..Φ100):
+
+- (a) revolute pairs, Φ1–Φ40: per corner the rocker–wheel pair at B (Φ1–Φ20) and then the
+  chassis–rocker pairs at C (Φ21–Φ40), each 3 rows "common point" + 2 rows "axes parallel";
+- (b) contact points on the tyres, Φ41–Φ64: per wheel A = B − R·u (3) and its angles (3);
+- (c) tyre–ground contact, Φ65–Φ80: per wheel the ground point on the tyre point (3) and one
+  rolling row: x1 of the chassis (wheel 6), θ7 = θ6 (7), y1 of the chassis (8), θ9 = θ8 (9);
+- (d) contact points on the ground, Φ81–Φ96: their heights (4) and their angles = 0 (12);
+- (e) chassis motion, Φ97–Φ100: z1, yaw φ1 = heading(s), pitch θ1 = θ*(t), roll ψ1 = ψ*(t).
+
+Every row, with its frames and signs, is derived in docs/paper-formulation.md. The physics is that of
+the Pinocchio formulation (docs/kinematics.md): both give the same 17-point table to ~1e-12.
+
+:class:`PaperFormulation` evaluates Φ, the analytic Jacobian Φ_q (100 × 102), Φ_t and
+γ = −Φ̇_q·q̇ − 2Φ_qt·q̇ − Φ_tt, and solves the position (Newton–Raphson), velocity and acceleration
+problems with the DOF columns eliminated (eqs. 29–31) and, before the LU, the 48 variables of
+points 10–17 (a 52 × 52 system; docs/paper-formulation.md, "Solving"). A time step is
+:meth:`PaperFormulation.solve`. :func:`simulate_paper` returns the same
+:class:`~robotnik_pin.core.trajectory.Trajectory` as :func:`~robotnik_pin.core.trajectory.simulate`, with
+``q``, ``v``, ``a`` holding the (N, 102) vectors. The rank and conditioning of this system and of
+the system as printed in the paper are analysed in :mod:`robotnik_pin.paper.analysis`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, NoReturn
+
+import numpy as np
+from scipy.linalg import lapack
+
+from robotnik_pin.core.solvers import (
+    ROUNDOFF,
+    AccelerationResult,
+    PositionResult,
+    VelocityResult,
+    diagnose,
+    linear_converged,
+    row_tolerance,
+    singular_rows,
+)
+from robotnik_pin.core.trajectory import (
+    DEFAULT_CHUNK_SIZE,
+    Trajectory,
+    TrajectoryCollector,
+    TrajectoryRecorder,
+    TrajectorySink,
+)
+from robotnik_pin.exceptions import (
+    ConvergenceError,
+    GroundReachError,
+    InputError,
+    SingularJacobianError,
+    URDFError,
+)
+from robotnik_pin.motion.modes import MotionGrid, MotionSample, PathMotion
+from robotnik_pin.robot.model import RobotModel
+from robotnik_pin.robot.points import COORDINATES, NUM_POINTS
+from robotnik_pin.util.rotations import angles_from_matrix, matrix_from_angles, wrap_to_pi
+
+__all__ = [
+    "DOF_INDICES",
+    "GROUPS",
+    "NUM_EQUATIONS",
+    "NUM_VARIABLES",
+    "ROW_NAMES",
+    "VARIABLE_NAMES",
+    "EquationGroup",
+    "PaperFormulation",
+    "PaperStep",
+    "simulate_paper",
+    "simulate_paper_to",
+    "variable_index",
+    "variable_names",
+]
+
+NUM_VARIABLES = 6 * NUM_POINTS  # 102
+NUM_EQUATIONS = 100
+_COND_LIMIT = 1e12
+
+
+def variable_index(point: int, coordinate: str) -> int:
+    """0-based index in q of ``coordinate`` (``x, y, z, phi, theta, psi``) of point 1..17."""
+    if not 1 <= point <= NUM_POINTS or coordinate not in COORDINATES:
+        raise InputError(f"no variable {coordinate!r} of point {point!r}", name="variable")
+    return 6 * (point - 1) + COORDINATES.index(coordinate)
+
+
+#: Names of the 102 variables, as the CSV columns: ``x_1, y_1, ..., psi_17``.
+VARIABLE_NAMES = tuple(f"{c}_{i}" for i in range(1, NUM_POINTS + 1) for c in COORDINATES)
+
+
+def variable_names() -> list[str]:
+    """Names of the 102 variables in the formulation's order: ``x_1, y_1, z_1, phi_1, theta_1,
+    psi_1, x_2, …, psi_17`` (point-major, coordinates x, y, z, φ, θ, ψ; m and rad).
+
+    Name ``k`` is variable ``q[k]`` (0-based), as :func:`variable_index` gives it.
+    """
+    return list(VARIABLE_NAMES)
+
+
+#: The DOF: spin θ of the rear wheels 6 and 8, q[34] and q[46] (0-based).
+DOF_INDICES = (variable_index(6, "theta"), variable_index(8, "theta"))
+_DOF = np.array(DOF_INDICES)
+_DEP = np.array([i for i in range(NUM_VARIABLES) if i not in DOF_INDICES])
+
+
+@dataclass(frozen=True)
+class EquationGroup:
+    """A group of rows of Φ, as the paper groups them.
+
+    Attributes:
+        key: The paper's letter, ``a`` … ``e``.
+        title: What the rows express.
+        start: 0-based index of the first row.
+        count: Number of rows.
+        printed: Where the paper prints these equations, and how they are read here.
+    """
+
+    key: str
+    title: str
+    start: int
+    count: int
+    printed: str
+
+    @property
+    def rows(self) -> tuple[int, int]:
+        """(first, last) row, 1-based as the paper's Φ1..Φ100."""
+        return self.start + 1, self.start + self.count
+
+    @property
+    def slice(self) -> slice:
+        """0-based slice of the group's rows in Φ."""
+        return slice(self.start, self.start + self.count)
+
+
+GROUPS = (
+    EquationGroup("a", "revolute pairs (8 × 5)", 0, 40,
+                  "Φ1–Φ5 (pair B of rocker 2 and wheel 6), eqs. (3)–(5)"),
+    EquationGroup("b", "contact points on the tyres (4 × 6)", 40, 24,
+                  "Φ45–Φ50 (point 10 on wheel 6)"),
+    EquationGroup("c", "tyre–ground contact (4 × 4)", 64, 16,
+                  "Φ41–Φ44 (points 14 and 10, rolling of wheel 6), eqs. (6)–(8)"),
+    EquationGroup("d", "contact points on the ground (16)", 80, 16, "eqs. (19)–(25)"),
+    EquationGroup("e", "chassis motion of the driving mode (4)", 96, 4,
+                  "eqs. (9)–(12) straight, (13)–(18) curve"),
+)
+
+# ----------------------------------------------------------------------------------------------
+# Row layout (0-based). Corner k = 0..3: rocker 2+k, wheel 6+k, tyre point 10+k, ground 14+k.
+# ----------------------------------------------------------------------------------------------
+_K = np.arange(4)
+_B_PT = 5 * _K[:, None] + np.arange(3)  # (4, 3)  p_r + R_r b − p_w
+_B_AX = 5 * _K[:, None] + np.arange(3, 5)  # (4, 2)  (R_r k)·(R_w m_j)
+_C_PT = 20 + _B_PT  # (4, 3)  p_1 + R_1 c − p_r − R_r c_r
+_C_AX = 20 + _B_AX  # (4, 2)  (R_1 k)·(R_r m_j)
+_T_PT = 40 + 6 * _K[:, None] + np.arange(3)  # (4, 3)  p_w − R u − p_c
+_T_ANG = 40 + 6 * _K[:, None] + np.arange(3, 6)  # (4, 3)  e_w − e_c
+_G_PT = 64 + 4 * _K[:, None] + np.arange(3)  # (4, 3)  p_g − p_c
+_ROLL4 = 64 + 4 * _K + 3  # (4,) the 4th row of each contact pair
+_ROW_X1, _ROW_ROLL7, _ROW_Y1, _ROW_ROLL9 = (int(r) for r in _ROLL4)
+_D_Z = 80 + _K  # (4,)   z_g − z0
+_D_ANG = 84 + 3 * _K[:, None] + np.arange(3)  # (4, 3)  e_g
+_ROW_Z1, _ROW_YAW, _ROW_PITCH, _ROW_ROLL = 96, 97, 98, 99
+_ROWS_XYZ1 = np.array([_ROW_X1, _ROW_Y1, _ROW_Z1])
+
+
+def _row_names() -> tuple[str, ...]:
+    names = [""] * NUM_EQUATIONS
+    xyz, ang = ("x", "y", "z"), ("phi", "theta", "psi")
+    for k in range(4):
+        r, w, c, g = 2 + k, 6 + k, 10 + k, 14 + k
+        for j in range(3):
+            names[_B_PT[k, j]] = f"revolute_B{w}_{xyz[j]}"
+            names[_C_PT[k, j]] = f"revolute_C{r}_{xyz[j]}"
+            names[_T_PT[k, j]] = f"tyre_{c}_{xyz[j]}"
+            names[_T_ANG[k, j]] = f"tyre_{c}_{ang[j]}"
+            names[_G_PT[k, j]] = f"ground_{g}_{xyz[j]}"
+            names[_D_ANG[k, j]] = f"ground_{g}_{ang[j]}"
+        for j in range(2):
+            names[_B_AX[k, j]] = f"revolute_B{w}_axis{j + 1}"
+            names[_C_AX[k, j]] = f"revolute_C{r}_axis{j + 1}"
+        names[_D_Z[k]] = f"ground_{g}_height"
+    names[_ROW_X1], names[_ROW_Y1] = "chassis_x", "chassis_y"
+    names[_ROW_ROLL7], names[_ROW_ROLL9] = "rolling_7", "rolling_9"
+    names[_ROW_Z1], names[_ROW_YAW] = "chassis_z", "chassis_phi"
+    names[_ROW_PITCH], names[_ROW_ROLL] = "chassis_theta", "chassis_psi"
+    return tuple(names)
+
+
+#: Names of the 100 rows, in order.
+ROW_NAMES = _row_names()
+
+
+# Elimination of points 10..17 (docs/paper-formulation.md, "Solving"): the 48 variables of the
+# tyre and ground points are explicit in rows (b), the first three rows of each pair (c) and the
+# angle rows (d); what remains is a 52 × 52 system in the 52 dependent variables of points 1..9.
+_NY = 6 * 9  # variables of points 1..9
+_YDEP = _DEP[_DEP < _NY]  # (52,) dependent variables of points 1..9
+#: Rows of the reduced 52 × 52 system: (a), the rolling rows, (e) as they are, and in place of the
+#: height rows (d) the z rows of (b) (restricted to points 1..9: n·A = z0 with A = B − R·u).
+_S_ROWS = np.concatenate([np.arange(40), _ROLL4, np.arange(96, 100), _T_PT[:, 2]])
+_S_FLAT = (_S_ROWS[:, None] * NUM_VARIABLES + _YDEP[None, :]).ravel()
+_S_DOF_FLAT = (_S_ROWS[:, None] * NUM_VARIABLES + _DOF[None, :]).ravel()
+_T_FLAT = (_T_PT.ravel()[:, None] * NUM_VARIABLES + np.arange(_NY)[None, :]).ravel()
+_T_ROWS = _T_PT.ravel()
+_TANG_ROWS = _T_ANG.ravel()
+_G_ROWS = _G_PT.ravel()
+_DANG_ROWS = _D_ANG.ravel()
+_PC = (6 * (9 + _K)[:, None] + np.arange(3)).ravel()  # positions of the tyre points 10..13
+_EC = _PC + 3  # their angles
+_EW = (6 * (5 + _K)[:, None] + np.arange(3, 6)).ravel()  # angles of the wheels 6..9
+_PG = _PC + 24  # positions of the ground points 14..17
+_EG = _EC + 24  # their angles
+
+
+def _pos(i: int) -> np.ndarray:
+    return 6 * (i - 1) + np.arange(3)
+
+
+def _ang(i: int) -> np.ndarray:
+    return 6 * (i - 1) + np.arange(3, 6)
+
+
+# Skew matrices: [w]× = w[..., _SK_IDX] * _SK_SGN. Cross products: a × b = (a ⊗ b)·ε, with the
+# Levi-Civita symbol ε flattened to (9, 3): one broadcast product and one matrix product.
+_SK_IDX = np.array([[0, 2, 1], [2, 0, 0], [1, 0, 0]])
+_SK_SGN = np.array([[0.0, -1.0, 1.0], [1.0, 0.0, -1.0], [-1.0, 1.0, 0.0]])
+_LEVI_CIVITA = np.zeros((3, 3, 3))
+_LEVI_CIVITA[0, 1, 2] = _LEVI_CIVITA[1, 2, 0] = _LEVI_CIVITA[2, 0, 1] = 1.0
+_LEVI_CIVITA[0, 2, 1] = _LEVI_CIVITA[2, 1, 0] = _LEVI_CIVITA[1, 0, 2] = -1.0
+_EPS9 = _LEVI_CIVITA.reshape(3, 9).T.copy()
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b over the last axis (broadcast)."""
+    p = a[..., :, None] * b[..., None, :]
+    return p.reshape((*p.shape[:-2], 9)) @ _EPS9
+
+
+def _skew(w: np.ndarray) -> np.ndarray:
+    """[w]× (..., 3, 3), such that [w]×·v = w × v."""
+    return w[..., _SK_IDX] * _SK_SGN
+
+
+def _rotation_table() -> tuple[np.ndarray, np.ndarray]:
+    """Factor indices (9, 18, 2, 3) and signs (9, 18, 2) of R (9 entries) and E (9 entries).
+
+    Each entry of R (row-major) and of E (ω = E·ė, row-major) of a body is a sum of at most two
+    signed products of three factors taken from F = (1, cφ, sφ, cθ, sθ, cψ, sψ). Bodies 1–5 use
+    Z-Y-X, R = RotZ(φ)RotY(θ)RotX(ψ); bodies 6–9 Z-X-Y, R = RotZ(φ)RotX(ψ)RotY(θ).
+    """
+    o, cf, sf, ct, st, cp, sp = range(7)
+    zyx = [
+        [(1, cf, ct, o)], [(1, cf, st, sp), (-1, sf, cp, o)], [(1, cf, st, cp), (1, sf, sp, o)],
+        [(1, sf, ct, o)], [(1, sf, st, sp), (1, cf, cp, o)], [(1, sf, st, cp), (-1, cf, sp, o)],
+        [(-1, st, o, o)], [(1, ct, sp, o)], [(1, ct, cp, o)],
+        [], [(-1, sf, o, o)], [(1, cf, ct, o)],
+        [], [(1, cf, o, o)], [(1, sf, ct, o)],
+        [(1, o, o, o)], [], [(-1, st, o, o)],
+    ]
+    zxy = [
+        [(1, cf, ct, o), (-1, sf, sp, st)], [(-1, sf, cp, o)], [(1, cf, st, o), (1, sf, sp, ct)],
+        [(1, sf, ct, o), (1, cf, sp, st)], [(1, cf, cp, o)], [(1, sf, st, o), (-1, cf, sp, ct)],
+        [(-1, cp, st, o)], [(1, sp, o, o)], [(1, cp, ct, o)],
+        [], [(-1, sf, cp, o)], [(1, cf, o, o)],
+        [], [(1, cf, cp, o)], [(1, sf, o, o)],
+        [(1, o, o, o)], [(1, sp, o, o)], [],
+    ]
+    idx = np.zeros((9, 18, 2, 3), dtype=int)
+    sgn = np.zeros((9, 18, 2))
+    for body in range(9):
+        table = zyx if body < 5 else zxy
+        for e, terms in enumerate(table):
+            for k, (sign, *factors) in enumerate(terms):
+                sgn[body, e, k] = sign
+                idx[body, e, k] = factors
+    return idx + 7 * np.arange(9)[:, None, None, None], sgn
+
+
+_ROT_IDX, _ROT_SGN = _rotation_table()
+#: Order of the elementary rotations of each body, as columns of E: Z-Y-X (φ, θ, ψ), Z-X-Y
+#: (φ, ψ, θ). With ω_i = E_i·ė_i in that order, Ė·ė = ω₁ × ω₂ + (ω₁ + ω₂) × ω₃.
+_ROT_ORDER = np.array([[0, 1, 2]] * 5 + [[0, 2, 1]] * 4)
+_NINE = np.arange(9)
+# flat indices in (9, 3, 3) of the second and third columns in rotation order, (2, 9, 3)
+_ROT_LATER = (9 * _NINE[None, :, None] + 3 * _ROT_ORDER.T[1:, :, None] + np.arange(3))
+
+# Body-fixed vectors, world images W = R_body·v (rows of the table built in __init__):
+_V_C1 = slice(0, 4)  # C in the chassis frame (body 1)
+_V_KC1 = slice(4, 8)  # rocker-joint axis in the chassis frame
+_V_EZ = 8  # chassis e_z
+_V_B = slice(9, 13)  # B in the rocker frames (bodies 2..5)
+_V_CR = slice(13, 17)  # C in the rocker frames
+_V_KBR = slice(17, 21)  # wheel-joint axis in the rocker frames
+_V_MCR = 21  # 21..28: two vectors ⟂ the rocker-joint axis, rocker frames (j-major)
+_V_KBW = slice(29, 33)  # wheel axis in the wheel frames (bodies 6..9)
+_V_MBW = 33  # 33..40: two vectors ⟂ the wheel axis, wheel frames (j-major)
+_V_BODY = np.array([0] * 9 + [1, 2, 3, 4] * 5 + [5, 6, 7, 8] * 3)
+# Axis rows (16): row, vector a, vector b, body of a, body of b.
+_AX_ROWS = np.concatenate([_B_AX.T.ravel(), _C_AX.T.ravel()])
+_AX_A = np.concatenate([np.tile(np.arange(17, 21), 2), np.tile(np.arange(4, 8), 2)])
+_AX_B = np.concatenate([_V_MBW + np.arange(8), _V_MCR + np.arange(8)])
+_AX_WEIGHTS = np.array([1.0, 2.0, 1.0])[:, None, None]
+_AX_BODIES = np.concatenate([_V_BODY[_AX_A], _V_BODY[_AX_B]])  # bodies of a, then of b
+# Vectors whose −[w]×·E blocks enter Φ_q: B (4), C on the chassis (4), C on the rockers (4),
+# chassis e_z (1), wheel axes (4).
+_SKV = np.concatenate([np.arange(9, 13), np.arange(0, 4), np.arange(13, 17), [_V_EZ],
+                       np.arange(29, 33)])
+
+
+def _axis_of(joint: Any, where: str) -> np.ndarray:
+    axes = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2}
+    name = joint.shortname()
+    if name not in axes:
+        raise URDFError(f"{where}: expected a revolute joint about a principal axis, got {name}")
+    e = np.zeros(3)
+    e[axes[name]] = 1.0
+    return e
+
+
+def _perpendiculars(k: np.ndarray) -> np.ndarray:
+    """Two unit vectors (2, 3), m1 and m2 = m1 × k, completing the unit axis k."""
+    ref = np.eye(3)[int(np.argmin(np.abs(k)))] if abs(k[0]) > 0.9 else np.eye(3)[0]
+    m1 = ref - (ref @ k) * k
+    m1 /= np.linalg.norm(m1)
+    return np.array([m1, np.cross(m1, k)])
+
+
+@dataclass
+class _PathState:
+    """Path quantities at the arc length s(q) = R(θ6 + θ8)/2 − s₀."""
+
+    s: float
+    G: np.ndarray  # (2,) point of the path (m)
+    T: np.ndarray  # (2,) unit tangent
+    N: np.ndarray  # (2,) unit left normal
+    heading: float
+    kappa: float
+    dkappa: float
+
+
+@dataclass
+class _State:
+    """Quantities of one configuration shared by Φ, Φ_q and Φ̇_q·q̇."""
+
+    q: np.ndarray
+    R: np.ndarray  # (9, 3, 3) rotations of bodies 1..9
+    E: np.ndarray  # (9, 3, 3) rate matrices, ω = E·ė
+    W: np.ndarray  # (41, 3) world images R_body·v of the body-fixed vectors (see _V_*)
+    sn: np.ndarray  # (4,) n·a of the wheel axes a
+    cn: np.ndarray  # (4,) √(1 − (n·a)²)
+    u: np.ndarray  # (4, 3) unit vector from A to B in the wheel plane
+    path: _PathState
+
+
+@dataclass
+class _LU:
+    """LU factors (LAPACK getrf) of the transposed 52 × 52 system left by eliminating points
+    10..17 from the reduced Jacobian, at the configuration of the last Newton iterate (the
+    velocity and acceleration problems reuse the position problem's factors, as the paper)."""
+
+    lu: np.ndarray
+    piv: np.ndarray
+
+
+@dataclass
+class _Newton:
+    q: np.ndarray
+    converged: bool
+    iterations: int
+    norm: float
+    history: list[float]
+    lu: _LU | None
+    message: str = ""
+    rows: list[str] = field(default_factory=list)
+    singular: bool = False
+    roundoff: bool = False  # stalled at the round-off level of its rows (not a geometric failure)
+
+
+@dataclass(frozen=True)
+class PaperStep:
+    """The three problems solved at one time by :meth:`PaperFormulation.solve`.
+
+    Attributes:
+        position: Newton's result: ``q`` (102,), iterations, history of ‖Φ‖∞ and Φ_q (100, 102)
+            at ``q`` (a copy).
+        velocity: q̇ (102,) of eq. 30 and its residual.
+        acceleration: q̈ (102,) of eq. 31 and its residual.
+        rocker_angles: Joint angles (4,) of the rockers 2..5 from their rest angle (rad).
+    """
+
+    position: PositionResult
+    velocity: VelocityResult
+    acceleration: AccelerationResult
+    rocker_angles: np.ndarray
+
+
+class PaperFormulation:
+    """Φ(q, t) of the paper's 102 variables and its solvers, for one robot and one motion.
+
+    All geometry comes from the Pinocchio model of ``robot`` (joint placements, frames, the tyre
+    radius); the driving mode, the wheel inputs, the path and the terrain from ``motion``, whose
+    :meth:`~robotnik_pin.motion.modes.PathMotion.sample` does every mode and input check.
+
+    Args:
+        robot: The robot model (its geometry).
+        motion: The driving-mode closure: path, wheel inputs, flat terrain.
+
+    Raises:
+        InputError: ``motion`` is not a :class:`PathMotion`, or its parameters give a different
+            tyre radius or track than the robot.
+        URDFError: a pair of the model is not a revolute joint about a principal axis.
+    """
+
+    def __init__(self, robot: RobotModel, motion: PathMotion) -> None:
+        if not isinstance(robot, RobotModel):
+            raise InputError(f"expected a RobotModel, got {type(robot).__name__}", name="robot")
+        if not isinstance(motion, PathMotion):
+            raise InputError(f"expected a PathMotion, got {type(motion).__name__}",
+                             name="motion")
+        mp = motion.params
+        for key in ("wheel_radius", "track"):
+            if not math.isclose(getattr(mp, key), getattr(robot.params, key), rel_tol=1e-12):
+                raise InputError(f"motion parameters give {key} = {getattr(mp, key)}, the robot "
+                                 f"{getattr(robot.params, key)}", name="motion")
+        self.robot = robot
+        self.motion = motion
+        self.radius = float(robot.wheel_radius)  # tyre radius R (m), checked against the URDF
+        self.cm_height = float(mp.cm_height)  # h (m), the mode's CM height above G
+        self.ground_height = float(motion.terrain.ground_height)  # z0 (m)
+        self.normal = np.array(motion.terrain.n, dtype=float)  # ground normal (= e_z)
+        self._path_radius = float(mp.wheel_radius)
+        d0 = motion.inputs.derivatives(motion.t0)
+        self._s0 = self._path_radius * (d0[0, 0] + d0[0, 1]) / 2
+        self._geometry_from_model()
+        self._build_template()
+        self._sample: MotionSample | None = None
+
+    # ------------------------------------------------------------------------------------------
+    # Geometry and constant structure
+    # ------------------------------------------------------------------------------------------
+    def _geometry_from_model(self) -> None:
+        m = self.robot.model
+        F1 = m.frames[self.robot.chassis_frame].placement
+        if m.frames[self.robot.chassis_frame].parentJoint != 1:
+            raise URDFError("point 1 must be a frame of the free-flyer root joint")
+        keys = ("cC1", "kC1", "cCr", "kCr", "mCr", "bBr", "kBr", "kBw", "mBw", "R1r0", "Rrw0")
+        geo: dict[str, list[np.ndarray]] = {key: [] for key in keys}
+        self.rocker_length = np.zeros(4)
+        self.rocker_limits = np.zeros((4, 2))
+        for k, ci in enumerate(self.robot.corners):
+            fr = m.frames[ci.rocker_frame]
+            fw = m.frames[ci.wheel_frame]
+            jr, jw = fr.parentJoint, fw.parentJoint
+            if m.parents[jr] != 1 or m.parents[jw] != jr:
+                raise URDFError(f"corner {ci.corner.name}: expected chassis → rocker → wheel")
+            MC = F1.inverse() * m.jointPlacements[jr]  # rocker joint in the chassis point-1 frame
+            Fr, MB, Fw = fr.placement, m.jointPlacements[jw], fw.placement
+            kr = _axis_of(m.joints[jr], ci.corner.rocker_joint)
+            kw = _axis_of(m.joints[jw], ci.corner.wheel_joint)
+            geo["cC1"].append(MC.translation.copy())
+            geo["kC1"].append(MC.rotation @ kr)
+            geo["cCr"].append(Fr.inverse().translation.copy())
+            kCr = Fr.rotation.T @ kr
+            geo["kCr"].append(kCr)
+            geo["mCr"].append(_perpendiculars(kCr))
+            MrB = Fr.inverse() * MB * Fw  # wheel point frame in the rocker CM frame
+            geo["bBr"].append(MrB.translation.copy())
+            geo["kBr"].append(Fr.rotation.T @ MB.rotation @ kw)
+            kBw = Fw.rotation.T @ kw
+            geo["kBw"].append(kBw)
+            geo["mBw"].append(_perpendiculars(kBw))
+            geo["R1r0"].append((MC * Fr).rotation.copy())
+            geo["Rrw0"].append(MrB.rotation.copy())
+            self.rocker_length[k] = np.linalg.norm(MrB.translation - geo["cCr"][-1])
+            self.rocker_limits[k] = (m.lowerPositionLimit[ci.rocker_q],
+                                     m.upperPositionLimit[ci.rocker_q])
+        # Per-corner geometry, stacked over the corners 6, 7, 8, 9 (k = 0..3).
+        self._cC1 = np.array(geo["cC1"])    # pivot C in the chassis point-1 frame (m)
+        self._kC1 = np.array(geo["kC1"])    # rocker joint axis in the chassis frame
+        self._cCr = np.array(geo["cCr"])    # C in the rocker CM frame (m)
+        self._kCr = np.array(geo["kCr"])    # rocker joint axis in the rocker CM frame
+        self._mCr = np.array(geo["mCr"])    # two unit vectors ⟂ kCr
+        self._bBr = np.array(geo["bBr"])    # B in the rocker CM frame (m)
+        self._kBr = np.array(geo["kBr"])    # wheel joint axis in the rocker CM frame
+        self._kBw = np.array(geo["kBw"])    # wheel joint axis in the wheel frame
+        self._mBw = np.array(geo["mBw"])    # two unit vectors ⟂ kBw
+        self._R1r0 = np.array(geo["R1r0"])  # rocker CM frame in the chassis frame at q = 0
+        self._Rrw0 = np.array(geo["Rrw0"])  # wheel frame in the rocker CM frame at q = 0
+
+    def _build_template(self) -> None:
+        """Constant part L of Φ_q (Φ = L·q + nonlinear terms) and the nonlinear entries' indices."""
+        L = np.zeros((NUM_EQUATIONS, NUM_VARIABLES))
+        eye = np.eye(3)
+
+        def block(rows: np.ndarray, cols: np.ndarray, val: np.ndarray | float) -> None:
+            L[np.ix_(rows, cols)] += val
+
+        for k in range(4):
+            r, w, c, g = 2 + k, 6 + k, 10 + k, 14 + k
+            block(_B_PT[k], _pos(r), eye)
+            block(_B_PT[k], _pos(w), -eye)
+            block(_C_PT[k], _pos(1), eye)
+            block(_C_PT[k], _pos(r), -eye)
+            block(_T_PT[k], _pos(w), eye)
+            block(_T_PT[k], _pos(c), -eye)
+            block(_T_ANG[k], _ang(w), eye)
+            block(_T_ANG[k], _ang(c), -eye)
+            block(_G_PT[k], _pos(g), eye)
+            block(_G_PT[k], _pos(c), -eye)
+            L[_D_Z[k], variable_index(g, "z")] = 1.0
+            block(_D_ANG[k], _ang(g), eye)
+        L[_ROW_X1, variable_index(1, "x")] = 1.0
+        L[_ROW_Y1, variable_index(1, "y")] = 1.0
+        for row, front, rear in ((_ROW_ROLL7, 7, 6), (_ROW_ROLL9, 9, 8)):
+            L[row, variable_index(front, "theta")] = 1.0
+            L[row, variable_index(rear, "theta")] = -1.0
+        for row, coord in ((_ROW_Z1, "z"), (_ROW_YAW, "phi"), (_ROW_PITCH, "theta"),
+                           (_ROW_ROLL, "psi")):
+            L[row, variable_index(1, coord)] = 1.0
+        self.template = L
+        self._abs_template = np.abs(L)
+        self._J = L.copy()  # working Jacobian: nonlinear entries are overwritten at each call
+
+        # Flat indices (row·102 + column) of the nonlinear entries of Φ_q, in the order in which
+        # _jacobian computes their values.
+        ang = 6 * np.arange(9)[:, None] + np.arange(3, 6)  # angle columns of bodies 1..9
+        rows_sk = np.concatenate([_B_PT, _C_PT, _C_PT, _ROWS_XYZ1[None], _T_PT])  # (17, 3)
+        body_sk = np.concatenate([np.arange(1, 5), [0] * 4, np.arange(1, 5), [0], np.arange(5, 9)])
+        flat_sk = rows_sk[:, :, None] * NUM_VARIABLES + ang[body_sk][:, None, :]
+        flat_ax_a = _AX_ROWS[:, None] * NUM_VARIABLES + ang[_V_BODY[_AX_A]]
+        flat_ax_b = _AX_ROWS[:, None] * NUM_VARIABLES + ang[_V_BODY[_AX_B]]
+        rows_path = np.array([_ROW_X1, _ROW_Y1, _ROW_YAW])
+        flat_path = rows_path[:, None] * NUM_VARIABLES + _DOF[None, :]
+        self._flat = np.concatenate([flat_sk.ravel(), flat_ax_a.ravel(), flat_ax_b.ravel(),
+                                     flat_path.ravel()])
+        if np.unique(self._flat).size != self._flat.size or np.any(L.ravel()[self._flat]):
+            raise AssertionError("nonlinear Jacobian entries overlap")  # pragma: no cover
+        # scale of the −[w]×·E blocks: B, C on the chassis: +1; C on the rockers: −1; e_z: −h
+        self._sk_scale = np.concatenate([np.ones(8), -np.ones(4), [-self.cm_height]])[:, None,
+                                                                                       None]
+        self._sk_body = body_sk
+        vec = np.concatenate([self._cC1, self._kC1, [[0.0, 0.0, 1.0]], self._bBr, self._cCr,
+                              self._kBr, self._mCr[:, 0], self._mCr[:, 1], self._kBw,
+                              self._mBw[:, 0], self._mBw[:, 1]])
+        self._vectors = vec  # (41, 3) body-fixed vectors, body frames
+
+    # ------------------------------------------------------------------------------------------
+    # Samples and the path at s(q)
+    # ------------------------------------------------------------------------------------------
+    def sample(self, t: float) -> MotionSample:
+        """The motion's sample at ``t`` (cached for the last time asked); all mode checks.
+
+        Raises:
+            InputError, ModeError: from :meth:`PathMotion.sample`.
+        """
+        s = self._sample
+        if s is None or s.t != float(t):
+            s = self.motion.sample(float(t))
+            self._sample = s
+        return s
+
+    def arc_length(self, q: np.ndarray) -> float:
+        """s(q) = R·(θ6 + θ8)/2 − s₀ (m), from the DOF variables of q."""
+        return self._path_radius * (q[DOF_INDICES[0]] + q[DOF_INDICES[1]]) / 2 - self._s0
+
+    def _path_state(self, q: np.ndarray, sm: MotionSample) -> _PathState:
+        s = self.arc_length(q)
+        if s == sm.s:
+            # the DOF are the inputs: the sample already holds the path at s
+            e = sm.euler
+            cf, sf = math.cos(e[0]), math.sin(e[0])
+            st = math.sin(e[1])
+            ct = math.cos(e[1])
+            cp, sp = math.cos(e[2]), math.sin(e[2])
+            h = self.cm_height  # G = p₁* − h·R₁(e*)·e_z
+            G = np.array([sm.position[0] - h * (cf * st * cp + sf * sp),
+                          sm.position[1] - h * (sf * st * cp - cf * sp)])
+            if abs(sm.position[2] - h * ct * cp - self.ground_height) > 1e-9:
+                raise AssertionError("sample inconsistent with G + h R e_z")  # pragma: no cover
+            dk = float(self.motion.path.sections[sm.section].dcurvature)
+            return _PathState(s, G, np.array([cf, sf]), np.array([-sf, cf]), float(e[0]),
+                              float(sm.curvature), dk)
+        P = self.motion.path.evaluate(s)
+        hd = float(P.heading)
+        T = np.array([math.cos(hd), math.sin(hd)])
+        return _PathState(s, np.asarray(P.position, float).reshape(2), T,
+                          np.array([-T[1], T[0]]), hd, float(P.curvature), float(P.dcurvature))
+
+    # ------------------------------------------------------------------------------------------
+    # Kinematic quantities of a configuration
+    # ------------------------------------------------------------------------------------------
+    @staticmethod
+    def _rotations(ang: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """R and E (ω = E·ė) of bodies 1..9 (9, 3, 3): Z-Y-X for 1–5, Z-X-Y for 6–9."""
+        F = np.empty((9, 7))
+        F[:, 0] = 1.0
+        F[:, 1::2] = np.cos(ang)
+        F[:, 2::2] = np.sin(ang)
+        G = F.ravel()[_ROT_IDX]  # (9, 18, 2, 3)
+        v = (G[..., 0] * G[..., 1] * G[..., 2] * _ROT_SGN).sum(axis=-1)
+        return v[:, :9].reshape(9, 3, 3), v[:, 9:].reshape(9, 3, 3)
+
+    @staticmethod
+    def _omega_alpha(E: np.ndarray, rates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """ω = E·ė and the angular acceleration at zero angle accelerations Ė·ė, (9, 3) each."""
+        cols = E.transpose(0, 2, 1) * rates[:, :, None]  # (9, 3, 3): ω parts of φ̇, θ̇, ψ̇
+        first = cols[:, 0]
+        later = cols.take(_ROT_LATER)  # (2, 9, 3): the second and third rotations' parts
+        f2 = first + later[0]
+        pair = _cross(np.array([first, f2]), later)  # both crosses at once
+        return f2 + later[1], pair[0] + pair[1]
+
+    def _state(self, q: np.ndarray, sm: MotionSample) -> _State:
+        R, E = self._rotations(q.reshape(NUM_POINTS, 6)[:9, 3:])
+        W = np.einsum("nij,nj->ni", R[_V_BODY], self._vectors)
+        aw = W[_V_KBW]
+        n = self.normal
+        sn = aw @ n
+        cn = np.sqrt(1.0 - sn * sn)
+        u = (n[None, :] - sn[:, None] * aw) / cn[:, None]
+        return _State(q, R, E, W, sn, cn, u, self._path_state(q, sm))
+
+    # ------------------------------------------------------------------------------------------
+    # Φ, Φ_q, Φ_t, Φ̇_q·q̇, γ
+    # ------------------------------------------------------------------------------------------
+    def _residual(self, st: _State, sm: MotionSample) -> np.ndarray:
+        W, ps, h = st.W, st.path, self.cm_height
+        phi = self.template @ st.q
+        phi[_B_PT] += W[_V_B]
+        phi[_C_PT] += W[_V_C1] - W[_V_CR]
+        phi[_AX_ROWS] = np.einsum("ni,ni->n", W[_AX_A], W[_AX_B])
+        phi[_T_PT] -= self.radius * st.u
+        c1 = W[_V_EZ]
+        phi[_ROW_X1] -= ps.G[0] + h * c1[0]
+        phi[_ROW_Y1] -= ps.G[1] + h * c1[1]
+        phi[_D_Z] -= self.ground_height
+        phi[_ROW_Z1] -= self.ground_height + h * c1[2]
+        phi[_ROW_YAW] = wrap_to_pi(phi[_ROW_YAW] - ps.heading)
+        phi[_ROW_PITCH] -= sm.euler[1]
+        phi[_ROW_ROLL] -= sm.euler[2]
+        return phi
+
+    def _scale(self, st: _State, sm: MotionSample) -> np.ndarray:
+        """Magnitude of the quantities each row subtracts (100,), in the row's unit.
+
+        |L|·|q| for the linear terms (positions of the points, the angles of the tyre, rolling and
+        chassis rows), plus the magnitudes of the other terms: the rotated body vectors, R for the
+        tyre points, 1 for the axes rows (unit vectors), |G| + h for the chassis rows, |z0|, and the
+        heading, pitch and roll targets. The Newton tolerance of row i is tol + c·ε·scale_i.
+        """
+        W, ps, h, z0 = st.W, st.path, self.cm_height, abs(self.ground_height)
+        sc = self._abs_template @ np.abs(st.q)
+        sc[_B_PT] += np.abs(W[_V_B])
+        sc[_C_PT] += np.abs(W[_V_C1]) + np.abs(W[_V_CR])
+        sc[_AX_ROWS] += 1.0
+        sc[_T_PT] += self.radius * np.abs(st.u)
+        c1 = np.abs(W[_V_EZ])
+        sc[_ROW_X1] += abs(ps.G[0]) + h * c1[0]
+        sc[_ROW_Y1] += abs(ps.G[1]) + h * c1[1]
+        sc[_D_Z] += z0
+        sc[_ROW_Z1] += z0 + h * c1[2]
+        sc[_ROW_YAW] += abs(ps.heading)
+        sc[_ROW_PITCH] += abs(sm.euler[1])
+        sc[_ROW_ROLL] += abs(sm.euler[2])
+        return sc
+
+    def row_scale(self, q: np.ndarray, t: float) -> np.ndarray:
+        """Row scales (100,) at (q, t): see :meth:`_scale` and docs/paper-formulation.md."""
+        q = self._check_q(q)
+        sm = self.sample(t)
+        return self._scale(self._state(q, sm), sm)
+
+    def _jacobian(self, st: _State) -> np.ndarray:
+        """Φ_q in the internal buffer (its nonlinear entries are overwritten at the next call)."""
+        W, E, ps = st.W, st.E, st.path
+        # ∂(R·v)/∂e = −[R·v]×·E for the point rows (B, C, the chassis' e_z)
+        NS = -_skew(W[_SKV]) @ E[self._sk_body]  # (17, 3, 3)
+        # tyre point A = B − R·u(a), a = R_w·k: ∂Φ/∂e_w = R·(du/da)·[a]×·E_w with
+        # du/da = (I − u uᵀ)(−a nᵀ − (n·a) I)/c
+        X = -NS[13:]
+        aw, n = W[_V_KBW], self.normal
+        M = -aw[:, :, None] * (n @ X)[:, None, :] - st.sn[:, None, None] * X
+        M -= st.u[:, :, None] * np.einsum("ki,kij->kj", st.u, M)[:, None, :]
+        M *= (self.radius / st.cn)[:, None, None]
+        # axes rows (R_i k)·(R_j m): ∂/∂e_i = (a × b)ᵀE_i, ∂/∂e_j = −(a × b)ᵀE_j
+        v = _cross(W[_AX_A], W[_AX_B])
+        D = np.einsum("ni,nij->nj", np.concatenate([v, -v]), E[_AX_BODIES])  # ∂/∂e_i, ∂/∂e_j
+        half_r = -0.5 * self._path_radius
+        path = (half_r * ps.T[0], half_r * ps.T[0], half_r * ps.T[1], half_r * ps.T[1],
+                half_r * ps.kappa, half_r * ps.kappa)
+        vals = np.concatenate([(NS[:13] * self._sk_scale).ravel(), M.ravel(), D.ravel(), path])
+        np.put(self._J, self._flat, vals)
+        return self._J
+
+    def _quadratic(self, st: _State, qd: np.ndarray) -> np.ndarray:
+        """Φ̇_q·q̇: the second time derivative of Φ at q̈ = 0 (no explicit time terms)."""
+        W = st.W
+        om, al = self._omega_alpha(st.E, qd.reshape(NUM_POINTS, 6)[:9, 3:])
+        OM = om[_V_BODY]
+        first = _cross(np.array([OM, al[_V_BODY]]), W)  # ω × w and α₀ × w
+        Wd = first[0]  # first derivatives of the world vectors
+        Wdd = first[1] + _cross(OM, Wd)  # second, at zero angle accelerations
+        Q = np.zeros(NUM_EQUATIONS)
+        Q[_B_PT] = Wdd[_V_B]
+        Q[_C_PT] = Wdd[_V_C1] - Wdd[_V_CR]
+        # axes rows: (a·b)¨ = ä·b + 2ȧ·ḃ + a·b̈
+        S = np.array([W, Wd, Wdd])
+        Q[_AX_ROWS] = np.einsum("kni,kni->n", S[:, _AX_A], S[::-1, _AX_B] * _AX_WEIGHTS)
+        # tyre points: Ä = B̈ − R·ü with u = w/r, w = n − (n·a)a, r = |w| = c; with ṙ = u·ẇ,
+        # u̇ = (ẇ − u ṙ)/r and ü = (ẅ − u (u·ẅ + u̇·ẇ) − 2 u̇ ṙ)/r
+        n, u, r = self.normal, st.u, st.cn[:, None]
+        a, ad, add = W[_V_KBW], Wd[_V_KBW], Wdd[_V_KBW]
+        s1, s2 = (ad @ n)[:, None], (add @ n)[:, None]
+        sn = st.sn[:, None]
+        wd = -s1 * a - sn * ad
+        wdd = -s2 * a - 2.0 * s1 * ad - sn * add
+        rd = np.einsum("ki,ki->k", u, wd)[:, None]
+        ud = (wd - u * rd) / r
+        udd = (wdd - u * (np.einsum("ki,ki->k", u, wdd) + np.einsum("ki,ki->k", ud, wd))[:, None]
+               - 2.0 * rd * ud) / r
+        Q[_T_PT] = -self.radius * udd
+        ps = st.path
+        sd = 0.5 * self._path_radius * (qd[DOF_INDICES[0]] + qd[DOF_INDICES[1]])
+        Q[_ROWS_XYZ1] = -self.cm_height * Wdd[_V_EZ]
+        Q[_ROW_X1] -= ps.kappa * ps.N[0] * sd * sd
+        Q[_ROW_Y1] -= ps.kappa * ps.N[1] * sd * sd
+        Q[_ROW_YAW] = -ps.dkappa * sd * sd
+        return Q
+
+    @staticmethod
+    def _phi_t(sm: MotionSample) -> np.ndarray:
+        out = np.zeros(NUM_EQUATIONS)
+        out[_ROW_PITCH] = -sm.euler_rate[1]
+        out[_ROW_ROLL] = -sm.euler_rate[2]
+        return out
+
+    def _gamma(self, st: _State, qd: np.ndarray, sm: MotionSample) -> np.ndarray:
+        g = -self._quadratic(st, qd)
+        g[_ROW_PITCH] += sm.euler_acceleration[1]  # −Φ_tt; Φ_qt = 0
+        g[_ROW_ROLL] += sm.euler_acceleration[2]
+        return g
+
+    def _check_q(self, q: np.ndarray, name: str = "q") -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        if q.shape != (NUM_VARIABLES,) or not np.isfinite(q).all():
+            raise InputError(f"must be a finite vector of {NUM_VARIABLES} numbers, got shape "
+                             f"{q.shape}", name=name)
+        return q
+
+    def residual(self, q: np.ndarray, t: float) -> np.ndarray:
+        """Φ(q, t), rows in the paper's order (groups (a)–(e), see :data:`ROW_NAMES`).
+
+        Args:
+            q: Configuration (102,): points 1..17 × (x, y, z, φ, θ, ψ), world frame, m and rad.
+            t: Time (s), for the mode's pitch and roll targets.
+
+        Returns:
+            (100,): metres for the point rows, radians for the angle rows, cosines for the
+            axes rows.
+
+        Raises:
+            InputError: ``q`` is not a finite (102,) vector; ModeError: from the motion's checks;
+            PathError: s(q) = R(θ6 + θ8)/2 − s₀ lies outside the path.
+        """
+        q = self._check_q(q)
+        sm = self.sample(t)
+        return self._residual(self._state(q, sm), sm)
+
+    def jacobian(self, q: np.ndarray, t: float) -> np.ndarray:
+        """Φ_q (100, 102), analytic: column j is ∂Φ/∂q_j (a copy; same arguments as residual)."""
+        q = self._check_q(q)
+        return self._jacobian(self._state(q, self.sample(t))).copy()
+
+    def phi_t(self, q: np.ndarray, t: float) -> np.ndarray:
+        """∂Φ/∂t at fixed q (100,): nonzero only in the rheonomic pitch and roll rows (rad/s)."""
+        self._check_q(q)
+        return self._phi_t(self.sample(t))
+
+    def quadratic_term(self, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray:
+        """Φ̇_q·q̇ (100,): Φ_q differentiated along q̇ and applied to q̇, analytically.
+
+        Args:
+            q: Configuration (102,).
+            qd: Its time derivative q̇ (102,), m/s and rad/s.
+            t: Time (s).
+        """
+        q, qd = self._check_q(q), self._check_q(qd, "qd")
+        return self._quadratic(self._state(q, self.sample(t)), qd)
+
+    def gamma(self, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray:
+        """γ = −Φ̇_q·q̇ − 2Φ_qt·q̇ − Φ_tt (100,), so that Φ_q·q̈ = γ (arguments as above)."""
+        q, qd = self._check_q(q), self._check_q(qd, "qd")
+        sm = self.sample(t)
+        return self._gamma(self._state(q, sm), qd, sm)
+
+    def dof(self, t: float) -> np.ndarray:
+        """(3, 2): the DOF (θ6, θ8) at ``t`` (rad) and their first and second derivatives."""
+        sm = self.sample(t)
+        return np.array([sm.wheel_angles, sm.wheel_rates, sm.wheel_accelerations])
+
+    # ------------------------------------------------------------------------------------------
+    # Initial guess
+    # ------------------------------------------------------------------------------------------
+    def initial_guess(self, t: float) -> np.ndarray:
+        """A configuration near the solution at ``t``, built from the model's rest placements.
+
+        Chassis at the mode's target pose, rockers at their rest angle, wheel spins at the inputs
+        (θ7 = θ6, θ9 = θ8), tyre points at the lowest points of the tyres, ground points under them.
+        """
+        sm = self.sample(t)
+        q = np.zeros(NUM_VARIABLES)
+        P = q.reshape(NUM_POINTS, 6)
+        P[0, :3], P[0, 3:] = sm.position, sm.euler
+        R1 = matrix_from_angles(sm.euler, "zyx")
+        n = self.normal
+        for k in range(4):
+            C = sm.position + R1 @ self._cC1[k]
+            Rr = R1 @ self._R1r0[k]
+            pr = C - Rr @ self._cCr[k]
+            B = pr + Rr @ self._bBr[k]
+            ew = angles_from_matrix(Rr @ self._Rrw0[k], "zxy")
+            ew[1] = sm.wheel_angles[0 if k < 2 else 1]
+            a = matrix_from_angles(ew, "zxy") @ self._kBw[k]
+            s = a @ n
+            A = B - self.radius * (n - s * a) / math.sqrt(1 - s * s)
+            P[1 + k, :3], P[1 + k, 3:] = pr, angles_from_matrix(Rr, "zyx")
+            P[5 + k, :3], P[5 + k, 3:] = B, ew
+            P[9 + k, :3], P[9 + k, 3:] = A, ew
+            P[13 + k, :3] = (A[0], A[1], self.ground_height)
+        return q
+
+    # ------------------------------------------------------------------------------------------
+    # Solvers
+    # ------------------------------------------------------------------------------------------
+    def _factor(self, J: np.ndarray, check: bool) -> tuple[_LU | None, float]:
+        """LU of the 52 × 52 system left by eliminating points 10..17 from the reduced Jacobian
+        (DOF columns removed), and its reciprocal condition (1-norm estimate)."""
+        JdT = J.take(_S_FLAT).reshape(_YDEP.size, _YDEP.size).T  # Fortran-ordered transpose
+        anorm = float(np.abs(JdT).sum(axis=0).max()) if check else 0.0
+        lu, piv, info = lapack.dgetrf(JdT, overwrite_a=1)
+        if info > 0:
+            return None, 0.0
+        rcond = float(lapack.dgecon(lu, anorm, "1")[0]) if check else 1.0
+        return _LU(lu, piv), rcond
+
+    @staticmethod
+    def _reduced_solve(J: np.ndarray, lu: _LU, b: np.ndarray,
+                       known: np.ndarray | None) -> np.ndarray:
+        """x (102,) with Φ_q·x = b and x[DOF] = ``known`` (zero if None), by elimination.
+
+        The 52 × 52 factored system gives the dependent variables of points 1..9; the tyre and
+        ground points follow from their explicit rows (docs/paper-formulation.md, "Solving").
+        """
+        x = np.empty(NUM_VARIABLES)
+        rhs = b.take(_S_ROWS)
+        rhs[-4:] += b.take(_D_Z) - b.take(_G_PT[:, 2])
+        if known is None:
+            x[_DOF] = 0.0
+        else:
+            x[_DOF] = known
+            rhs -= J.take(_S_DOF_FLAT).reshape(-1, 2) @ known
+        x[_YDEP] = lapack.dgetrs(lu.lu, lu.piv, rhs, trans=1)[0]
+        pc = J.take(_T_FLAT).reshape(12, _NY) @ x[:_NY] - b.take(_T_ROWS)  # A = B − R·u
+        x[_PC] = pc
+        x[_EC] = x.take(_EW) - b.take(_TANG_ROWS)  # tyre point angles = wheel angles
+        x[_PG] = pc + b.take(_G_ROWS)  # ground point = tyre point
+        x[_EG] = b.take(_DANG_ROWS)  # ground angles = 0
+        return x
+
+    def _solve_linear(self, J: np.ndarray, lu: _LU, b: np.ndarray,
+                      known: np.ndarray) -> tuple[np.ndarray, float]:
+        """Solve Φ_q·x = b with the DOF entries of x known; x (102,) and ‖Φ_q·x − b‖∞."""
+        x = self._reduced_solve(J, lu, b, known)
+        return x, float(np.abs(b - J @ x).max())
+
+    def _newton(self, q0: np.ndarray, sm: MotionSample, tol: float,
+                max_iterations: int, roundoff: float = ROUNDOFF) -> tuple[_Newton, _State | None]:
+        """Newton on the reduced system until |Φ_i| ≤ tol + c·ε·scale_i for every row."""
+        q = np.array(q0, dtype=float)
+        q[_DOF] = sm.wheel_angles
+        history: list[float] = []
+        st = None
+        lu = None
+        phi = np.zeros(NUM_EQUATIONS)
+
+        def failed(it: int, norm: float, reason: str, st: _State | None) -> _Newton:
+            scale = self._scale(st, sm) if st is not None else np.zeros(NUM_EQUATIONS)
+            msg, rows, at_roundoff = diagnose(phi, scale, tol, ROW_NAMES, reason,
+                                              roundoff=roundoff)
+            return _Newton(q, False, it, norm, history, None, msg, rows, roundoff=at_roundoff)
+
+        for it in range(max_iterations + 1):
+            st = self._state(q, sm)
+            phi = self._residual(st, sm)
+            norm = float(np.abs(phi).max())
+            history.append(norm)
+            if not math.isfinite(norm):
+                return failed(it, norm, "residual is not finite", None), None
+            converged = norm <= tol or bool((np.abs(phi) <= row_tolerance(
+                self._scale(st, sm), tol, roundoff)).all())
+            if not converged and it == max_iterations:
+                break
+            if not converged and it >= 3 and norm > 1e3 * max(history[0], tol):
+                return failed(it, norm, f"Newton diverged (‖Φ‖∞ grew from {history[0]:.3e} to "
+                                        f"{norm:.3e})", st), st
+            J = self._jacobian(st)
+            lu, rcond = self._factor(J, check=it == 0 or norm > 1e-6)
+            if lu is None or not rcond >= 1.0 / _COND_LIMIT:
+                cond = math.inf if lu is None or rcond == 0.0 else 1.0 / rcond
+                return _Newton(q, False, it, norm, history, None,
+                               f"singular reduced Jacobian (condition number ≈ {cond:.3e})",
+                               singular_rows(J[:, _DEP], ROW_NAMES), singular=True), st
+            if converged:
+                return _Newton(q, True, it, norm, history, lu), st
+            q -= self._reduced_solve(J, lu, phi, None)  # the DOF entries of the step are 0
+        return failed(max_iterations, history[-1], f"no convergence in {max_iterations} "
+                                                   f"iterations (‖Φ‖∞ = {history[-1]:.3e})", st), st
+
+    def unreachable_wheels(self, t: float, samples: int = 721) -> list[int]:
+        """Wheels (6..9) whose tyre cannot touch the ground at ``t`` within the rocker range.
+
+        With the chassis at the mode's pose (rows (c) and (e) fix it), the lowest point of each
+        tyre is scanned over the rocker's joint range; a wheel is unreachable when its height
+        above the ground keeps one sign over the whole range.
+        """
+        sm = self.sample(t)
+        R1 = matrix_from_angles(sm.euler, "zyx")
+        n = self.normal
+        out = []
+        for k in range(4):
+            C = sm.position + R1 @ self._cC1[k]
+            lo_k, hi_k = self.rocker_limits[k]
+            beta = np.linspace(lo_k, hi_k, samples)
+            kr = self._kCr[k]
+            K = _skew(kr)
+            rot = (np.eye(3) + np.sin(beta)[:, None, None] * K
+                   + (1 - np.cos(beta))[:, None, None] * (K @ K))  # Rodrigues, about the axis
+            Rr = R1 @ self._R1r0[k] @ rot
+            B = C + Rr @ (self._bBr[k] - self._cCr[k])
+            a = (Rr @ self._Rrw0[k]) @ self._kBw[k]
+            gap = B @ n - self.ground_height - self.radius * np.sqrt(1 - (a @ n) ** 2)
+            if gap.min() > 0 or gap.max() < 0:
+                out.append(6 + k)
+        return out
+
+    def _raise(self, res: _Newton, t: float) -> NoReturn:
+        """Raise the project's error for a failed Newton solve (never returns).
+
+        A stall at the round-off level of its rows is a ConvergenceError that says so; a wheel
+        "cannot reach the ground" only when :meth:`unreachable_wheels` shows it (its tyre stays off
+        the ground over the whole rocker range at the mode's chassis pose): GroundReachError naming
+        the wheel and its contact rows; otherwise SingularJacobianError or ConvergenceError with
+        the rows furthest above their tolerance.
+        """
+        err: type[ConvergenceError | SingularJacobianError | GroundReachError]
+        err = SingularJacobianError if res.singular else ConvergenceError
+        message, rows = res.message, list(res.rows)
+        wheels = [] if res.roundoff else self.unreachable_wheels(t)
+        if wheels:
+            err = GroundReachError
+            message = (f"wheel(s) {', '.join(map(str, wheels))} cannot reach the ground: with the "
+                       f"chassis at the mode's pose its tyre stays off the ground over the whole "
+                       f"range of its rocker ({message})")
+            contact = [r for w in wheels for r in (f"ground_{w + 8}_z", f"ground_{w + 8}_height")]
+            rows = contact + [r for r in rows if r not in contact]
+        raise err(message, q=res.q, rows=rows, history=res.history, time=t)
+
+    def solve_position(self, q0: np.ndarray, t: float, *, tol: float = 1e-12,
+                       roundoff: float = ROUNDOFF, max_iterations: int = 25,
+                       raise_on_failure: bool = False) -> PositionResult:
+        """Newton–Raphson on the reduced system (eq. 29 with the DOF columns removed).
+
+        The DOF θ6, θ8 of ``q0`` are replaced by the inputs at ``t``; the other 100 variables are
+        iterated, Φ_q,dep·Δ = −Φ, until |Φ_i| ≤ ``tol`` + c·ε·scale_i for every row
+        (:meth:`row_scale`; docs/paper-formulation.md, "Tolerances").
+
+        Args:
+            q0: Initial guess (102,).
+            t: Time (s).
+            tol: Absolute tolerance, the floor of every row's.
+            roundoff: c of :func:`~robotnik_pin.core.solvers.row_tolerance`; 0 leaves ``tol`` alone.
+            max_iterations: Largest number of Newton steps.
+            raise_on_failure: Raise instead of returning an unconverged result.
+
+        Returns:
+            A :class:`~robotnik_pin.core.solvers.PositionResult` with ``q`` (102,), the history of
+            ‖Φ‖∞ and the full Jacobian Φ_q (100, 102) at ``q``.
+
+        Raises:
+            InputError, ModeError: bad inputs (from the motion's checks).
+            SingularJacobianError, ConvergenceError, GroundReachError: only with
+                ``raise_on_failure``.
+        """
+        q0 = self._check_q(q0, "q0")
+        sm = self.sample(t)
+        res, st = self._newton(q0, sm, tol, max_iterations, roundoff)
+        if not res.converged and raise_on_failure:
+            self._raise(res, float(t))
+        J = self._jacobian(st).copy() if st is not None else None
+        return PositionResult(res.q, res.converged, res.iterations, res.norm, res.history, J,
+                              res.message, res.rows)
+
+    def solve(self, q_guess: np.ndarray, sample: MotionSample, *, tol: float = 1e-12,
+              max_iterations: int = 25) -> PaperStep:
+        """Position, velocity and acceleration at the time of ``sample``, with one set of factors.
+
+        Newton–Raphson from ``q_guess`` (its DOF replaced by the inputs), then eqs. 30 and 31 with
+        the factors of the converged configuration; the rockers are checked against their joint
+        limits. This is one step of :func:`simulate_paper`.
+
+        Args:
+            q_guess: Initial guess (102,).
+            sample: The motion's sample at the time (:meth:`PathMotion.sample` or a row of
+                :meth:`PathMotion.sample_grid`); it becomes the cached sample of that time.
+            tol: Newton tolerance, the floor of every row's (see :meth:`solve_position`).
+            max_iterations: Largest number of Newton steps.
+
+        Returns:
+            A :class:`PaperStep`.
+
+        Raises:
+            InputError: ``q_guess`` is not a finite (102,) vector or ``sample`` not a
+                :class:`~robotnik_pin.motion.modes.MotionSample`.
+            ConvergenceError, SingularJacobianError: the position problem failed.
+            GroundReachError: a wheel cannot reach the ground or a rocker leaves its range.
+        """
+        if not isinstance(sample, MotionSample):
+            raise InputError(f"expected a MotionSample, got {type(sample).__name__}",
+                             name="sample")
+        q_guess = self._check_q(q_guess, "q_guess")
+        self._sample = sample
+        t = float(sample.t)
+        res, st = self._newton(q_guess, sample, tol, max_iterations)
+        if not res.converged or st is None or res.lu is None:
+            self._raise(res, t)
+        q = res.q
+        qr = self.rocker_angles(q, st.R)
+        lo, hi = self.rocker_limits[:, 0], self.rocker_limits[:, 1]
+        bad = np.nonzero((qr < lo) | (qr > hi))[0]
+        if bad.size:
+            names = [self.robot.corners[int(b)].corner.rocker_joint for b in bad]
+            raise GroundReachError(
+                f"joint(s) {', '.join(names)} beyond their limits to keep the wheels on the "
+                f"ground: {qr[bad]} rad", q=q, rows=names, time=t)
+        J = self._J  # Φ_q at q: the last _jacobian call of the Newton loop
+        vel = self._velocity(J, res.lu, sample)
+        acc = self._acceleration(st, J, res.lu, vel.v, sample)
+        pos = PositionResult(q, True, res.iterations, res.norm, res.history, J.copy())
+        return PaperStep(pos, vel, acc, qr)
+
+    def solve_velocity(self, q: np.ndarray, t: float) -> VelocityResult:
+        """Φ_q·q̇ = −Φ_t with the DOF rates known (eq. 30): q̇ (102,) and ‖Φ_q q̇ + Φ_t‖∞.
+
+        Raises:
+            SingularJacobianError: the reduced Jacobian is singular at ``q``.
+        """
+        q = self._check_q(q)
+        sm = self.sample(t)
+        J = self._jacobian(self._state(q, sm))
+        lu = self._factor_or_raise(J, q, t)
+        return self._velocity(J, lu, sm)
+
+    def _factor_or_raise(self, J: np.ndarray, q: np.ndarray, t: float) -> _LU:
+        lu, rcond = self._factor(J, check=True)
+        if lu is None or not rcond >= 1.0 / _COND_LIMIT:
+            raise SingularJacobianError("singular reduced Jacobian", q=q,
+                                        rows=singular_rows(J[:, _DEP], ROW_NAMES), time=float(t))
+        return lu
+
+    def _velocity(self, J: np.ndarray, lu: _LU, sm: MotionSample) -> VelocityResult:
+        rhs = -self._phi_t(sm)
+        qd, res = self._solve_linear(J, lu, rhs, sm.wheel_rates)
+        return VelocityResult(qd, res, linear_converged(res, rhs))
+
+    def solve_acceleration(self, q: np.ndarray, qd: np.ndarray, t: float) -> AccelerationResult:
+        """Φ_q·q̈ = γ with the DOF accelerations known (eq. 31): q̈ (102,) and ‖Φ_q q̈ − γ‖∞.
+
+        Raises:
+            SingularJacobianError: the reduced Jacobian is singular at ``q``.
+        """
+        q, qd = self._check_q(q), self._check_q(qd, "qd")
+        sm = self.sample(t)
+        st = self._state(q, sm)
+        J = self._jacobian(st)
+        lu = self._factor_or_raise(J, q, t)
+        return self._acceleration(st, J, lu, qd, sm)
+
+    def _acceleration(self, st: _State, J: np.ndarray, lu: _LU, qd: np.ndarray,
+                      sm: MotionSample) -> AccelerationResult:
+        rhs = self._gamma(st, qd, sm)
+        qdd, res = self._solve_linear(J, lu, rhs, sm.wheel_accelerations)
+        return AccelerationResult(qdd, res, linear_converged(res, rhs))
+
+    def rocker_angles(self, q: np.ndarray, R: np.ndarray | None = None) -> np.ndarray:
+        """Joint angles (4,) of the rockers 2..5 from their rest angle (rad).
+
+        Args:
+            q: Configuration (102,).
+            R: Its body rotations (9, 3, 3), if already known.
+        """
+        if R is None:
+            R = self._rotations(np.asarray(q, float).reshape(NUM_POINTS, 6)[:9, 3:])[0]
+        x = self._R1r0[:, :, 0] @ R[0].T  # rest x axis of each rocker, world
+        Rr = R[1:5]
+        c = np.einsum("ki,kij->kj", x, Rr)  # x·(columns of R_r)
+        return np.arctan2(c[:, 2], c[:, 0])
+
+
+# ----------------------------------------------------------------------------------------------
+# Trajectory
+# ----------------------------------------------------------------------------------------------
+def simulate_paper(
+    robot: RobotModel,
+    motion: PathMotion,
+    times: np.ndarray,
+    *,
+    name: str = "paper",
+    tol: float = 1e-12,
+    progress: Callable[[int, int], None] | None = None,
+    chunk_size: int = DEFAULT_CHUNK_SIZE,
+) -> Trajectory:
+    """Direct kinematics with the paper's 102-variable formulation at every time of ``times``.
+
+    At each time (:meth:`PaperFormulation.solve`): the position problem by Newton–Raphson on the
+    reduced 100 × 100 system (solved with points 10–17 eliminated, 52 × 52), warm-started from
+    q + q̇·Δt + ½q̈·Δt² of the previous configuration (the DOF set to the inputs), then the
+    velocity and acceleration problems with the LU factors of the converged configuration. The
+    motion is sampled per chunk (:meth:`~robotnik_pin.motion.modes.PathMotion.sample_grid`). The loop is
+    :func:`simulate_paper_to` with one in-memory collector.
+
+    Args:
+        robot: The robot model (geometry).
+        motion: The driving-mode closure (path, wheel inputs, flat terrain).
+        times: Increasing times (s).
+        name: Label of the result.
+        tol: Newton tolerance on ‖Φ‖∞.
+        progress: Called as ``progress(k, N)`` after each configuration.
+        chunk_size: Configurations per chunk of the loop (the result does not depend on it).
+
+    Returns:
+        A :class:`~robotnik_pin.core.trajectory.Trajectory` whose ``q``, ``v``, ``a`` are the (N, 102)
+        vectors q, q̇, q̈ of the paper (point-major, ``x, y, z, φ, θ, ψ``), and whose ``table`` is
+        the same data reshaped to (N, 3, 17, 6): the angles are variables, hence continuous.
+
+    Raises:
+        InputError, ModeError: bad times or inputs contradicting the mode.
+        ConvergenceError, SingularJacobianError: a solve failed.
+        GroundReachError: a wheel cannot reach the ground or a rocker leaves its range.
+    """
+    collector = TrajectoryCollector()
+    simulate_paper_to(robot, motion, times, [collector], name=name, tol=tol, progress=progress,
+                      chunk_size=chunk_size)
+    return collector.trajectory()
+
+
+def _paper_table(n: int, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+    return np.stack([X.reshape(n, NUM_POINTS, 6) for X in (q, v, a)], axis=1)
+
+
+def simulate_paper_to(
+    robot: RobotModel,
+    motion: PathMotion,
+    times: np.ndarray,
+    sinks: Sequence[TrajectorySink],
+    *,
+    name: str = "paper",
+    tol: float = 1e-12,
+    progress: Callable[[int, int], None] | None = None,
+    chunk_size: int = DEFAULT_CHUNK_SIZE,
+) -> None:
+    """:func:`simulate_paper` streamed to ``sinks`` in chunks (memory: one chunk).
+
+    Args:
+        robot, motion, times, name, tol, progress, chunk_size: As :func:`simulate_paper`.
+        sinks: Receivers of the chunks (:class:`~robotnik_pin.core.trajectory.TrajectorySink`);
+            closed at the end, also on failure.
+
+    Raises:
+        As :func:`simulate_paper`.
+    """
+    rec = TrajectoryRecorder(times, NUM_VARIABLES, NUM_VARIABLES, sinks=sinks, table=_paper_table,
+                             name=name, chunk_size=chunk_size)
+    try:
+        times = rec.times
+        pf = PaperFormulation(robot, motion)
+        N = times.size
+        grid: MotionGrid | None = None
+        grid_start = grid_end = 0
+        for k in range(N):
+            t = float(times[k])
+            if k >= grid_end:  # the motion sampled per chunk (row k = motion.sample(t) to the bit)
+                grid_start, grid_end = k, min(k + rec.chunk_size, N)
+                grid = motion.sample_grid(times[grid_start:grid_end])
+            if grid is not None and k - grid_start < grid.valid:
+                sm = grid.row(k - grid_start)
+            else:  # where the grid stops: the per-time sample, for its error
+                sm = motion.sample(t)
+            if k == 0:
+                guess = pf.initial_guess(t)
+            else:
+                dt = rec.step(k)
+                q0, v0, a0 = rec.previous()
+                guess = q0 + v0 * dt + (0.5 * dt * dt) * a0
+            step = pf.solve(guess, sm, tol=tol, max_iterations=40 if k == 0 else 25)
+            pos, vel, acc = step.position, step.velocity, step.acceleration
+            rec.record(k, pos.q, vel.v, acc.a, iterations=pos.iterations,
+                       residual=pos.residual_norm, velocity_residual=vel.residual_norm,
+                       acceleration_residual=acc.residual_norm, sample=sm, history=pos.history)
+            if progress is not None:
+                progress(k + 1, N)
+        rec.finish()
+    finally:
+        rec.close()

@@ -1,0 +1,278 @@
+"""The paper's table: 17 significant points × (x, y, z, φ, θ, ψ), with first and second derivatives.
+
+Points (DESIGN §1): 1 chassis CM; 2–5 rocker CMs; 6–9 wheel centres (axles B, the wheels' CMs);
+10–13 the contact points A, H, J, N on the tyres of wheels 6–9 (orientation of their wheel);
+14–17 the matching points on the ground (orientation: the ground's, zero angles).
+
+Positions and their derivatives are exact: Pinocchio frame velocities and classical accelerations
+(``LOCAL_WORLD_ALIGNED``) for points 1–9, and the time derivatives of the geometric contact point
+(:meth:`Terrain.contact_point_rates`) for 10–17. Angles are Z-Y-X for points 1–5 and 14–17, Z-X-Y
+(yaw, spin θ, camber ψ) for 6–13; see :mod:`robotnik_pin.util.rotations`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from robotnik_pin.core.kinematics import Kinematics
+from robotnik_pin.robot.model import POINT_ANGLE_SEQUENCE, RobotModel
+from robotnik_pin.terrain.planes import Terrain
+from robotnik_pin.util.rotations import AngleUnwrapper, angle_rates, angles_from_matrix, cross, unwrap_angles
+
+__all__ = [
+    "COORDINATES",
+    "NUM_POINTS",
+    "PointKinematics",
+    "contact_point_kinematics",
+    "empty_point_kinematics",
+    "fill_point_kinematics",
+    "fill_point_kinematics_from_jacobians",
+    "point_kinematics",
+    "point_placements",
+    "points_table",
+    "significant_points",
+]
+
+NUM_POINTS = 17
+COORDINATES = ("x", "y", "z", "phi", "theta", "psi")
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_SEQUENCE_POINTS = {seq: [i for i, s in enumerate(POINT_ANGLE_SEQUENCE) if s == seq]
+                    for seq in ("zyx", "zxy")}
+
+
+@dataclass
+class PointKinematics:
+    """Raw kinematics of the 17 points at one or many configurations (leading axes ...).
+
+    Attributes:
+        position: (..., 17, 3) m.
+        rotation: (..., 17, 3, 3).
+        velocity: (..., 17, 3) m/s.
+        omega: (..., 17, 3) world angular velocity, rad/s.
+        acceleration: (..., 17, 3) m/s².
+        alpha: (..., 17, 3) world angular acceleration, rad/s².
+    """
+
+    position: np.ndarray
+    rotation: np.ndarray
+    velocity: np.ndarray
+    omega: np.ndarray
+    acceleration: np.ndarray
+    alpha: np.ndarray
+
+
+def point_kinematics(robot: RobotModel, terrain: Terrain, q: np.ndarray, v: np.ndarray,
+                     a: np.ndarray) -> PointKinematics:
+    """Kinematics of the 17 points at (q, v, a). Overwrites ``robot.data``."""
+    pk = empty_point_kinematics(())
+    fill_point_kinematics(robot, terrain, q, v, a, pk, ())
+    return pk
+
+
+def empty_point_kinematics(shape: tuple[int, ...]) -> PointKinematics:
+    """Zero-filled :class:`PointKinematics` with leading axes ``shape`` (a buffer to fill)."""
+    vec = (*shape, NUM_POINTS, 3)
+    return PointKinematics(np.zeros(vec), np.zeros((*shape, NUM_POINTS, 3, 3)), np.zeros(vec),
+                           np.zeros(vec), np.zeros(vec), np.zeros(vec))
+
+
+def fill_point_kinematics(robot: RobotModel, terrain: Terrain, q: np.ndarray, v: np.ndarray,
+                          a: np.ndarray, out: PointKinematics, index: int | tuple[()], *,
+                          contacts: bool = True) -> None:
+    """Write the kinematics of the 17 points at (q, v, a) into ``out[index]``, in place.
+
+    Every entry of ``out[index]`` is overwritten, so a buffer can be reused from one configuration
+    (or one chunk of a trajectory) to the next. Overwrites ``robot.data``.
+
+    Args:
+        robot: The robot.
+        terrain: The ground (contact points 10–17).
+        q: Configuration (15,).
+        v: Velocity (14,).
+        a: Acceleration (14,).
+        out: Buffer whose arrays have leading axes that ``index`` selects, e.g. (chunk, 17, 3).
+        index: Row of the buffer (``()`` for a buffer of one configuration).
+        contacts: Also points 10–17; ``False`` writes points 1–9 only, for
+            :func:`contact_point_kinematics` to complete many rows at once.
+    """
+    m, d = robot.model, robot.data
+    pin.forwardKinematics(m, d, q, v, a)
+    pin.updateFramePlacements(m, d)
+    pos, rot = out.position[index], out.rotation[index]
+    vel, omg = out.velocity[index], out.omega[index]
+    acc, alp = out.acceleration[index], out.alpha[index]
+    for i, fid in enumerate(robot.point_frames):
+        M = d.oMf[fid]
+        pos[i] = M.translation
+        rot[i] = M.rotation
+        fv = pin.getFrameVelocity(m, d, fid, _LWA)
+        fa = pin.getFrameClassicalAcceleration(m, d, fid, _LWA)
+        vel[i], omg[i] = fv.linear, fv.angular
+        acc[i], alp[i] = fa.linear, fa.angular
+    if contacts:
+        contact_point_kinematics(robot, terrain, out, index)
+
+
+def fill_point_kinematics_from_jacobians(kin: Kinematics, a: np.ndarray, out: PointKinematics,
+                                         index: int | tuple[()]) -> None:
+    """Points 1–9 of ``out[index]`` at (q, v, a) from the Jacobians and drift terms of ``kin``.
+
+    The velocity of point i is J_i·v and its classical acceleration J_i·a + (its classical
+    acceleration at a = 0), with J_i its ``LOCAL_WORLD_ALIGNED`` frame Jacobian: the chassis and
+    wheel Jacobians and drifts that :meth:`Kinematics.update` and
+    :meth:`Kinematics.update_velocity` hold already, plus the four rocker CMs' from the same
+    ``robot.data``. No second forward-kinematics pass. Points 10–17 are left to
+    :func:`contact_point_kinematics`.
+
+    Args:
+        kin: Kinematics after ``update(q)`` then ``update_velocity(v)``, the last calls on
+            ``robot.data``.
+        a: Acceleration (14,).
+        out: Buffer with leading axes that ``index`` selects.
+        index: Row of the buffer.
+    """
+    robot, m, d = kin.robot, kin.model, kin.data
+    pos, rot = out.position[index], out.rotation[index]
+    vel, omg = out.velocity[index], out.omega[index]
+    acc, alp = out.acceleration[index], out.alpha[index]
+    J = np.empty((9, 6, robot.nv))
+    drift = np.empty((9, 6))
+    J[0] = kin.J1
+    drift[0, :3], drift[0, 3:] = kin.p1dd0, kin.alpha1_0
+    for r, c in enumerate(robot.corners, start=1):
+        M = d.oMf[c.rocker_frame]
+        pos[r], rot[r] = M.translation, M.rotation
+        J[r] = pin.getFrameJacobian(m, d, c.rocker_frame, _LWA)
+        fa = pin.getFrameClassicalAcceleration(m, d, c.rocker_frame, _LWA)
+        drift[r, :3], drift[r, 3:] = fa.linear, fa.angular
+    J[5:9, :3], J[5:9, 3:] = kin.JB, kin.Jw_ang
+    drift[5:9, :3], drift[5:9, 3:] = kin.Bdd0, kin.alpha_w0
+    pos[0], rot[0] = kin.p1, kin.R1
+    pos[5:9], rot[5:9] = kin.B, kin.Rw
+    V = J @ kin.v
+    A = J @ a + drift
+    vel[:9], omg[:9] = V[:, :3], V[:, 3:]
+    acc[:9], alp[:9] = A[:, :3], A[:, 3:]
+
+
+def contact_point_kinematics(robot: RobotModel, terrain: Terrain, pk: PointKinematics,
+                             index: int | slice | tuple[()] = ()) -> None:
+    """Fill points 10–17 of ``pk[index]`` from its points 1 and 6–9, vectorised over the rows.
+
+    Points 10–13 are the tyre contact points A of wheels 6–9 (:meth:`Terrain.disc_contact` of the
+    axle points about the chassis y axis a) with the time derivatives of
+    :meth:`Terrain.contact_point_rates` (ȧ = ω₁ × a, ä = α₁ × a + ω₁ × (ω₁ × a)), and their
+    wheel's orientation; points 14–17 are the same points on the ground, orientation identity.
+
+    Args:
+        robot: The robot (tyre radius).
+        terrain: The ground.
+        pk: Point kinematics whose points 1–9 are filled, leading axes (...).
+        index: Rows of ``pk`` to complete (default: all).
+    """
+    pos, rot = pk.position[index], pk.rotation[index]
+    vel, omg = pk.velocity[index], pk.omega[index]
+    acc, alp = pk.acceleration[index], pk.alpha[index]
+    lead = pos.shape[:-2]
+    axis = rot[..., 0, :, 1]
+    ad = cross(omg[..., 0, :], axis)
+    add = cross(alp[..., 0, :], axis) + cross(omg[..., 0, :], ad)
+    wheels = slice(5, 9)
+
+    def per_wheel(x: np.ndarray) -> np.ndarray:  # (..., 3) → (rows·4, 3), one row per tyre
+        return np.broadcast_to(x[..., None, :], (*lead, 4, 3)).reshape(-1, 3)
+
+    geo = terrain.disc_contact(pos[..., wheels, :].reshape(-1, 3), per_wheel(axis),
+                               robot.wheel_radius)
+    Ad, Add = terrain.contact_point_rates(geo, vel[..., wheels, :].reshape(-1, 3),
+                                          acc[..., wheels, :].reshape(-1, 3), per_wheel(ad),
+                                          per_wheel(add))
+    point, Ad, Add = (x.reshape(*lead, 4, 3) for x in (geo.point, Ad, Add))
+    for block in (slice(9, 13), slice(13, 17)):
+        pos[..., block, :], vel[..., block, :], acc[..., block, :] = point, Ad, Add
+    rot[..., 9:13, :, :], omg[..., 9:13, :], alp[..., 9:13, :] = (rot[..., wheels, :, :],
+                                                                 omg[..., wheels, :],
+                                                                 alp[..., wheels, :])
+    rot[..., 13:17, :, :] = np.eye(3)
+    omg[..., 13:17, :] = 0.0
+    alp[..., 13:17, :] = 0.0
+
+
+def points_table(pk: PointKinematics, dt: float | None = None, *,
+                 unwrappers: dict[str, AngleUnwrapper] | None = None) -> np.ndarray:
+    """The paper's table from point kinematics with a leading time axis.
+
+    Args:
+        pk: Point kinematics, arrays of shape (N, 17, ...).
+        dt: Sampling step (s) for unwrapping the angles in time; ``None`` leaves them principal.
+        unwrappers: For a trajectory computed in chunks: one :class:`AngleUnwrapper` per angle
+            sequence (``"zyx"``, ``"zxy"``), created here on the first chunk and carried to the
+            next call (``dt`` then unused after the first). The result is the same, bit for bit,
+            as one call on the whole trajectory.
+
+    Returns:
+        (N, 3, 17, 6): [:, 0] positions, [:, 1] velocities, [:, 2] accelerations of
+        (x, y, z, φ, θ, ψ) for each point.
+    """
+    N = pk.position.shape[0]
+    out = np.zeros((N, 3, NUM_POINTS, 6))
+    out[:, 0, :, :3] = pk.position
+    out[:, 1, :, :3] = pk.velocity
+    out[:, 2, :, :3] = pk.acceleration
+    for seq in ("zyx", "zxy"):
+        idx = _SEQUENCE_POINTS[seq]
+        e = angles_from_matrix(pk.rotation[:, idx], seq)
+        ed, edd = angle_rates(e, pk.omega[:, idx], pk.alpha[:, idx], seq)
+        if unwrappers is not None and dt is not None:
+            e = unwrappers.setdefault(seq, AngleUnwrapper(dt))(e, ed)
+        elif dt is not None:
+            e = unwrap_angles(e, ed, dt)
+        out[:, 0, idx, 3:] = e
+        out[:, 1, idx, 3:] = ed
+        out[:, 2, idx, 3:] = edd
+    return out
+
+
+def significant_points(robot: RobotModel, q: np.ndarray, v: np.ndarray | None = None,
+                       a: np.ndarray | None = None, terrain: Terrain | None = None) -> np.ndarray:
+    """The paper's table at one configuration.
+
+    Args:
+        robot: The robot.
+        q: Configuration (15,).
+        v: Velocity (14,), default zero.
+        a: Acceleration (14,), default zero.
+        terrain: Ground for the contact points 10–17; default flat at z = 0.
+
+    Returns:
+        (3, 17, 6): positions, velocities and accelerations of (x, y, z, φ, θ, ψ) of points 1–17
+        (principal angles; a trajectory unwraps them in time).
+    """
+    from robotnik_pin.terrain.planes import FlatTerrain
+
+    v = np.zeros(robot.nv) if v is None else np.asarray(v, float)
+    a = np.zeros(robot.nv) if a is None else np.asarray(a, float)
+    pk = point_kinematics(robot, terrain if terrain is not None else FlatTerrain(), q, v, a)
+    batch = PointKinematics(*(np.asarray(getattr(pk, f))[None] for f in
+                              ("position", "rotation", "velocity", "omega", "acceleration",
+                               "alpha")))
+    return points_table(batch)[0]
+
+
+def point_placements(robot: RobotModel, q: np.ndarray, terrain: Terrain | None = None
+                     ) -> dict[int, pin.SE3]:
+    """World placements of the 17 significant points at ``q``, keyed by the paper's numbers.
+
+    Points 1–9 are the model's frames ``point_01`` … ``point_09``; 10–13 sit at the tyre contact
+    points with their wheel's orientation, 14–17 at the same positions with the ground's (identity)
+    orientation. The contact points move on the wheels, so they are computed, not model frames.
+    """
+    from robotnik_pin.terrain.planes import FlatTerrain
+
+    zero = np.zeros(robot.nv)
+    pk = point_kinematics(robot, terrain if terrain is not None else FlatTerrain(), q, zero, zero)
+    return {i + 1: pin.SE3(pk.rotation[i].copy(), pk.position[i].copy())
+            for i in range(NUM_POINTS)}

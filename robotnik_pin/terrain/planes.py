@@ -1,0 +1,182 @@
+"""Terrain surfaces and the contact of a thin disc (the tyre) with them.
+
+A tyre is modelled as a thin disc of radius R, centre B (the wheel axle point), axis a (unit). Its
+contact point is the disc's lowest point with respect to the surface. For a plane with unit normal n
+and offset d (points x with n·x = d):
+
+    s = n·a,  c = √(1 − s²),  u = (n − s·a)/c          (unit, in the wheel plane, towards n)
+    gap(B, a) = n·B − d − R·c                            (signed distance of the lowest point)
+    A = B − R·u                                          (contact point on the tyre)
+
+with partial derivatives ∂gap/∂B = n, ∂gap/∂a = (R·s/c)·n and ∂²gap/∂a² = (R/c³)·n·nᵀ.
+
+:class:`Terrain` is the interface: a sloped plane implements it here, a curved surface can implement
+:meth:`Terrain.disc_contact` with the same outputs.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from robotnik_pin.exceptions import InputError
+from robotnik_pin.util.validation import REAL_TYPES, check_number
+
+__all__ = ["DiscContact", "FlatTerrain", "PlaneTerrain", "Terrain"]
+
+
+@dataclass(frozen=True)
+class DiscContact:
+    """Contact geometry of k discs sharing a radius, with the derivatives a solver needs.
+
+    Attributes:
+        gap: (k,) signed distance of each disc's lowest point from the surface (m).
+        point: (k, 3) contact points A on the tyres (world, m).
+        normal: (k, 3) surface normals at the contact points.
+        g_B: (k, 3) ∂gap/∂B.
+        g_a: (k, 3) ∂gap/∂a.
+        g_BB: (k, 3, 3) ∂²gap/∂B².
+        g_Ba: (k, 3, 3) ∂²gap/∂B∂a.
+        g_aa: (k, 3, 3) ∂²gap/∂a².
+        radius: Disc radius R (m).
+        axis: (k, 3) disc axes a.
+        linear_in_centre: ``g_BB`` and ``g_Ba`` are zero (a plane: the gap is linear in B), so
+            :meth:`second_order` skips their terms.
+    """
+
+    gap: np.ndarray
+    point: np.ndarray
+    normal: np.ndarray
+    g_B: np.ndarray
+    g_a: np.ndarray
+    g_BB: np.ndarray
+    g_Ba: np.ndarray
+    g_aa: np.ndarray
+    radius: float
+    axis: np.ndarray
+    linear_in_centre: bool = False
+
+    def second_order(self, Bd: np.ndarray, ad: np.ndarray) -> np.ndarray:
+        """Quadratic velocity term of the gap's second derivative, (k,).
+
+        d²gap/dt² = g_B·B̈ + g_a·ä + Ḃᵀg_BB·Ḃ + 2·Ḃᵀg_Ba·ȧ + ȧᵀg_aa·ȧ; this returns the last three
+        (only the last when ``linear_in_centre``: the others are exact zeros there).
+        """
+        if self.linear_in_centre:
+            return np.einsum("ki,kij,kj->k", ad, self.g_aa, ad)
+        return (np.einsum("ki,kij,kj->k", Bd, self.g_BB, Bd)
+                + 2.0 * np.einsum("ki,kij,kj->k", Bd, self.g_Ba, ad)
+                + np.einsum("ki,kij,kj->k", ad, self.g_aa, ad))
+
+
+class Terrain(ABC):
+    """A ground surface z = F(x, y) with its normals and the disc contact on it."""
+
+    @abstractmethod
+    def height(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
+        """Surface height z at (x, y) (m)."""
+
+    @abstractmethod
+    def normal(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
+        """Unit upward normal (..., 3) at (x, y)."""
+
+    @abstractmethod
+    def disc_contact(self, centers: np.ndarray, axes: np.ndarray, radius: float) -> DiscContact:
+        """Contact geometry of discs with centres (k, 3), unit axes (k, 3) and a common radius."""
+
+    @abstractmethod
+    def contact_point_rates(
+        self, contact: DiscContact, Bd: np.ndarray, Bdd: np.ndarray, ad: np.ndarray,
+        add: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Time derivatives (Ȧ, Ä), each (k, 3), of the contact points on the tyres."""
+
+
+class PlaneTerrain(Terrain):
+    """A plane, horizontal or sloping: points x with n·x = d.
+
+    Args:
+        normal: Upward normal (3,), normalised here; its z component must be positive.
+        point: Any point of the plane (3,), m.
+    """
+
+    def __init__(self, normal: ArrayLike = (0.0, 0.0, 1.0),
+                 point: ArrayLike = (0.0, 0.0, 0.0)) -> None:
+        n = np.asarray(normal, dtype=float)
+        p0 = np.asarray(point, dtype=float)
+        if n.shape != (3,) or p0.shape != (3,) or not (np.all(np.isfinite(n))
+                                                       and np.all(np.isfinite(p0))):
+            raise InputError("normal and point must be finite 3-vectors", name="terrain")
+        norm = np.linalg.norm(n)
+        if norm == 0.0 or n[2] / norm <= 1e-6:
+            raise InputError(f"normal must point upwards, got {n}", name="terrain.normal")
+        self.n = n / norm
+        self.d = float(self.n @ p0)
+        self._nn = np.outer(self.n, self.n)  # n·nᵀ, of every disc's ∂²gap/∂a²
+
+    def height(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
+        """z of the plane at (x, y)."""
+        return (self.d - self.n[0] * np.asarray(x) - self.n[1] * np.asarray(y)) / self.n[2]
+
+    def normal(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
+        """The constant normal, broadcast to the shape of x."""
+        shape = np.broadcast(np.asarray(x), np.asarray(y)).shape
+        return np.broadcast_to(self.n, (*shape, 3)).copy()
+
+    def disc_contact(self, centers: np.ndarray, axes: np.ndarray, radius: float) -> DiscContact:
+        """Thin-disc contact on the plane (formulas in the module docstring)."""
+        n = self.n
+        k = centers.shape[0]
+        s = axes @ n
+        c = np.sqrt(1.0 - s * s)
+        u = (n[None, :] - s[:, None] * axes) / c[:, None]
+        nn = np.empty((k, 3))
+        nn[:] = n
+        zeros = np.zeros((k, 3, 3))
+        return DiscContact(
+            gap=centers @ n - self.d - radius * c,
+            point=centers - radius * u,
+            normal=nn,
+            g_B=nn.copy(),
+            g_a=(radius * s / c)[:, None] * nn,
+            g_BB=zeros,
+            g_Ba=zeros,
+            g_aa=(radius / c**3)[:, None, None] * self._nn[None],
+            radius=radius,
+            axis=axes,
+            linear_in_centre=True,
+        )
+
+    def contact_point_rates(
+        self, contact: DiscContact, Bd: np.ndarray, Bdd: np.ndarray, ad: np.ndarray,
+        add: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Ȧ = Ḃ − R·u̇, Ä = B̈ − R·ü with u = w/|w|, w = n − (n·a)·a."""
+        n, a, R = self.n, contact.axis, contact.radius
+        s = a @ n
+        sd = ad @ n
+        sdd = add @ n
+        w = n[None, :] - s[:, None] * a
+        wd = -sd[:, None] * a - s[:, None] * ad
+        wdd = -sdd[:, None] * a - 2.0 * sd[:, None] * ad - s[:, None] * add
+        r = np.linalg.norm(w, axis=1)
+        u = w / r[:, None]
+        rd = np.einsum("ki,ki->k", u, wd)
+        rdd = (np.einsum("ki,ki->k", wd, wd) + np.einsum("ki,ki->k", w, wdd) - rd**2) / r
+        ud = wd / r[:, None] - w * (rd / r**2)[:, None]
+        udd = (wdd / r[:, None] - 2.0 * wd * (rd / r**2)[:, None]
+               - w * (rdd / r**2)[:, None] + 2.0 * w * (rd**2 / r**3)[:, None])
+        return Bd - R * ud, Bdd - R * udd
+
+
+class FlatTerrain(PlaneTerrain):
+    """Flat horizontal ground at height ``height`` (m): the paper's surface a."""
+
+    def __init__(self, height: float = 0.0) -> None:
+        height = check_number(height, lambda m: InputError(m, name="terrain.height"),
+                              types=REAL_TYPES)
+        super().__init__((0.0, 0.0, 1.0), (0.0, 0.0, height))
+        self.ground_height = height

@@ -1,0 +1,1 @@
+"""Shared foundations: validation rules, run-size limits, atomic file I/O, rotations."""

@@ -1,0 +1,1 @@
+"""Views: tables and files, plots, meshcat, timing, notebooks and reports."""
