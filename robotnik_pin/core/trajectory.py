@@ -8,6 +8,7 @@ solver reports, and the paper's table of the 17 significant points.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol, cast, runtime_checkable
@@ -16,11 +17,13 @@ import numpy as np
 import pandas as pd
 import pinocchio as pin
 
-from robotnik_pin.core.constraints import ConstraintSet, standard_constraints
+from robotnik_pin.core.constraints import ConstraintSet
 from robotnik_pin.core.kinematics import Kinematics
 from robotnik_pin.core.solvers import factor_jacobian, solve_acceleration, solve_position, solve_velocity
+from robotnik_pin.core.wheel_rows import constraint_sets
 from robotnik_pin.exceptions import GroundReachError, InputError
-from robotnik_pin.motion.modes import MotionGrid, PathMotion
+from robotnik_pin.motion.modes import PATH_PLAN, ChassisPlan, MotionGrid, MotionSample, PathMotion
+from robotnik_pin.motion.wheel_driven import WheelDrivenMotion
 from robotnik_pin.robot.model import RobotModel
 from robotnik_pin.robot.points import (
     COORDINATES,
@@ -32,7 +35,7 @@ from robotnik_pin.robot.points import (
     points_table,
 )
 from robotnik_pin.util.limits import check_run_size
-from robotnik_pin.util.rotations import AngleUnwrapper
+from robotnik_pin.util.rotations import AngleUnwrapper, angles_from_matrix, matrix_from_angles
 from robotnik_pin.util.validation import REAL_TYPES, check_number, uniform_times
 
 __all__ = [
@@ -455,19 +458,66 @@ class TrajectoryRecorder:
             sink.close()
 
 
-def _initial_guess(robot: RobotModel, sample) -> np.ndarray:
+def _initial_guess(robot: RobotModel, sample, plan: ChassisPlan = PATH_PLAN) -> np.ndarray:
     """Chassis at the mode's target pose, rockers at rest, wheels at the driver angles."""
     q = robot.rest_configuration()
     q[:3] = sample.position
     phi, theta, psi = sample.euler
     R = pin.rpy.rpyToMatrix(psi, theta, phi)
     q[3:7] = pin.Quaternion(R).coeffs()
+    # The paper's θ_w is the wheel's spin relative to the ground (chassis pitch + ρ_w); an
+    # encoder's angle is ρ_w itself (rockers at rest: q_rocker = 0).
+    pitch = theta if plan.drivers == "ground" else 0.0
     for c, val in ((robot.corner(6), sample.wheel_angles[0]),
                    (robot.corner(8), sample.wheel_angles[1]),
                    (robot.corner(7), sample.wheel_angles[0]),
                    (robot.corner(9), sample.wheel_angles[1])):
-        q[c.wheel_q] = val - theta
+        q[c.wheel_q] = val - pitch
     return q
+
+
+def _with_planar_pose(sample: MotionSample, x: float, y: float, yaw: float) -> MotionSample:
+    """``sample`` with the chassis targets x, y and φ set (the rolling plan's integrated pose)."""
+    pos = np.array([x, y, sample.position[2]])
+    eul = np.array([yaw, sample.euler[1], sample.euler[2]])
+    return dataclasses.replace(sample, position=pos, euler=eul)
+
+
+def _velocity_at(kin: Kinematics, constraints: ConstraintSet, sample: MotionSample,
+                 q: np.ndarray) -> np.ndarray:
+    """v solving Φ_q·v = −Φ_t at (q, t) (holonomic and velocity-level rows alike)."""
+    kin.update(q)
+    return np.linalg.solve(constraints.jacobian(kin, sample), -constraints.phi_t(kin, sample))
+
+
+def rkmk4_step(model: pin.Model, q: np.ndarray, v: np.ndarray, h: float,
+               velocity: Callable[[np.ndarray, int], np.ndarray]) -> np.ndarray:
+    """One step of the Runge–Kutta–Munthe-Kaas method of order 4 on the configuration manifold.
+
+    q(t_n + τ) = q_n ⊕ ξ(τ) (``pin.integrate``) with ξ̇ = dexp⁻¹_ξ(v(q_n ⊕ ξ, t)), where
+    dexp⁻¹_ξ is the inverse of ``pin.dIntegrate(model, q_n, ξ, ARG1)`` (the right Jacobian of the
+    exponential for the free-flyer, the identity for the revolute joints); classical RK4 on ξ.
+
+    Args:
+        model: The Pinocchio model.
+        q, v: Configuration and velocity at t_n (v in the tangent space at q).
+        h: Step (s).
+        velocity: ``velocity(q, stage)`` → v at q and t_n + h/2 (stage 1) or t_n + h (stage 2).
+
+    Returns:
+        q at t_n + h.
+    """
+    def dexp_inv(xi: np.ndarray, w: np.ndarray) -> np.ndarray:
+        return np.linalg.solve(pin.dIntegrate(model, q, xi, pin.ArgumentPosition.ARG1), w)
+
+    k1 = v
+    xi = 0.5 * h * k1
+    k2 = dexp_inv(xi, velocity(pin.integrate(model, q, xi), 1))
+    xi = 0.5 * h * k2
+    k3 = dexp_inv(xi, velocity(pin.integrate(model, q, xi), 1))
+    xi = h * k3
+    k4 = dexp_inv(xi, velocity(pin.integrate(model, q, xi), 2))
+    return pin.integrate(model, q, (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
 
 
 def _joint_of_q(robot: RobotModel, iq: int) -> str:
@@ -477,9 +527,13 @@ def _joint_of_q(robot: RobotModel, iq: int) -> str:
     return f"q[{iq}]"
 
 
+#: The motions :func:`simulate` drives: path-driven (the paper's modes) or wheel-driven.
+Motion = PathMotion | WheelDrivenMotion
+
+
 def simulate(
     robot: RobotModel,
-    motion: PathMotion,
+    motion: Motion,
     times: np.ndarray,
     *,
     constraints: ConstraintSet | None = None,
@@ -496,9 +550,11 @@ def simulate(
 
     Args:
         robot: The robot model.
-        motion: The driving mode closure (chassis targets and wheel inputs).
+        motion: The driving mode: a path-driven :class:`PathMotion` (chassis targets from the
+            path) or a :class:`WheelDrivenMotion` (x, y, φ from the wheels' rolling).
         times: Increasing, evenly spaced times (s).
-        constraints: Constraint set; default :func:`standard_constraints` on the motion's terrain.
+        constraints: Constraint set of a path-driven motion; default the plan's
+            (:func:`~robotnik_pin.core.wheel_rows.constraint_sets`) on the motion's terrain.
         name: Label of the result.
         progress: Called as ``progress(k, N)`` after each configuration.
         tol: Newton tolerance on ‖Φ‖∞.
@@ -521,7 +577,7 @@ def simulate(
 
 def simulate_to(
     robot: RobotModel,
-    motion: PathMotion,
+    motion: Motion,
     times: np.ndarray,
     sinks: Sequence[TrajectorySink],
     *,
@@ -540,11 +596,13 @@ def simulate_to(
 
     Args:
         robot: The robot model.
-        motion: The driving mode closure (chassis targets and wheel inputs).
+        motion: The driving mode: a path-driven :class:`PathMotion` (chassis targets from the
+            path) or a :class:`WheelDrivenMotion` (x, y, φ from the wheels' rolling).
         times: Increasing, evenly spaced times (s).
         sinks: Receivers of the chunks (:class:`TrajectorySink`); closed at the end, also on
             failure.
-        constraints: Constraint set; default :func:`standard_constraints` on the motion's terrain.
+        constraints: Constraint set of a path-driven motion; default the plan's
+            (:func:`~robotnik_pin.core.wheel_rows.constraint_sets`) on the motion's terrain.
         name: Label of the run.
         progress: Called as ``progress(k, N)`` after each configuration.
         tol: Newton tolerance on ‖Φ‖∞.
@@ -576,11 +634,18 @@ def simulate_to(
 _PK_FIELDS = ("position", "rotation", "velocity", "omega", "acceleration", "alpha")
 
 
-def _solve_loop(robot: RobotModel, motion: PathMotion, rec: TrajectoryRecorder,
+def _solve_loop(robot: RobotModel, motion: Motion, rec: TrajectoryRecorder,
                 raw: PointKinematics, constraints: ConstraintSet | None,
                 progress: Callable[[int, int], None] | None, tol: float) -> None:
     times = rec.times
-    cs = constraints if constraints is not None else standard_constraints(robot, motion.terrain)
+    plan: ChassisPlan = motion.plan
+    cs, vs = constraint_sets(robot, motion.terrain, plan)
+    if constraints is not None:
+        if plan.planar is not None:
+            raise InputError("a custom constraint set is for path-driven motions only",
+                             name="constraints")
+        cs = vs = constraints
+    rolling = plan.planar is not None
     kin = Kinematics(robot)
     N = times.size
     lower, upper = robot.joint_limits()
@@ -588,17 +653,39 @@ def _solve_loop(robot: RobotModel, motion: PathMotion, rec: TrajectoryRecorder,
     # bit for bit); from the first time the grid stops at, the per-time call (and its error).
     sample_grid = getattr(motion, "sample_grid", None)
     grid: MotionGrid | None = None
+    mid: MotionGrid | None = None
     grid_start = grid_end = 0
     for k, t in enumerate(times):
         if sample_grid is not None and k >= grid_end:
             grid_start, grid_end = k, min(k + rec.chunk_size, N)
             grid = sample_grid(times[grid_start:grid_end])
+            if rolling and grid_start > 0:  # the RKMK stages' midpoints of this chunk's steps
+                mid = sample_grid(0.5 * (times[grid_start - 1:grid_end - 1]
+                                         + times[grid_start:grid_end]))
         if grid is not None and k - grid_start < grid.valid:
             sample = grid.row(k - grid_start)
         else:
             sample = motion.sample(float(t))
         if k == 0:
-            guess = _initial_guess(robot, sample)
+            if rolling:
+                # The start pose is the ground point P under the CM: p₁ = P + h·R₁·e_z.
+                x0, y0, yaw0 = (float(c) for c in motion.start)  # type: ignore[union-attr]
+                c = matrix_from_angles(np.array([yaw0, sample.euler[1], sample.euler[2]]),
+                                       "zyx")[:, 2]
+                h1 = robot.params.cm_height
+                sample = _with_planar_pose(sample, x0 + h1 * c[0], y0 + h1 * c[1], yaw0)
+            guess = _initial_guess(robot, sample, plan)
+        elif rolling:
+            h = rec.step(k)
+            q0, v0, _ = rec.previous()
+            half = (mid.row(k - grid_start) if mid is not None and k - grid_start < mid.valid
+                    else motion.sample(0.5 * float(times[k - 1] + t)))
+            stages = (half, sample)
+            guess = rkmk4_step(robot.model, q0, v0, h, lambda q, stage, st=stages: _velocity_at(
+                kin, vs, st[stage - 1], q))
+            kin.update(guess)
+            yaw = float(angles_from_matrix(kin.R1, "zyx")[0])
+            sample = _with_planar_pose(sample, float(kin.p1[0]), float(kin.p1[1]), yaw)
         else:
             h = rec.step(k)
             q0, v0, a0 = rec.previous()
@@ -612,10 +699,12 @@ def _solve_loop(robot: RobotModel, motion: PathMotion, rec: TrajectoryRecorder,
             raise GroundReachError(
                 f"joint(s) {', '.join(names)} beyond their limits to keep the wheels on the "
                 f"ground: {q[7 + bad]} rad", q=q, rows=names, time=float(t))
-        J = cast(np.ndarray, pos.jacobian)  # set: the solve converged
+        J = cast(np.ndarray, pos.jacobian)  # set: the solve converged (kin is at q)
+        if vs is not cs:  # the velocity-level rows replace the held x, y, φ
+            J = vs.jacobian(kin, sample)
         lu = factor_jacobian(J)  # one LU of Φ_q for both linear solves
-        vel = solve_velocity(kin, cs, sample, J, factors=lu)
-        acc = solve_acceleration(kin, cs, sample, J, vel.v, factors=lu)
+        vel = solve_velocity(kin, vs, sample, J, factors=lu)
+        acc = solve_acceleration(kin, vs, sample, J, vel.v, factors=lu)
         fill_point_kinematics_from_jacobians(kin, acc.a, raw, rec.slot)  # at (q, v) of kin
         rec.record(k, q, vel.v, acc.a, iterations=pos.iterations, residual=pos.residual_norm,
                    velocity_residual=vel.residual_norm, acceleration_residual=acc.residual_norm,

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import cast
 
@@ -51,13 +52,17 @@ from robotnik_pin.util.rotations import cross, matrix_from_angles, omega_from_ra
 from robotnik_pin.util.validation import REAL_TYPES, beyond_curvature_limit, check_number, curvature_message
 
 __all__ = [
+    "CHASSIS_COORDINATES",
     "MODES",
+    "PATH_PLAN",
+    "ChassisPlan",
     "DrivingMode",
     "MotionGrid",
     "MotionSample",
     "PathMotion",
     "PolynomialInputs",
     "WheelInputs",
+    "lag_response_grid",
     "mode_code",
 ]
 
@@ -144,6 +149,50 @@ _HEADING_TOL = 1e-12
 #: integrands up to degree 15 (path-driven a_lat·k is of degree 8 at most).
 _GL_NODES = 8
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(_GL_NODES)
+
+
+#: The chassis coordinates a mode may prescribe (Z-Y-X angles φ, θ, ψ).
+CHASSIS_COORDINATES = ("x", "y", "z", "phi", "theta", "psi")
+
+
+@dataclass(frozen=True)
+class ChassisPlan:
+    """What a driving mode prescribes, and so which rows the constraint set holds (DESIGN §3).
+
+    Attributes:
+        prescribed: The chassis coordinates (of :data:`CHASSIS_COORDINATES`) the mode prescribes
+            as functions of time (rows ``chassis_<c>``).
+        planar: ``None``, or ``"rolling"``: x, y and φ of the chassis come from the three
+            velocity-level rolling rows (``rolling_speed``, ``rolling_lateral``, ``rolling_yaw``),
+            integrated on the manifold.
+        drivers: ``"ground"``: the rear wheels' Z-X-Y spin angles θ_w (the paper's DOF, rows
+            ``driver_6``, ``driver_8``); ``"encoder"``: their rotations relative to the chassis
+            (rows ``encoder_6``, ``encoder_8``).
+    """
+
+    prescribed: tuple[str, ...]
+    planar: str | None
+    drivers: str
+
+    def __post_init__(self) -> None:
+        unknown = [c for c in self.prescribed if c not in CHASSIS_COORDINATES]
+        if unknown:
+            raise ModeError(f"unknown chassis coordinate(s) {unknown}; known: "
+                            f"{', '.join(CHASSIS_COORDINATES)}")
+        if self.planar not in (None, "rolling"):
+            raise ModeError(f"planar must be None or 'rolling', got {self.planar!r}")
+        if self.drivers not in ("ground", "encoder"):
+            raise ModeError(f"drivers must be 'ground' or 'encoder', got {self.drivers!r}")
+        free = [c for c in CHASSIS_COORDINATES if c not in self.prescribed]
+        if self.planar == "rolling" and sorted(free) != sorted(("x", "y", "phi")):
+            raise ModeError("the rolling rows decide exactly x, y and phi; the plan prescribes "
+                            f"{', '.join(self.prescribed) or 'nothing'}")
+        if self.planar is None and free:
+            raise ModeError(f"nothing decides {', '.join(free)}: prescribe them or use rolling")
+
+
+#: The path-driven modes of the paper: the whole chassis pose from the path, the paper's DOF.
+PATH_PLAN = ChassisPlan(prescribed=CHASSIS_COORDINATES, planar=None, drivers="ground")
 
 
 def mode_code(straight: bool, heading: float, acceleration: float, surface: str = "a") -> str:
@@ -322,6 +371,80 @@ def _math_map(fn, x: np.ndarray) -> np.ndarray:
     return np.array([fn(v) for v in x.tolist()], dtype=float).reshape(x.shape)
 
 
+def lag_response_grid(times: np.ndarray, t0: float, tau: float, breaks: np.ndarray,
+                      history: np.ndarray,
+                      accelerations: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+    """The load-transfer response (module docstring) of two accelerations at many times.
+
+    f_f(t) = ∫₀^τ f(t − σ)·k(σ) dσ and its first two time derivatives (∫ f·k', ∫ f·k''), with
+    the kernel k(σ) = (30/τ)·x²(1 − x)², x = σ/τ; before ``t0`` the history is ``history`` (the
+    values at t0 held). Gauss–Legendre sums on every smooth piece of the window [t − τ, t] between
+    ``breaks``: exact when f is a polynomial of degree ≤ 11 on each piece. Times are grouped by
+    the number of pieces of their window, so that each group's quadrature has the shapes of the
+    per-time evaluation (:meth:`PathMotion.response`).
+
+    Args:
+        times: (n,) times (s).
+        t0: Start of the motion (s).
+        tau: Kernel width τ (s).
+        breaks: Sorted times after t0 where f may jump or stops being one polynomial (s).
+        history: (2,) the accelerations held before t0.
+        accelerations: f: times (m, p) → (m, p, 2), the two accelerations (m/s²).
+
+    Returns:
+        (n, 3, 2): [:, j] the j-th time derivative of the filtered accelerations.
+    """
+    hist = history
+    br = breaks
+    out = np.zeros((times.size, 3, 2))
+    steady = times <= t0
+    out[steady, 0] = hist
+    moving = np.nonzero(~steady)[0]
+    if moving.size == 0:
+        return out
+    t_all = times[moving]
+    lo_all = np.maximum(t_all - tau, t0)
+    first = np.searchsorted(br, lo_all, side="right")
+    pieces = np.searchsorted(br, t_all, side="left") - first + 1
+    for n_pieces in np.unique(pieces):
+        sel = np.nonzero(pieces == n_pieces)[0]
+        t, m = t_all[sel], sel.size
+        edges = np.empty((m, int(n_pieces) + 1))
+        edges[:, 0] = lo_all[sel]
+        edges[:, 1:-1] = br[first[sel, None] + np.arange(int(n_pieces) - 1)]
+        edges[:, -1] = t
+        mid = 0.5 * (edges[:, 1:] + edges[:, :-1])
+        half = 0.5 * (edges[:, 1:] - edges[:, :-1])
+        nodes = (mid[:, :, None] + half[:, :, None] * _GL_X).reshape(m, -1)
+        u = np.concatenate([nodes, t[:, None]], axis=1)
+        w = (half[:, :, None] * _GL_W).reshape(m, -1)
+        x = (t[:, None] - u[:, :-1]) / tau
+        xm = 1.0 - x
+        kern = np.stack([
+            (30.0 / tau) * x * x * xm * xm,
+            (60.0 / tau**2) * x * xm * (1.0 - 2.0 * x),
+            (60.0 / tau**3) * (1.0 - 6.0 * x + 6.0 * x * x),
+        ], axis=1) * w[:, None, :]
+        f = accelerations(u)
+        ref = f[:, -1]
+        o = np.zeros((m, 3, 2))
+        o[:, 0] = ref
+        o += kern @ (f[:, :-1] - ref[:, None, :])
+        x_h = (t - t0) / tau
+        near = np.nonzero(x_h < 1.0)[0]
+        if near.size:  # the history f(t0) fills σ ∈ [t − t0, τ]
+            xh = x_h[near]
+            xm_h = 1.0 - xh
+            tail = np.stack([
+                1.0 - _math_map(lambda z: z**3, xh) * (10.0 - 15.0 * xh + 6.0 * xh * xh),
+                -(30.0 / tau) * xh * xh * xm_h * xm_h,
+                -(60.0 / tau**2) * xh * xm_h * (1.0 - 2.0 * xh),
+            ], axis=1)
+            o[near] += tail[:, :, None] * (hist - ref[near])[:, None, :]
+        out[moving[sel]] = o
+    return out
+
+
 class PathMotion:
     """Flat-ground driving along a path, closed by the driving modes (see module docstring).
 
@@ -337,6 +460,9 @@ class PathMotion:
     Raises:
         ModeError: unknown or unimplemented mode, R_c ≤ a/2, inputs contradicting the mode.
     """
+
+    #: What the path-driven modes prescribe: the whole chassis pose.
+    plan = PATH_PLAN
 
     def __init__(self, params: RobotParameters, path: Section | CompositePath,
                  inputs: WheelInputs,
@@ -513,67 +639,19 @@ class PathMotion:
         )
 
     def _response_grid(self, times: np.ndarray) -> np.ndarray:
-        """:meth:`response` at many times, (n, 3, 2), row k bit for bit ``response(times[k])``.
-
-        Times are grouped by the number of smooth pieces of their window, so that every group's
-        quadrature has the shapes, and the batched products the per-slice BLAS calls, of the
-        per-time evaluation.
-        """
-        tau = self._tau
-        hist = self._history
-        out = np.zeros((times.size, 3, 2))
-        steady = times <= self.t0
-        out[steady, 0] = hist
-        moving = np.nonzero(~steady)[0]
-        if moving.size == 0:
-            return out
-        t_all = times[moving]
-        lo_all = np.maximum(t_all - tau, self.t0)
-        br = self._breaks
-        first = np.searchsorted(br, lo_all, side="right")
-        pieces = np.searchsorted(br, t_all, side="left") - first + 1
+        """:meth:`response` at many times, (n, 3, 2), row k bit for bit ``response(times[k])``
+        (:func:`lag_response_grid` with this motion's a_lat = ṡ²κ(s) and s̈)."""
         R = self.params.wheel_radius
-        for n_pieces in np.unique(pieces):
-            sel = np.nonzero(pieces == n_pieces)[0]
-            t, m = t_all[sel], sel.size
-            edges = np.empty((m, int(n_pieces) + 1))
-            edges[:, 0] = lo_all[sel]
-            edges[:, 1:-1] = br[first[sel, None] + np.arange(int(n_pieces) - 1)]
-            edges[:, -1] = t
-            mid = 0.5 * (edges[:, 1:] + edges[:, :-1])
-            half = 0.5 * (edges[:, 1:] - edges[:, :-1])
-            nodes = (mid[:, :, None] + half[:, :, None] * _GL_X).reshape(m, -1)
-            u = np.concatenate([nodes, t[:, None]], axis=1)
-            w = (half[:, :, None] * _GL_W).reshape(m, -1)
-            x = (t[:, None] - u[:, :-1]) / tau
-            xm = 1.0 - x
-            kern = np.stack([
-                (30.0 / tau) * x * x * xm * xm,
-                (60.0 / tau**2) * x * xm * (1.0 - 2.0 * x),
-                (60.0 / tau**3) * (1.0 - 6.0 * x + 6.0 * x * x),
-            ], axis=1) * w[:, None, :]
-            D = self.inputs.derivatives_at(u.reshape(-1)).reshape(m, u.shape[1], 5, 2)
+
+        def accelerations(u: np.ndarray) -> np.ndarray:
+            D = self.inputs.derivatives_at(u.reshape(-1)).reshape(*u.shape, 5, 2)
             s = R * (D[..., 0, 0] + D[..., 0, 1]) / 2 - self._s_offset
             v = R * (D[..., 1, 0] + D[..., 1, 1]) / 2
             acc = R * (D[..., 2, 0] + D[..., 2, 1]) / 2
-            f = np.stack([v * v * self._curvature(s), acc], axis=-1)
-            ref = f[:, -1]
-            o = np.zeros((m, 3, 2))
-            o[:, 0] = ref
-            o += kern @ (f[:, :-1] - ref[:, None, :])
-            x_h = (t - self.t0) / tau
-            near = np.nonzero(x_h < 1.0)[0]
-            if near.size:  # the history f(t0) fills σ ∈ [t − t0, τ]
-                xh = x_h[near]
-                xm_h = 1.0 - xh
-                tail = np.stack([
-                    1.0 - _math_map(lambda z: z**3, xh) * (10.0 - 15.0 * xh + 6.0 * xh * xh),
-                    -(30.0 / tau) * xh * xh * xm_h * xm_h,
-                    -(60.0 / tau**2) * xh * xm_h * (1.0 - 2.0 * xh),
-                ], axis=1)
-                o[near] += tail[:, :, None] * (hist - ref[near])[:, None, :]
-            out[moving[sel]] = o
-        return out
+            return np.stack([v * v * self._curvature(s), acc], axis=-1)
+
+        return lag_response_grid(times, self.t0, self._tau, self._breaks, self._history,
+                                 accelerations)
 
     def sample_grid(self, times: np.ndarray) -> MotionGrid:
         """:meth:`sample` at every time of ``times``, vectorised: row k equals ``sample(times[k])``

@@ -1,0 +1,232 @@
+"""The rows the wheel-driven mode adds, and the constraint sets a mode's plan chooses.
+
+- :class:`EncoderDriverConstraint` — the rear wheels' rotations relative to the chassis,
+  ρ_w = q_rocker + q_wheel, follow the encoder angles θ_w(t) (rows 'encoder_6', 'encoder_8').
+- :class:`ChassisRows` — the chassis rows of the coordinates a plan prescribes (a subset of
+  :class:`~robotnik_pin.core.constraints.ChassisConstraint`).
+- :class:`PlanarRollingConstraint` — three velocity-level rows A(q)·v = b(t) that give x, y and φ
+  of the chassis from the rolling of the rear wheels (docs/wheel-driven.md, "Rolling rows"):
+
+      r_speed   = u·v_P − (R/2)·(θ̇_6 + θ̇_8) = 0
+      r_lateral = n·v_P                     = 0
+      r_yaw     = φ̇₁ − (R/a)·(θ̇_6 − θ̇_8)   = 0
+
+  with P = p₁ − h·c the ground point under the CM (c = R₁·e_z), v_P = ṗ₁ − h·ω₁ × c,
+  u = (cos φ₁, sin φ₁, 0) and n = (−sin φ₁, cos φ₁, 0) the heading and its left normal, φ₁ the
+  chassis' Z-Y-X yaw, θ_w the Z-X-Y spin angles of wheels 6 and 8 (the paper's DOF). These are
+  exactly what the path-driven modes impose (G on the path, yaw = heading, θ̇_w from the ideal
+  differential drive), so path-driven runs satisfy them. A velocity-level row has no position
+  residual: during the position problem the plan holds x, y and φ at the integrated values
+  (rows 'chassis_x', 'chassis_y', 'chassis_phi' with the integrator's targets).
+
+:func:`constraint_sets` builds the position set and the velocity set of a plan.
+"""
+
+from __future__ import annotations
+
+from typing import cast
+
+import numpy as np
+
+from robotnik_pin.core.constraints import (
+    ChassisConstraint,
+    Constraint,
+    ConstraintSet,
+    ContactConstraint,
+    DriverConstraint,
+    RollingConstraint,
+)
+from robotnik_pin.core.kinematics import Kinematics
+from robotnik_pin.motion.modes import CHASSIS_COORDINATES, ChassisPlan, MotionSample
+from robotnik_pin.robot.model import RobotModel
+from robotnik_pin.terrain.planes import Terrain
+from robotnik_pin.util.rotations import angle_rates, angles_from_matrix, rate_matrix_inverse
+
+__all__ = [
+    "ChassisRows",
+    "EncoderDriverConstraint",
+    "PlanarRollingConstraint",
+    "constraint_sets",
+]
+
+_WHEELS = (0, 2)  # wheels 6 and 8 in the corner order 6, 7, 8, 9
+
+
+class EncoderDriverConstraint(Constraint):
+    """ρ_w − θ_w(t) for wheels 6 and 8, ρ_w = q_rocker + q_wheel (rad; rows 'encoder_6', 'encoder_8').
+
+    Linear in q: the Jacobian is a constant selector, Φ_t = −θ̇_w(t), γ = θ̈_w(t).
+    """
+
+    name = "encoder"
+    row_names = ("encoder_6", "encoder_8")
+
+    def __init__(self, robot: RobotModel) -> None:
+        self.C = np.zeros((2, robot.nv))
+        self._iq = np.zeros((2, 2), dtype=int)
+        for i, w in enumerate((6, 8)):
+            c = robot.corner(w)
+            self.C[i, c.rocker_v] = self.C[i, c.wheel_v] = 1.0
+            self._iq[i] = (c.rocker_q, c.wheel_q)
+
+    def residual(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """ρ_w(q) − θ_w(t) (rad), not wrapped: both sides are continuous angles."""
+        return k.q[self._iq[:, 0]] + k.q[self._iq[:, 1]] - s.wheel_angles
+
+    def scale(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """|q_rocker| + |q_wheel| + |θ_w(t)| (rad)."""
+        return np.abs(k.q[self._iq]).sum(axis=1) + np.abs(s.wheel_angles)
+
+    def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """The constant selector of q_rocker + q_wheel."""
+        return self.C
+
+    def phi_t(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """−θ̇_w(t)."""
+        return -np.asarray(s.wheel_rates, dtype=float)
+
+    def gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """θ̈_w(t) (the rows are linear in q)."""
+        return np.asarray(s.wheel_accelerations, dtype=float)
+
+
+class ChassisRows(Constraint):
+    """The rows of :class:`ChassisConstraint` for the coordinates in ``coordinates``.
+
+    Args:
+        robot: The robot model.
+        coordinates: A subset of ``("x", "y", "z", "phi", "theta", "psi")``.
+    """
+
+    name = "chassis"
+
+    def __init__(self, robot: RobotModel, coordinates: tuple[str, ...]) -> None:
+        self.full = ChassisConstraint(robot)
+        self.index = np.array([CHASSIS_COORDINATES.index(c) for c in coordinates], dtype=int)
+        self.row_names = tuple(self.full.row_names[i] for i in self.index)
+
+    def residual(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """The selected rows of :meth:`ChassisConstraint.residual`."""
+        return self.full.residual(k, s)[self.index]
+
+    def scale(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """The selected rows of :meth:`ChassisConstraint.scale`."""
+        return self.full.scale(k, s)[self.index]
+
+    def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """The selected rows of :meth:`ChassisConstraint.jacobian`."""
+        return self.full.jacobian(k, s)[self.index]
+
+    def phi_t(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """The selected rows of :meth:`ChassisConstraint.phi_t`."""
+        return self.full.phi_t(k, s)[self.index]
+
+    def gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """The selected rows of :meth:`ChassisConstraint.gamma`."""
+        return self.full.gamma(k, s)[self.index]
+
+
+class PlanarRollingConstraint(Constraint):
+    """The velocity-level rolling rows (module docstring): A(q)·v = 0.
+
+    ``jacobian`` is A(q) (3 × nv), ``phi_t`` is −b = 0 and ``gamma`` = −Ȧ·v (the rows' drift at
+    zero generalised acceleration, with a minus). ``residual`` is zero: the rows have no position
+    function; the position problem holds x, y and φ instead (:func:`constraint_sets`).
+    """
+
+    name = "rolling_planar"
+    row_names = ("rolling_speed", "rolling_lateral", "rolling_yaw")
+    velocity_level = True
+
+    def __init__(self, robot: RobotModel) -> None:
+        self.R = robot.wheel_radius
+        self.a = robot.params.track
+        self.h = robot.params.cm_height
+        self._cache_key: tuple[int, int] | None = None
+
+    def _angles(self, k: Kinematics) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Chassis Z-Y-X angles and E⁻¹, wheels 6, 8 Z-X-Y angles and E⁻¹ (once per update)."""
+        key = (id(k), k.version)
+        if self._cache_key != key:
+            e1 = angles_from_matrix(k.R1, "zyx")
+            ew = np.array([angles_from_matrix(k.Rw[w], "zxy") for w in _WHEELS])
+            self._cache = (e1, rate_matrix_inverse(e1, "zyx"), ew,
+                           np.array([rate_matrix_inverse(row, "zxy") for row in ew]))
+            self._cache_key = key
+        return self._cache
+
+    def _frames(self, k: Kinematics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        phi = self._angles(k)[0][0]
+        u = np.array([np.cos(phi), np.sin(phi), 0.0])
+        n = np.array([-np.sin(phi), np.cos(phi), 0.0])
+        return u, n, k.R1[:, 2]
+
+    def residual(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """Zero: velocity-level rows have no position residual."""
+        return np.zeros(3)
+
+    def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """A(q): rows uᵀ·J_P − (R/2)(D₆ + D₈), nᵀ·J_P, Y₁ − (R/a)(D₆ − D₈).
+
+        J_P = J_lin,1 + h·[c]×·J_ω,1 maps v to v_P; D_w = θ row of E⁻¹(e_w)·J_ω,w; Y₁ = φ row of
+        E⁻¹(e₁)·J_ω,1.
+        """
+        _, Einv1, _, Einvw = self._angles(k)
+        u, n, c = self._frames(k)
+        Jlin, Jang = k.J1[:3], k.J1[3:]
+        cx = np.array([[0.0, -c[2], c[1]], [c[2], 0.0, -c[0]], [-c[1], c[0], 0.0]])
+        JP = Jlin + self.h * (cx @ Jang)
+        D = np.einsum("kj,kjn->kn", Einvw[:, 1], k.Jw_ang[list(_WHEELS)])
+        Y = Einv1[0] @ Jang
+        R, a = self.R, self.a
+        return np.vstack([u @ JP - 0.5 * R * (D[0] + D[1]), n @ JP, Y - (R / a) * (D[0] - D[1])])
+
+    def phi_t(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """Zero: b(t) = 0 (the wheels' rates enter through the driver rows)."""
+        return np.zeros(3)
+
+    def gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """−(d/dt of A(q)·v at a = 0); needs :meth:`Kinematics.update_velocity`.
+
+        d/dt(u·v_P) = φ̇₁·(n·v_P) + u·a_P,0;  d/dt(n·v_P) = −φ̇₁·(u·v_P) + n·a_P,0, with
+        a_P,0 = p̈₁,0 − h·(α₁,0 × c + ω₁ × (ω₁ × c)); the angle rows from
+        :func:`~robotnik_pin.util.rotations.angle_rates` at the drift accelerations.
+        """
+        e1, Einv1, ew, Einvw = self._angles(k)
+        u, n, c = self._frames(k)
+        w1, al1 = k.omega1, k.alpha1_0
+        wc = np.cross(w1, c)
+        vP = k.p1d - self.h * wc
+        aP0 = k.p1dd0 - self.h * (np.cross(al1, c) + np.cross(w1, wc))
+        ed1, edd1 = angle_rates(e1, w1, al1, "zyx", inverse=Einv1)
+        edd1 = cast(np.ndarray, edd1)
+        thdd = np.array([cast(np.ndarray, angle_rates(ew[i], k.omega_w[w], k.alpha_w0[w], "zxy",
+                                                       inverse=Einvw[i])[1])[1]
+                         for i, w in enumerate(_WHEELS)])
+        R, a = self.R, self.a
+        phid = ed1[0]
+        drift = np.array([phid * (n @ vP) + u @ aP0 - 0.5 * R * (thdd[0] + thdd[1]),
+                          -phid * (u @ vP) + n @ aP0,
+                          edd1[0] - (R / a) * (thdd[0] - thdd[1])])
+        return -drift
+
+
+def constraint_sets(robot: RobotModel, terrain: Terrain,
+                    plan: ChassisPlan) -> tuple[ConstraintSet, ConstraintSet]:
+    """The position set and the velocity set of a driving mode's plan.
+
+    Both hold the contact rows (4), the front wheels' rolling with the rear ones (2) and the drivers
+    (2: the paper's θ_w, or the encoder angles). The position set adds all six chassis rows
+    (prescribed targets, or for a rolling plan x, y, φ held at the integrated values); the velocity
+    set, which also serves the acceleration problem, the prescribed chassis rows plus, for a
+    rolling plan, the three velocity-level rolling rows. For the path-driven plan both are one set.
+    """
+    drivers: Constraint = (DriverConstraint(robot) if plan.drivers == "ground"
+                           else EncoderDriverConstraint(robot))
+    contact, rolling = ContactConstraint(robot, terrain), RollingConstraint(robot)
+    position = ConstraintSet([contact, rolling, ChassisConstraint(robot), drivers])
+    if plan.planar is None:
+        return position, position
+    velocity = ConstraintSet([contact, rolling, ChassisRows(robot, plan.prescribed),
+                              PlanarRollingConstraint(robot), drivers])
+    return position, velocity

@@ -1,0 +1,184 @@
+"""The wheel-driven mode: the paper's direct problem, with the rear wheels' angles as the input.
+
+The wheels give θ6(t), θ8(t) (:class:`~robotnik_pin.motion.modes.WheelInputs`); nothing of the
+chassis pose is prescribed from a path. The mode declares (:class:`~robotnik_pin.motion.modes.ChassisPlan`):
+
+- x₁, y₁ and the yaw φ₁ come from the velocity-level rolling rows (docs/wheel-driven.md,
+  "Rolling rows"), integrated on the manifold by the solver loop;
+- z₁, θ₁ and ψ₁ are the flat-ground closure of the paper's modes, as in
+  :class:`~robotnik_pin.motion.modes.PathMotion`, with the accelerations taken from the wheels:
+
+      v = R·(θ̇6 + θ̇8)/2,   φ̇_w = R·(θ̇6 − θ̇8)/a,   a_lat = v·φ̇_w,   a_lon = v̇,
+      θ₁* = −K_pitch·(a_lon)_f,   ψ₁* = K_bal·(a_lat)_f,   z₁* = z_g + h·cos θ₁*·cos ψ₁*,
+
+  with the lag filter ( )_f of :func:`~robotnik_pin.motion.modes.lag_response_grid` (kernel width
+  τ = ``driving.response_time``; before t0 the history is the values at t0 held).
+
+The angles are each wheel's rotation relative to the chassis (``reference="chassis"``, an encoder's
+reading, the default) or, as in the paper's cases, the wheel's Z-X-Y spin angle θ_w relative to the
+ground (``reference="ground"``, the paper's DOF). The rolling rows use the ground spin rates θ̇_w of
+the solved state in both cases; the closure uses the rates of the given angles.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from robotnik_pin.exceptions import InputError, ModeError
+from robotnik_pin.motion.modes import (
+    ChassisPlan,
+    MotionGrid,
+    MotionSample,
+    WheelInputs,
+    lag_response_grid,
+)
+from robotnik_pin.robot.parameters import RobotParameters
+from robotnik_pin.terrain.planes import FlatTerrain, Terrain
+from robotnik_pin.util.validation import REAL_TYPES, check_number
+
+__all__ = ["WHEEL_DRIVEN_MODE", "WHEEL_PLAN", "WHEEL_PLAN_GROUND", "WheelDrivenMotion"]
+
+#: The mode code of the wheel-driven mode on flat horizontal ground (surface a; trajectory "w":
+#: from the wheels).
+WHEEL_DRIVEN_MODE = "a.w"
+#: What the wheel-driven mode prescribes: z, θ, ψ of the chassis; x, y, φ from rolling; the
+#: drivers are the encoder angles (relative to the chassis).
+WHEEL_PLAN = ChassisPlan(prescribed=("z", "theta", "psi"), planar="rolling", drivers="encoder")
+#: The same with ground-referenced driver angles (the paper's θ_w, Z-X-Y).
+WHEEL_PLAN_GROUND = ChassisPlan(prescribed=("z", "theta", "psi"), planar="rolling",
+                                drivers="ground")
+
+
+class WheelDrivenMotion:
+    """Driving from the rear wheels' angles on flat horizontal ground (module docstring).
+
+    Args:
+        params: Robot parameters (R, a, h, K_bal, K_pitch, τ).
+        inputs: The rear wheels' angles θ6(t), θ8(t) (rad) and their derivatives.
+        terrain: Horizontal flat ground (default z = 0).
+        start: Initial pose (x, y, φ) of the ground point P under the CM and of the chassis
+            yaw (m, m, rad); P = p₁ − h·R₁·e_z, as the path point G of the path-driven modes.
+        t0: Start time (s); default the inputs' ``t_start`` if they have one, else 0.
+        reference: ``"chassis"`` (encoder angles) or ``"ground"`` (the paper's θ_w).
+
+    Raises:
+        InputError: bad start pose, time or reference; ModeError: not flat horizontal ground.
+    """
+
+    mode = WHEEL_DRIVEN_MODE
+
+    def __init__(self, params: RobotParameters, inputs: WheelInputs,
+                 terrain: Terrain | None = None, *, start: Sequence[float] = (0.0, 0.0, 0.0),
+                 t0: float | None = None, reference: str = "chassis") -> None:
+        self.params = params
+        self.inputs = inputs
+        ground = terrain if terrain is not None else FlatTerrain()
+        if not isinstance(ground, FlatTerrain):
+            raise ModeError("the wheel-driven mode on surface a needs a FlatTerrain "
+                            "(horizontal plane)", mode=WHEEL_DRIVEN_MODE)
+        self.terrain: FlatTerrain = ground
+        if reference not in ("chassis", "ground"):
+            raise InputError(f"must be 'chassis' (encoder angles) or 'ground' (the paper's "
+                             f"θ_w), got {reference!r}", name="reference")
+        self.reference = reference
+        self.plan = self.plan_for(reference)
+        start = tuple(start)
+        if len(start) != 3:
+            raise InputError(f"must be (x, y, yaw), got {start!r}", name="start")
+        self.start = np.array([check_number(v, lambda m, i=i: InputError(m, name=f"start[{i}]"),
+                                            types=REAL_TYPES) for i, v in enumerate(start)])
+        if t0 is None:
+            t0 = float(getattr(inputs, "t_start", 0.0))
+        self.t0 = check_number(t0, lambda m: InputError(m, name="t0"), types=REAL_TYPES)
+        d0 = np.asarray(inputs.derivatives(self.t0), dtype=float)
+        if not np.all(np.isfinite(d0[:3])):
+            raise InputError(f"wheel inputs are not finite at t = {self.t0:.6g} s: {d0[0]}",
+                             name="theta6/theta8")
+        self._tau = float(params.response_time)
+        bps = np.sort(np.asarray(inputs.breakpoints(), dtype=float).reshape(-1))
+        self._breaks = bps[bps > self.t0]
+        self._history = self._accelerations(d0[None, None])[0, 0]
+        R = params.wheel_radius
+        self._s_offset = R * (d0[0, 0] + d0[0, 1]) / 2
+
+    @staticmethod
+    def plan_for(reference: str) -> ChassisPlan:
+        """The plan of the mode with encoder (``"chassis"``) or ground-referenced angles."""
+        return WHEEL_PLAN if reference == "chassis" else WHEEL_PLAN_GROUND
+
+    def _accelerations(self, D: np.ndarray) -> np.ndarray:
+        """(a_lat, a_lon) = (v·φ̇_w, v̇) from derivatives D (..., 5, 2) (m/s²)."""
+        R, a = self.params.wheel_radius, self.params.track
+        v = R * (D[..., 1, 0] + D[..., 1, 1]) / 2
+        yaw_rate = R * (D[..., 1, 0] - D[..., 1, 1]) / a
+        acc = R * (D[..., 2, 0] + D[..., 2, 1]) / 2
+        return np.stack([v * yaw_rate, acc], axis=-1)
+
+    def response(self, times: np.ndarray) -> np.ndarray:
+        """Filtered (a_lat, a_lon) and their first two time derivatives, (n, 3, 2)."""
+        def accelerations(u: np.ndarray) -> np.ndarray:
+            D = np.asarray(self.inputs.derivatives_at(u.reshape(-1)), dtype=float)
+            return self._accelerations(D.reshape(*u.shape, 5, 2))
+
+        return lag_response_grid(np.asarray(times, dtype=float).reshape(-1), self.t0, self._tau,
+                                 self._breaks, self._history, accelerations)
+
+    def sample_grid(self, times: np.ndarray) -> MotionGrid:
+        """The closure at many times (n rows; x, y and φ are NaN: the solver integrates them).
+
+        Raises:
+            InputError: a time before t0, a non-finite time or input (the inputs' own errors,
+                e.g. a time outside a wheel log, pass through).
+        """
+        times = np.asarray(times, dtype=float).reshape(-1)
+        if not np.all(np.isfinite(times)):
+            bad = times[~np.isfinite(times)][0]
+            raise InputError(f"must be finite, got {bad}", name="t")
+        if times.size and times.min() < self.t0 - 1e-9 * max(1.0, abs(self.t0)):
+            raise InputError(f"{times.min():.9g} s is before the start of the motion, "
+                             f"t0 = {self.t0:.9g} s", name="t")
+        p = self.params
+        R, a, h = p.wheel_radius, p.track, p.cm_height
+        n = times.size
+        D = np.asarray(self.inputs.derivatives_at(times), dtype=float).reshape(n, 5, 2)
+        bad = ~np.all(np.isfinite(D[:, :3]), axis=(1, 2))
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise InputError(f"wheel inputs are not finite at t = {times[k]:.6g} s: {D[k, 0]}",
+                             name="theta6/theta8")
+        sd = R * (D[:, :, 0] + D[:, :, 1]) / 2
+        sd[:, 0] -= self._s_offset
+        yaw_rate = R * (D[:, 1, 0] - D[:, 1, 1]) / a
+        speed = sd[:, 1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            curvature = np.where(np.abs(speed) > 1e-12, yaw_rate / speed, 0.0)
+        f = self.response(times)
+        kb, kp = p.roll_gain, p.pitch_gain
+        nan = np.full(n, np.nan)
+        th, thd, thdd = -kp * f[:, 0, 1], -kp * f[:, 1, 1], -kp * f[:, 2, 1]
+        ps, psd, psdd = kb * f[:, 0, 0], kb * f[:, 1, 0], kb * f[:, 2, 0]
+        # z* = z_g + h·cos θ·cos ψ, and its first two time derivatives.
+        ct, st = np.cos(th), np.sin(th)
+        cp, sp = np.cos(ps), np.sin(ps)
+        z = self.terrain.ground_height + h * ct * cp
+        zd = -h * (st * cp * thd + ct * sp * psd)
+        zdd = -h * (ct * cp * (thd * thd + psd * psd) - 2.0 * st * sp * thd * psd
+                    + st * cp * thdd + ct * sp * psdd)
+        return MotionGrid(
+            t=times, mode=np.full(n, WHEEL_DRIVEN_MODE, dtype=object),
+            section=np.zeros(n, dtype=int), s_derivs=sd, curvature=curvature,
+            wheel_angles=D[:, 0], wheel_rates=D[:, 1], wheel_accelerations=D[:, 2],
+            position=np.stack([nan, nan, z], axis=1), velocity=np.stack([nan, nan, zd], axis=1),
+            acceleration=np.stack([nan, nan, zdd], axis=1),
+            euler=np.stack([nan, th, ps], axis=1), euler_rate=np.stack([nan, thd, psd], axis=1),
+            euler_acceleration=np.stack([nan, thdd, psdd], axis=1))
+
+    def sample(self, t: float) -> MotionSample:
+        """The closure at one time (see :meth:`sample_grid`)."""
+        if not math.isfinite(t):
+            raise InputError(f"must be finite, got {t}", name="t")
+        return self.sample_grid(np.array([float(t)])).row(0)
+
