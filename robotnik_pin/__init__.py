@@ -31,6 +31,7 @@ from robotnik_pin.motion.modes import MODES, DrivingMode, PathMotion, Polynomial
 from robotnik_pin.motion.paths import Arc, Clothoid, CompositePath, Line
 from robotnik_pin.motion.profiles import SpeedProfile, SpeedSegment, drive
 from robotnik_pin.motion.scenario import Scenario, load_scenario
+from robotnik_pin.motion.wheel_driven import WheelDrivenMotion
 from robotnik_pin.paper.analysis import equation_breakdown
 from robotnik_pin.paper.cases import case_motion
 from robotnik_pin.paper.formulation import PaperFormulation, simulate_paper
@@ -72,6 +73,7 @@ __all__ = [
     "Terrain",
     "Trajectory",
     "URDFError",
+    "WheelDrivenMotion",
     "WheelInputs",
     "__version__",
     "build_urdf",

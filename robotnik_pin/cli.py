@@ -35,9 +35,9 @@ import sys
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import NoReturn
+from typing import NoReturn, cast
 
-from robotnik_pin.exceptions import OutputError, RobotnikError
+from robotnik_pin.exceptions import InputError, OutputError, RobotnikError
 
 __all__ = ["main"]
 
@@ -192,7 +192,7 @@ def _cmd_case(args: argparse.Namespace) -> int:
     if args.formulation == "paper":
         from robotnik_pin.paper.formulation import simulate_paper_to
 
-        solver = simulate_paper_to
+        solver = cast(StreamSolver, simulate_paper_to)  # path-driven motions only: a case's
     plan = _plan(spec.motion) if spec.name == "D" else None
     names = _output_names(stem, path_png=plan is not None, parquet=args.parquet)
     with (_output_folder(args.out, names),
@@ -226,6 +226,33 @@ def _cmd_run(args: argparse.Namespace) -> int:
                               progress=progress)
     _print_result(f"scenario {sc.name}", ", ".join(dict.fromkeys(sc.modes)), result.summary,
                   result.paths)
+    return 0
+
+
+def _cmd_drive(args: argparse.Namespace) -> int:
+    from robotnik_pin.core.trajectory import simulate_to
+    from robotnik_pin.motion.wheel_driven import WheelDrivenMotion
+    from robotnik_pin.motion.wheel_inputs import load_wheel_log
+    from robotnik_pin.util.validation import uniform_times
+    from robotnik_pin.views.outputs import run_to_files
+
+    _check_parquet(args)
+    robot = _robot(args)
+    inputs = load_wheel_log(args.input)
+    motion = WheelDrivenMotion(robot.params, inputs, start=tuple(args.start),
+                               reference=args.reference)
+    times = uniform_times(inputs.t_start, inputs.t_end - inputs.t_start, args.dt, end="floor",
+                          error=lambda m: InputError(m, name="--dt"),
+                          max_configurations=args.max_configurations)
+    stem = args.input.stem
+    names = _output_names(stem, path_png=True, parquet=args.parquet)
+    with (_output_folder(args.out, names),
+          progress_bar(f"drive {args.input.name}", args.quiet) as progress):
+        result = run_to_files(simulate_to, robot, motion, times, args.out, stem,
+                              title=f"Wheel-driven: {args.input.name}", path_png=True,
+                              parquet=args.parquet, name=f"drive_{stem}", progress=progress)
+    _print_result(f"drive {args.input.name} ({args.reference}-referenced wheel angles)",
+                  motion.mode, result.summary, result.paths)
     return 0
 
 
@@ -269,25 +296,48 @@ def _cmd_report(args: argparse.Namespace) -> int:
 def _cmd_equations(args: argparse.Namespace) -> int:
     import json
 
+    from robotnik_pin.core.wheel_rows import row_table
+    from robotnik_pin.motion.wheel_driven import WHEEL_DRIVEN_MODE, plan_for_mode
     from robotnik_pin.paper.analysis import equation_breakdown
     from robotnik_pin.paper.cases import mode_example
     from robotnik_pin.paper.formulation import VARIABLE_NAMES
+    from robotnik_pin.terrain.planes import FlatTerrain
 
     robot = _robot(args)
-    motion = mode_example(args.mode, robot.params)
-    info = equation_breakdown(robot, motion, t=args.time)
-    names = list(info.get("variable_names") or VARIABLE_NAMES)  # point-major: x_1 … psi_17
-    info["variable_names"] = names
+    plan = plan_for_mode(args.mode)
+    rows = row_table(robot, FlatTerrain(), plan)
+    wheel_driven = args.mode.strip() == WHEEL_DRIVEN_MODE
+    info: dict = {"mode": args.mode.strip()} if wheel_driven else equation_breakdown(
+        robot, mode_example(args.mode, robot.params), t=args.time)
+    info["plan"] = {"prescribed": list(plan.prescribed), "planar": plan.planar,
+                    "drivers": plan.drivers}
+    info["rows"] = rows
+    if not wheel_driven:
+        info["variable_names"] = list(info.get("variable_names") or VARIABLE_NAMES)
     if args.json:
         print(json.dumps(info, indent=2, ensure_ascii=False))
         return 0
-    print(f"driving mode {info['mode']} at t = {info['time']:g} s: {info['variables']} variables "
+    free = [c for c in ("x", "y", "z", "phi", "theta", "psi") if c not in plan.prescribed]
+    print(f"driving mode {info['mode']}: the Pinocchio formulation's rows, {robot.nv} per "
+          f"problem (nv = {robot.nv}); the mode prescribes {', '.join(plan.prescribed)}"
+          + (f"; {', '.join(free)} come from the rolling rows, integrated on the manifold"
+             if free else ""))
+    print(f"  {'row':18s} {'group':15s} {'problems':18s} says")
+    for r in rows:
+        print(f"  {r['row']:18s} {r['group']:15s} {r['problems']:18s} {r['says']}")
+    if wheel_driven:
+        print("the paper's 102-variable formulation here drives the path-driven modes only; "
+              "its breakdown is shown for the paper's codes (robotnik-pin modes)")
+        return 0
+    names = info["variable_names"]  # point-major: x_1 … psi_17
+    print()
+    print(f"the paper's formulation at t = {info['time']:g} s: {info['variables']} variables "
           f"(17 points × 6), {info['equations']} equations, DOF eliminated: "
           f"{', '.join(info['dof']['names'])} (columns {info['dof']['indices']})")
     print(f"{'group':44s} {'count':>5s}  {'rows':>9s}  paper")
     for g in info["groups"]:
-        rows = f"{g['rows'][0]}–{g['rows'][1]}"
-        print(f"({g['key']}) {g['name']:40s} {g['count']:5d}  {rows:>9s}  {g['printed']}")
+        span = f"{g['rows'][0]}–{g['rows'][1]}"
+        print(f"({g['key']}) {g['name']:40s} {g['count']:5d}  {span:>9s}  {g['printed']}")
     for key, label in (("reduced", "reduced Jacobian"), ("full", "full Jacobian")):
         r = info[key]
         print(f"{label} {r['shape'][0]}×{r['shape'][1]}: rank {r['rank']}, "
@@ -330,6 +380,8 @@ def _cmd_modes(args: argparse.Namespace) -> int:
     for m in sorted(MODES, key=lambda m: m.code):
         flag = "implemented" if m.implemented else "not implemented"
         print(f"{m.code:10s} {flag:16s} {m.description}")
+    print(f"{'a.w':10s} {'implemented':16s} smooth flat horizontal surface; trajectory from the "
+          "rear wheels' angles (direct kinematics, robotnik-pin drive)")
     print("(the paper's surface a may also slope; sloping planes are not implemented)")
     return 0
 
@@ -371,9 +423,12 @@ def build_parser() -> argparse.ArgumentParser:
     _run_options(pc)
     pc.set_defaults(func=_cmd_case)
 
-    pe = sub.add_parser("equations", help="the paper formulation's equation breakdown, rank and "
-                                          "condition number for a driving mode")
-    pe.add_argument("--mode", default="a.1.2.2", help="driving-mode code (default a.1.2.2)")
+    pe = sub.add_parser("equations", help="the rows a driving mode puts in the constraint set, "
+                                          "and the paper formulation's breakdown, rank and "
+                                          "condition number")
+    pe.add_argument("--mode", default="a.1.2.2",
+                    help="driving-mode code: a paper code (robotnik-pin modes) or a.w, the "
+                         "wheel-driven mode (default a.1.2.2)")
     pe.add_argument("--time", type=float, default=0.5, help="sample time of the mode's motion, s")
     pe.add_argument("--json", action="store_true", help="machine-readable output")
     pe.add_argument("--parameters", type=Path, default=None, help="robot parameter file")
@@ -388,6 +443,26 @@ def build_parser() -> argparse.ArgumentParser:
                     help="also write DIR/<name>.parquet (needs the 'parquet' extra)")
     _run_options(pu)
     pu.set_defaults(func=_cmd_run)
+
+    pd_ = sub.add_parser("drive", help="drive from the rear wheels' angles or rates (CSV) and "
+                                       "write CSV + PNG + the path seen from above")
+    pd_.add_argument("input", type=Path,
+                     help="wheel log: t with theta_6, theta_8 (rad) or omega_6, omega_8 (rad/s); "
+                          "docs/wheel-driven.md")
+    pd_.add_argument("--out", type=Path, default=Path("out"), help="output directory")
+    pd_.add_argument("--dt", type=_positive, default=0.01, help="time step, s (default 0.01)")
+    pd_.add_argument("--parameters", type=Path, default=None,
+                     help="robot parameter file (TOML); default: the shipped one")
+    pd_.add_argument("--reference", choices=["chassis", "ground"], default="chassis",
+                     help="the angles are relative to the chassis (encoders, default) or the "
+                          "paper's ground-referenced spin angles θ_w")
+    pd_.add_argument("--start", type=float, nargs=3, default=(0.0, 0.0, 0.0),
+                     metavar=("X", "Y", "YAW"),
+                     help="start pose of the ground point under the CM: m, m, rad")
+    pd_.add_argument("--parquet", action="store_true",
+                     help="also write DIR/<name>.parquet (needs the 'parquet' extra)")
+    _run_options(pd_)
+    pd_.set_defaults(func=_cmd_drive)
 
     pv = sub.add_parser("view", help="solve a case and play it in a live meshcat viewer")
     pv.add_argument("case", type=str.upper, choices=["A", "B", "C", "D"],

@@ -9,8 +9,8 @@ import pytest
 import yourdfpy
 from scipy.optimize import minimize_scalar
 
+from robotnik_pin.core.points import COORDINATES, NUM_POINTS
 from robotnik_pin.paper.cases import K_A, K_B, case_motion
-from robotnik_pin.robot.points import COORDINATES, NUM_POINTS
 
 REPO_URDF = Path(__file__).resolve().parents[1] / "urdf" / "robotnik.urdf"
 TOL = 1e-10
@@ -177,7 +177,7 @@ def test_angles_are_continuous(solved_cases, case):
 
 
 def test_single_configuration_table_matches_the_trajectory(robot, solved_cases):
-    from robotnik_pin.robot.points import significant_points
+    from robotnik_pin.core.points import significant_points
     from robotnik_pin.util.rotations import wrap_to_pi
 
     _, tr = solved_cases["C"]
@@ -191,8 +191,8 @@ def test_single_configuration_table_matches_the_trajectory(robot, solved_cases):
 def test_point_placements_match_the_frames_and_the_table(robot, solved_cases):
     import pinocchio as pin
 
+    from robotnik_pin.core.points import point_placements
     from robotnik_pin.robot.model import point_frame_name
-    from robotnik_pin.robot.points import point_placements
 
     _, tr = solved_cases["C"]
     k = 250

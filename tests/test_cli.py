@@ -83,6 +83,9 @@ def test_modes_listing(capsys):
     out = capsys.readouterr().out
     assert "a.1.2.2" in out and "a.2.2" in out and "b.2.3" in out
     rows = [line.split(None, 1) for line in out.splitlines() if line[:1] in "abcd"]
+    # The wheel-driven mode, beyond the paper's table, is listed last.
+    assert rows[-1][0] == "a.w" and "rear wheels' angles" in rows[-1][1]
+    rows = rows[:-1]
     codes = [code for code, _ in rows]
     # 4 surfaces × (3 straight lines × 3 motions + 3 curve motions), sorted field by field.
     assert len(codes) == 48
@@ -156,8 +159,35 @@ def test_equations_breakdown(capsys):
     assert [g["count"] for g in info["groups"]] == [40, 24, 16, 16, 4]
     assert info["variables"] == 102 and info["reduced"]["rank"] == 100
     assert main(["equations", "--mode", "x.1"]) == 2
+
     assert "unknown driving-mode code" in capsys.readouterr().err
 
+
+def test_equations_show_the_rows_a_mode_chooses(capsys):
+    """Path-driven: six chassis rows in both problems and the paper's drivers; wheel-driven: x, y, φ
+    held in the position problem only, three velocity-level rolling rows and the encoders."""
+    import json
+
+    assert main(["equations", "--mode", "a.w", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    rows = {r["row"]: r["problems"] for r in info["rows"]}
+    assert info["plan"] == {"prescribed": ["z", "theta", "psi"], "planar": "rolling",
+                            "drivers": "encoder"}
+    assert [rows[c] for c in ("chassis_x", "chassis_y", "chassis_phi")] == ["position"] * 3
+    assert [rows[c] for c in ("rolling_speed", "rolling_lateral", "rolling_yaw")] == (
+        ["velocity"] * 3)
+    assert rows["encoder_6"] == rows["chassis_z"] == "position+velocity"
+    assert "driver_6" not in rows
+    assert sum(p != "velocity" for p in rows.values()) == 14  # square position problem
+    assert sum(p != "position" for p in rows.values()) == 14  # square velocity problem
+    assert main(["equations", "--mode", "a.1.2.2", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    rows = {r["row"]: r["problems"] for r in info["rows"]}
+    assert len(rows) == 14 and set(rows.values()) == {"position+velocity"}
+    assert "driver_6" in rows and "chassis_x" in rows and info["equations"] == 100
+    assert main(["equations", "--mode", "a.w"]) == 0
+    out = capsys.readouterr().out
+    assert "rolling_speed" in out and "velocity level" in out
 
 def test_equations_list_the_102_variables(capsys):
     import json

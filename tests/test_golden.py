@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from robotnik_pin.core.trajectory import simulate
-from robotnik_pin.motion.scenario import example_scenarios, load_scenario
+from robotnik_pin.core.trajectory import run_scenario, simulate
+from robotnik_pin.motion.scenario import example_scenarios
 from robotnik_pin.paper.cases import case_motion
 
 GOLDEN = json.loads((Path(__file__).parent / "golden" / "paths.json").read_text())
@@ -35,4 +35,4 @@ def test_case_d(robot):
 
 @pytest.mark.parametrize("name", sorted(example_scenarios()))
 def test_example_scenarios(name):
-    _check(load_scenario(example_scenarios()[name]).run(), GOLDEN[f"scenario_{name}"])
+    _check(run_scenario(example_scenarios()[name])[1], GOLDEN[f"scenario_{name}"])

@@ -11,18 +11,17 @@ import numpy as np
 import pytest
 
 from robotnik_pin.core import trajectory as trajectory_module
-from robotnik_pin.core.trajectory import simulate
+from robotnik_pin.core.points import COORDINATES, NUM_POINTS
+from robotnik_pin.core.trajectory import run_scenario, simulate
 from robotnik_pin.exceptions import InputError, ScenarioError
 from robotnik_pin.motion.scenario import (
     example_scenario,
     example_scenarios,
     load_scenario,
     plan_view,
-    run_scenario,
     scenario_from_dict,
 )
 from robotnik_pin.paper.cases import CASE_D_SCENARIO, case_motion
-from robotnik_pin.robot.points import COORDINATES, NUM_POINTS
 from robotnik_pin.util.rotations import matrix_from_angles
 
 S_CURVE = '''name = "s-curve"
@@ -271,7 +270,7 @@ def test_invalid_run_raises_before_solving(robot, monkeypatch):
     monkeypatch.setattr(trajectory_module, "simulate", forbidden)
     sc = example_scenario("s-curve")
     wide = robot.params.with_overrides({"chassis": {"track": 4.1}})
-    for call in (lambda: sc.motion(wide), lambda: sc.run(params=wide)):
+    for call in (lambda: sc.motion(wide), lambda: run_scenario(sc, params=wide)):
         with pytest.raises(ScenarioError) as err:
             call()
         assert (err.value.section, err.value.key) == (1, "curvature_end")
@@ -559,7 +558,7 @@ def test_run_size_limit_is_checked_with_the_numbers(monkeypatch):
 
     monkeypatch.setattr(trajectory_module, "simulate", forbidden)
     with pytest.raises(InputError, match="exceed the limit"):
-        sc.run(max_configurations=200)
+        run_scenario(sc, max_configurations=200)
 
 
 def test_plan_view_of_a_long_section_is_bounded():

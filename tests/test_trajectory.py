@@ -14,6 +14,14 @@ import numpy as np
 import pytest
 
 from robotnik_pin.core.kinematics import Kinematics
+from robotnik_pin.core.points import (
+    PointKinematics,
+    contact_point_kinematics,
+    empty_point_kinematics,
+    fill_point_kinematics_from_jacobians,
+    point_kinematics,
+    points_table,
+)
 from robotnik_pin.core.trajectory import (
     RunningSummary,
     Trajectory,
@@ -25,14 +33,6 @@ from robotnik_pin.core.trajectory import (
 from robotnik_pin.exceptions import InputError
 from robotnik_pin.paper.cases import case_motion
 from robotnik_pin.paper.formulation import simulate_paper
-from robotnik_pin.robot.points import (
-    PointKinematics,
-    contact_point_kinematics,
-    empty_point_kinematics,
-    fill_point_kinematics_from_jacobians,
-    point_kinematics,
-    points_table,
-)
 from robotnik_pin.util.rotations import AngleUnwrapper, unwrap_angles
 
 FIELDS = ("t", "q", "v", "a", "table", "iterations", "residual", "velocity_residual",

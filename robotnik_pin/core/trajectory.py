@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Protocol, cast, runtime_checkable
 
 import numpy as np
@@ -19,13 +20,7 @@ import pinocchio as pin
 
 from robotnik_pin.core.constraints import ConstraintSet
 from robotnik_pin.core.kinematics import Kinematics
-from robotnik_pin.core.solvers import factor_jacobian, solve_acceleration, solve_position, solve_velocity
-from robotnik_pin.core.wheel_rows import constraint_sets
-from robotnik_pin.exceptions import GroundReachError, InputError
-from robotnik_pin.motion.modes import PATH_PLAN, ChassisPlan, MotionGrid, MotionSample, PathMotion
-from robotnik_pin.motion.wheel_driven import WheelDrivenMotion
-from robotnik_pin.robot.model import RobotModel
-from robotnik_pin.robot.points import (
+from robotnik_pin.core.points import (
     COORDINATES,
     NUM_POINTS,
     PointKinematics,
@@ -34,6 +29,14 @@ from robotnik_pin.robot.points import (
     fill_point_kinematics_from_jacobians,
     points_table,
 )
+from robotnik_pin.core.solvers import factor_jacobian, solve_acceleration, solve_position, solve_velocity
+from robotnik_pin.core.wheel_rows import constraint_sets
+from robotnik_pin.exceptions import GroundReachError, InputError
+from robotnik_pin.motion.modes import PATH_PLAN, ChassisPlan, MotionGrid, MotionSample, PathMotion
+from robotnik_pin.motion.scenario import Scenario, load_scenario
+from robotnik_pin.motion.wheel_driven import WheelDrivenMotion
+from robotnik_pin.robot.model import RobotModel, load_robot, robot_from_parameters
+from robotnik_pin.robot.parameters import RobotParameters, default_parameters
 from robotnik_pin.util.limits import check_run_size
 from robotnik_pin.util.rotations import AngleUnwrapper, angles_from_matrix, matrix_from_angles
 from robotnik_pin.util.validation import REAL_TYPES, check_number, uniform_times
@@ -49,6 +52,7 @@ __all__ = [
     "check_times",
     "chunk_rows",
     "csv_columns",
+    "run_scenario",
     "simulate",
     "simulate_to",
     "time_grid",
@@ -490,6 +494,14 @@ def _velocity_at(kin: Kinematics, constraints: ConstraintSet, sample: MotionSamp
     return np.linalg.solve(constraints.jacobian(kin, sample), -constraints.phi_t(kin, sample))
 
 
+def _stage_velocity(kin: Kinematics, constraints: ConstraintSet, half: MotionSample,
+                    end: MotionSample) -> Callable[[np.ndarray, int], np.ndarray]:
+    """The RKMK stages' v(q, stage): at t_n + h/2 (stage 1) or t_n + h (stage 2)."""
+    def velocity(q: np.ndarray, stage: int) -> np.ndarray:
+        return _velocity_at(kin, constraints, half if stage == 1 else end, q)
+    return velocity
+
+
 def rkmk4_step(model: pin.Model, q: np.ndarray, v: np.ndarray, h: float,
                velocity: Callable[[np.ndarray, int], np.ndarray]) -> np.ndarray:
     """One step of the Runge–Kutta–Munthe-Kaas method of order 4 on the configuration manifold.
@@ -680,9 +692,7 @@ def _solve_loop(robot: RobotModel, motion: Motion, rec: TrajectoryRecorder,
             q0, v0, _ = rec.previous()
             half = (mid.row(k - grid_start) if mid is not None and k - grid_start < mid.valid
                     else motion.sample(0.5 * float(times[k - 1] + t)))
-            stages = (half, sample)
-            guess = rkmk4_step(robot.model, q0, v0, h, lambda q, stage, st=stages: _velocity_at(
-                kin, vs, st[stage - 1], q))
+            guess = rkmk4_step(robot.model, q0, v0, h, _stage_velocity(kin, vs, half, sample))
             kin.update(guess)
             yaw = float(angles_from_matrix(kin.R1, "zyx")[0])
             sample = _with_planar_pose(sample, float(kin.p1[0]), float(kin.p1[1]), yaw)
@@ -711,3 +721,37 @@ def _solve_loop(robot: RobotModel, motion: Motion, rec: TrajectoryRecorder,
                    sample=sample, history=pos.history)
         if progress is not None:
             progress(k + 1, N)
+
+
+def run_scenario(
+    scenario: Scenario | str | Path,
+    *,
+    robot: RobotModel | None = None,
+    params: RobotParameters | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    max_configurations: int | None = None,
+) -> tuple[Scenario, Trajectory]:
+    """Load (if given a file) and solve a scenario along its time grid.
+
+    Args:
+        scenario: A :class:`~robotnik_pin.motion.scenario.Scenario` or its TOML file.
+        robot: Robot model to use. Its parameters are the base for the ``[robot]`` overrides; if
+            the overrides change them, a model is generated for the overridden parameters.
+        params: Base parameters when ``robot`` is not given (default: the shipped ones).
+        progress: Called as ``progress(k, N)`` after each configuration.
+        max_configurations: Size limit of the run (see ``Scenario.times``).
+
+    Returns:
+        ``(scenario, trajectory)``, the trajectory named ``scenario_<name>``.
+
+    Raises:
+        ScenarioError: invalid for these parameters (raised before any configuration is solved,
+            so nothing needs writing); SolverError subclasses: a solve failed.
+    """
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    p = sc.parameters(robot.params if robot is not None else params)
+    motion = sc.motion(p)
+    times = sc.times(max_configurations=max_configurations)
+    if robot is None or robot.params != p:
+        robot = load_robot() if p == default_parameters() else robot_from_parameters(p)
+    return sc, simulate(robot, motion, times, name=f"scenario_{sc.name}", progress=progress)

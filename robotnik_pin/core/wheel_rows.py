@@ -47,6 +47,7 @@ __all__ = [
     "EncoderDriverConstraint",
     "PlanarRollingConstraint",
     "constraint_sets",
+    "row_table",
 ]
 
 _WHEELS = (0, 2)  # wheels 6 and 8 in the corner order 6, 7, 8, 9
@@ -230,3 +231,39 @@ def constraint_sets(robot: RobotModel, terrain: Terrain,
     velocity = ConstraintSet([contact, rolling, ChassisRows(robot, plan.prescribed),
                               PlanarRollingConstraint(robot), drivers])
     return position, velocity
+
+
+#: What each group of rows says (``robotnik-pin equations``).
+_GROUP_TEXT = {
+    "contact": "tyre on the ground: gap of the lowest rim point (holonomic)",
+    "rolling": "front wheel turns with the rear wheel of its side, ρ7 = ρ6, ρ9 = ρ8 (holonomic)",
+    "chassis": "chassis coordinate = the mode's target (holonomic)",
+    "driver": "rear wheel's Z-X-Y spin angle θ_w = θ_w(t), the paper's DOF (holonomic)",
+    "encoder": "rear wheel's angle relative to the chassis ρ_w = θ_w(t), an encoder (holonomic)",
+    "rolling_planar": "rolling of the rear wheels, A(q)·v = 0 (velocity level)",
+}
+
+
+def row_table(robot: RobotModel, terrain: Terrain, plan: ChassisPlan) -> list[dict[str, str]]:
+    """The rows of a plan's sets: name, group, the problems that use it, and what it says.
+
+    ``problems`` is ``position+velocity`` for rows in both sets, ``position`` for the rows that
+    hold x, y, φ at the integrated values while Newton corrects the rest, ``velocity`` for the
+    velocity-level rows (they serve the velocity and acceleration problems and the integrator).
+    """
+    pos, vel = constraint_sets(robot, terrain, plan)
+    in_pos, in_vel = set(pos.row_names), set(vel.row_names)
+    out: list[dict[str, str]] = []
+    for cs in (pos, vel):
+        for c in cs.constraints:
+            for name in c.row_names:
+                if any(r["row"] == name for r in out):
+                    continue
+                both = name in in_pos and name in in_vel
+                problems = "position+velocity" if both else (
+                    "position" if name in in_pos else "velocity")
+                text = _GROUP_TEXT.get(c.name, c.name)
+                if problems == "position" and c.name == "chassis":
+                    text = "chassis coordinate held at the integrated value (position problem)"
+                out.append({"row": name, "group": c.name, "problems": problems, "says": text})
+    return out

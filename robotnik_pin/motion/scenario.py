@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -53,7 +53,6 @@ from robotnik_pin.util.validation import (
 )
 
 if TYPE_CHECKING:
-    from robotnik_pin.core.trajectory import Trajectory
     from robotnik_pin.robot.model import RobotModel
 
 __all__ = [
@@ -67,7 +66,6 @@ __all__ = [
     "example_scenarios",
     "load_scenario",
     "plan_view",
-    "run_scenario",
     "scenario_from_dict",
 ]
 
@@ -232,40 +230,6 @@ class Scenario:
         if p == default_parameters():
             return load_robot()
         return robot_from_parameters(p)
-
-    def run(
-        self,
-        *,
-        robot: RobotModel | None = None,
-        params: RobotParameters | None = None,
-        progress: Callable[[int, int], None] | None = None,
-        max_configurations: int | None = None,
-    ) -> Trajectory:
-        """Solve the direct kinematics along the scenario.
-
-        Args:
-            robot: Robot model to use. Its parameters are the base for the ``[robot]`` overrides;
-                if the overrides change them, a model is generated for the overridden parameters.
-            params: Base parameters when ``robot`` is not given (default: the shipped ones).
-            progress: Called as ``progress(k, N)`` after each configuration.
-            max_configurations: Size limit of the run (see :meth:`times`).
-
-        Returns:
-            The trajectory, named ``scenario_<name>``.
-
-        Raises:
-            ScenarioError: invalid for these parameters (raised before any configuration is
-                solved); SolverError subclasses: a solve failed.
-        """
-        from robotnik_pin.core.trajectory import simulate
-        from robotnik_pin.robot.model import load_robot, robot_from_parameters
-
-        p = self.parameters(robot.params if robot is not None else params)
-        motion = self.motion(p)
-        times = self.times(max_configurations=max_configurations)
-        if robot is None or robot.params != p:
-            robot = load_robot() if p == default_parameters() else robot_from_parameters(p)
-        return simulate(robot, motion, times, name=f"scenario_{self.name}", progress=progress)
 
     def plan_view(self, spacing: float = 0.01) -> PlanView:
         """The path seen from above, one piece per section (see :func:`plan_view`)."""
@@ -593,23 +557,6 @@ def example_scenario(name: str) -> Scenario:
         raise ScenarioError(f"unknown example scenario {name!r}; known: {', '.join(files)}",
                             key="name")
     return load_scenario(files[name])
-
-
-def run_scenario(
-    scenario: Scenario | str | Path,
-    *,
-    robot: RobotModel | None = None,
-    params: RobotParameters | None = None,
-    progress: Callable[[int, int], None] | None = None,
-) -> tuple[Scenario, Trajectory]:
-    """Load (if given a file) and run a scenario; see :meth:`Scenario.run`.
-
-    Returns:
-        ``(scenario, trajectory)``. Every check of the scenario runs before the first
-        configuration is solved, so nothing needs writing when it is invalid.
-    """
-    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    return sc, sc.run(robot=robot, params=params, progress=progress)
 
 
 # --------------------------------------------------------------------------------------------------

@@ -23,13 +23,15 @@ the solved state in both cases; the closure uses the rates of the given angles.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from robotnik_pin.exceptions import InputError, ModeError
 from robotnik_pin.motion.modes import (
+    PATH_PLAN,
     ChassisPlan,
+    DrivingMode,
     MotionGrid,
     MotionSample,
     WheelInputs,
@@ -39,7 +41,8 @@ from robotnik_pin.robot.parameters import RobotParameters
 from robotnik_pin.terrain.planes import FlatTerrain, Terrain
 from robotnik_pin.util.validation import REAL_TYPES, check_number
 
-__all__ = ["WHEEL_DRIVEN_MODE", "WHEEL_PLAN", "WHEEL_PLAN_GROUND", "WheelDrivenMotion"]
+__all__ = ["WHEEL_DRIVEN_MODE", "WHEEL_PLAN", "WHEEL_PLAN_GROUND", "WheelDrivenMotion",
+           "plan_for_mode"]
 
 #: The mode code of the wheel-driven mode on flat horizontal ground (surface a; trajectory "w":
 #: from the wheels).
@@ -50,6 +53,10 @@ WHEEL_PLAN = ChassisPlan(prescribed=("z", "theta", "psi"), planar="rolling", dri
 #: The same with ground-referenced driver angles (the paper's θ_w, Z-X-Y).
 WHEEL_PLAN_GROUND = ChassisPlan(prescribed=("z", "theta", "psi"), planar="rolling",
                                 drivers="ground")
+
+
+def _start_error(i: int) -> Callable[[str], InputError]:
+    return lambda message: InputError(message, name=f"start[{i}]")
 
 
 class WheelDrivenMotion:
@@ -88,8 +95,8 @@ class WheelDrivenMotion:
         start = tuple(start)
         if len(start) != 3:
             raise InputError(f"must be (x, y, yaw), got {start!r}", name="start")
-        self.start = np.array([check_number(v, lambda m, i=i: InputError(m, name=f"start[{i}]"),
-                                            types=REAL_TYPES) for i, v in enumerate(start)])
+        self.start = np.array([check_number(v, _start_error(i), types=REAL_TYPES)
+                               for i, v in enumerate(start)])
         if t0 is None:
             t0 = float(getattr(inputs, "t_start", 0.0))
         self.t0 = check_number(t0, lambda m: InputError(m, name="t0"), types=REAL_TYPES)
@@ -182,3 +189,18 @@ class WheelDrivenMotion:
             raise InputError(f"must be finite, got {t}", name="t")
         return self.sample_grid(np.array([float(t)])).row(0)
 
+
+
+def plan_for_mode(code: str) -> ChassisPlan:
+    """The rows' plan of a mode code: a paper code (path-driven, :data:`PATH_PLAN`) or
+    :data:`WHEEL_DRIVEN_MODE` (``a.w``, encoder drivers).
+
+    Raises:
+        ModeError: unknown or unimplemented code.
+    """
+    if str(code).strip() == WHEEL_DRIVEN_MODE:
+        return WHEEL_PLAN
+    mode = DrivingMode.parse(code)
+    if not mode.implemented:
+        raise ModeError(f"surface '{mode.surface}' is not implemented", mode=mode.code)
+    return PATH_PLAN

@@ -39,6 +39,7 @@ from typing import Any, NoReturn
 import numpy as np
 from scipy.linalg import lapack
 
+from robotnik_pin.core.points import COORDINATES, NUM_POINTS
 from robotnik_pin.core.solvers import (
     ROUNDOFF,
     AccelerationResult,
@@ -65,7 +66,6 @@ from robotnik_pin.exceptions import (
 )
 from robotnik_pin.motion.modes import MotionGrid, MotionSample, PathMotion
 from robotnik_pin.robot.model import RobotModel
-from robotnik_pin.robot.points import COORDINATES, NUM_POINTS
 from robotnik_pin.util.rotations import angles_from_matrix, matrix_from_angles, wrap_to_pi
 
 __all__ = [

@@ -27,6 +27,7 @@ import numpy as np
 from robotnik_pin.core.trajectory import (
     DEFAULT_CHUNK_SIZE,
     DEFAULT_PLOT_POINTS,
+    Motion,
     RunningSummary,
     Trajectory,
     TrajectoryCollector,
@@ -34,7 +35,6 @@ from robotnik_pin.core.trajectory import (
     csv_columns,
 )
 from robotnik_pin.exceptions import RobotnikError
-from robotnik_pin.motion.modes import PathMotion
 from robotnik_pin.motion.scenario import PlanView
 from robotnik_pin.robot.model import RobotModel
 from robotnik_pin.util.io import OutputGroup, atomic_path
@@ -184,7 +184,7 @@ class StreamSolver(Protocol):
     """A streaming solver: :func:`~robotnik_pin.core.trajectory.simulate_to` or
     :func:`~robotnik_pin.paper.formulation.simulate_paper_to`."""
 
-    def __call__(self, robot: RobotModel, motion: PathMotion, times: np.ndarray,
+    def __call__(self, robot: RobotModel, motion: Motion, times: np.ndarray,
                  sinks: Sequence[TrajectorySink], *, name: str = ...,
                  progress: Callable[[int, int], None] | None = ...,
                  chunk_size: int = ...) -> None:
@@ -213,7 +213,7 @@ class RunResult:
 def run_to_files(
     solver: StreamSolver,
     robot: RobotModel,
-    motion: PathMotion,
+    motion: Motion,
     times: np.ndarray,
     out: str | Path,
     stem: str,
@@ -221,6 +221,7 @@ def run_to_files(
     title: str | None = None,
     panel: str = "",
     path: PlanView | np.ndarray | None = None,
+    path_png: bool | None = None,
     parquet: bool = False,
     csv: bool = True,
     progress: Callable[[int, int], None] | None = None,
@@ -247,6 +248,8 @@ def run_to_files(
         panel: Letter of the panel labels of the six graphs.
         path: The requested path, a :class:`~robotnik_pin.motion.scenario.PlanView` (the figure then
             labels each section with its kind) or an (M, 2) array: also draw ``<stem>_path.png``.
+        path_png: Draw ``<stem>_path.png`` (the track seen from above); default: when ``path`` is
+            given (``True`` draws it without a requested path, e.g. a wheel-driven run).
         parquet: Also write ``<stem>.parquet`` (needs pyarrow; checked before the solve).
         csv: Write ``<stem>.csv`` (``False``: figures only, for benchmarks).
         progress: ``progress(k, N)`` after each configuration.
@@ -271,7 +274,8 @@ def run_to_files(
         if csv:
             sinks.append(CsvSink(group.path(f"{stem}.csv")))
         png = group.path(f"{stem}.png")
-        path_png = group.path(f"{stem}_path.png") if path is not None else None
+        draw_path = path is not None if path_png is None else path_png
+        path_file = group.path(f"{stem}_path.png") if draw_path else None
         if parquet:
             sinks.append(ParquetSink(group.path(f"{stem}.parquet")))
         t0 = time.perf_counter()
@@ -280,8 +284,8 @@ def run_to_files(
         seconds = time.perf_counter() - t0
         traj = decimated.trajectory()
         save_figure(case_figure(traj, title, panel), png)
-        if path_png is not None:
-            save_figure(path_figure(traj, path, title), path_png)
+        if path_file is not None:
+            save_figure(path_figure(traj, path, title), path_file)
         _write_extra(group, extra)
     return RunResult(_in_order(group.paths, stem), summary.summary(), traj, seconds)
 

@@ -34,10 +34,10 @@ import numpy as np
 import pandas as pd
 import pinocchio as pin
 
+from robotnik_pin.core.points import COORDINATES, NUM_POINTS
 from robotnik_pin.core.trajectory import Trajectory, simulate
 from robotnik_pin.paper.cases import CaseSpec, case_motion
 from robotnik_pin.robot.model import RobotModel, load_robot
-from robotnik_pin.robot.points import COORDINATES, NUM_POINTS
 from robotnik_pin.util.io import atomic_write_text
 from robotnik_pin.views.outputs import write_trajectory_outputs
 from robotnik_pin.views.timing import SimulationTiming, time_simulation
@@ -417,7 +417,7 @@ def urdf_tree(robot: RobotModel) -> pd.DataFrame:
 
 def rest_points(robot: RobotModel) -> pd.DataFrame:
     """The 17 significant points of the robot at rest on flat ground, rounded (:func:`readable`)."""
-    from robotnik_pin.robot.points import significant_points
+    from robotnik_pin.core.points import significant_points
 
     tab = significant_points(robot, robot.rest_configuration())
     rows = [{"point": i, "name": POINT_NAMES[i], **dict(zip(COORDINATES, tab[0, i - 1],

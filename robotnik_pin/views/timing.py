@@ -21,9 +21,8 @@ from time import perf_counter
 
 import numpy as np
 
-from robotnik_pin.core.trajectory import Trajectory, simulate
+from robotnik_pin.core.trajectory import Motion, Trajectory, simulate
 from robotnik_pin.exceptions import InputError
-from robotnik_pin.motion.modes import PathMotion
 from robotnik_pin.robot.model import RobotModel
 
 __all__ = ["DEFINITION", "SimulationTiming", "time_simulation"]
@@ -73,7 +72,7 @@ class SimulationTiming:
         return DEFINITION.format(runs=self.runs)
 
 
-def time_simulation(robot: RobotModel, motion: PathMotion, times: np.ndarray, *, runs: int = 5,
+def time_simulation(robot: RobotModel, motion: Motion, times: np.ndarray, *, runs: int = 5,
                     simulator: Simulator = simulate, **options) -> SimulationTiming:
     """Time ``runs`` calls of ``simulator(robot, motion, times, **options)``.
 
