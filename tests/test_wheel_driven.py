@@ -250,3 +250,63 @@ def test_bad_wheel_driven_inputs_are_refused(robot):
         WheelDrivenMotion(robot.params, inputs, terrain=rp.PlaneTerrain(normal=(0.1, 0.0, 1.0)))
     sample = motion.sample(1.0)
     assert dataclasses.is_dataclass(sample) and np.isnan(sample.position[0])
+
+
+# --------------------------------------------------------------------------------------------------
+# The paper's cases, fed back from their wheel angles (CLI end to end)
+# --------------------------------------------------------------------------------------------------
+
+
+def _case_and_drive(tmp_path, case: str, reference: str):
+    """Run ``case`` through the CLI, write its wheel angles as a wheel log, drive it back."""
+    import pandas as pd
+    from robotnik_pin.motion.wheel_inputs import write_wheel_log
+
+    from robotnik_pin.cli import main
+
+    robot = rp.load_robot()
+    assert main(["case", case, "--out", str(tmp_path / "case"), "--quiet"]) == 0
+    table = pd.read_csv(tmp_path / "case" / f"case_{case}.csv")
+    t = table["t"].to_numpy()
+    if reference == "ground":  # the table's θ_6, θ_8: the paper's DOF
+        theta = table[["theta_6", "theta_8"]].to_numpy()
+    else:  # what encoders on the wheels read: the rotations relative to the chassis
+        traj = rp.simulate(robot, rp.case_motion(case, robot.params).motion, t)
+        theta = np.column_stack([traj.q[:, robot.corner(w).rocker_q]
+                                 + traj.q[:, robot.corner(w).wheel_q] for w in (6, 8)])
+    log = write_wheel_log(tmp_path / "wheels.csv", t, theta)
+    start = rp.case_motion(case, robot.params).motion.path.evaluate(0.0)
+    args = ["drive", str(log), "--out", str(tmp_path / "drive"), "--quiet",
+            "--reference", reference, "--start", repr(float(start.position[0])),
+            repr(float(start.position[1])), repr(float(start.heading))]
+    assert main(args) == 0
+    driven = pd.read_csv(tmp_path / "drive" / "wheels.csv")
+    assert (tmp_path / "drive" / "wheels_path.png").stat().st_size > 10_000
+    return table, driven
+
+
+def _worst(table, driven) -> tuple[float, float]:
+    pos = [c for c in table.columns if c.split("_")[0] in ("x", "y", "z")]
+    ang = [c for c in table.columns if c.split("_")[0] in ("phi", "theta", "psi")]
+    assert list(driven.columns) == list(table.columns) and len(driven) == len(table)
+    return (float((driven[pos] - table[pos]).abs().to_numpy().max()),
+            float((driven[ang] - table[ang]).abs().to_numpy().max()))
+
+
+@pytest.mark.parametrize(("case", "reference"), [("C", "chassis"), ("C", "ground"),
+                                                 ("D", "ground")])
+def test_the_cases_wheel_angles_reproduce_them(tmp_path, case, reference):
+    """Case C (10 s) and case D (19.9 s, nine sections, traction and braking): their wheel angles,
+    written to a wheel log at dt = 0.01 s and driven back through `robotnik-pin drive`, give every
+    position of the 17 points within 1e-6 m and every angle within 1e-6 rad of the path-driven
+    run (observed: C 1.5e-13 m; D 7e-8 m and 8e-7 rad, the spline between the samples)."""
+    pos, ang = _worst(*_case_and_drive(tmp_path, case, reference))
+    assert pos <= 1e-6 and ang <= 1e-6, (pos, ang)
+
+
+def test_encoder_angles_of_case_d_differ_by_the_pitch_term(tmp_path):
+    """With encoder angles the closure sees v̇ − R·γ̈ (docs/wheel-driven.md): on case D the
+    trajectory moves by the documented 2.2e-4 m (not 0, and not more than the pitch allows:
+    R·max|θ₁| = 4.3e-4 m)."""
+    pos, _ = _worst(*_case_and_drive(tmp_path, "D", "chassis"))
+    assert 1e-5 < pos < 4.4e-4, pos
