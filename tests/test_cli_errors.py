@@ -57,6 +57,15 @@ def work(tmp_path):
     return tmp_path
 
 
+def _wheels(tmp: Path, stem: str, text: str) -> str:
+    path = tmp / f"{stem}.csv"
+    path.write_text(text)
+    return str(path)
+
+
+GOOD_WHEELS = "t,theta_6,theta_8\n0,0,0\n0.1,0.5,0.4\n0.2,1.0,0.8\n0.3,1.5,1.2\n"
+
+
 def _cases(w: Path) -> list[tuple[list[str], list[str]]]:
     """(argv, words the message must contain) for every input of the table of §2."""
     out = ["--out", str(w / "out")]
@@ -109,6 +118,22 @@ def _cases(w: Path) -> list[tuple[list[str], list[str]]]:
         (["run", str(_scenario(w, "hidden", name='".s"')), *out], ["'name'", "'.s'"]),
         # a scenario dt larger than its duration (1 m at 0.5 m/s: 2 s)
         (["run", str(_scenario(w, "bigdt", dt=5.0)), *out], ["'dt'", "duration", "2 s"]),
+        # wheel logs of `drive`: the file, the column and the line
+        (["drive", str(w / "missing.csv"), *out], ["missing.csv", "file not found"]),
+        (["drive", _wheels(w, "unknown", "t,theta_6,theta_9\n0,0,0\n"), *out],
+         ["unknown.csv", "line 1", "'theta_9'", "unknown column"]),
+        (["drive", _wheels(w, "nan", GOOD_WHEELS.replace("0.5,0.4", "0.5,nan")), *out],
+         ["nan.csv", "line 3", "column 'theta_8'", "NaN"]),
+        (["drive", _wheels(w, "order", GOOD_WHEELS.replace("0.2,1.0", "0.1,1.0")), *out],
+         ["order.csv", "line 4", "column 't'", "not strictly increasing"]),
+        (["drive", _wheels(w, "few", "t,omega_6,omega_8\n0,1,1\n1,1,1\n"), *out],
+         ["few.csv", "2 sample(s)", "at least 4"]),
+        (["drive", _wheels(w, "fast", GOOD_WHEELS.replace("0.3,1.5", "0.3,150")), *out],
+         ["fast.csv", "theta_6", "rate", "beyond"]),
+        (["drive", _wheels(w, "good", GOOD_WHEELS), "--dt", "1.0", *out],
+         ["--dt", "duration"]),
+        (["drive", _wheels(w, "good2", GOOD_WHEELS), "--start", "0", "nan", "0", *out],
+         ["start[1]", "finite"]),
         # the parser's own errors are one line too
         (["case", "A", "--dt", "nan", *out], ["argument --dt", "positive finite"]),
         (["run", str(_scenario(w, "s")), "--max-configurations", "0", *out],
@@ -141,7 +166,7 @@ def test_every_bad_input_is_one_clean_line(work, capsys):
         if after != before:
             failures.append((argv[:2], "wrote", sorted(set(after) ^ set(before))))
     assert not failures, failures
-    assert len(cases) == 33
+    assert len(cases) == 41
 
 
 def test_the_console_script_too(work):
