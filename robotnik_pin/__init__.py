@@ -26,11 +26,19 @@ from robotnik_pin.exceptions import (
     SingularJacobianError,
     SolverError,
     URDFError,
+    WheelInputError,
 )
 from robotnik_pin.motion.modes import MODES, DrivingMode, PathMotion, PolynomialInputs, WheelInputs
 from robotnik_pin.motion.paths import Arc, Clothoid, CompositePath, Line
 from robotnik_pin.motion.profiles import SpeedProfile, SpeedSegment, drive
 from robotnik_pin.motion.scenario import Scenario, load_scenario
+from robotnik_pin.motion.wheel_inputs import (
+    MAX_WHEEL_RATE,
+    FunctionInputs,
+    SplineInputs,
+    load_wheel_log,
+    write_wheel_log,
+)
 from robotnik_pin.paper.analysis import equation_breakdown
 from robotnik_pin.paper.cases import case_motion
 from robotnik_pin.paper.formulation import PaperFormulation, simulate_paper
@@ -42,6 +50,7 @@ from robotnik_pin.terrain.planes import FlatTerrain, PlaneTerrain, Terrain
 __version__ = "0.1.0"
 
 __all__ = [
+    "MAX_WHEEL_RATE",
     "MODES",
     "Arc",
     "Clothoid",
@@ -50,6 +59,7 @@ __all__ = [
     "ConvergenceError",
     "DrivingMode",
     "FlatTerrain",
+    "FunctionInputs",
     "GroundReachError",
     "InputError",
     "Line",
@@ -69,9 +79,11 @@ __all__ = [
     "SolverError",
     "SpeedProfile",
     "SpeedSegment",
+    "SplineInputs",
     "Terrain",
     "Trajectory",
     "URDFError",
+    "WheelInputError",
     "WheelInputs",
     "__version__",
     "build_urdf",
@@ -83,10 +95,12 @@ __all__ = [
     "load_robot",
     "load_robot_wrapper",
     "load_scenario",
+    "load_wheel_log",
     "robot_from_parameters",
     "shipped_urdf_path",
     "simulate",
     "simulate_paper",
     "standard_constraints",
     "time_grid",
+    "write_wheel_log",
 ]

@@ -71,6 +71,38 @@ class InputError(RobotnikError):
         self.name = name
 
 
+class WheelInputError(InputError):
+    """A wheel log (CSV of θ6, θ8 or ω6, ω8 over t) is unreadable or its data are invalid.
+
+    The message names the file, the column and the line, e.g.
+    ``drive.csv: line 7, column 't': t is not strictly increasing (...)``.
+
+    Attributes:
+        path: The file.
+        column: The offending column (e.g. ``"omega_6"``), or ``None`` for the whole file.
+        row: The line number of the file as an editor shows it (the header is on its own line,
+            line 1 when no comment precedes it), or ``None`` for the whole file.
+    """
+
+    def __init__(self, message: str, *, path: Any = None, column: str | None = None,
+                 row: int | None = None) -> None:
+        parts = [] if path is None else [str(path)]
+        where = []
+        if row is not None:
+            where.append(f"line {row}")
+        if column is not None:
+            where.append(f"column '{column}'")
+        if where:
+            parts.append(", ".join(where))
+        prefix = ": ".join(parts)
+        RobotnikError.__init__(self, f"{prefix}: {message}" if prefix else message)
+        self.name = column
+        self.detail = message
+        self.path = path
+        self.column = column
+        self.row = row
+
+
 class ModeError(InputError):
     """Inputs contradict the driving mode (e.g. theta6 != theta8 in a straight mode).
 

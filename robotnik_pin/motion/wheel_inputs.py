@@ -1,0 +1,613 @@
+"""Rear-wheel inputs θ6(t), θ8(t) of the wheel-driven mode: from functions, from samples, from CSV.
+
+Each angle is the wheel's rotation relative to the chassis, as an encoder measures it (rad); the
+rates are in rad/s. Every class here implements :class:`robotnik_pin.motion.modes.WheelInputs`:
+``derivatives(t)`` is the (5, 2) array whose row k is the k-th time derivative of (θ6, θ8).
+
+- :class:`FunctionInputs`: three callables (angles, rates, accelerations), and optionally the
+  jerks and snaps; when these are missing they come from central differences (steps below).
+- :class:`SplineInputs`: a C² cubic spline (``scipy.interpolate.CubicSpline``, not-a-knot ends)
+  of sampled angles, or of sampled rates integrated exactly (``antiderivative``). Derivatives 0..4
+  are exact from the piecewise polynomials; the knots are the breakpoints; no extrapolation.
+- :func:`load_wheel_log` / :func:`write_wheel_log`: the CSV wheel log (docs/wheel-driven.md,
+  "Wheel inputs"), with typed errors naming the file, the column and the line
+  (:class:`~robotnik_pin.exceptions.WheelInputError`).
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import re
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import pandas as pd
+from scipy.interpolate import CubicSpline, PPoly
+
+from robotnik_pin.exceptions import InputError, OutputError, WheelInputError
+from robotnik_pin.motion.modes import WheelInputs
+from robotnik_pin.util.io import atomic_write_with
+
+__all__ = [
+    "ANGLE_COLUMNS",
+    "MAX_WHEEL_RATE",
+    "RATE_COLUMNS",
+    "FunctionInputs",
+    "SplineInputs",
+    "load_wheel_log",
+    "write_wheel_log",
+]
+
+#: Largest accepted wheel rate |θ̇| (rad/s) of a wheel log or a spline: 100 rad/s, about 11 m/s on
+#: the shipped 0.11 m tyres (R·θ̇), several times anything the robot can drive. Checked on the rate
+#: samples of a rate log, and on the interpolant of both kinds (:data:`RATE_CHECK_POINTS` points
+#: per interval).
+MAX_WHEEL_RATE = 100.0
+#: Points per spline interval, ends included, at which the interpolated rate is checked.
+RATE_CHECK_POINTS = 8
+#: The columns of an angle log (s, rad, rad) and of a rate log (s, rad/s, rad/s).
+ANGLE_COLUMNS = ("t", "theta_6", "theta_8")
+RATE_COLUMNS = ("t", "omega_6", "omega_8")
+#: Fewest samples of a spline (a not-a-knot cubic needs four to be a true cubic).
+MIN_SAMPLES = 4
+#: Relative slack on the spline's time range: t may exceed it by 1e-9·max(1, |t|).
+TIME_SLACK = 1e-9
+#: Relative steps of the central differences of :class:`FunctionInputs`: h = step·max(1, |t|) s,
+#: ε^(1/3) for a first difference (jerk from accelerations, snap from jerks), ε^(1/4) for the
+#: second difference (snap from accelerations): the steps that balance truncation and rounding.
+JERK_STEP = float(np.finfo(float).eps ** (1.0 / 3.0))
+SNAP_STEP = float(np.finfo(float).eps ** (1.0 / 4.0))
+
+WheelFunction = Callable[[Any], Any]
+
+
+def _check_time(t: Any) -> float:
+    try:
+        value = float(t)
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"must be a number, got {t!r}", name="t") from None
+    if not math.isfinite(value):
+        raise InputError(f"must be finite, got {value!r}", name="t")
+    return value
+
+
+def _check_times(times: Any) -> np.ndarray:
+    try:
+        arr = np.asarray(times, dtype=float).reshape(-1)
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"must be numbers, got {times!r}", name="t") from None
+    bad = np.flatnonzero(~np.isfinite(arr))
+    if bad.size:
+        raise InputError(f"must be finite, got {float(arr[bad[0]])!r} at index {int(bad[0])}", name="t")
+    return arr
+
+
+class FunctionInputs(WheelInputs):
+    """(θ6, θ8)(t) and its derivatives from callables of the time t (s).
+
+    Each callable maps a time to the two values (θ6, θ8) of its derivative (rad, rad/s, rad/s²,
+    rad/s³, rad/s⁴). It may also accept an array of n times and return (n, 2) values: then
+    :meth:`derivatives_at` calls it once (checked against single calls at the first and last
+    times); if the array call raises or gives another shape or other values, the times are taken
+    one at a time.
+
+    Rows 3 and 4 (jerk and snap): ``jerks`` and ``snaps`` when given. Otherwise the jerk is the
+    central difference (a(t + h) − a(t − h))/(2h) of ``accelerations`` with h = :data:`JERK_STEP`
+    ·max(1, |t|) (about 6e-6 s; error about 1e-10·|θ⁽⁵⁾| and 1e-11·|θ̈|/s), and the snap the central
+    difference of ``jerks`` (same step) or, without them, the second difference
+    (a(t + h) − 2a(t) + a(t − h))/h² with h = :data:`SNAP_STEP`·max(1, |t|) (about 1.2e-4 s; error
+    about 1e-9·|θ⁽⁶⁾| and 1e-8·|θ̈|/s²). The callables are then also evaluated at t ± h. Only rows
+    0–2 enter the solvers.
+
+    Args:
+        angles: t ↦ (θ6, θ8) (rad).
+        rates: t ↦ (θ̇6, θ̇8) (rad/s).
+        accelerations: t ↦ (θ̈6, θ̈8) (rad/s²).
+        jerks: Optional t ↦ (θ⃛6, θ⃛8) (rad/s³).
+        snaps: Optional t ↦ fourth derivatives (rad/s⁴).
+        breakpoints: Times (s) where the accelerations may jump (the functions are smooth between
+            them); the roll/pitch quadrature is split there.
+
+    Raises:
+        InputError: a callable is not callable, or a breakpoint is not finite. At evaluation, a
+            callable returning other than two finite values (naming the input and the time).
+    """
+
+    def __init__(self, angles: WheelFunction, rates: WheelFunction, accelerations: WheelFunction,
+                 jerks: WheelFunction | None = None, snaps: WheelFunction | None = None,
+                 breakpoints: Sequence[float] = ()) -> None:
+        given = {"angles": angles, "rates": rates, "accelerations": accelerations, "jerks": jerks,
+                 "snaps": snaps}
+        for name, fn in given.items():
+            if fn is not None and not callable(fn):
+                raise InputError(f"must be a callable of t, got {type(fn).__name__}", name=name)
+        self.angles = angles
+        self.rates = rates
+        self.accelerations = accelerations
+        self.jerks = jerks
+        self.snaps = snaps
+        try:
+            bps = np.asarray(breakpoints, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise InputError(f"must be a sequence of times, got {breakpoints!r}",
+                             name="breakpoints") from None
+        if not np.all(np.isfinite(bps)):
+            raise InputError(f"must be finite, got {bps.tolist()}", name="breakpoints")
+        self._breakpoints = np.unique(bps)
+
+    def breakpoints(self) -> np.ndarray:
+        """The breakpoints given (sorted, unique), s."""
+        return self._breakpoints.copy()
+
+    @staticmethod
+    def _one(fn: WheelFunction, name: str, t: float) -> np.ndarray:
+        try:
+            value = np.asarray(fn(t), dtype=float)
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise InputError(f"at t = {t!r} s: must return two numbers (θ6, θ8), got an error "
+                             f"({exc})", name=name) from None
+        if value.shape != (2,):
+            raise InputError(f"at t = {t!r} s: must return two values (θ6, θ8), got shape "
+                             f"{value.shape}", name=name)
+        if not np.all(np.isfinite(value)):
+            raise InputError(f"at t = {t!r} s: non-finite value {value.tolist()}", name=name)
+        return value
+
+    def _many(self, fn: WheelFunction, name: str, times: np.ndarray) -> np.ndarray:
+        n = times.size
+        if n >= 3:
+            try:
+                out = np.asarray(fn(times), dtype=float)
+            except Exception:  # not vectorised: one time at a time below
+                out = None
+            if out is not None and out.shape == (n, 2):
+                first = self._one(fn, name, float(times[0]))
+                last = self._one(fn, name, float(times[-1]))
+                scale = 1e-12 * max(1.0, float(np.max(np.abs(first))), float(np.max(np.abs(last))))
+                if (np.all(np.abs(out[0] - first) <= scale)
+                        and np.all(np.abs(out[-1] - last) <= scale)):
+                    bad = np.flatnonzero(~np.all(np.isfinite(out), axis=1))
+                    if bad.size:
+                        t = float(times[bad[0]])
+                        raise InputError(f"at t = {t!r} s: non-finite value "
+                                         f"{out[bad[0]].tolist()}", name=name)
+                    return out
+        return np.array([self._one(fn, name, float(t)) for t in times]).reshape(n, 2)
+
+    def _rows(self, times: np.ndarray) -> np.ndarray:
+        """(n, 5, 2) derivatives at ``times`` (finite)."""
+        n = times.size
+        out = np.empty((n, 5, 2))
+        out[:, 0] = self._many(self.angles, "angles", times)
+        out[:, 1] = self._many(self.rates, "rates", times)
+        out[:, 2] = self._many(self.accelerations, "accelerations", times)
+        scale = np.maximum(1.0, np.abs(times))
+        h3 = JERK_STEP * scale
+        if self.jerks is not None:
+            out[:, 3] = self._many(self.jerks, "jerks", times)
+        else:
+            plus = self._many(self.accelerations, "accelerations", times + h3)
+            minus = self._many(self.accelerations, "accelerations", times - h3)
+            out[:, 3] = (plus - minus) / (2.0 * h3[:, None])
+        if self.snaps is not None:
+            out[:, 4] = self._many(self.snaps, "snaps", times)
+        elif self.jerks is not None:
+            plus = self._many(self.jerks, "jerks", times + h3)
+            minus = self._many(self.jerks, "jerks", times - h3)
+            out[:, 4] = (plus - minus) / (2.0 * h3[:, None])
+        else:
+            h4 = SNAP_STEP * scale
+            plus = self._many(self.accelerations, "accelerations", times + h4)
+            minus = self._many(self.accelerations, "accelerations", times - h4)
+            out[:, 4] = (plus - 2.0 * out[:, 2] + minus) / (h4 * h4)[:, None]
+        return out
+
+    def derivatives(self, t: float) -> np.ndarray:
+        """(5, 2): derivatives 0..4 of (θ6, θ8) at t (s)."""
+        return self._rows(np.array([_check_time(t)]))[0]
+
+    def derivatives_at(self, times: np.ndarray) -> np.ndarray:
+        """(n, 5, 2): derivatives 0..4 of (θ6, θ8) at many times (s)."""
+        return self._rows(_check_times(times))
+
+
+class SplineInputs(WheelInputs):
+    """(θ6, θ8)(t) as a C² piecewise polynomial through sampled data, on [t_start, t_end] only.
+
+    Made by :meth:`from_angles` (a cubic spline of the angles: θ is C², θ⃛ jumps at the knots) or
+    :meth:`from_rates` (a cubic spline of the rates integrated exactly: θ is quartic per
+    interval and C³). Both splines are ``scipy.interpolate.CubicSpline`` with the not-a-knot end
+    condition (θ⃛, resp. ω⃛, continuous at the second and the last-but-one knot), which reproduces
+    cubics (resp. cubic rates) exactly. Derivatives 0..4 are those of the polynomial pieces, exact.
+
+    Args:
+        ppoly: The piecewise polynomial of (θ6, θ8) (values of shape (2,)), knots = sample times.
+        kind: ``"angles"`` or ``"rates"``: what was sampled.
+
+    Raises:
+        InputError: a time outside [t_start, t_end] (beyond 1e-9·max(1, |t|)) at evaluation.
+    """
+
+    def __init__(self, ppoly: PPoly, kind: Literal["angles", "rates"]) -> None:
+        self._ppoly = ppoly
+        self.kind = kind
+        self._derivs = [ppoly] + [ppoly.derivative(k) for k in range(1, 5)]
+
+    @staticmethod
+    def _samples(t: Any, values: Any, name: str) -> tuple[np.ndarray, np.ndarray]:
+        try:
+            tt = np.asarray(t, dtype=float)
+            vv = np.asarray(values, dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            raise InputError("must be arrays of numbers", name=name) from None
+        if tt.ndim != 1 or tt.size < MIN_SAMPLES:
+            raise InputError(f"t must be a 1-D array of at least {MIN_SAMPLES} times, got shape "
+                             f"{tt.shape}", name="t")
+        if vv.shape != (tt.size, 2):
+            raise InputError(f"must have shape ({tt.size}, 2) (θ6, θ8 at each time), got "
+                             f"{vv.shape}", name=name)
+        for label, arr in (("t", tt), (name, vv)):
+            bad = np.flatnonzero(~np.isfinite(arr.reshape(tt.size, -1)).all(axis=1))
+            if bad.size:
+                raise InputError(f"non-finite value at sample {int(bad[0])}", name=label)
+        steps = np.diff(tt)
+        bad = np.flatnonzero(~(steps > 0.0))
+        if bad.size:
+            k = int(bad[0]) + 1
+            raise InputError(f"must be strictly increasing: sample {k} (t = {float(tt[k])!r} s) "
+                             f"follows t = {float(tt[k - 1])!r} s", name="t")
+        return tt, vv
+
+    @classmethod
+    def _build(cls, t: np.ndarray, values: np.ndarray, kind: Literal["angles", "rates"],
+               theta0: np.ndarray) -> SplineInputs:
+        """The spline through checked samples (no rate check); non-finite pieces raise."""
+        with np.errstate(all="ignore"):
+            spline = CubicSpline(t, values, axis=0, bc_type="not-a-knot")
+            ppoly: PPoly = spline
+            if kind == "rates":
+                ppoly = spline.antiderivative()
+                ppoly.c[-1] += theta0  # the antiderivative is 0 at t[0]
+        if not np.all(np.isfinite(ppoly.c)):
+            raise InputError("the interpolating polynomials overflow (samples too close in time "
+                             "or values too large)", name=kind)
+        return cls(ppoly, kind)
+
+    @classmethod
+    def from_angles(cls, t: Any, theta: Any) -> SplineInputs:
+        """Cubic spline (not-a-knot) of sampled angles.
+
+        Args:
+            t: (n,) strictly increasing times (s), n ≥ 4.
+            theta: (n, 2) angles (θ6, θ8) (rad).
+
+        Raises:
+            InputError: wrong shapes, non-finite values, t not strictly increasing, fewer than 4
+                samples, or an interpolated rate beyond :data:`MAX_WHEEL_RATE`.
+        """
+        tt, vv = cls._samples(t, theta, "theta")
+        out = cls._build(tt, vv, "angles", np.zeros(2))
+        out._check_rates("theta")
+        return out
+
+    @classmethod
+    def from_rates(cls, t: Any, omega: Any, theta0: Any = (0.0, 0.0)) -> SplineInputs:
+        """Cubic spline (not-a-knot) of sampled rates, integrated exactly from ``theta0``.
+
+        Args:
+            t: (n,) strictly increasing times (s), n ≥ 4.
+            omega: (n, 2) rates (θ̇6, θ̇8) (rad/s), each at most :data:`MAX_WHEEL_RATE` in size.
+            theta0: (θ6, θ8) at t[0] (rad).
+
+        Raises:
+            InputError: as :meth:`from_angles`, a sampled rate beyond the limit, or a non-finite
+                ``theta0``.
+        """
+        tt, vv = cls._samples(t, omega, "omega")
+        try:
+            start = np.asarray(theta0, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError(f"must be two numbers, got {theta0!r}", name="theta0") from None
+        if start.shape != (2,) or not np.all(np.isfinite(start)):
+            raise InputError(f"must be two finite numbers, got {theta0!r}", name="theta0")
+        big = np.flatnonzero(np.any(np.abs(vv) > MAX_WHEEL_RATE, axis=1))
+        if big.size:
+            k = int(big[0])
+            raise InputError(f"sample {k} (t = {float(tt[k])!r} s): rate {vv[k].tolist()} rad/s beyond "
+                             f"MAX_WHEEL_RATE = {MAX_WHEEL_RATE:g} rad/s", name="omega")
+        out = cls._build(tt, vv, "rates", start)
+        out._check_rates("omega")
+        return out
+
+    def rate_excess(self) -> tuple[int, int, float, float] | None:
+        """The first interpolated rate beyond :data:`MAX_WHEEL_RATE`, or ``None``.
+
+        The rate is evaluated at :data:`RATE_CHECK_POINTS` equally spaced points of every
+        interval, ends included.
+
+        Returns:
+            ``(interval, wheel, t, rate)``: the interval index (between knots ``interval`` and
+            ``interval + 1``), the wheel (0 for θ6, 1 for θ8), the time (s) and the rate (rad/s).
+        """
+        x = self._ppoly.x
+        frac = np.linspace(0.0, 1.0, RATE_CHECK_POINTS)
+        times = (x[:-1, None] + np.diff(x)[:, None] * frac).reshape(-1)
+        times = np.clip(times, x[0], x[-1])
+        with np.errstate(all="ignore"):
+            rate = self._derivs[1](times).reshape(x.size - 1, RATE_CHECK_POINTS, 2)
+        bad = ~(np.abs(rate) <= MAX_WHEEL_RATE)
+        if not bad.any():
+            return None
+        interval, point, wheel = (int(i) for i in np.argwhere(bad)[0])
+        return (interval, wheel, float(times[interval * RATE_CHECK_POINTS + point]),
+                float(rate[interval, point, wheel]))
+
+    def _check_rates(self, name: str) -> None:
+        found = self.rate_excess()
+        if found is not None:
+            k, wheel, t, rate = found
+            x = self._ppoly.x
+            raise InputError(f"the interpolated rate of wheel {6 + 2 * wheel} reaches {rate:.6g} "
+                             f"rad/s at t = {t:.6g} s, between samples {k} and {k + 1} (t = "
+                             f"{float(x[k])!r} to {float(x[k + 1])!r} s), beyond MAX_WHEEL_RATE = "
+                             f"{MAX_WHEEL_RATE:g} rad/s", name=name)
+
+    @property
+    def ppoly(self) -> PPoly:
+        """The piecewise polynomial of (θ6, θ8) (rad) over t (s); do not modify it."""
+        return self._ppoly
+
+    @property
+    def t_start(self) -> float:
+        """First sample time (s)."""
+        return float(self._ppoly.x[0])
+
+    @property
+    def t_end(self) -> float:
+        """Last sample time (s)."""
+        return float(self._ppoly.x[-1])
+
+    def breakpoints(self) -> np.ndarray:
+        """The knots (sample times, s), where θ⃛ (angle splines) or θ⁗ (rate splines) jump."""
+        return np.array(self._ppoly.x, dtype=float)
+
+    def _in_range(self, times: np.ndarray) -> None:
+        slack = TIME_SLACK * np.maximum(1.0, np.abs(times))
+        bad = np.flatnonzero((times < self.t_start - slack) | (times > self.t_end + slack))
+        if bad.size:
+            t = float(times[bad[0]])
+            raise InputError(f"t = {t!r} s is outside the range of the wheel inputs "
+                             f"[{self.t_start!r}, {self.t_end!r}] s (no extrapolation)", name="t")
+
+    def derivatives(self, t: float) -> np.ndarray:
+        """(5, 2): derivatives 0..4 of (θ6, θ8) at t (s)."""
+        return self.derivatives_at(np.array([_check_time(t)]))[0]
+
+    def derivatives_at(self, times: np.ndarray) -> np.ndarray:
+        """(n, 5, 2): derivatives 0..4 of (θ6, θ8) at many times (s)."""
+        tt = _check_times(times)
+        self._in_range(tt)
+        return np.stack([p(tt) for p in self._derivs], axis=1)
+
+
+# --------------------------------------------------------------------------- the CSV wheel log
+
+_KNOWN = frozenset(ANGLE_COLUMNS + RATE_COLUMNS)
+_LINE_SPLIT = re.compile(r"\r\n|\r|\n")
+_NAN_WORDS = frozenset({"nan", "+nan", "-nan"})
+
+
+def _accepted() -> str:
+    return f"accepted: {', '.join(ANGLE_COLUMNS)} (rad) or {', '.join(RATE_COLUMNS)} (rad/s)"
+
+
+def _read_lines(path: Path) -> list[tuple[int, str]]:
+    """The header and data lines of the file, with their line numbers (1-based)."""
+    def fail(message: str, row: int | None = None) -> WheelInputError:
+        return WheelInputError(message, path=path, row=row)
+
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise fail("file not found") from None
+    except IsADirectoryError:
+        raise fail("is a directory, not a wheel log") from None
+    except OSError as exc:
+        raise fail(f"cannot read file ({exc.strerror or exc})") from None
+    try:
+        text = data.decode("utf-8-sig")  # a UTF-8 byte-order mark is accepted
+    except UnicodeDecodeError as exc:
+        row = data[: exc.start].count(b"\n") + 1
+        raise fail(f"not CSV: not UTF-8 text ({exc.reason})", row) from None
+    if "\0" in text:
+        raise fail("not CSV: binary data (NUL byte)", text[: text.index("\0")].count("\n") + 1)
+    lines = [(k + 1, line) for k, line in enumerate(_LINE_SPLIT.split(text))
+             if line.strip() and not line.lstrip().startswith("#")]
+    if not lines:
+        raise fail(f"empty file: no header; {_accepted()}")
+    return lines
+
+
+def _parse(path: Path, lines: list[tuple[int, str]]) -> list[list[str]]:
+    """The cells of every line (header first), as strings; ragged lines are refused."""
+    text = "\n".join(line for _, line in lines)
+    try:
+        frame = pd.read_csv(io.StringIO(text), header=None, dtype=str, keep_default_na=False,
+                            na_filter=False, skip_blank_lines=False, index_col=False)
+    except pd.errors.ParserError as exc:
+        message = str(exc).strip()
+        fields = re.search(r"Expected (\d+) fields in line (\d+), saw (\d+)", message)
+        quote = re.search(r"EOF inside string starting at row (\d+)", message)
+        if fields:
+            k: int | None = int(fields[2]) - 1
+            detail = f"{fields[3]} cells where the header has {fields[1]}"
+        elif quote:
+            k = int(quote[1])
+            detail = "a quote that is never closed"
+        else:
+            k, detail = None, message.split("C error: ")[-1]
+        row = lines[k][0] if k is not None and 0 <= k < len(lines) else None
+        raise WheelInputError(f"not CSV: {detail}", path=path, row=row) from None
+    except (ValueError, UnicodeError) as exc:
+        raise WheelInputError(f"not CSV ({exc})", path=path) from None
+    cells = frame.fillna("").astype(str).to_numpy().tolist()
+    for k, line in enumerate(cells):
+        if any("\n" in cell for cell in line):
+            raise WheelInputError("not CSV: a quoted cell spans several lines", path=path,
+                                  row=lines[k][0])
+    if len(cells) != len(lines):  # pragma: no cover - a cell over several lines is caught above
+        raise WheelInputError("not CSV: the lines and the records do not match", path=path)
+    return cells
+
+
+def _columns(path: Path, header: list[str], row: int) -> tuple[Literal["angles", "rates"], list[int]]:
+    """The kind of log and the indices of its columns (t, wheel 6, wheel 8) in the header."""
+    names = [name.strip() for name in header]
+    if len(names) == 1 and any(sep in names[0] for sep in ";\t|"):
+        raise WheelInputError(f"not CSV: the header {names[0]!r} has no commas (the separator "
+                              f"must be ','); {_accepted()}", path=path, row=row)
+    for k, name in enumerate(names):
+        if name in names[:k]:
+            raise WheelInputError(f"column {name!r} appears twice in the header", path=path,
+                                  column=name, row=row)
+    unknown = [name for name in names if name not in _KNOWN]
+    if unknown:
+        raise WheelInputError(f"unknown column(s) {', '.join(repr(n) for n in unknown)}; "
+                              f"{_accepted()}", path=path, column=unknown[0], row=row)
+    angles = [n for n in names if n in ANGLE_COLUMNS[1:]]
+    rates = [n for n in names if n in RATE_COLUMNS[1:]]
+    if angles and rates:
+        raise WheelInputError(f"ambiguous: both angle columns ({', '.join(angles)}) and rate "
+                              f"columns ({', '.join(rates)}); give one set, {_accepted()}",
+                              path=path, column=rates[0], row=row)
+    kind: Literal["angles", "rates"] = "rates" if rates else "angles"
+    wanted = RATE_COLUMNS if rates else ANGLE_COLUMNS
+    missing = [n for n in wanted if n not in names]
+    if missing:
+        which = " or ".join(", ".join(c) for c in (ANGLE_COLUMNS[1:], RATE_COLUMNS[1:])) \
+            if not (angles or rates) else ", ".join(missing)
+        raise WheelInputError(f"missing column(s): {which}; {_accepted()}", path=path,
+                              column=missing[0], row=row)
+    return kind, [names.index(n) for n in wanted]
+
+
+def _numbers(path: Path, rows: list[int], cells: list[list[str]], names: Sequence[str],
+             index: list[int]) -> np.ndarray:
+    """(n, 3) finite floats of the columns ``index`` (named ``names``) of the data lines."""
+    raw = pd.DataFrame([[line[i] for i in index] for line in cells], columns=list(names),
+                       dtype=object).apply(lambda col: col.str.strip())
+    with np.errstate(all="ignore"):
+        values = raw.apply(lambda col: pd.to_numeric(col, errors="coerce")).to_numpy(dtype=float)
+    bad = ~np.isfinite(values)
+    if bad.any():
+        k, c = (int(i) for i in np.argwhere(bad)[0])
+        cell = raw.iat[k, c]
+        if cell == "":
+            what = "empty cell"
+        elif cell.lower() in _NAN_WORDS:
+            what = f"NaN ({cell!r}) is not a valid value"
+        elif np.isnan(values[k, c]):
+            what = f"not a number: {cell!r}"
+        else:
+            what = f"not finite: {cell!r} is {float(values[k, c])!r}"
+        raise WheelInputError(what, path=path, column=names[c], row=rows[k])
+    return values
+
+
+def load_wheel_log(path: str | Path) -> SplineInputs:
+    """Read a CSV wheel log and interpolate it (docs/wheel-driven.md, "Wheel inputs").
+
+    Columns (names exact, surrounding spaces ignored, any order): ``t`` (s) with ``theta_6`` and
+    ``theta_8`` (rad, encoder angles relative to the chassis), or ``t`` with ``omega_6`` and
+    ``omega_8`` (rad/s, integrated from 0 at the first time). Lines starting with ``#`` and blank
+    lines are skipped; a UTF-8 byte-order mark is accepted. Angles give
+    :meth:`SplineInputs.from_angles`, rates :meth:`SplineInputs.from_rates`. The file is only read.
+
+    Args:
+        path: The CSV file.
+
+    Returns:
+        The inputs, ready for the wheel-driven mode.
+
+    Raises:
+        WheelInputError: naming the file, the column and the line: file missing, unreadable,
+            empty or not CSV; missing, unknown or duplicate columns; angle and rate columns
+            together; an empty, non-numeric or non-finite cell; t not strictly increasing; fewer
+            than 4 samples; a sampled rate beyond :data:`MAX_WHEEL_RATE`, or an interpolated one
+            (between which lines).
+    """
+    path = Path(path)
+    lines = _read_lines(path)
+    cells = _parse(path, lines)
+    header_row = lines[0][0]
+    kind, index = _columns(path, cells[0], header_row)
+    names = RATE_COLUMNS if kind == "rates" else ANGLE_COLUMNS
+    rows = [row for row, _ in lines[1:]]
+    if len(rows) < MIN_SAMPLES:
+        raise WheelInputError(f"{len(rows)} sample(s): at least {MIN_SAMPLES} are needed for a "
+                              f"cubic spline", path=path, row=rows[-1] if rows else header_row)
+    values = _numbers(path, rows, cells[1:], names, index)
+    t = values[:, 0]
+    wheels = values[:, 1:]
+    steps = np.diff(t)
+    bad = np.flatnonzero(~(steps > 0.0))
+    if bad.size:
+        k = int(bad[0]) + 1
+        raise WheelInputError(f"t is not strictly increasing: t = {float(t[k])!r} s here, after t = "
+                              f"{float(t[k - 1])!r} s on line {rows[k - 1]}", path=path, column="t",
+                              row=rows[k])
+    if kind == "rates":
+        big = np.argwhere(np.abs(wheels) > MAX_WHEEL_RATE)
+        if big.size:
+            k, w = (int(i) for i in big[0])
+            raise WheelInputError(f"rate {float(wheels[k, w])!r} rad/s beyond MAX_WHEEL_RATE = "
+                                  f"{MAX_WHEEL_RATE:g} rad/s", path=path, column=names[1 + w],
+                                  row=rows[k])
+    try:
+        out = SplineInputs._build(t, wheels, kind, np.zeros(2))
+    except InputError as exc:
+        raise WheelInputError(f"{exc}", path=path) from None
+    found = out.rate_excess()
+    if found is not None:
+        k, w, tk, rate = found
+        raise WheelInputError(f"the interpolated rate reaches {rate:.6g} rad/s at t = {tk:.6g} s, "
+                              f"between line {rows[k]} and line {rows[k + 1]}, beyond "
+                              f"MAX_WHEEL_RATE = {MAX_WHEEL_RATE:g} rad/s", path=path,
+                              column=names[1 + w], row=rows[k])
+    return out
+
+
+def write_wheel_log(path: str | Path, t: Any, theta: Any) -> Path:
+    """Write an angle log ``t,theta_6,theta_8`` (s, rad, rad), atomically, at full precision.
+
+    The values are written with ``%.17g``, so :func:`load_wheel_log` reads back the very same
+    floats. The data are checked as :meth:`SplineInputs.from_angles` checks them, so the file
+    written is one that loads.
+
+    Args:
+        path: The CSV file (its folder is created if missing).
+        t: (n,) strictly increasing times (s), n ≥ 4.
+        theta: (n, 2) wheel angles (θ6, θ8) relative to the chassis (rad).
+
+    Returns:
+        ``path``.
+
+    Raises:
+        InputError: invalid data (as :meth:`SplineInputs.from_angles`).
+        OutputError: the file cannot be written (nothing is left behind).
+    """
+    SplineInputs.from_angles(t, theta)
+    tt = np.asarray(t, dtype=float)
+    vv = np.asarray(theta, dtype=float)
+    frame = pd.DataFrame({"t": tt, "theta_6": vv[:, 0], "theta_8": vv[:, 1]})
+    target = Path(path)
+    try:
+        atomic_write_with(target, lambda tmp: frame.to_csv(tmp, index=False,
+                                                           float_format="%.17g"))
+    except OSError as exc:
+        raise OutputError(f"cannot write the wheel log ({exc.strerror or exc})",
+                          path=target) from None
+    return target
