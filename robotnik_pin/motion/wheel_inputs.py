@@ -43,11 +43,9 @@ __all__ = [
 
 #: Largest accepted wheel rate |θ̇| (rad/s) of a wheel log or a spline: 100 rad/s, about 11 m/s on
 #: the shipped 0.11 m tyres (R·θ̇), several times anything the robot can drive. Checked on the rate
-#: samples of a rate log, and on the interpolant of both kinds (:data:`RATE_CHECK_POINTS` points
-#: per interval).
+#: samples of a rate log, and on the interpolant of both kinds (exactly: the largest |θ̇| of every
+#: polynomial piece, see :meth:`SplineInputs.rate_excess`).
 MAX_WHEEL_RATE = 100.0
-#: Points per spline interval, ends included, at which the interpolated rate is checked.
-RATE_CHECK_POINTS = 8
 #: The columns of an angle log (s, rad, rad) and of a rate log (s, rad/s, rad/s).
 ANGLE_COLUMNS = ("t", "theta_6", "theta_8")
 RATE_COLUMNS = ("t", "omega_6", "omega_8")
@@ -55,13 +53,22 @@ RATE_COLUMNS = ("t", "omega_6", "omega_8")
 MIN_SAMPLES = 4
 #: Relative slack on the spline's time range: t may exceed it by 1e-9·max(1, |t|).
 TIME_SLACK = 1e-9
-#: Relative steps of the central differences of :class:`FunctionInputs`: h = step·max(1, |t|) s,
-#: ε^(1/3) for a first difference (jerk from accelerations, snap from jerks), ε^(1/4) for the
-#: second difference (snap from accelerations): the steps that balance truncation and rounding.
+#: Steps (s) of the central differences of :class:`FunctionInputs`: ε^(1/3) ≈ 6.1e-6 s for a first
+#: difference (jerk from accelerations, snap from jerks), ε^(1/4) ≈ 1.2e-4 s for the second
+#: difference (snap from accelerations), the steps that balance truncation and rounding for
+#: values of order one; at least 2²⁰ ulps of t (from |t| ≈ 6e3 s on), and the differences divide
+#: by the steps actually taken, (t + h) − t and t − (t − h).
 JERK_STEP = float(np.finfo(float).eps ** (1.0 / 3.0))
 SNAP_STEP = float(np.finfo(float).eps ** (1.0 / 4.0))
 
 WheelFunction = Callable[[Any], Any]
+
+
+def _steps(times: np.ndarray, step: float) -> tuple[np.ndarray, ...]:
+    """t ± h and the steps actually taken, (n, 1) each: h = max(step, 2²⁰ ulps of t) s."""
+    h = np.maximum(step, 2.0**20 * np.spacing(np.abs(times)))
+    tp, tm = times + h, times - h
+    return tp, tm, (tp - times)[:, None], (times - tm)[:, None]
 
 
 def _check_time(t: Any) -> float:
@@ -96,11 +103,12 @@ class FunctionInputs(WheelInputs):
 
     Rows 3 and 4 (jerk and snap): ``jerks`` and ``snaps`` when given. Otherwise the jerk is the
     central difference (a(t + h) − a(t − h))/(2h) of ``accelerations`` with h = :data:`JERK_STEP`
-    ·max(1, |t|) (about 6e-6 s; error about 1e-10·|θ⁽⁵⁾| and 1e-11·|θ̈|/s), and the snap the central
-    difference of ``jerks`` (same step) or, without them, the second difference
-    (a(t + h) − 2a(t) + a(t − h))/h² with h = :data:`SNAP_STEP`·max(1, |t|) (about 1.2e-4 s; error
-    about 1e-9·|θ⁽⁶⁾| and 1e-8·|θ̈|/s²). The callables are then also evaluated at t ± h. Only rows
-    0–2 enter the solvers.
+    (about 6e-6 s; truncation h²/6·|θ⁽⁵⁾| ≈ 6e-12·|θ⁽⁵⁾|, rounding about 2e-11·|θ̈| per s), and the
+    snap the central difference of ``jerks`` (same step) or, without them, the second difference
+    (a(t + h) − 2a(t) + a(t − h))/h² with h = :data:`SNAP_STEP` (about 1.2e-4 s; truncation
+    h²/12·|θ⁽⁶⁾| ≈ 1.2e-9·|θ⁽⁶⁾|, rounding about 1e-8·|θ̈| per s²). The callables are then also
+    evaluated at t ± h, so they must be defined (and smooth) there. Only rows 0–2 enter the
+    solvers.
 
     Args:
         angles: t ↦ (θ6, θ8) (rad).
@@ -143,7 +151,8 @@ class FunctionInputs(WheelInputs):
         return self._breakpoints.copy()
 
     @staticmethod
-    def _one(fn: WheelFunction, name: str, t: float) -> np.ndarray:
+    def _value(fn: WheelFunction, name: str, t: float) -> np.ndarray:
+        """fn(t) as two floats (possibly non-finite)."""
         try:
             value = np.asarray(fn(t), dtype=float)
         except (TypeError, ValueError, OverflowError) as exc:
@@ -152,30 +161,32 @@ class FunctionInputs(WheelInputs):
         if value.shape != (2,):
             raise InputError(f"at t = {t!r} s: must return two values (θ6, θ8), got shape "
                              f"{value.shape}", name=name)
-        if not np.all(np.isfinite(value)):
-            raise InputError(f"at t = {t!r} s: non-finite value {value.tolist()}", name=name)
         return value
 
     def _many(self, fn: WheelFunction, name: str, times: np.ndarray) -> np.ndarray:
+        """(n, 2) finite values of ``fn`` at ``times``: one array call if it works, else a loop."""
         n = times.size
+        out = None
         if n >= 3:
             try:
-                out = np.asarray(fn(times), dtype=float)
+                vec = np.asarray(fn(times), dtype=float)
             except Exception:  # not vectorised: one time at a time below
-                out = None
-            if out is not None and out.shape == (n, 2):
-                first = self._one(fn, name, float(times[0]))
-                last = self._one(fn, name, float(times[-1]))
-                scale = 1e-12 * max(1.0, float(np.max(np.abs(first))), float(np.max(np.abs(last))))
-                if (np.all(np.abs(out[0] - first) <= scale)
-                        and np.all(np.abs(out[-1] - last) <= scale)):
-                    bad = np.flatnonzero(~np.all(np.isfinite(out), axis=1))
-                    if bad.size:
-                        t = float(times[bad[0]])
-                        raise InputError(f"at t = {t!r} s: non-finite value "
-                                         f"{out[bad[0]].tolist()}", name=name)
-                    return out
-        return np.array([self._one(fn, name, float(t)) for t in times]).reshape(n, 2)
+                vec = None
+            if vec is not None and vec.shape == (n, 2):
+                ends = np.stack([self._value(fn, name, float(times[0])),
+                                 self._value(fn, name, float(times[-1]))])
+                finite = np.abs(ends[np.isfinite(ends)])
+                atol = 1e-12 * max(1.0, float(np.max(finite)) if finite.size else 1.0)
+                if np.allclose(vec[[0, -1]], ends, rtol=1e-12, atol=atol, equal_nan=True):
+                    out = vec
+        if out is None:
+            out = np.array([self._value(fn, name, float(t)) for t in times]).reshape(n, 2)
+        bad = np.flatnonzero(~np.all(np.isfinite(out), axis=1))
+        if bad.size:
+            t = float(times[bad[0]])
+            raise InputError(f"at t = {t!r} s: non-finite value {out[bad[0]].tolist()}",
+                             name=name)
+        return out
 
     def _rows(self, times: np.ndarray) -> np.ndarray:
         """(n, 5, 2) derivatives at ``times`` (finite)."""
@@ -184,26 +195,27 @@ class FunctionInputs(WheelInputs):
         out[:, 0] = self._many(self.angles, "angles", times)
         out[:, 1] = self._many(self.rates, "rates", times)
         out[:, 2] = self._many(self.accelerations, "accelerations", times)
-        scale = np.maximum(1.0, np.abs(times))
-        h3 = JERK_STEP * scale
+        acc = self.accelerations
         if self.jerks is not None:
             out[:, 3] = self._many(self.jerks, "jerks", times)
         else:
-            plus = self._many(self.accelerations, "accelerations", times + h3)
-            minus = self._many(self.accelerations, "accelerations", times - h3)
-            out[:, 3] = (plus - minus) / (2.0 * h3[:, None])
+            out[:, 3] = self._first_difference(acc, "accelerations", times, JERK_STEP)
         if self.snaps is not None:
             out[:, 4] = self._many(self.snaps, "snaps", times)
         elif self.jerks is not None:
-            plus = self._many(self.jerks, "jerks", times + h3)
-            minus = self._many(self.jerks, "jerks", times - h3)
-            out[:, 4] = (plus - minus) / (2.0 * h3[:, None])
+            out[:, 4] = self._first_difference(self.jerks, "jerks", times, JERK_STEP)
         else:
-            h4 = SNAP_STEP * scale
-            plus = self._many(self.accelerations, "accelerations", times + h4)
-            minus = self._many(self.accelerations, "accelerations", times - h4)
-            out[:, 4] = (plus - 2.0 * out[:, 2] + minus) / (h4 * h4)[:, None]
+            tp, tm, hp, hm = _steps(times, SNAP_STEP)
+            plus = self._many(acc, "accelerations", tp)
+            minus = self._many(acc, "accelerations", tm)
+            out[:, 4] = (2.0 * ((plus - out[:, 2]) / hp - (out[:, 2] - minus) / hm)
+                         / (hp + hm))
         return out
+
+    def _first_difference(self, fn: WheelFunction, name: str, times: np.ndarray,
+                          step: float) -> np.ndarray:
+        tp, tm, hp, hm = _steps(times, step)
+        return (self._many(fn, name, tp) - self._many(fn, name, tm)) / (hp + hm)
 
     def derivatives(self, t: float) -> np.ndarray:
         """(5, 2): derivatives 0..4 of (θ6, θ8) at t (s)."""
@@ -265,12 +277,16 @@ class SplineInputs(WheelInputs):
     def _build(cls, t: np.ndarray, values: np.ndarray, kind: Literal["angles", "rates"],
                theta0: np.ndarray) -> SplineInputs:
         """The spline through checked samples (no rate check); non-finite pieces raise."""
-        with np.errstate(all="ignore"):
-            spline = CubicSpline(t, values, axis=0, bc_type="not-a-knot")
-            ppoly: PPoly = spline
-            if kind == "rates":
-                ppoly = spline.antiderivative()
-                ppoly.c[-1] += theta0  # the antiderivative is 0 at t[0]
+        try:
+            with np.errstate(all="ignore"):
+                spline = CubicSpline(t, values, axis=0, bc_type="not-a-knot")
+                ppoly: PPoly = spline
+                if kind == "rates":
+                    ppoly = spline.antiderivative()
+                    ppoly.c[-1] += theta0  # the antiderivative is 0 at t[0]
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            raise InputError(f"no cubic spline through the samples ({exc}; sample times too "
+                             f"unevenly spaced?)", name=kind) from None
         if not np.all(np.isfinite(ppoly.c)):
             raise InputError("the interpolating polynomials overflow (samples too close in time "
                              "or values too large)", name=kind)
@@ -323,27 +339,43 @@ class SplineInputs(WheelInputs):
         return out
 
     def rate_excess(self) -> tuple[int, int, float, float] | None:
-        """The first interpolated rate beyond :data:`MAX_WHEEL_RATE`, or ``None``.
+        """The first interval where the interpolated rate exceeds :data:`MAX_WHEEL_RATE`, if any.
 
-        The rate is evaluated at :data:`RATE_CHECK_POINTS` equally spaced points of every
-        interval, ends included.
+        Exact: the largest |θ̇| of a polynomial piece is at an end of the interval or where θ̈
+        vanishes inside it (``PPoly.roots`` of θ̈), and |θ̇| is evaluated at all of those.
 
         Returns:
-            ``(interval, wheel, t, rate)``: the interval index (between knots ``interval`` and
-            ``interval + 1``), the wheel (0 for θ6, 1 for θ8), the time (s) and the rate (rad/s).
+            ``None``, or ``(interval, wheel, t, rate)``: the first interval (between knots
+            ``interval`` and ``interval + 1``) with an excess, the wheel (0 for θ6, 1 for θ8) and
+            the time (s) and value (rad/s) of its largest |θ̇| there.
         """
         x = self._ppoly.x
-        frac = np.linspace(0.0, 1.0, RATE_CHECK_POINTS)
-        times = (x[:-1, None] + np.diff(x)[:, None] * frac).reshape(-1)
-        times = np.clip(times, x[0], x[-1])
-        with np.errstate(all="ignore"):
-            rate = self._derivs[1](times).reshape(x.size - 1, RATE_CHECK_POINTS, 2)
-        bad = ~(np.abs(rate) <= MAX_WHEEL_RATE)
-        if not bad.any():
+        m = x.size - 1
+        found: list[tuple[int, float, int, float, float]] = []
+        for wheel in range(2):
+            piece = PPoly(self._ppoly.c[:, :, wheel], x)
+            rate = piece.derivative(1)
+            with np.errstate(all="ignore"):
+                roots = np.asarray(piece.derivative(2).roots(discontinuity=False,
+                                                             extrapolate=False), dtype=float)
+            roots = roots[np.isfinite(roots)]
+            times = np.concatenate([x[:-1], x[1:], roots])
+            where = np.concatenate([np.arange(m), np.arange(m),
+                                    np.clip(np.searchsorted(x, roots, side="right") - 1, 0, m - 1)])
+            with np.errstate(all="ignore"):
+                values = np.asarray(rate(times), dtype=float)
+            bad = ~(np.abs(values) <= MAX_WHEEL_RATE)
+            if not bad.any():
+                continue
+            first = int(np.min(where[bad]))
+            mine = np.flatnonzero(where == first)
+            k = int(mine[np.argmax(np.nan_to_num(np.abs(values[mine]), nan=np.inf))])
+            found.append((first, -abs(float(values[k])), wheel, float(times[k]),
+                          float(values[k])))
+        if not found:
             return None
-        interval, point, wheel = (int(i) for i in np.argwhere(bad)[0])
-        return (interval, wheel, float(times[interval * RATE_CHECK_POINTS + point]),
-                float(rate[interval, point, wheel]))
+        interval, _, wheel, t, value = min(found)
+        return interval, wheel, t, value
 
     def _check_rates(self, name: str) -> None:
         found = self.rate_excess()
