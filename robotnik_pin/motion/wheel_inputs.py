@@ -463,8 +463,8 @@ def _read_lines(path: Path) -> list[tuple[int, str]]:
     return lines
 
 
-def _parse(path: Path, lines: list[tuple[int, str]]) -> list[list[str]]:
-    """The cells of every line (header first), as strings; ragged lines are refused."""
+def _parse(path: Path, lines: list[tuple[int, str]]) -> pd.DataFrame:
+    """The cells of every line (header first, one row per line), as strings."""
     text = "\n".join(line for _, line in lines)
     try:
         frame = pd.read_csv(io.StringIO(text), header=None, dtype=str, keep_default_na=False,
@@ -485,11 +485,12 @@ def _parse(path: Path, lines: list[tuple[int, str]]) -> list[list[str]]:
         raise WheelInputError(f"not CSV: {detail}", path=path, row=row) from None
     except (ValueError, UnicodeError) as exc:
         raise WheelInputError(f"not CSV ({exc})", path=path) from None
-    cells = frame.fillna("").astype(str).to_numpy().tolist()
-    for k, line in enumerate(cells):
-        if any("\n" in cell for cell in line):
-            raise WheelInputError("not CSV: a quoted cell spans several lines", path=path,
-                                  row=lines[k][0])
+    cells = frame.fillna("").astype(str)
+    spans = np.flatnonzero(cells.apply(lambda col: col.str.contains("\n", regex=False))
+                           .to_numpy().any(axis=1))
+    if spans.size:
+        raise WheelInputError("not CSV: a quoted cell spans several lines", path=path,
+                              row=lines[int(spans[0])][0])
     if len(cells) != len(lines):  # pragma: no cover - a cell over several lines is caught above
         raise WheelInputError("not CSV: the lines and the records do not match", path=path)
     return cells
@@ -526,11 +527,10 @@ def _columns(path: Path, header: list[str], row: int) -> tuple[Literal["angles",
     return kind, [names.index(n) for n in wanted]
 
 
-def _numbers(path: Path, rows: list[int], cells: list[list[str]], names: Sequence[str],
+def _numbers(path: Path, rows: list[int], cells: pd.DataFrame, names: Sequence[str],
              index: list[int]) -> np.ndarray:
     """(n, 3) finite floats of the columns ``index`` (named ``names``) of the data lines."""
-    raw = pd.DataFrame([[line[i] for i in index] for line in cells], columns=list(names),
-                       dtype=object).apply(lambda col: col.str.strip())
+    raw = cells.iloc[:, index].apply(lambda col: col.str.strip())
     with np.errstate(all="ignore"):
         values = raw.apply(lambda col: pd.to_numeric(col, errors="coerce")).to_numpy(dtype=float)
     bad = ~np.isfinite(values)
@@ -575,13 +575,13 @@ def load_wheel_log(path: str | Path) -> SplineInputs:
     lines = _read_lines(path)
     cells = _parse(path, lines)
     header_row = lines[0][0]
-    kind, index = _columns(path, cells[0], header_row)
+    kind, index = _columns(path, [str(c) for c in cells.iloc[0]], header_row)
     names = RATE_COLUMNS if kind == "rates" else ANGLE_COLUMNS
     rows = [row for row, _ in lines[1:]]
     if len(rows) < MIN_SAMPLES:
         raise WheelInputError(f"{len(rows)} sample(s): at least {MIN_SAMPLES} are needed for a "
                               f"cubic spline", path=path, row=rows[-1] if rows else header_row)
-    values = _numbers(path, rows, cells[1:], names, index)
+    values = _numbers(path, rows, cells.iloc[1:], names, index)
     t = values[:, 0]
     wheels = values[:, 1:]
     steps = np.diff(t)
