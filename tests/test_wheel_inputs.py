@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from scipy.interpolate import PPoly
 
 import robotnik_pin as rp
 from robotnik_pin.exceptions import InputError, OutputError, RobotnikError, WheelInputError
@@ -169,6 +170,11 @@ def test_spline_refuses_times_outside_its_range_but_allows_the_slack():
 
 
 @pytest.mark.parametrize(("call", "match"), [
+    (lambda: SplineInputs(np.zeros((4, 3)), "angles"), "ppoly: must be a scipy PPoly"),
+    (lambda: SplineInputs(PPoly(np.full((4, 1, 2), np.nan), [0.0, 1.0]), "angles"),
+     "ppoly: non-finite"),
+    (lambda: SplineInputs(PPoly(np.zeros((4, 1, 2)), [0.0, 1.0]), "speeds"),
+     "kind: must be 'angles' or 'rates'"),
     (lambda: SplineInputs.from_angles([0, 1, 2], [[0, 0]] * 3), "at least 4"),
     (lambda: SplineInputs.from_angles([0, 1, 2, 3], [[0, 0]] * 3), r"shape \(4, 2\)"),
     (lambda: SplineInputs.from_angles([0, 1, 1, 3], [[0, 0]] * 4),
@@ -284,7 +290,7 @@ def test_function_inputs_non_finite_or_malformed_values_name_the_input_and_time(
 
 def test_function_inputs_refuse_non_callables_and_bad_times():
     with pytest.raises(InputError, match="rates: must be a callable"):
-        FunctionInputs(_sincos_d(0), 3.0, _sincos_d(2))  # type: ignore[arg-type]
+        FunctionInputs(_sincos_d(0), 3.0, _sincos_d(2))
     with pytest.raises(InputError, match="breakpoints"):
         FunctionInputs(_sincos_d(0), _sincos_d(1), _sincos_d(2), breakpoints=[math.nan])
     inputs = FunctionInputs(_sincos_d(0), _sincos_d(1), _sincos_d(2))
@@ -385,6 +391,8 @@ def test_missing_unreadable_and_directory_wheel_logs(tmp_path):
     assert info.value.path == tmp_path / "absent.csv" and info.value.row is None
     with pytest.raises(WheelInputError, match="is a directory"):
         load_wheel_log(tmp_path)
+    with pytest.raises(WheelInputError, match="not a file path: 3"):
+        load_wheel_log(3)
     if os.geteuid() != 0:  # root reads anything
         locked = tmp_path / "locked.csv"
         locked.write_text("t,theta_6,theta_8\n" + GOOD_ROWS)

@@ -236,14 +236,26 @@ class SplineInputs(WheelInputs):
     cubics (resp. cubic rates) exactly. Derivatives 0..4 are those of the polynomial pieces, exact.
 
     Args:
-        ppoly: The piecewise polynomial of (θ6, θ8) (values of shape (2,)), knots = sample times.
+        ppoly: The piecewise polynomial of (θ6, θ8) over t (s): values of shape (2,), at least
+            one interval, finite coefficients; its knots are the sample times.
         kind: ``"angles"`` or ``"rates"``: what was sampled.
 
+    Attributes:
+        kind: ``"angles"`` or ``"rates"``.
+
     Raises:
-        InputError: a time outside [t_start, t_end] (beyond 1e-9·max(1, |t|)) at evaluation.
+        InputError: ``ppoly`` is not such a piecewise polynomial, or ``kind`` is unknown; at
+            evaluation, a time outside [t_start, t_end] (beyond 1e-9·max(1, |t|)).
     """
 
     def __init__(self, ppoly: PPoly, kind: Literal["angles", "rates"]) -> None:
+        if not isinstance(ppoly, PPoly) or ppoly.c.ndim != 3 or ppoly.c.shape[2] != 2:
+            raise InputError("must be a scipy PPoly of (θ6, θ8), coefficients of shape "
+                             "(degree + 1, intervals, 2)", name="ppoly")
+        if not (np.all(np.isfinite(ppoly.c)) and np.all(np.isfinite(ppoly.x))):
+            raise InputError("non-finite coefficients or knots", name="ppoly")
+        if kind not in ("angles", "rates"):
+            raise InputError(f"must be 'angles' or 'rates', got {kind!r}", name="kind")
         self._ppoly = ppoly
         self.kind = kind
         self._derivs = [ppoly] + [ppoly.derivative(k) for k in range(1, 5)]
@@ -571,7 +583,10 @@ def load_wheel_log(path: str | Path) -> SplineInputs:
             than 4 samples; a sampled rate beyond :data:`MAX_WHEEL_RATE`, or an interpolated one
             (between which lines).
     """
-    path = Path(path)
+    try:
+        path = Path(path)
+    except TypeError:
+        raise WheelInputError(f"not a file path: {path!r}") from None
     lines = _read_lines(path)
     cells = _parse(path, lines)
     header_row = lines[0][0]
