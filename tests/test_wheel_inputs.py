@@ -156,6 +156,65 @@ def test_splines_are_c2_at_the_knots_and_the_jerk_may_jump(kind):
     assert spline.t_start == t[0] and spline.t_end == t[-1]
 
 
+def _kinked(t: np.ndarray) -> np.ndarray:
+    """(n, 3, 2): θ6 = t² up to t = 1, then 1 + 2(t − 1) − 1.5(t − 1)² (θ̈ jumps from 2 to −3);
+    θ8 = 0.5 t³ (smooth)."""
+    after = t > 1.0
+    u = t - 1.0
+    th6 = np.where(after, 1.0 + 2.0 * u - 1.5 * u**2, t**2)
+    w6 = np.where(after, 2.0 - 3.0 * u, 2.0 * t)
+    a6 = np.where(after, -3.0, 2.0)
+    return np.stack([np.stack([th6, 0.5 * t**3], -1), np.stack([w6, 1.5 * t**2], -1),
+                     np.stack([a6, 3.0 * t], -1)], axis=1)
+
+
+def test_breaks_split_the_spline_where_the_acceleration_jumps():
+    t = np.linspace(0.0, 2.0, 21)                      # t[10] == 1.0, the jump
+    x = np.concatenate([np.linspace(0.0, 1.0, 200, endpoint=False), np.linspace(1.0, 2.0, 201)[1:]])
+    want = _kinked(x)
+    # Angles: each segment's data is a polynomial of degree ≤ 3, reproduced exactly.
+    split = SplineInputs.from_angles(t, _kinked(t)[:, 0], breaks=[1.0])
+    got = split.derivatives_at(x)[:, :3]
+    assert np.max(np.abs(got - want)) < 1e-12 * 10
+    assert np.array_equal(split.breakpoints(), t)
+    # The left and right θ̈ at the break are the two closed-form values, 2 and −3.
+    left, right = _knot_limits(split, 2)
+    assert abs(left[9, 0] - 2.0) < 1e-11 and abs(right[9, 0] + 3.0) < 1e-11
+    # Without the break the C² spline smooths the jump: its θ̈ is off by ~1 near t = 1.
+    smooth = SplineInputs.from_angles(t, _kinked(t)[:, 0])
+    assert np.max(np.abs(smooth.derivatives_at(x)[:, 2, 0] - want[:, 2, 0])) > 0.3
+    # Rates: ω6 piecewise linear, integrated from θ0; θ and θ̇ continuous at the break.
+    rates = SplineInputs.from_rates(t, _kinked(t)[:, 1], theta0=(0.0, 0.0), breaks=[1.0])
+    assert np.max(np.abs(rates.derivatives_at(x)[:, :3] - want)) < 1e-12 * 10
+    for order in (0, 1):
+        left, right = _knot_limits(rates, order)
+        assert np.max(np.abs(left - right)) < 1e-12 * 10, order
+
+
+@pytest.mark.parametrize(("breaks", "match"), [
+    ([1.05], r"breaks: 1\.05 s is not one of the sample times"),
+    ([0.0], "first or the last sample"),
+    ([0.2], r"from t = 0\.0 to 0\.2 s has 3 samples"),
+    ([1.0, 1.2], r"from t = 1\.0 to 1\.2\d* s has 3 samples"),
+    (["soon"], "breaks: must be a sequence of times"),
+    ([math.nan], "not one of the sample times"),
+])
+def test_bad_breaks_are_refused(breaks, match):
+    t = np.linspace(0.0, 2.0, 21)
+    with pytest.raises(InputError, match=match):
+        SplineInputs.from_angles(t, _kinked(t)[:, 0], breaks=breaks)
+
+
+def test_wheel_log_with_breaks(tmp_path):
+    t = np.linspace(0.0, 2.0, 21)
+    path = write_wheel_log(tmp_path / "kink.csv", t, _kinked(t)[:, 0])
+    log = load_wheel_log(path, breaks=[1.0])
+    x = np.linspace(1.0, 2.0, 50)[1:]
+    assert np.max(np.abs(log.derivatives_at(x)[:, 2, 0] + 3.0)) < 1e-11
+    with pytest.raises(InputError, match="breaks"):
+        load_wheel_log(path, breaks=[3.0])
+
+
 def test_spline_refuses_times_outside_its_range_but_allows_the_slack():
     t = np.linspace(1.0, 2.0, 5)
     spline = SplineInputs.from_angles(t, np.stack([t, -t], axis=-1))

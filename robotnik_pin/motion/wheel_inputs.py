@@ -17,6 +17,7 @@ rates are in rad/s. Every class here implements :class:`robotnik_pin.motion.mode
 from __future__ import annotations
 
 import io
+import itertools
 import math
 import re
 from collections.abc import Callable, Sequence
@@ -285,50 +286,98 @@ class SplineInputs(WheelInputs):
                              f"follows t = {float(tt[k - 1])!r} s", name="t")
         return tt, vv
 
+    @staticmethod
+    def _cuts(t: np.ndarray, breaks: Any) -> list[int]:
+        """Indices of the samples at the ``breaks`` (s): interior, ≥ 4 samples per segment."""
+        try:
+            given = np.asarray(breaks, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise InputError(f"must be a sequence of times, got {breaks!r}", name="breaks") from None
+        cuts: list[int] = []
+        for value in np.unique(given):
+            k = int(np.argmin(np.abs(t - value))) if np.isfinite(value) else -1
+            if k < 0 or abs(t[k] - value) > TIME_SLACK * max(1.0, abs(float(value))):
+                raise InputError(f"{float(value)!r} s is not one of the sample times",
+                                 name="breaks")
+            if not 0 < k < t.size - 1:
+                raise InputError(f"{float(value)!r} s is the first or the last sample time",
+                                 name="breaks")
+            cuts.append(k)
+        edges = [0, *cuts, t.size - 1]
+        for lo, hi in itertools.pairwise(edges):
+            if hi - lo + 1 < MIN_SAMPLES:
+                raise InputError(f"the segment from t = {float(t[lo])!r} to {float(t[hi])!r} s "
+                                 f"has {hi - lo + 1} samples; each needs at least {MIN_SAMPLES}",
+                                 name="breaks")
+        return cuts
+
     @classmethod
     def _build(cls, t: np.ndarray, values: np.ndarray, kind: Literal["angles", "rates"],
-               theta0: np.ndarray) -> SplineInputs:
-        """The spline through checked samples (no rate check); non-finite pieces raise."""
+               theta0: np.ndarray, cuts: Sequence[int] = ()) -> SplineInputs:
+        """The spline through checked samples (no rate check); non-finite pieces raise.
+
+        With ``cuts`` (sample indices), one not-a-knot spline per segment between them: angle
+        splines then join continuously in θ, rate splines in θ and θ̇ (θ̈ jumps at the cuts).
+        """
+        edges = [0, *cuts, t.size - 1]
+        pieces: list[PPoly] = []
+        start = theta0
         try:
             with np.errstate(all="ignore"):
-                spline = CubicSpline(t, values, axis=0, bc_type="not-a-knot")
-                ppoly: PPoly = spline
-                if kind == "rates":
-                    ppoly = spline.antiderivative()
-                    ppoly.c[-1] += theta0  # the antiderivative is 0 at t[0]
+                for lo, hi in itertools.pairwise(edges):
+                    spline = CubicSpline(t[lo:hi + 1], values[lo:hi + 1], axis=0,
+                                         bc_type="not-a-knot")
+                    piece: PPoly = spline
+                    if kind == "rates":
+                        piece = spline.antiderivative()
+                        piece.c[-1] += start  # the antiderivative is 0 at the segment's start
+                        start = piece(t[hi])
+                    pieces.append(piece)
         except (np.linalg.LinAlgError, ValueError) as exc:
             raise InputError(f"no cubic spline through the samples ({exc}; sample times too "
                              f"unevenly spaced?)", name=kind) from None
+        ppoly = pieces[0] if len(pieces) == 1 else PPoly(
+            np.concatenate([p.c for p in pieces], axis=1),
+            np.concatenate([pieces[0].x] + [p.x[1:] for p in pieces[1:]]))
         if not np.all(np.isfinite(ppoly.c)):
             raise InputError("the interpolating polynomials overflow (samples too close in time "
                              "or values too large)", name=kind)
         return cls(ppoly, kind)
 
     @classmethod
-    def from_angles(cls, t: Any, theta: Any) -> SplineInputs:
+    def from_angles(cls, t: Any, theta: Any, breaks: Any = ()) -> SplineInputs:
         """Cubic spline (not-a-knot) of sampled angles.
 
         Args:
             t: (n,) strictly increasing times (s), n ≥ 4.
             theta: (n, 2) angles (θ6, θ8) (rad).
+            breaks: Optional sample times (s) where θ̈ is known to jump (e.g. the start of a
+                braking phase): the data are then fitted by one spline per segment between them
+                (each of at least 4 samples, not-a-knot at both ends), joined continuously in θ
+                only. Without them the spline is C² everywhere and smooths such jumps over a few
+                samples.
 
         Raises:
             InputError: wrong shapes, non-finite values, t not strictly increasing, fewer than 4
-                samples, or an interpolated rate beyond :data:`MAX_WHEEL_RATE`.
+                samples (per segment), a break that is not an interior sample time, or an
+                interpolated rate beyond :data:`MAX_WHEEL_RATE`.
         """
         tt, vv = cls._samples(t, theta, "theta")
-        out = cls._build(tt, vv, "angles", np.zeros(2))
+        out = cls._build(tt, vv, "angles", np.zeros(2), cls._cuts(tt, breaks))
         out._check_rates("theta")
         return out
 
     @classmethod
-    def from_rates(cls, t: Any, omega: Any, theta0: Any = (0.0, 0.0)) -> SplineInputs:
+    def from_rates(cls, t: Any, omega: Any, theta0: Any = (0.0, 0.0),
+                   breaks: Any = ()) -> SplineInputs:
         """Cubic spline (not-a-knot) of sampled rates, integrated exactly from ``theta0``.
 
         Args:
             t: (n,) strictly increasing times (s), n ≥ 4.
             omega: (n, 2) rates (θ̇6, θ̇8) (rad/s), each at most :data:`MAX_WHEEL_RATE` in size.
             theta0: (θ6, θ8) at t[0] (rad).
+            breaks: Optional sample times (s) where θ̈ jumps, as in :meth:`from_angles`; the
+                segments join continuously in θ and θ̇.
 
         Raises:
             InputError: as :meth:`from_angles`, a sampled rate beyond the limit, or a non-finite
@@ -344,9 +393,9 @@ class SplineInputs(WheelInputs):
         big = np.flatnonzero(np.any(np.abs(vv) > MAX_WHEEL_RATE, axis=1))
         if big.size:
             k = int(big[0])
-            raise InputError(f"sample {k} (t = {float(tt[k])!r} s): rate {vv[k].tolist()} rad/s beyond "
-                             f"MAX_WHEEL_RATE = {MAX_WHEEL_RATE:g} rad/s", name="omega")
-        out = cls._build(tt, vv, "rates", start)
+            raise InputError(f"sample {k} (t = {float(tt[k])!r} s): rate {vv[k].tolist()} rad/s "
+                             f"beyond MAX_WHEEL_RATE = {MAX_WHEEL_RATE:g} rad/s", name="omega")
+        out = cls._build(tt, vv, "rates", start, cls._cuts(tt, breaks))
         out._check_rates("omega")
         return out
 
@@ -561,7 +610,7 @@ def _numbers(path: Path, rows: list[int], cells: pd.DataFrame, names: Sequence[s
     return values
 
 
-def load_wheel_log(path: str | Path) -> SplineInputs:
+def load_wheel_log(path: str | Path, *, breaks: Sequence[float] = ()) -> SplineInputs:
     """Read a CSV wheel log and interpolate it (docs/wheel-driven.md, "Wheel inputs").
 
     Columns (names exact, surrounding spaces ignored, any order): ``t`` (s) with ``theta_6`` and
@@ -572,6 +621,8 @@ def load_wheel_log(path: str | Path) -> SplineInputs:
 
     Args:
         path: The CSV file.
+        breaks: Optional sample times (s) where θ̈ is known to jump (see
+            :meth:`SplineInputs.from_angles`); by default one C² spline through all samples.
 
     Returns:
         The inputs, ready for the wheel-driven mode.
@@ -582,6 +633,8 @@ def load_wheel_log(path: str | Path) -> SplineInputs:
             together; an empty, non-numeric or non-finite cell; t not strictly increasing; fewer
             than 4 samples; a sampled rate beyond :data:`MAX_WHEEL_RATE`, or an interpolated one
             (between which lines).
+        InputError: ``breaks`` are not interior sample times of the file, or leave a segment of
+            fewer than 4 samples (the message says which).
     """
     try:
         path = Path(path)
@@ -613,8 +666,9 @@ def load_wheel_log(path: str | Path) -> SplineInputs:
             raise WheelInputError(f"rate {float(wheels[k, w])!r} rad/s beyond MAX_WHEEL_RATE = "
                                   f"{MAX_WHEEL_RATE:g} rad/s", path=path, column=names[1 + w],
                                   row=rows[k])
+    cuts = SplineInputs._cuts(t, breaks)
     try:
-        out = SplineInputs._build(t, wheels, kind, np.zeros(2))
+        out = SplineInputs._build(t, wheels, kind, np.zeros(2), cuts)
     except InputError as exc:
         raise WheelInputError(f"{exc}", path=path) from None
     found = out.rate_excess()
