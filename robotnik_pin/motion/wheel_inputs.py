@@ -57,7 +57,8 @@ TIME_SLACK = 1e-9
 #: Steps (s) of the central differences of :class:`FunctionInputs`: ε^(1/3) ≈ 6.1e-6 s for a first
 #: difference (jerk from accelerations, snap from jerks), ε^(1/4) ≈ 1.2e-4 s for the second
 #: difference (snap from accelerations), the steps that balance truncation and rounding for
-#: values of order one; at least 2²⁰ ulps of t (from |t| ≈ 6e3 s on), and the differences divide
+#: values of order one; at least 2²⁰ ulps of t (t·2⁻³², which takes over beyond |t| ≈ 2.6e4 s for
+#: the jerk step), and the differences divide
 #: by the steps actually taken, (t + h) − t and t − (t − h).
 JERK_STEP = float(np.finfo(float).eps ** (1.0 / 3.0))
 SNAP_STEP = float(np.finfo(float).eps ** (1.0 / 4.0))
