@@ -241,7 +241,11 @@ def _cmd_drive(args: argparse.Namespace) -> int:
     inputs = load_wheel_log(args.input)
     motion = WheelDrivenMotion(robot.params, inputs, start=tuple(args.start),
                                reference=args.reference)
-    times = uniform_times(inputs.t_start, inputs.t_end - inputs.t_start, args.dt, end="floor",
+    duration = inputs.t_end - inputs.t_start
+    if args.dt > duration:
+        raise InputError(f"{args.dt:g} s is longer than the wheel log's duration, {duration:g} s "
+                         f"({inputs.t_start:g} to {inputs.t_end:g} s)", name="--dt")
+    times = uniform_times(inputs.t_start, duration, args.dt, end="floor",
                           error=lambda m: InputError(m, name="--dt"),
                           max_configurations=args.max_configurations)
     stem = args.input.stem
