@@ -260,9 +260,9 @@ def test_bad_wheel_driven_inputs_are_refused(robot):
 def _case_and_drive(tmp_path, case: str, reference: str):
     """Run ``case`` through the CLI, write its wheel angles as a wheel log, drive it back."""
     import pandas as pd
-    from robotnik_pin.motion.wheel_inputs import write_wheel_log
 
     from robotnik_pin.cli import main
+    from robotnik_pin.motion.wheel_inputs import write_wheel_log
 
     robot = rp.load_robot()
     assert main(["case", case, "--out", str(tmp_path / "case"), "--quiet"]) == 0
