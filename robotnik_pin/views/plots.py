@@ -160,7 +160,7 @@ def path_figure(traj: Trajectory, path: PlanView | np.ndarray | None = None,
     if height > PATH_MAX_HEIGHT:
         width, height = PATH_MAX_HEIGHT * span[0] / span[1], PATH_MAX_HEIGHT
     sections = _sections(traj)
-    legend_rows = math.ceil((len(sections) + 5) / 3)
+    legend_rows = math.ceil((len(sections) + 5) / (3 if max(width, 6.0) >= 9.0 else 2))
     fig, ax = plt.subplots(figsize=(max(width, 6.0), height + 0.9 + 0.25 * legend_rows),
                            layout="constrained")
     diag = float(np.linalg.norm(span))
@@ -215,8 +215,10 @@ def path_figure(traj: Trajectory, path: PlanView | np.ndarray | None = None,
     handles, texts = ax.get_legend_handles_labels()
     first = len(_TRACKS)  # sections and the requested path first, then tracks, start, end
     order = [*range(first, len(handles) - 2), *range(first), len(handles) - 2, len(handles) - 1]
+    # Three columns of legend entries need about 9 inches; a narrow (tall) path gets two.
+    ncols = 3 if fig.get_figwidth() >= 9.0 else 2
     fig.legend([handles[i] for i in order], [texts[i] for i in order], loc="outside lower center",
-               ncols=3, fontsize="small", frameon=False)
+               ncols=ncols, fontsize="small", frameon=False)
     return fig
 
 
