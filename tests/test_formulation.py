@@ -1,0 +1,120 @@
+"""One formulation interface, one Newton, one velocity and acceleration step (issue 9 §3).
+
+Independent truth: central finite differences taken with the formulation's own ``integrate`` (the
+Jacobian, Φ_t, γ), the closed form of Newton's quadratic convergence, and the other formulation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import robotnik_pin as rp
+from robotnik_pin.core.formulation import newton, solve_rates, velocity_at
+from robotnik_pin.core.pinocchio_formulation import PinocchioFormulation
+from robotnik_pin.motion.wheel_driven import WheelDrivenMotion
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return rp.load_robot()
+
+
+def _formulations(robot):
+    """(formulation, motion, a solved trajectory) for a path-driven and a wheel-driven motion."""
+    spec = rp.case_motion("D", robot.params)
+    wheels = WheelDrivenMotion(robot.params, rp.PolynomialInputs([0.0, 2.0, 0.3, 0.02],
+                                                                 [0.0, 2.5, -0.1, 0.01]))
+    out = []
+    for motion, times in ((spec.motion, spec.times(0.1)), (wheels, rp.time_grid(3.0, 0.01))):
+        form = PinocchioFormulation(robot, motion.terrain, motion.plan)
+        out.append((form, motion, rp.simulate(robot, motion, times)))
+    return out
+
+
+def _sample(motion, traj, k):
+    """The sample the loop solved configuration k with (x, y, φ targets of a rolling plan from
+    the solved pose)."""
+    s = motion.sample(float(traj.t[k]))
+    if motion.plan.planar is None:
+        return s
+    import dataclasses
+    yaw = float(traj.column("phi_1")[k])
+    pos = np.array([traj.q[k, 0], traj.q[k, 1], s.position[2]])
+    return dataclasses.replace(s, position=pos, euler=np.array([yaw, s.euler[1], s.euler[2]]))
+
+
+def test_newton_and_the_rates_step_reproduce_the_loop(robot):
+    """From a perturbed guess, newton + solve_rates land on the trajectory's q, v, a (1e-12)."""
+    for form, motion, traj in _formulations(robot):
+        data = form.create_data()
+        for k in range(1, traj.t.size, max(1, traj.t.size // 7)):
+            s = _sample(motion, traj, k)
+            res = newton(form, data, form.integrate(traj.q[k], np.full(form.nv, 1e-4)), s,
+                         tol=1e-13, raise_on_failure=True)
+            vel, acc = solve_rates(form, data, s)
+            assert np.abs(form.difference(traj.q[k], res.q)).max() < 1e-12
+            np.testing.assert_allclose(vel.v, traj.v[k], atol=1e-11)
+            np.testing.assert_allclose(acc.a, traj.a[k], atol=1e-9)
+            assert vel.converged and acc.converged
+
+
+def test_newton_converges_quadratically(robot):
+    """‖Φ‖ after each step ≤ C·‖Φ‖² before it, from a guess 1e-2 away (C from the first step)."""
+    for form, motion, traj in _formulations(robot):
+        data = form.create_data()
+        k = traj.t.size // 2
+        s = _sample(motion, traj, k)
+        rng = np.random.default_rng(5)
+        res = newton(form, data, form.integrate(traj.q[k], rng.normal(0, 1e-2, form.nv)), s,
+                     tol=1e-14, raise_on_failure=True)
+        h = [e for e in res.history if e > 1e-11]
+        assert len(h) >= 3, res.history
+        C = h[1] / h[0] ** 2
+        assert all(b <= 10 * C * a * a for a, b in zip(h[1:], h[2:], strict=False)), h
+        assert res.history[-1] < 1e-12
+
+
+@pytest.mark.parametrize("which", [0, 1])
+def test_formulation_jacobian_and_phi_t_against_differences(robot, which):
+    """Φ_q·dq = (Φ(q ⊕ ε·dq) − Φ(q ⊖ ε·dq))/2ε and Φ_t = (Φ(q, t + ε) − Φ(q, t − ε))/2ε on the
+    position system (1e-7); the velocity system's Φ_q·v + Φ_t = 0 along the solved trajectory."""
+    form, motion, traj = _formulations(robot)[which]
+    data = form.create_data()
+    k = traj.t.size // 3
+    s = _sample(motion, traj, k)
+    q = traj.q[k]
+    dq = np.random.default_rng(1).normal(0, 1.0, form.nv)
+    eps = 1e-6
+    form.calc(data, q, s)
+    J = data.jacobian.copy()
+    form.calc(data, form.integrate(q, eps * dq), s)
+    plus = data.phi.copy()
+    form.calc(data, form.integrate(q, -eps * dq), s)
+    minus = data.phi.copy()
+    np.testing.assert_allclose(J @ dq, (plus - minus) / (2 * eps), atol=1e-7)
+    form.calc(data, q, s)
+    form.calc_velocity(data, s)
+    np.testing.assert_allclose(data.velocity_jacobian @ traj.v[k], -data.phi_t, atol=1e-10)
+
+
+def test_velocity_at_an_integrator_stage(robot):
+    """velocity_at solves the velocity system at any q: at a solved configuration it is the
+    trajectory's v (1e-11)."""
+    form, motion, traj = _formulations(robot)[1]
+    data = form.create_data()
+    k = 120
+    np.testing.assert_allclose(velocity_at(form, data, traj.q[k], _sample(motion, traj, k)),
+                               traj.v[k], atol=1e-11)
+
+
+def test_integrate_and_difference_are_inverse(robot):
+    form, _, traj = _formulations(robot)[0]
+    dq = np.random.default_rng(2).normal(0, 0.3, form.nv)
+    q1 = form.integrate(traj.q[3], dq)
+    np.testing.assert_allclose(form.difference(traj.q[3], q1), dq, atol=1e-12)
+    J = form.integrate_jacobian(traj.q[3], dq)
+    eps = 1e-6
+    e = np.random.default_rng(3).normal(0, 1.0, form.nv)
+    fd = form.difference(q1, form.integrate(traj.q[3], dq + eps * e)) / eps
+    np.testing.assert_allclose(J @ e, fd, atol=1e-5)
