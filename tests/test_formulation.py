@@ -6,6 +6,8 @@ Jacobian, Φ_t, γ), the closed form of Newton's quadratic convergence, and the 
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -71,7 +73,7 @@ def test_newton_converges_quadratically(robot):
         h = [e for e in res.history if e > 1e-11]
         assert len(h) >= 3, res.history
         C = h[1] / h[0] ** 2
-        assert all(b <= 10 * C * a * a for a, b in zip(h[1:], h[2:], strict=False)), h
+        assert all(b <= 10 * C * a * a for a, b in itertools.pairwise(h)), h
         assert res.history[-1] < 1e-12
 
 
