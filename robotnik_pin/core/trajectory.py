@@ -666,14 +666,15 @@ def _solve_loop(robot: RobotModel, motion: Motion, rec: TrajectoryRecorder,
     sample_grid = getattr(motion, "sample_grid", None)
     grid: MotionGrid | None = None
     mid: MotionGrid | None = None
-    grid_start = grid_end = 0
+    grid_start = grid_end = mid_start = 0
     for k, t in enumerate(times):
         if sample_grid is not None and k >= grid_end:
             grid_start, grid_end = k, min(k + rec.chunk_size, N)
             grid = sample_grid(times[grid_start:grid_end])
-            if rolling and grid_start > 0:  # the RKMK stages' midpoints of this chunk's steps
-                mid = sample_grid(0.5 * (times[grid_start - 1:grid_end - 1]
-                                         + times[grid_start:grid_end]))
+            mid_start = max(grid_start, 1)  # the RKMK stages' midpoints of this chunk's steps
+            if rolling and mid_start < grid_end:
+                mid = sample_grid(0.5 * (times[mid_start - 1:grid_end - 1]
+                                         + times[mid_start:grid_end]))
         if grid is not None and k - grid_start < grid.valid:
             sample = grid.row(k - grid_start)
         else:
@@ -690,7 +691,7 @@ def _solve_loop(robot: RobotModel, motion: Motion, rec: TrajectoryRecorder,
         elif rolling:
             h = rec.step(k)
             q0, v0, _ = rec.previous()
-            half = (mid.row(k - grid_start) if mid is not None and k - grid_start < mid.valid
+            half = (mid.row(k - mid_start) if mid is not None and k - mid_start < mid.valid
                     else motion.sample(0.5 * float(times[k - 1] + t)))
             guess = rkmk4_step(robot.model, q0, v0, h, _stage_velocity(kin, vs, half, sample))
             kin.update(guess)
