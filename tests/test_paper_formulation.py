@@ -212,7 +212,7 @@ def test_elimination_solve_matches_dense_solve(robot, name, seed):
     truth[dep] = np.linalg.solve(J[:, dep], b - J[:, dof] @ known)
     lu, rcond = pf._factor(J, check=True)
     assert lu is not None and rcond > 1e-8
-    x = pf._reduced_solve(J, lu, b, known)
+    x = pf._reduced_solve(J[None], [lu], b[None], known[None])[0]
     err = np.max(np.abs(x - truth))
     print(f"{name} seed {seed}: max |x − dense| = {err:.2e} (|x| ≤ {np.max(np.abs(truth)):.2e})")
     assert err <= SOLVE_REL_TOL * max(1.0, np.max(np.abs(truth)))

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any, NoReturn
 
 import numpy as np
@@ -69,6 +69,7 @@ from robotnik_pin.robot.points import COORDINATES, NUM_POINTS
 from robotnik_pin.util.rotations import angles_from_matrix, matrix_from_angles, wrap_to_pi
 
 __all__ = [
+    "BLOCK",
     "DOF_INDICES",
     "GROUPS",
     "NUM_EQUATIONS",
@@ -76,7 +77,9 @@ __all__ = [
     "ROW_NAMES",
     "VARIABLE_NAMES",
     "EquationGroup",
+    "PaperBlock",
     "PaperFormulation",
+    "PaperRates",
     "PaperStep",
     "simulate_paper",
     "simulate_paper_to",
@@ -339,15 +342,58 @@ def _perpendiculars(k: np.ndarray) -> np.ndarray:
 
 @dataclass
 class _PathState:
-    """Path quantities at the arc length s(q) = R(θ6 + θ8)/2 − s₀."""
+    """Path quantities at the arc length s(q) = R(θ6 + θ8)/2 − s₀ (floats, or (n,) arrays and
+    (n, 2) vectors for a block of configurations)."""
 
-    s: float
+    s: Any
     G: np.ndarray  # (2,) point of the path (m)
     T: np.ndarray  # (2,) unit tangent
     N: np.ndarray  # (2,) unit left normal
-    heading: float
-    kappa: float
-    dkappa: float
+    heading: Any
+    kappa: Any
+    dkappa: Any
+
+    def take(self, rows: np.ndarray) -> _PathState:
+        """The block's rows ``rows``."""
+        return _PathState(*(getattr(self, f.name)[rows] for f in fields(self)))
+
+
+@dataclass
+class _Inputs:
+    """The inputs of a block of n configurations, each field with a leading axis n: rows of a
+    :class:`~robotnik_pin.motion.modes.MotionGrid`, or one :class:`MotionSample`."""
+
+    t: np.ndarray  # (n,) s
+    section: np.ndarray  # (n,) path-section index
+    s: np.ndarray  # (n,) arc length of G (m)
+    curvature: np.ndarray  # (n,) 1/m
+    wheel_angles: np.ndarray  # (n, 2) θ6, θ8 (rad) and their derivatives:
+    wheel_rates: np.ndarray
+    wheel_accelerations: np.ndarray
+    position: np.ndarray  # (n, 3) chassis CM target (m)
+    euler: np.ndarray  # (n, 3) target Z-Y-X angles (rad) and their derivatives:
+    euler_rate: np.ndarray
+    euler_acceleration: np.ndarray
+
+    def take(self, rows: np.ndarray) -> _Inputs:
+        """The block's rows ``rows``."""
+        return _Inputs(*(getattr(self, f.name)[rows] for f in fields(self)))
+
+    @classmethod
+    def of(cls, source: MotionGrid | MotionSample, start: int = 0,
+           stop: int | None = None) -> _Inputs:
+        """Rows ``start:stop`` of a grid, or a sample as a block of one."""
+        if isinstance(source, MotionSample):
+            return cls(np.array([source.t]), np.array([source.section]),
+                       np.array([source.s]), np.array([source.curvature]),
+                       *(np.asarray(getattr(source, f), float)[None] for f in _INPUT_VECTORS))
+        rows = slice(start, stop)
+        return cls(source.t[rows], source.section[rows], source.s_derivs[rows, 0],
+                   source.curvature[rows], *(getattr(source, f)[rows] for f in _INPUT_VECTORS))
+
+
+_INPUT_VECTORS = ("wheel_angles", "wheel_rates", "wheel_accelerations", "position", "euler",
+                  "euler_rate", "euler_acceleration")
 
 
 @dataclass
@@ -363,12 +409,17 @@ class _State:
     u: np.ndarray  # (4, 3) unit vector from A to B in the wheel plane
     path: _PathState
 
+    def take(self, rows: np.ndarray) -> _State:
+        """The rows ``rows`` of a block's states."""
+        return _State(self.q[rows], self.R[rows], self.E[rows], self.W[rows], self.sn[rows],
+                      self.cn[rows], self.u[rows], self.path.take(rows))
+
 
 @dataclass
 class _LU:
     """LU factors (LAPACK getrf) of the transposed 52 × 52 system left by eliminating points
-    10..17 from the reduced Jacobian, at the configuration of the last Newton iterate (the
-    velocity and acceleration problems reuse the position problem's factors, as the paper)."""
+    10..17 from the reduced Jacobian: at a Newton iterate, or at a converged configuration, where
+    the velocity and acceleration problems share them."""
 
     lu: np.ndarray
     piv: np.ndarray
@@ -381,11 +432,11 @@ class _Newton:
     iterations: int
     norm: float
     history: list[float]
-    lu: _LU | None
     message: str = ""
     rows: list[str] = field(default_factory=list)
     singular: bool = False
     roundoff: bool = False  # stalled at the round-off level of its rows (not a geometric failure)
+    checked: bool = False  # the reduced Jacobian's condition was checked (Newton iterated)
 
 
 @dataclass(frozen=True)
@@ -404,6 +455,51 @@ class PaperStep:
     velocity: VelocityResult
     acceleration: AccelerationResult
     rocker_angles: np.ndarray
+
+
+@dataclass(frozen=True)
+class PaperBlock:
+    """A block of configurations solved by :meth:`PaperFormulation.solve_block`.
+
+    Attributes:
+        positions: Newton's results, one per configuration (``q`` (102,), iterations, history of
+            ‖Φ‖∞; ``jacobian`` None: Φ_q is in ``rates``).
+        rates: Their velocities, accelerations, rocker angles and Φ_q.
+    """
+
+    positions: list[PositionResult]
+    rates: PaperRates
+
+
+@dataclass(frozen=True)
+class PaperRates:
+    """Velocities and accelerations of a block of n configurations (:class:`PaperBlock`).
+
+    Attributes:
+        v: q̇ (n, 102) of eq. 30 (m/s, rad/s).
+        a: q̈ (n, 102) of eq. 31 (m/s², rad/s²).
+        velocity_residual: ‖Φ_q q̇ + Φ_t‖∞ (n,).
+        acceleration_residual: ‖Φ_q q̈ − γ‖∞ (n,).
+        rocker_angles: Joint angles (n, 4) of the rockers 2..5 from their rest angle (rad).
+        jacobian: Φ_q (n, 100, 102) at the configurations.
+    """
+
+    v: np.ndarray
+    a: np.ndarray
+    velocity_residual: np.ndarray
+    acceleration_residual: np.ndarray
+    rocker_angles: np.ndarray
+    jacobian: np.ndarray
+
+    def velocity(self, i: int) -> VelocityResult:
+        """Configuration ``i``'s velocity problem as a :class:`VelocityResult`."""
+        res = float(self.velocity_residual[i])
+        return VelocityResult(self.v[i], res, bool(np.isfinite(res)))
+
+    def acceleration(self, i: int) -> AccelerationResult:
+        """Configuration ``i``'s acceleration problem as an :class:`AccelerationResult`."""
+        res = float(self.acceleration_residual[i])
+        return AccelerationResult(self.a[i], res, bool(np.isfinite(res)))
 
 
 class PaperFormulation:
@@ -441,6 +537,7 @@ class PaperFormulation:
         self.ground_height = float(motion.terrain.ground_height)  # z0 (m)
         self.normal = np.array(motion.terrain.n, dtype=float)  # ground normal (= e_z)
         self._path_radius = float(mp.wheel_radius)
+        self._dcurvature = np.array([float(sec.dcurvature) for sec in motion.path.sections])
         d0 = motion.inputs.derivatives(motion.t0)
         self._s0 = self._path_radius * (d0[0, 0] + d0[0, 1]) / 2
         self._geometry_from_model()
@@ -575,6 +672,30 @@ class PaperFormulation:
         """s(q) = R·(θ6 + θ8)/2 − s₀ (m), from the DOF variables of q."""
         return self._path_radius * (q[DOF_INDICES[0]] + q[DOF_INDICES[1]]) / 2 - self._s0
 
+    def _path_states(self, q: np.ndarray, inp: _Inputs) -> _PathState:
+        """:meth:`_path_state` of a block q (n, 102), vectorised: from the inputs where
+        s(q) is the sample's s (the DOF are the inputs), from the path elsewhere."""
+        s = self._path_radius * (q[:, DOF_INDICES[0]] + q[:, DOF_INDICES[1]]) / 2 - self._s0
+        e, h = inp.euler, self.cm_height
+        cf, sf = np.cos(e[:, 0]), np.sin(e[:, 0])
+        st, ct = np.sin(e[:, 1]), np.cos(e[:, 1])
+        cp, sp = np.cos(e[:, 2]), np.sin(e[:, 2])
+        G = np.stack([inp.position[:, 0] - h * (cf * st * cp + sf * sp),
+                      inp.position[:, 1] - h * (sf * st * cp - cf * sp)], axis=-1)
+        if np.any(np.abs(inp.position[:, 2] - h * ct * cp - self.ground_height) > 1e-9):
+            raise AssertionError("sample inconsistent with G + h R e_z")  # pragma: no cover
+        T = np.stack([cf, sf], axis=-1)
+        ps = _PathState(s, G, T, np.stack([-sf, cf], axis=-1), e[:, 0].copy(),
+                        np.array(inp.curvature, float), self._dcurvature[inp.section])
+        for i in np.flatnonzero(s != inp.s):
+            P = self.motion.path.evaluate(float(s[i]))
+            hd = float(P.heading)
+            ps.G[i] = np.asarray(P.position, float).reshape(2)
+            ps.T[i] = (math.cos(hd), math.sin(hd))
+            ps.N[i] = (-ps.T[i, 1], ps.T[i, 0])
+            ps.heading[i], ps.kappa[i], ps.dkappa[i] = hd, float(P.curvature), float(P.dcurvature)
+        return ps
+
     def _path_state(self, q: np.ndarray, sm: MotionSample) -> _PathState:
         s = self.arc_length(q)
         if s == sm.s:
@@ -603,56 +724,63 @@ class PaperFormulation:
     # ------------------------------------------------------------------------------------------
     @staticmethod
     def _rotations(ang: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """R and E (ω = E·ė) of bodies 1..9 (9, 3, 3): Z-Y-X for 1–5, Z-X-Y for 6–9."""
-        F = np.empty((9, 7))
-        F[:, 0] = 1.0
-        F[:, 1::2] = np.cos(ang)
-        F[:, 2::2] = np.sin(ang)
-        G = F.ravel()[_ROT_IDX]  # (9, 18, 2, 3)
+        """R and E (ω = E·ė) of bodies 1..9 (..., 9, 3, 3) from their angles (..., 9, 3):
+        Z-Y-X for 1–5, Z-X-Y for 6–9 (any leading axes: one configuration or a block)."""
+        lead = ang.shape[:-2]
+        F = np.empty((*lead, 9, 7))
+        F[..., 0] = 1.0
+        F[..., 1::2] = np.cos(ang)
+        F[..., 2::2] = np.sin(ang)
+        G = F.reshape(*lead, 63)[..., _ROT_IDX]  # (..., 9, 18, 2, 3)
         v = (G[..., 0] * G[..., 1] * G[..., 2] * _ROT_SGN).sum(axis=-1)
-        return v[:, :9].reshape(9, 3, 3), v[:, 9:].reshape(9, 3, 3)
+        return v[..., :9].reshape(*lead, 9, 3, 3), v[..., 9:].reshape(*lead, 9, 3, 3)
 
     @staticmethod
     def _omega_alpha(E: np.ndarray, rates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """ω = E·ė and the angular acceleration at zero angle accelerations Ė·ė, (9, 3) each."""
-        cols = E.transpose(0, 2, 1) * rates[:, :, None]  # (9, 3, 3): ω parts of φ̇, θ̇, ψ̇
-        first = cols[:, 0]
-        later = cols.take(_ROT_LATER)  # (2, 9, 3): the second and third rotations' parts
-        f2 = first + later[0]
-        pair = _cross(np.array([first, f2]), later)  # both crosses at once
-        return f2 + later[1], pair[0] + pair[1]
+        """ω = E·ė and the angular acceleration at zero angle accelerations Ė·ė, (..., 9, 3)."""
+        lead = E.shape[:-3]
+        cols = E.swapaxes(-1, -2) * rates[..., :, :, None]  # (..., 9, 3, 3): parts of φ̇, θ̇, ψ̇
+        first = cols[..., 0, :]
+        later = cols.reshape(*lead, 81)[..., _ROT_LATER]  # (..., 2, 9, 3): 2nd and 3rd rotations
+        f2 = first + later[..., 0, :, :]
+        pair = _cross(np.stack([first, f2], axis=-3), later)  # both crosses at once
+        return f2 + later[..., 1, :, :], pair[..., 0, :, :] + pair[..., 1, :, :]
 
-    def _state(self, q: np.ndarray, sm: MotionSample) -> _State:
-        R, E = self._rotations(q.reshape(NUM_POINTS, 6)[:9, 3:])
-        W = np.einsum("nij,nj->ni", R[_V_BODY], self._vectors)
-        aw = W[_V_KBW]
+    def _state(self, q: np.ndarray, sm: MotionSample | _Inputs) -> _State:
+        """The shared quantities of q (102,), or of a block q (n, 102) with ``sm`` its inputs."""
+        R, E = self._rotations(q.reshape(*q.shape[:-1], NUM_POINTS, 6)[..., :9, 3:])
+        W = np.einsum("...nij,nj->...ni", R[..., _V_BODY, :, :], self._vectors)
+        aw = W[..., _V_KBW, :]
         n = self.normal
         sn = aw @ n
         cn = np.sqrt(1.0 - sn * sn)
-        u = (n[None, :] - sn[:, None] * aw) / cn[:, None]
-        return _State(q, R, E, W, sn, cn, u, self._path_state(q, sm))
+        u = (n - sn[..., None] * aw) / cn[..., None]
+        path = (self._path_states(q, sm) if isinstance(sm, _Inputs)
+                else self._path_state(q, sm))
+        return _State(q, R, E, W, sn, cn, u, path)
 
     # ------------------------------------------------------------------------------------------
     # Φ, Φ_q, Φ_t, Φ̇_q·q̇, γ
     # ------------------------------------------------------------------------------------------
-    def _residual(self, st: _State, sm: MotionSample) -> np.ndarray:
+    def _residual(self, st: _State, sm: MotionSample | _Inputs) -> np.ndarray:
+        """Φ (100,) of a state, or (n, 100) of a block's states (``sm`` their inputs)."""
         W, ps, h = st.W, st.path, self.cm_height
-        phi = self.template @ st.q
-        phi[_B_PT] += W[_V_B]
-        phi[_C_PT] += W[_V_C1] - W[_V_CR]
-        phi[_AX_ROWS] = np.einsum("ni,ni->n", W[_AX_A], W[_AX_B])
-        phi[_T_PT] -= self.radius * st.u
-        c1 = W[_V_EZ]
-        phi[_ROW_X1] -= ps.G[0] + h * c1[0]
-        phi[_ROW_Y1] -= ps.G[1] + h * c1[1]
-        phi[_D_Z] -= self.ground_height
-        phi[_ROW_Z1] -= self.ground_height + h * c1[2]
-        phi[_ROW_YAW] = wrap_to_pi(phi[_ROW_YAW] - ps.heading)
-        phi[_ROW_PITCH] -= sm.euler[1]
-        phi[_ROW_ROLL] -= sm.euler[2]
+        phi = st.q @ self.template.T
+        phi[..., _B_PT] += W[..., _V_B, :]
+        phi[..., _C_PT] += W[..., _V_C1, :] - W[..., _V_CR, :]
+        phi[..., _AX_ROWS] = np.einsum("...ni,...ni->...n", W[..., _AX_A, :], W[..., _AX_B, :])
+        phi[..., _T_PT] -= self.radius * st.u
+        c1 = W[..., _V_EZ, :]
+        phi[..., _ROW_X1] -= ps.G[..., 0] + h * c1[..., 0]
+        phi[..., _ROW_Y1] -= ps.G[..., 1] + h * c1[..., 1]
+        phi[..., _D_Z] -= self.ground_height
+        phi[..., _ROW_Z1] -= self.ground_height + h * c1[..., 2]
+        phi[..., _ROW_YAW] = wrap_to_pi(phi[..., _ROW_YAW] - ps.heading)
+        phi[..., _ROW_PITCH] -= sm.euler[..., 1]
+        phi[..., _ROW_ROLL] -= sm.euler[..., 2]
         return phi
 
-    def _scale(self, st: _State, sm: MotionSample) -> np.ndarray:
+    def _scale(self, st: _State, sm: MotionSample | _Inputs) -> np.ndarray:
         """Magnitude of the quantities each row subtracts (100,), in the row's unit.
 
         |L|·|q| for the linear terms (positions of the points, the angles of the tyre, rolling and
@@ -661,19 +789,21 @@ class PaperFormulation:
         heading, pitch and roll targets. The Newton tolerance of row i is tol + c·ε·scale_i.
         """
         W, ps, h, z0 = st.W, st.path, self.cm_height, abs(self.ground_height)
-        sc = self._abs_template @ np.abs(st.q)
-        sc[_B_PT] += np.abs(W[_V_B])
-        sc[_C_PT] += np.abs(W[_V_C1]) + np.abs(W[_V_CR])
-        sc[_AX_ROWS] += 1.0
-        sc[_T_PT] += self.radius * np.abs(st.u)
-        c1 = np.abs(W[_V_EZ])
-        sc[_ROW_X1] += abs(ps.G[0]) + h * c1[0]
-        sc[_ROW_Y1] += abs(ps.G[1]) + h * c1[1]
-        sc[_D_Z] += z0
-        sc[_ROW_Z1] += z0 + h * c1[2]
-        sc[_ROW_YAW] += abs(ps.heading)
-        sc[_ROW_PITCH] += abs(sm.euler[1])
-        sc[_ROW_ROLL] += abs(sm.euler[2])
+        sc = np.abs(st.q) @ self._abs_template.T
+        aW = np.abs(W)
+        sc[..., _B_PT] += aW[..., _V_B, :]
+        sc[..., _C_PT] += aW[..., _V_C1, :] + aW[..., _V_CR, :]
+        sc[..., _AX_ROWS] += 1.0
+        sc[..., _T_PT] += self.radius * np.abs(st.u)
+        c1 = aW[..., _V_EZ, :]
+        aG = np.abs(ps.G)
+        sc[..., _ROW_X1] += aG[..., 0] + h * c1[..., 0]
+        sc[..., _ROW_Y1] += aG[..., 1] + h * c1[..., 1]
+        sc[..., _D_Z] += z0
+        sc[..., _ROW_Z1] += z0 + h * c1[..., 2]
+        sc[..., _ROW_YAW] += np.abs(ps.heading)
+        sc[..., _ROW_PITCH] += np.abs(sm.euler[..., 1])
+        sc[..., _ROW_ROLL] += np.abs(sm.euler[..., 2])
         return sc
 
     def row_scale(self, q: np.ndarray, t: float) -> np.ndarray:
@@ -684,72 +814,95 @@ class PaperFormulation:
 
     def _jacobian(self, st: _State) -> np.ndarray:
         """Φ_q in the internal buffer (its nonlinear entries are overwritten at the next call)."""
+        np.put(self._J, self._flat, self._jacobian_values(st))
+        return self._J
+
+    def _jacobians(self, st: _State) -> np.ndarray:
+        """Φ_q (n, 100, 102) of a block's states (a new array)."""
+        vals = self._jacobian_values(st)
+        n = vals.shape[0]
+        J = np.empty((n, NUM_EQUATIONS * NUM_VARIABLES))
+        J[:] = self.template.ravel()
+        J[:, self._flat] = vals
+        return J.reshape(n, NUM_EQUATIONS, NUM_VARIABLES)
+
+    def _jacobian_values(self, st: _State) -> np.ndarray:
+        """The nonlinear entries of Φ_q (..., 255), in the order of ``self._flat``."""
         W, E, ps = st.W, st.E, st.path
+        lead = st.q.shape[:-1]
         # ∂(R·v)/∂e = −[R·v]×·E for the point rows (B, C, the chassis' e_z)
-        NS = -_skew(W[_SKV]) @ E[self._sk_body]  # (17, 3, 3)
+        NS = -_skew(W[..., _SKV, :]) @ E[..., self._sk_body, :, :]  # (..., 17, 3, 3)
         # tyre point A = B − R·u(a), a = R_w·k: ∂Φ/∂e_w = R·(du/da)·[a]×·E_w with
         # du/da = (I − u uᵀ)(−a nᵀ − (n·a) I)/c
-        X = -NS[13:]
-        aw, n = W[_V_KBW], self.normal
-        M = -aw[:, :, None] * (n @ X)[:, None, :] - st.sn[:, None, None] * X
-        M -= st.u[:, :, None] * np.einsum("ki,kij->kj", st.u, M)[:, None, :]
-        M *= (self.radius / st.cn)[:, None, None]
+        X = -NS[..., 13:, :, :]
+        aw, n, u = W[..., _V_KBW, :], self.normal, st.u
+        M = -aw[..., :, None] * (n @ X)[..., None, :] - st.sn[..., None, None] * X
+        M -= u[..., :, None] * np.einsum("...ki,...kij->...kj", u, M)[..., None, :]
+        M *= (self.radius / st.cn)[..., None, None]
         # axes rows (R_i k)·(R_j m): ∂/∂e_i = (a × b)ᵀE_i, ∂/∂e_j = −(a × b)ᵀE_j
-        v = _cross(W[_AX_A], W[_AX_B])
-        D = np.einsum("ni,nij->nj", np.concatenate([v, -v]), E[_AX_BODIES])  # ∂/∂e_i, ∂/∂e_j
+        v = _cross(W[..., _AX_A, :], W[..., _AX_B, :])
+        D = np.einsum("...ni,...nij->...nj", np.concatenate([v, -v], axis=-2),
+                      E[..., _AX_BODIES, :, :])  # ∂/∂e_i, ∂/∂e_j
         half_r = -0.5 * self._path_radius
-        path = (half_r * ps.T[0], half_r * ps.T[0], half_r * ps.T[1], half_r * ps.T[1],
-                half_r * ps.kappa, half_r * ps.kappa)
-        vals = np.concatenate([(NS[:13] * self._sk_scale).ravel(), M.ravel(), D.ravel(), path])
-        np.put(self._J, self._flat, vals)
-        return self._J
+        T0, T1 = half_r * ps.T[..., 0], half_r * ps.T[..., 1]
+        k = half_r * np.asarray(ps.kappa)
+        path = np.stack(np.broadcast_arrays(T0, T0, T1, T1, k, k), axis=-1)
+        return np.concatenate([(NS[..., :13, :, :] * self._sk_scale).reshape(*lead, -1),
+                               M.reshape(*lead, -1), D.reshape(*lead, -1), path], axis=-1)
 
     def _quadratic(self, st: _State, qd: np.ndarray) -> np.ndarray:
         """Φ̇_q·q̇: the second time derivative of Φ at q̈ = 0 (no explicit time terms)."""
         W = st.W
-        om, al = self._omega_alpha(st.E, qd.reshape(NUM_POINTS, 6)[:9, 3:])
-        OM = om[_V_BODY]
-        first = _cross(np.array([OM, al[_V_BODY]]), W)  # ω × w and α₀ × w
-        Wd = first[0]  # first derivatives of the world vectors
-        Wdd = first[1] + _cross(OM, Wd)  # second, at zero angle accelerations
-        Q = np.zeros(NUM_EQUATIONS)
-        Q[_B_PT] = Wdd[_V_B]
-        Q[_C_PT] = Wdd[_V_C1] - Wdd[_V_CR]
+        lead = st.q.shape[:-1]
+        om, al = self._omega_alpha(st.E, qd.reshape(*lead, NUM_POINTS, 6)[..., :9, 3:])
+        OM = om[..., _V_BODY, :]
+        first = _cross(np.stack([OM, al[..., _V_BODY, :]], axis=-3),
+                       W[..., None, :, :])  # ω × w and α₀ × w
+        Wd = first[..., 0, :, :]  # first derivatives of the world vectors
+        Wdd = first[..., 1, :, :] + _cross(OM, Wd)  # second, at zero angle accelerations
+        Q = np.zeros((*lead, NUM_EQUATIONS))
+        Q[..., _B_PT] = Wdd[..., _V_B, :]
+        Q[..., _C_PT] = Wdd[..., _V_C1, :] - Wdd[..., _V_CR, :]
         # axes rows: (a·b)¨ = ä·b + 2ȧ·ḃ + a·b̈
-        S = np.array([W, Wd, Wdd])
-        Q[_AX_ROWS] = np.einsum("kni,kni->n", S[:, _AX_A], S[::-1, _AX_B] * _AX_WEIGHTS)
+        S = np.stack([W, Wd, Wdd], axis=-3)
+        Q[..., _AX_ROWS] = np.einsum("...kni,...kni->...n", S[..., _AX_A, :],
+                                     S[..., ::-1, _AX_B, :] * _AX_WEIGHTS)
         # tyre points: Ä = B̈ − R·ü with u = w/r, w = n − (n·a)a, r = |w| = c; with ṙ = u·ẇ,
         # u̇ = (ẇ − u ṙ)/r and ü = (ẅ − u (u·ẅ + u̇·ẇ) − 2 u̇ ṙ)/r
-        n, u, r = self.normal, st.u, st.cn[:, None]
-        a, ad, add = W[_V_KBW], Wd[_V_KBW], Wdd[_V_KBW]
-        s1, s2 = (ad @ n)[:, None], (add @ n)[:, None]
-        sn = st.sn[:, None]
+        n, u, r = self.normal, st.u, st.cn[..., None]
+        a, ad, add = W[..., _V_KBW, :], Wd[..., _V_KBW, :], Wdd[..., _V_KBW, :]
+        s1, s2 = (ad @ n)[..., None], (add @ n)[..., None]
+        sn = st.sn[..., None]
         wd = -s1 * a - sn * ad
         wdd = -s2 * a - 2.0 * s1 * ad - sn * add
-        rd = np.einsum("ki,ki->k", u, wd)[:, None]
+        rd = np.einsum("...ki,...ki->...k", u, wd)[..., None]
         ud = (wd - u * rd) / r
-        udd = (wdd - u * (np.einsum("ki,ki->k", u, wdd) + np.einsum("ki,ki->k", ud, wd))[:, None]
+        udd = (wdd - u * (np.einsum("...ki,...ki->...k", u, wdd)
+                          + np.einsum("...ki,...ki->...k", ud, wd))[..., None]
                - 2.0 * rd * ud) / r
-        Q[_T_PT] = -self.radius * udd
+        Q[..., _T_PT] = -self.radius * udd
         ps = st.path
-        sd = 0.5 * self._path_radius * (qd[DOF_INDICES[0]] + qd[DOF_INDICES[1]])
-        Q[_ROWS_XYZ1] = -self.cm_height * Wdd[_V_EZ]
-        Q[_ROW_X1] -= ps.kappa * ps.N[0] * sd * sd
-        Q[_ROW_Y1] -= ps.kappa * ps.N[1] * sd * sd
-        Q[_ROW_YAW] = -ps.dkappa * sd * sd
+        sd = 0.5 * self._path_radius * (qd[..., DOF_INDICES[0]] + qd[..., DOF_INDICES[1]])
+        sd2 = sd * sd
+        Q[..., _ROWS_XYZ1] = -self.cm_height * Wdd[..., _V_EZ, :]
+        Q[..., _ROW_X1] -= ps.kappa * ps.N[..., 0] * sd2
+        Q[..., _ROW_Y1] -= ps.kappa * ps.N[..., 1] * sd2
+        Q[..., _ROW_YAW] = -ps.dkappa * sd2
         return Q
 
     @staticmethod
-    def _phi_t(sm: MotionSample) -> np.ndarray:
-        out = np.zeros(NUM_EQUATIONS)
-        out[_ROW_PITCH] = -sm.euler_rate[1]
-        out[_ROW_ROLL] = -sm.euler_rate[2]
+    def _phi_t(sm: MotionSample | _Inputs) -> np.ndarray:
+        """Φ_t (100,) of a sample, (n, 100) of a block's inputs."""
+        rate = sm.euler_rate
+        out = np.zeros((*rate.shape[:-1], NUM_EQUATIONS))
+        out[..., _ROW_PITCH] = -rate[..., 1]
+        out[..., _ROW_ROLL] = -rate[..., 2]
         return out
 
-    def _gamma(self, st: _State, qd: np.ndarray, sm: MotionSample) -> np.ndarray:
+    def _gamma(self, st: _State, qd: np.ndarray, sm: MotionSample | _Inputs) -> np.ndarray:
         g = -self._quadratic(st, qd)
-        g[_ROW_PITCH] += sm.euler_acceleration[1]  # −Φ_tt; Φ_qt = 0
-        g[_ROW_ROLL] += sm.euler_acceleration[2]
+        g[..., _ROW_PITCH] += sm.euler_acceleration[..., 1]  # −Φ_tt; Φ_qt = 0
+        g[..., _ROW_ROLL] += sm.euler_acceleration[..., 2]
         return g
 
     def _check_q(self, q: np.ndarray, name: str = "q") -> np.ndarray:
@@ -847,86 +1000,166 @@ class PaperFormulation:
     def _factor(self, J: np.ndarray, check: bool) -> tuple[_LU | None, float]:
         """LU of the 52 × 52 system left by eliminating points 10..17 from the reduced Jacobian
         (DOF columns removed), and its reciprocal condition (1-norm estimate)."""
-        JdT = J.take(_S_FLAT).reshape(_YDEP.size, _YDEP.size).T  # Fortran-ordered transpose
-        anorm = float(np.abs(JdT).sum(axis=0).max()) if check else 0.0
-        lu, piv, info = lapack.dgetrf(JdT, overwrite_a=1)
-        if info > 0:
-            return None, 0.0
-        rcond = float(lapack.dgecon(lu, anorm, "1")[0]) if check else 1.0
-        return _LU(lu, piv), rcond
+        lus, rcond = self._factor_block(J[None], np.array([check]))
+        return lus[0], float(rcond[0])
 
     @staticmethod
-    def _reduced_solve(J: np.ndarray, lu: _LU, b: np.ndarray,
+    def _factor_block(J: np.ndarray, check: np.ndarray) -> tuple[list[_LU | None], np.ndarray]:
+        """:meth:`_factor` of each Jacobian of a block J (n, 100, 102): the factors (None where
+        LAPACK finds an exact zero pivot) and the reciprocal conditions (1 where not ``check``)."""
+        n = J.shape[0]
+        S = J.reshape(n, -1)[:, _S_FLAT].reshape(n, _YDEP.size, _YDEP.size)
+        anorm = np.abs(S).sum(axis=2).max(axis=1)  # 1-norm of Sᵀ, the matrix that is factored
+        rcond = np.ones(n)
+        lus: list[_LU | None] = []
+        for i in range(n):
+            lu, piv, info = lapack.dgetrf(S[i].T, overwrite_a=1)  # Sᵀ, Fortran-ordered, in place
+            if info > 0:
+                lus.append(None)
+                rcond[i] = 0.0
+                continue
+            lus.append(_LU(lu, piv))
+            if check[i]:
+                rcond[i] = lapack.dgecon(lu, anorm[i], "1")[0]
+        return lus, rcond
+
+    @staticmethod
+    def _reduced_solve(J: np.ndarray, lus: Sequence[_LU | None], b: np.ndarray,
                        known: np.ndarray | None) -> np.ndarray:
-        """x (102,) with Φ_q·x = b and x[DOF] = ``known`` (zero if None), by elimination.
+        """x (n, 102) with Φ_q·x = b and x[DOF] = ``known`` (zero if None), by elimination, for
+        a block: J (n, 100, 102) with its factors ``lus``, b (n, 100), known (n, 2).
 
         The 52 × 52 factored system gives the dependent variables of points 1..9; the tyre and
         ground points follow from their explicit rows (docs/paper-formulation.md, "Solving").
         """
-        x = np.empty(NUM_VARIABLES)
-        rhs = b.take(_S_ROWS)
-        rhs[-4:] += b.take(_D_Z) - b.take(_G_PT[:, 2])
+        n = b.shape[0]
+        Jf = J.reshape(n, -1)
+        x = np.empty((n, NUM_VARIABLES))
+        rhs = b[:, _S_ROWS]
+        rhs[:, -4:] += b[:, _D_Z] - b[:, _G_PT[:, 2]]
         if known is None:
-            x[_DOF] = 0.0
+            x[:, _DOF] = 0.0
         else:
-            x[_DOF] = known
-            rhs -= J.take(_S_DOF_FLAT).reshape(-1, 2) @ known
-        x[_YDEP] = lapack.dgetrs(lu.lu, lu.piv, rhs, trans=1)[0]
-        pc = J.take(_T_FLAT).reshape(12, _NY) @ x[:_NY] - b.take(_T_ROWS)  # A = B − R·u
-        x[_PC] = pc
-        x[_EC] = x.take(_EW) - b.take(_TANG_ROWS)  # tyre point angles = wheel angles
-        x[_PG] = pc + b.take(_G_ROWS)  # ground point = tyre point
-        x[_EG] = b.take(_DANG_ROWS)  # ground angles = 0
+            x[:, _DOF] = known
+            rhs -= np.einsum("nij,nj->ni", Jf[:, _S_DOF_FLAT].reshape(n, -1, 2), known)
+        y = np.empty((n, _YDEP.size))
+        for i, lu in enumerate(lus):
+            if lu is None:
+                raise AssertionError("solve with a singular factorisation")  # pragma: no cover
+            y[i] = lapack.dgetrs(lu.lu, lu.piv, rhs[i], trans=1)[0]
+        x[:, _YDEP] = y
+        pc = np.einsum("nij,nj->ni", Jf[:, _T_FLAT].reshape(n, 12, _NY),
+                       x[:, :_NY]) - b[:, _T_ROWS]  # A = B − R·u
+        x[:, _PC] = pc
+        x[:, _EC] = x[:, _EW] - b[:, _TANG_ROWS]  # tyre point angles = wheel angles
+        x[:, _PG] = pc + b[:, _G_ROWS]  # ground point = tyre point
+        x[:, _EG] = b[:, _DANG_ROWS]  # ground angles = 0
         return x
 
-    def _solve_linear(self, J: np.ndarray, lu: _LU, b: np.ndarray,
-                      known: np.ndarray) -> tuple[np.ndarray, float]:
-        """Solve Φ_q·x = b with the DOF entries of x known; x (102,) and ‖Φ_q·x − b‖∞."""
-        x = self._reduced_solve(J, lu, b, known)
-        return x, float(np.abs(b - J @ x).max())
+    @staticmethod
+    def _linear_residual(J: np.ndarray, x: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """‖Φ_q·x − b‖∞ (n,) of a block."""
+        return np.abs(b - np.einsum("nij,nj->ni", J, x)).max(axis=1)
 
     def _newton(self, q0: np.ndarray, sm: MotionSample, tol: float,
                 max_iterations: int, roundoff: float = ROUNDOFF) -> tuple[_Newton, _State | None]:
-        """Newton on the reduced system until |Φ_i| ≤ tol + c·ε·scale_i for every row."""
-        q = np.array(q0, dtype=float)
-        q[_DOF] = sm.wheel_angles
-        history: list[float] = []
-        st = None
-        lu = None
-        phi = np.zeros(NUM_EQUATIONS)
+        """Newton on the reduced system until |Φ_i| ≤ tol + c·ε·scale_i for every row: one
+        configuration, as a block of one (:meth:`_newton_block`); also its last state."""
+        q0 = np.asarray(q0, dtype=float)
+        res = self._newton_block(q0[None], _Inputs.of(sm), tol, max_iterations, roundoff)[0]
+        st = None if not np.isfinite(res.norm) else self._state(res.q, sm)
+        return res, st
 
-        def failed(it: int, norm: float, reason: str, st: _State | None) -> _Newton:
-            scale = self._scale(st, sm) if st is not None else np.zeros(NUM_EQUATIONS)
-            msg, rows, at_roundoff = diagnose(phi, scale, tol, ROW_NAMES, reason,
-                                              roundoff=roundoff)
-            return _Newton(q, False, it, norm, history, None, msg, rows, roundoff=at_roundoff)
+    def _newton_block(self, q0: np.ndarray, inp: _Inputs, tol: float, max_iterations: int,
+                      roundoff: float = ROUNDOFF) -> list[_Newton]:
+        """Newton on the reduced systems of a block of independent configurations at once.
 
+        Every iteration evaluates Φ, the row scales and, for the configurations not yet
+        converged, Φ_q for the whole block; each 52 × 52 matrix is factored by LAPACK. The
+        reciprocal condition of the reduced Jacobian is checked at the first iteration (and
+        wherever ‖Φ‖∞ > 1e-6); a guess that already meets the tolerance is returned without a
+        Jacobian (``checked`` False: :meth:`_rates` checks it where it factors).
+
+        Args:
+            q0: Guesses (n, 102); their DOF are replaced by the inputs.
+            inp: The block's inputs.
+            tol, max_iterations, roundoff: As :meth:`solve_position`.
+
+        Returns:
+            One :class:`_Newton` per configuration, converged or failed.
+        """
+        Q = np.array(q0, dtype=float)
+        Q[:, _DOF] = inp.wheel_angles
+        n = Q.shape[0]
+        out: list[_Newton | None] = [None] * n
+        history: list[list[float]] = [[] for _ in range(n)]
+        active = np.arange(n)
         for it in range(max_iterations + 1):
-            st = self._state(q, sm)
-            phi = self._residual(st, sm)
-            norm = float(np.abs(phi).max())
-            history.append(norm)
-            if not math.isfinite(norm):
-                return failed(it, norm, "residual is not finite", None), None
-            converged = norm <= tol or bool((np.abs(phi) <= row_tolerance(
-                self._scale(st, sm), tol, roundoff)).all())
-            if not converged and it == max_iterations:
+            sub = inp.take(active) if active.size < n else inp
+            st = self._state(Q[active], sub)
+            phi = self._residual(st, sub)
+            norm = np.abs(phi).max(axis=1)
+            scale = self._scale(st, sub)
+            ok = np.isfinite(norm)
+            conv = ok & ((norm <= tol) | (np.abs(phi) <= row_tolerance(scale, tol, roundoff)
+                                          ).all(axis=1))
+            go = []
+            for j, i in enumerate(active.tolist()):
+                h = history[i]
+                h.append(float(norm[j]))
+                if conv[j]:
+                    out[i] = _Newton(Q[i].copy(), True, it, h[-1], h, checked=it > 0)
+                elif not ok[j]:
+                    out[i] = self._failed(Q[i], phi[j], None, tol, roundoff, it, h,
+                                          "residual is not finite")
+                elif it == max_iterations:
+                    out[i] = self._failed(Q[i], phi[j], scale[j], tol, roundoff, it, h,
+                                          f"no convergence in {max_iterations} iterations "
+                                          f"(‖Φ‖∞ = {h[-1]:.3e})")
+                elif it >= 3 and h[-1] > 1e3 * max(h[0], tol):
+                    out[i] = self._failed(Q[i], phi[j], scale[j], tol, roundoff, it, h,
+                                          f"Newton diverged (‖Φ‖∞ grew from {h[0]:.3e} to "
+                                          f"{h[-1]:.3e})")
+                else:
+                    go.append(j)
+            if not go:
                 break
-            if not converged and it >= 3 and norm > 1e3 * max(history[0], tol):
-                return failed(it, norm, f"Newton diverged (‖Φ‖∞ grew from {history[0]:.3e} to "
-                                        f"{norm:.3e})", st), st
-            J = self._jacobian(st)
-            lu, rcond = self._factor(J, check=it == 0 or norm > 1e-6)
-            if lu is None or not rcond >= 1.0 / _COND_LIMIT:
-                cond = math.inf if lu is None or rcond == 0.0 else 1.0 / rcond
-                return _Newton(q, False, it, norm, history, None,
-                               f"singular reduced Jacobian (condition number ≈ {cond:.3e})",
-                               singular_rows(J[:, _DEP], ROW_NAMES), singular=True), st
-            if converged:
-                return _Newton(q, True, it, norm, history, lu), st
-            q -= self._reduced_solve(J, lu, phi, None)  # the DOF entries of the step are 0
-        return failed(max_iterations, history[-1], f"no convergence in {max_iterations} "
-                                                   f"iterations (‖Φ‖∞ = {history[-1]:.3e})", st), st
+            g = np.array(go)
+            stg = st.take(g) if g.size < active.size else st
+            J = self._jacobians(stg)
+            lus, rcond = self._factor_block(J, (norm[g] > 1e-6) | (it == 0))
+            step = []
+            for m, j in enumerate(go):
+                i = int(active[j])
+                if not rcond[m] >= 1.0 / _COND_LIMIT:
+                    out[i] = self._singular(Q[i], it, float(norm[j]), history[i], J[m],
+                                            lus[m] is None, float(rcond[m]))
+                else:
+                    step.append(m)
+            if not step:
+                break
+            s = np.array(step)
+            if s.size < g.size:
+                J, lus = J[s], [lus[m] for m in step]
+            rows = active[g[s]]
+            # the DOF entries of the steps are 0
+            Q[rows] -= self._reduced_solve(J, lus, phi[g[s]], None)
+            active = rows
+        return [r for r in out if r is not None]
+
+    def _failed(self, q: np.ndarray, phi: np.ndarray, scale: np.ndarray | None, tol: float,
+                roundoff: float, it: int, history: list[float], reason: str) -> _Newton:
+        sc = np.zeros(NUM_EQUATIONS) if scale is None else scale
+        msg, rows, at_roundoff = diagnose(phi, sc, tol, ROW_NAMES, reason, roundoff=roundoff)
+        return _Newton(q.copy(), False, it, history[-1], history, msg, rows, roundoff=at_roundoff)
+
+    @staticmethod
+    def _singular(q: np.ndarray, it: int, norm: float, history: list[float], J: np.ndarray,
+                  zero_pivot: bool, rcond: float) -> _Newton:
+        cond = math.inf if zero_pivot or rcond == 0.0 else 1.0 / rcond
+        return _Newton(q, False, it, norm, history,
+                       f"singular reduced Jacobian (condition number ≈ {cond:.3e})",
+                       singular_rows(J[:, _DEP], ROW_NAMES), singular=True)
 
     def unreachable_wheels(self, t: float, samples: int = 721) -> list[int]:
         """Wheels (6..9) whose tyre cannot touch the ground at ``t`` within the rocker range.
@@ -1012,13 +1245,108 @@ class PaperFormulation:
         return PositionResult(res.q, res.converged, res.iterations, res.norm, res.history, J,
                               res.message, res.rows)
 
+    def solve_block(self, guesses: np.ndarray, inputs: MotionGrid | MotionSample,
+                    start: int = 0, *, tol: float = 1e-12, max_iterations: int = 25) -> PaperBlock:
+        """Position, velocity and acceleration of a block of independent configurations.
+
+        The n configurations are solved together (:func:`simulate_paper` predicts them all from
+        earlier blocks): Newton–Raphson on every reduced system at once, then eqs. 30 and 31 at
+        the converged configurations, each 52 × 52 matrix factored once for both. Everything but
+        the LAPACK calls is evaluated for the whole block (rotations, Φ, Φ_q, Φ_t, Φ̇_q·q̇, the
+        eliminations). Failures are raised for the earliest configuration at fault, in the order
+        of :meth:`solve`: Newton, the reciprocal condition (checked where Newton did not iterate),
+        the rockers' joint limits.
+
+        Args:
+            guesses: Initial guesses (n, 102); their DOF are replaced by the inputs.
+            inputs: The motion grid holding the inputs at rows ``start`` … ``start + n − 1``
+                (:meth:`~robotnik_pin.motion.modes.PathMotion.sample_grid`); or, for n = 1, the
+                :class:`~robotnik_pin.motion.modes.MotionSample` of the time.
+            start: Row of ``inputs`` (a grid) of the first configuration.
+            tol: Newton tolerance, the floor of every row's (see :meth:`solve_position`).
+            max_iterations: Largest number of Newton steps.
+
+        Returns:
+            A :class:`PaperBlock`.
+
+        Raises:
+            InputError: ``guesses`` is not a finite (n, 102) array, or ``inputs`` has not n rows.
+            ConvergenceError, SingularJacobianError: a position problem failed.
+            GroundReachError: a wheel cannot reach the ground or a rocker leaves its range.
+        """
+        Q = np.asarray(guesses, dtype=float)
+        if Q.ndim != 2 or Q.shape[1] != NUM_VARIABLES or not np.isfinite(Q).all():
+            raise InputError(f"must be a finite (n, {NUM_VARIABLES}) array, got shape {Q.shape}",
+                             name="guesses")
+        n = Q.shape[0]
+        if not isinstance(inputs, MotionGrid | MotionSample):
+            raise InputError(f"expected a MotionGrid or a MotionSample, got "
+                             f"{type(inputs).__name__}", name="inputs")
+        inp = _Inputs.of(inputs, start, start + n)
+        if inp.t.size != n or start < 0:
+            raise InputError(f"{n} configurations but {inp.t.size} rows of inputs from row "
+                             f"{start}", name="inputs")
+        res = self._newton_block(Q, inp, tol, max_iterations)
+        bad = next((i for i, r in enumerate(res) if not r.converged), n)
+        positions = [PositionResult(r.q, True, r.iterations, r.norm, r.history)
+                     for r in res[:bad]]
+        rates = self._rates(positions, np.array([r.checked for r in res[:bad]], bool),
+                            inp.take(np.arange(bad)) if bad < n else inp)
+        if bad < n:
+            self._raise(res[bad], float(inp.t[bad]))
+        return PaperBlock(positions, rates)
+
+    def _rates(self, positions: Sequence[PositionResult], checked: np.ndarray,
+               inp: _Inputs) -> PaperRates:
+        """Velocities and accelerations (eqs. 30, 31) of a block of converged configurations,
+        with their checks (reciprocal condition where not ``checked``, the rocker limits)."""
+        n = len(positions)
+        if n == 0:
+            empty = np.zeros((0, NUM_VARIABLES))
+            return PaperRates(empty, empty, np.zeros(0), np.zeros(0), np.zeros((0, 4)),
+                              np.zeros((0, NUM_EQUATIONS, NUM_VARIABLES)))
+        Q = np.array([p.q for p in positions])
+        st = self._state(Q, inp)
+        J = self._jacobians(st)
+        lus, rcond = self._factor_block(J, ~checked)
+        qr = self.rocker_angles(Q, st.R)
+        lo, hi = self.rocker_limits[:, 0], self.rocker_limits[:, 1]
+        out = (qr < lo) | (qr > hi)
+        bad = np.flatnonzero(~(rcond >= 1.0 / _COND_LIMIT) | out.any(axis=1))
+        if bad.size:
+            i = int(bad[0])
+            pos, t = positions[i], float(inp.t[i])
+            if not rcond[i] >= 1.0 / _COND_LIMIT:
+                self._raise(self._singular(pos.q, pos.iterations, pos.residual_norm,
+                                           list(pos.history), J[i], lus[i] is None,
+                                           float(rcond[i])), t)
+            names = [self.robot.corners[int(b)].corner.rocker_joint for b in np.flatnonzero(out[i])]
+            raise GroundReachError(
+                f"joint(s) {', '.join(names)} beyond their limits to keep the wheels on the "
+                f"ground: {qr[i][out[i]]} rad", q=pos.q, rows=names, time=t)
+        v, rv = self._velocities(J, lus, inp)
+        a, ra = self._accelerations(st, J, lus, v, inp)
+        return PaperRates(v, a, rv, ra, qr, J)
+
+    def _velocities(self, J: np.ndarray, lus: Sequence[_LU | None],
+                    inp: _Inputs) -> tuple[np.ndarray, np.ndarray]:
+        rhs = -self._phi_t(inp)
+        v = self._reduced_solve(J, lus, rhs, inp.wheel_rates)
+        return v, self._linear_residual(J, v, rhs)
+
+    def _accelerations(self, st: _State, J: np.ndarray, lus: Sequence[_LU | None],
+                       v: np.ndarray, inp: _Inputs) -> tuple[np.ndarray, np.ndarray]:
+        rhs = self._gamma(st, v, inp)
+        a = self._reduced_solve(J, lus, rhs, inp.wheel_accelerations)
+        return a, self._linear_residual(J, a, rhs)
+
     def solve(self, q_guess: np.ndarray, sample: MotionSample, *, tol: float = 1e-12,
               max_iterations: int = 25) -> PaperStep:
         """Position, velocity and acceleration at the time of ``sample``, with one set of factors.
 
-        Newton–Raphson from ``q_guess`` (its DOF replaced by the inputs), then eqs. 30 and 31 with
-        the factors of the converged configuration; the rockers are checked against their joint
-        limits. This is one step of :func:`simulate_paper`.
+        Newton–Raphson from ``q_guess`` (its DOF replaced by the inputs), then eqs. 30 and 31
+        with the factors of the converged configuration, the rockers checked against their joint
+        limits: :meth:`solve_block` on a block of one.
 
         Args:
             q_guess: Initial guess (102,).
@@ -1041,24 +1369,24 @@ class PaperFormulation:
                              name="sample")
         q_guess = self._check_q(q_guess, "q_guess")
         self._sample = sample
-        t = float(sample.t)
-        res, st = self._newton(q_guess, sample, tol, max_iterations)
-        if not res.converged or st is None or res.lu is None:
-            self._raise(res, t)
-        q = res.q
-        qr = self.rocker_angles(q, st.R)
-        lo, hi = self.rocker_limits[:, 0], self.rocker_limits[:, 1]
-        bad = np.nonzero((qr < lo) | (qr > hi))[0]
-        if bad.size:
-            names = [self.robot.corners[int(b)].corner.rocker_joint for b in bad]
-            raise GroundReachError(
-                f"joint(s) {', '.join(names)} beyond their limits to keep the wheels on the "
-                f"ground: {qr[bad]} rad", q=q, rows=names, time=t)
-        J = self._J  # Φ_q at q: the last _jacobian call of the Newton loop
-        vel = self._velocity(J, res.lu, sample)
-        acc = self._acceleration(st, J, res.lu, vel.v, sample)
-        pos = PositionResult(q, True, res.iterations, res.norm, res.history, J.copy())
-        return PaperStep(pos, vel, acc, qr)
+        block = self.solve_block(q_guess[None], sample, tol=tol, max_iterations=max_iterations)
+        rates, p = block.rates, block.positions[0]
+        pos = PositionResult(p.q, True, p.iterations, p.residual_norm, p.history,
+                             rates.jacobian[0])
+        return PaperStep(pos, rates.velocity(0), rates.acceleration(0), rates.rocker_angles[0])
+
+    def _one(self, q: np.ndarray, t: float) -> tuple[_State, np.ndarray, list[_LU | None],
+                                                     _Inputs]:
+        """State, Φ_q and its factors at (q, t) as a block of one; singular raises."""
+        inp = _Inputs.of(self.sample(t))
+        st = self._state(q[None], inp)
+        J = self._jacobians(st)
+        lus, rcond = self._factor_block(J, np.array([True]))
+        if not rcond[0] >= 1.0 / _COND_LIMIT:
+            raise SingularJacobianError("singular reduced Jacobian", q=q,
+                                        rows=singular_rows(J[0][:, _DEP], ROW_NAMES),
+                                        time=float(t))
+        return st, J, lus, inp
 
     def solve_velocity(self, q: np.ndarray, t: float) -> VelocityResult:
         """Φ_q·q̇ = −Φ_t with the DOF rates known (eq. 30): q̇ (102,) and ‖Φ_q q̇ + Φ_t‖∞.
@@ -1067,22 +1395,10 @@ class PaperFormulation:
             SingularJacobianError: the reduced Jacobian is singular at ``q``.
         """
         q = self._check_q(q)
-        sm = self.sample(t)
-        J = self._jacobian(self._state(q, sm))
-        lu = self._factor_or_raise(J, q, t)
-        return self._velocity(J, lu, sm)
-
-    def _factor_or_raise(self, J: np.ndarray, q: np.ndarray, t: float) -> _LU:
-        lu, rcond = self._factor(J, check=True)
-        if lu is None or not rcond >= 1.0 / _COND_LIMIT:
-            raise SingularJacobianError("singular reduced Jacobian", q=q,
-                                        rows=singular_rows(J[:, _DEP], ROW_NAMES), time=float(t))
-        return lu
-
-    def _velocity(self, J: np.ndarray, lu: _LU, sm: MotionSample) -> VelocityResult:
-        rhs = -self._phi_t(sm)
-        qd, res = self._solve_linear(J, lu, rhs, sm.wheel_rates)
-        return VelocityResult(qd, res, linear_converged(res, rhs))
+        _, J, lus, inp = self._one(q, t)
+        v, res = self._velocities(J, lus, inp)
+        return VelocityResult(v[0], float(res[0]), linear_converged(float(res[0]),
+                                                                    self._phi_t(inp)))
 
     def solve_acceleration(self, q: np.ndarray, qd: np.ndarray, t: float) -> AccelerationResult:
         """Φ_q·q̈ = γ with the DOF accelerations known (eq. 31): q̈ (102,) and ‖Φ_q q̈ − γ‖∞.
@@ -1091,31 +1407,24 @@ class PaperFormulation:
             SingularJacobianError: the reduced Jacobian is singular at ``q``.
         """
         q, qd = self._check_q(q), self._check_q(qd, "qd")
-        sm = self.sample(t)
-        st = self._state(q, sm)
-        J = self._jacobian(st)
-        lu = self._factor_or_raise(J, q, t)
-        return self._acceleration(st, J, lu, qd, sm)
-
-    def _acceleration(self, st: _State, J: np.ndarray, lu: _LU, qd: np.ndarray,
-                      sm: MotionSample) -> AccelerationResult:
-        rhs = self._gamma(st, qd, sm)
-        qdd, res = self._solve_linear(J, lu, rhs, sm.wheel_accelerations)
-        return AccelerationResult(qdd, res, linear_converged(res, rhs))
+        st, J, lus, inp = self._one(q, t)
+        a, res = self._accelerations(st, J, lus, qd[None], inp)
+        return AccelerationResult(a[0], float(res[0]), linear_converged(
+            float(res[0]), self._gamma(st, qd[None], inp)))
 
     def rocker_angles(self, q: np.ndarray, R: np.ndarray | None = None) -> np.ndarray:
-        """Joint angles (4,) of the rockers 2..5 from their rest angle (rad).
+        """Joint angles (4,) of the rockers 2..5 from their rest angle (rad); (n, 4) for a block.
 
         Args:
-            q: Configuration (102,).
-            R: Its body rotations (9, 3, 3), if already known.
+            q: Configuration (102,), or a block (n, 102).
+            R: Its body rotations (9, 3, 3) (or (n, 9, 3, 3)), if already known.
         """
         if R is None:
-            R = self._rotations(np.asarray(q, float).reshape(NUM_POINTS, 6)[:9, 3:])[0]
-        x = self._R1r0[:, :, 0] @ R[0].T  # rest x axis of each rocker, world
-        Rr = R[1:5]
-        c = np.einsum("ki,kij->kj", x, Rr)  # x·(columns of R_r)
-        return np.arctan2(c[:, 2], c[:, 0])
+            q = np.asarray(q, float)
+            R = self._rotations(q.reshape(*q.shape[:-1], NUM_POINTS, 6)[..., :9, 3:])[0]
+        x = np.einsum("kj,...ij->...ki", self._R1r0[:, :, 0], R[..., 0, :, :])  # rest x, world
+        c = np.einsum("...ki,...kij->...kj", x, R[..., 1:5, :, :])  # x·(columns of R_r)
+        return np.arctan2(c[..., 2], c[..., 0])
 
 
 # ----------------------------------------------------------------------------------------------
@@ -1133,12 +1442,15 @@ def simulate_paper(
 ) -> Trajectory:
     """Direct kinematics with the paper's 102-variable formulation at every time of ``times``.
 
-    At each time (:meth:`PaperFormulation.solve`): the position problem by Newton–Raphson on the
-    reduced 100 × 100 system (solved with points 10–17 eliminated, 52 × 52), warm-started from
-    q + q̇·Δt + ½q̈·Δt² of the previous configuration (the DOF set to the inputs), then the
-    velocity and acceleration problems with the LU factors of the converged configuration. The
-    motion is sampled per chunk (:meth:`~robotnik_pin.motion.modes.PathMotion.sample_grid`). The loop is
-    :func:`simulate_paper_to` with one in-memory collector.
+    The configurations are solved in blocks of up to :data:`BLOCK` (1, 1, 2, 4, 8, 8, … from the
+    start of the run), each with :meth:`PaperFormulation.solve_block`: Newton–Raphson on the
+    reduced 100 × 100 systems (solved with points 10–17 eliminated, 52 × 52), then the velocity
+    and acceleration problems with one LU per configuration at its converged q. Configuration k
+    of a block of m is predicted from configuration k − m, which an earlier block solved:
+    q + q̇·τ + ½q̈·τ² + ⅙·j·τ³ (τ = t_k − t_{k−m}, the jerk j the difference of q̈ at k − m and
+    k − 2m), the DOF set to the inputs; so the block's configurations are independent. The
+    motion is sampled per chunk (:meth:`~robotnik_pin.motion.modes.PathMotion.sample_grid`). The
+    loop is :func:`simulate_paper_to` with one in-memory collector.
 
     Args:
         robot: The robot model (geometry).
@@ -1146,7 +1458,7 @@ def simulate_paper(
         times: Increasing times (s).
         name: Label of the result.
         tol: Newton tolerance on ‖Φ‖∞.
-        progress: Called as ``progress(k, N)`` after each configuration.
+        progress: Called as ``progress(k, N)`` after each configuration is recorded.
         chunk_size: Configurations per chunk of the loop (the result does not depend on it).
 
     Returns:
@@ -1165,8 +1477,43 @@ def simulate_paper(
     return collector.trajectory()
 
 
+#: Largest block of configurations :func:`simulate_paper_to` solves at once; also the largest
+#: lag of its predictor (docs/paper-formulation.md, "Speed").
+BLOCK = 8
+_GRID_ROWS = 256 * BLOCK  # times sampled at once by simulate_paper_to (a multiple of BLOCK)
+
+
 def _paper_table(n: int, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
     return np.stack([X.reshape(n, NUM_POINTS, 6) for X in (q, v, a)], axis=1)
+
+
+class _History:
+    """t, q, q̇, q̈ of the last 2·BLOCK configurations (a ring), and the block predictor."""
+
+    def __init__(self) -> None:
+        size = 2 * BLOCK
+        self.t = np.zeros(size)
+        self.q = np.zeros((size, NUM_VARIABLES))
+        self.v = np.zeros((size, NUM_VARIABLES))
+        self.a = np.zeros((size, NUM_VARIABLES))
+
+    def store(self, k: int, t: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
+        """Configurations k, k + 1, … (t (m,), q, v, a (m, 102))."""
+        j = (k + np.arange(t.size)) % self.t.size
+        self.t[j], self.q[j], self.v[j], self.a[j] = t, q, v, a
+
+    def predict(self, k: int, t: np.ndarray) -> np.ndarray:
+        """Guesses (m, 102) for configurations k … k + m − 1 at times ``t`` (m,), each from
+        configuration k − m (and the jerk between k − 2m and k − m where k ≥ 2m)."""
+        m, size = t.size, self.t.size
+        j = (k - m + np.arange(m)) % size
+        tau = (t - self.t[j])[:, None]
+        g = self.q[j] + tau * (self.v[j] + (0.5 * tau) * self.a[j])
+        if k >= 2 * m:
+            i = (j - m) % size
+            jerk = (self.a[j] - self.a[i]) / (self.t[j] - self.t[i])[:, None]
+            g += (tau ** 3 / 6.0) * jerk
+        return g
 
 
 def simulate_paper_to(
@@ -1188,7 +1535,7 @@ def simulate_paper_to(
             closed at the end, also on failure.
 
     Raises:
-        As :func:`simulate_paper`.
+        As :func:`simulate_paper`, for the earliest configuration at fault.
     """
     rec = TrajectoryRecorder(times, NUM_VARIABLES, NUM_VARIABLES, sinks=sinks, table=_paper_table,
                              name=name, chunk_size=chunk_size)
@@ -1196,30 +1543,55 @@ def simulate_paper_to(
         times = rec.times
         pf = PaperFormulation(robot, motion)
         N = times.size
-        grid: MotionGrid | None = None
-        grid_start = grid_end = 0
-        for k in range(N):
-            t = float(times[k])
-            if k >= grid_end:  # the motion sampled per chunk (row k = motion.sample(t) to the bit)
-                grid_start, grid_end = k, min(k + rec.chunk_size, N)
-                grid = motion.sample_grid(times[grid_start:grid_end])
-            if grid is not None and k - grid_start < grid.valid:
-                sm = grid.row(k - grid_start)
-            else:  # where the grid stops: the per-time sample, for its error
-                sm = motion.sample(t)
-            if k == 0:
-                guess = pf.initial_guess(t)
-            else:
-                dt = rec.step(k)
-                q0, v0, a0 = rec.previous()
-                guess = q0 + v0 * dt + (0.5 * dt * dt) * a0
-            step = pf.solve(guess, sm, tol=tol, max_iterations=40 if k == 0 else 25)
-            pos, vel, acc = step.position, step.velocity, step.acceleration
-            rec.record(k, pos.q, vel.v, acc.a, iterations=pos.iterations,
-                       residual=pos.residual_norm, velocity_residual=vel.residual_norm,
-                       acceleration_residual=acc.residual_norm, sample=sm, history=pos.history)
-            if progress is not None:
-                progress(k + 1, N)
+        hist = _History()
+        # the motion sampled per chunk of _GRID_ROWS (row j = motion.sample(times[start + j]) to
+        # the bit); the blocks, hence the results, do not depend on the recorder's chunk size
+        for start in range(0, N, _GRID_ROWS):
+            stop = min(start + _GRID_ROWS, N)
+            grid = motion.sample_grid(times[start:stop])
+            end = start + grid.valid
+            k = start
+            while k < stop:
+                inputs: MotionGrid | MotionSample
+                if k < end:
+                    m = min(max(k, 1), BLOCK, end - k)
+                    inputs, row = grid, k - start
+                    tk = grid.t[row:row + m]
+                else:  # where the grid stops: the per-time sample, for its error
+                    m, row = 1, 0
+                    inputs = motion.sample(float(times[k]))
+                    tk = times[k:k + 1]
+                guesses = pf.initial_guess(float(tk[0]))[None] if k == 0 else hist.predict(k, tk)
+                block = pf.solve_block(guesses, inputs, row, tol=tol,
+                                       max_iterations=40 if k == 0 else 25)
+                r = block.rates
+                hist.store(k, tk, np.array([p.q for p in block.positions]), r.v, r.a)
+                for i, pos in enumerate(block.positions):
+                    label = inputs if isinstance(inputs, MotionSample) else _RowLabel(grid, row + i)
+                    rec.record(k + i, pos.q, r.v[i], r.a[i], iterations=pos.iterations,
+                               residual=pos.residual_norm,
+                               velocity_residual=float(r.velocity_residual[i]),
+                               acceleration_residual=float(r.acceleration_residual[i]),
+                               sample=label, history=pos.history)
+                    if progress is not None:
+                        progress(k + i + 1, N)
+                k += m
         rec.finish()
     finally:
         rec.close()
+
+
+@dataclass(frozen=True)
+class _RowLabel:
+    """The mode and section of a grid row, what :meth:`TrajectoryRecorder.record` reads."""
+
+    grid: MotionGrid
+    row: int
+
+    @property
+    def mode(self) -> str:
+        return str(self.grid.mode[self.row])
+
+    @property
+    def section(self) -> int:
+        return int(self.grid.section[self.row])
