@@ -426,6 +426,61 @@ def test_solve_step_satisfies_the_three_problems(robot, solved):
         pf.solve(guess[:-1], motion.sample(t))
 
 
+def test_solve_block_satisfies_the_three_problems(robot, solved):
+    """A block of 8 configurations solved at once (PaperFormulation.solve_block), from guesses
+    perturbed by different amounts: each satisfies Φ = 0, Φ_q·q̇ + Φ_t = 0 and Φ_q·q̈ = γ,
+    checked one by one with the public single-configuration Φ, Φ_q, Φ_t and γ, and its points
+    are where the Pinocchio formulation puts them (1e-9)."""
+    motion, tr, pino = solved["clothoid"]
+    pf = PaperFormulation(robot, motion)
+    k0, m = 30, 8
+    grid = motion.sample_grid(tr.t)
+    rng = np.random.default_rng(5)
+    sizes = np.array([0.0, 1e-9, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2])[:, None]
+    guesses = tr.q[k0:k0 + m] + sizes * rng.standard_normal((m, NUM_VARIABLES))
+    block = pf.solve_block(guesses, grid, k0)
+    r = block.rates
+    assert block.positions[0].iterations == 0
+    assert all(p.iterations >= 1 for p in block.positions[2:])
+    for i, pos in enumerate(block.positions):
+        t = float(tr.t[k0 + i])
+        J = pf.jacobian(pos.q, t)
+        assert np.max(np.abs(pf.residual(pos.q, t))) <= 1e-11
+        assert np.max(np.abs(J @ r.v[i] + pf.phi_t(pos.q, t))) <= 1e-11
+        assert np.max(np.abs(J @ r.a[i] - pf.gamma(pos.q, r.v[i], t))) <= 1e-10
+        np.testing.assert_allclose(r.jacobian[i], J, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(pos.q.reshape(17, 6)[:, :3], pino.table[k0 + i, 0, :, :3],
+                                   rtol=0, atol=AGREE_TOL)
+        np.testing.assert_allclose(r.v[i].reshape(17, 6), pino.table[k0 + i, 1], rtol=0,
+                                   atol=AGREE_TOL)
+    assert r.rocker_angles.shape == (m, 4)
+    with pytest.raises(InputError):
+        pf.solve_block(guesses[:, :-1], grid, k0)
+    with pytest.raises(InputError):
+        pf.solve_block(guesses, grid, tr.t.size - 4)  # the grid has 4 rows left, not 8
+    with pytest.raises(InputError):
+        pf.solve_block(guesses, motion.sample(float(tr.t[k0])))  # a sample is a block of one
+
+
+@pytest.mark.parametrize("name", ["A", "C"])
+def test_block_predictor(robot, name):
+    """The block predictor (configuration k of a block of m from k − m: q + q̇τ + ½q̈τ² + ⅙jτ³):
+    cases A (every coordinate quadratic in t, so the guess is the solution) needs no Newton step
+    after the first configuration; case C (x₁, y₁ trigonometric in t) exactly one, from a guess
+    within 5e-7 of the solution (‖Φ‖∞; 6e-6 without the jerk term). Without the ½q̈τ² term
+    case B needs a step at every configuration (tests/test_predictor.py)."""
+    spec = case_motion(name, robot.params, duration=2.0)
+    tr = simulate_paper(robot, spec.motion, time_grid(2.0, DT))
+    later = tr.iterations[1:]
+    first = np.array([h[0] for h in tr.newton_history[16:]])
+    if name == "A":
+        assert later.max() == 0 and first.max() <= 1e-12
+    else:
+        assert later.min() == later.max() == 1
+        assert 1e-9 < first.max() <= 5e-7, first.max()
+    assert tr.residual.max() <= 1e-12
+
+
 # ------------------------------------------------------------------------------------------------
 # Bad inputs
 # ------------------------------------------------------------------------------------------------
