@@ -210,9 +210,11 @@ def test_elimination_solve_matches_dense_solve(robot, name, seed):
     truth = np.empty(NUM_VARIABLES)
     truth[dof] = known
     truth[dep] = np.linalg.solve(J[:, dep], b - J[:, dof] @ known)
-    lu, rcond = pf._factor(J, check=True)
-    assert lu is not None and rcond > 1e-8
-    x = pf._reduced_solve(J[None], [lu], b[None], known[None])[0]
+    jac = pf._jac_of_full(J[None])
+    np.testing.assert_array_equal(pf._full(jac.vals)[0], J)
+    lus, rcond = pf._factor_block(jac, np.array([True]))
+    assert lus[0] is not None and rcond[0] > 1e-8
+    x = pf._reduced_solve(jac, lus, b[None], known[None])[0]
     err = np.max(np.abs(x - truth))
     print(f"{name} seed {seed}: max |x − dense| = {err:.2e} (|x| ≤ {np.max(np.abs(truth)):.2e})")
     assert err <= SOLVE_REL_TOL * max(1.0, np.max(np.abs(truth)))
@@ -438,7 +440,7 @@ def test_solve_block_satisfies_the_three_problems(robot, solved):
     rng = np.random.default_rng(5)
     sizes = np.array([0.0, 1e-9, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2])[:, None]
     guesses = tr.q[k0:k0 + m] + sizes * rng.standard_normal((m, NUM_VARIABLES))
-    block = pf.solve_block(guesses, grid, k0)
+    block = pf.solve_block(guesses, grid, k0, jacobians=True)
     r = block.rates
     assert block.positions[0].iterations == 0
     assert all(p.iterations >= 1 for p in block.positions[2:])

@@ -414,6 +414,15 @@ class _State:
         return _State(self.q[rows], self.R[rows], self.E[rows], self.W[rows], self.sn[rows],
                       self.cn[rows], self.u[rows], self.path.take(rows))
 
+    @staticmethod
+    def join(parts: Sequence[_State]) -> _State:
+        """The states of several blocks, one block."""
+        path = _PathState(*(np.concatenate([getattr(p.path, f.name) for p in parts])
+                            for f in fields(_PathState)))
+        q, R, E, W, sn, cn, u = (np.concatenate([getattr(p, name) for p in parts])
+                                 for name in ("q", "R", "E", "W", "sn", "cn", "u"))
+        return _State(q, R, E, W, sn, cn, u, path)
+
 
 @dataclass
 class _LU:
@@ -423,6 +432,24 @@ class _LU:
 
     lu: np.ndarray
     piv: np.ndarray
+
+
+@dataclass
+class _Jac:
+    """Φ_q of a block of n configurations in the pieces the solvers use (the full (n, 100, 102)
+    matrices are built only where asked, :meth:`PaperFormulation._full`).
+
+    ``S`` is overwritten by its LU factors when factored (:meth:`PaperFormulation._factor_block`).
+    """
+
+    vals: np.ndarray  # (n, 255) nonlinear entries, in the order of PaperFormulation._flat
+    S: np.ndarray  # (n, 52, 52) the system left by eliminating points 10..17 (rows _S_ROWS)
+    SD: np.ndarray  # (n, 52, 2) its DOF columns
+    T: np.ndarray  # (n, 12, 54) rows (b) of the tyre points on the variables of points 1..9
+
+    def take(self, rows: np.ndarray) -> _Jac:
+        """The block's rows ``rows``."""
+        return _Jac(self.vals[rows], self.S[rows], self.SD[rows], self.T[rows])
 
 
 @dataclass
@@ -481,7 +508,8 @@ class PaperRates:
         velocity_residual: ‖Φ_q q̇ + Φ_t‖∞ (n,).
         acceleration_residual: ‖Φ_q q̈ − γ‖∞ (n,).
         rocker_angles: Joint angles (n, 4) of the rockers 2..5 from their rest angle (rad).
-        jacobian: Φ_q (n, 100, 102) at the configurations.
+        jacobian: Φ_q (n, 100, 102) at the configurations, if asked for
+            (``solve_block(..., jacobians=True)``), else None.
     """
 
     v: np.ndarray
@@ -489,7 +517,7 @@ class PaperRates:
     velocity_residual: np.ndarray
     acceleration_residual: np.ndarray
     rocker_angles: np.ndarray
-    jacobian: np.ndarray
+    jacobian: np.ndarray | None
 
     def velocity(self, i: int) -> VelocityResult:
         """Configuration ``i``'s velocity problem as a :class:`VelocityResult`."""
@@ -652,6 +680,18 @@ class PaperFormulation:
                               self._kBr, self._mCr[:, 0], self._mCr[:, 1], self._kBw,
                               self._mBw[:, 0], self._mBw[:, 1]])
         self._vectors = vec  # (41, 3) body-fixed vectors, body frames
+        # Where the nonlinear entries go in the pieces of _Jac (S, its DOF columns, the tyre rows)
+        # and the constant parts of those pieces; rows and columns for Φ_q·x.
+        self._pieces_map = []
+        for sel in (_S_FLAT, _S_DOF_FLAT, _T_FLAT):
+            where = np.full(NUM_EQUATIONS * NUM_VARIABLES, -1)
+            where[sel] = np.arange(sel.size)
+            dst = where[self._flat]
+            self._pieces_map.append((L.ravel()[sel], np.flatnonzero(dst >= 0), dst[dst >= 0]))
+        self._nl_cols = self._flat % NUM_VARIABLES
+        self._nl_rows = np.zeros((self._flat.size, NUM_EQUATIONS))  # scatter of the entries
+        self._nl_rows[np.arange(self._flat.size), self._flat // NUM_VARIABLES] = 1.0
+        self._template_T = L.T.copy()
 
     # ------------------------------------------------------------------------------------------
     # Samples and the path at s(q)
@@ -819,12 +859,40 @@ class PaperFormulation:
 
     def _jacobians(self, st: _State) -> np.ndarray:
         """Φ_q (n, 100, 102) of a block's states (a new array)."""
-        vals = self._jacobian_values(st)
+        return self._full(self._jacobian_values(st))
+
+    def _full(self, vals: np.ndarray) -> np.ndarray:
+        """Φ_q (n, 100, 102) from its nonlinear entries (n, 255)."""
         n = vals.shape[0]
         J = np.empty((n, NUM_EQUATIONS * NUM_VARIABLES))
         J[:] = self.template.ravel()
         J[:, self._flat] = vals
         return J.reshape(n, NUM_EQUATIONS, NUM_VARIABLES)
+
+    def _jac_block(self, st: _State) -> _Jac:
+        """The solvers' pieces of Φ_q of a block's states, without the full matrices."""
+        vals = self._jacobian_values(st)
+        n = vals.shape[0]
+        pieces = []
+        for const, src, dst in self._pieces_map:
+            X = np.empty((n, const.size))
+            X[:] = const
+            X[:, dst] = vals[:, src]
+            pieces.append(X)
+        S, SD, T = pieces
+        return _Jac(vals, S.reshape(n, _YDEP.size, _YDEP.size), SD.reshape(n, -1, 2),
+                    T.reshape(n, 12, _NY))
+
+    def _jac_of_full(self, J: np.ndarray) -> _Jac:
+        """The solvers' pieces of full Jacobians J (n, 100, 102)."""
+        n = J.shape[0]
+        Jf = J.reshape(n, -1)
+        return _Jac(Jf[:, self._flat], Jf[:, _S_FLAT].reshape(n, _YDEP.size, _YDEP.size),
+                    Jf[:, _S_DOF_FLAT].reshape(n, -1, 2), Jf[:, _T_FLAT].reshape(n, 12, _NY))
+
+    def _matvec(self, jac: _Jac, x: np.ndarray) -> np.ndarray:
+        """Φ_q·x (n, 100) of a block from its pieces: L·x plus the nonlinear entries."""
+        return x @ self._template_T + (jac.vals * x[:, self._nl_cols]) @ self._nl_rows
 
     def _jacobian_values(self, st: _State) -> np.ndarray:
         """The nonlinear entries of Φ_q (..., 255), in the order of ``self._flat``."""
@@ -999,18 +1067,21 @@ class PaperFormulation:
     # ------------------------------------------------------------------------------------------
     def _factor(self, J: np.ndarray, check: bool) -> tuple[_LU | None, float]:
         """LU of the 52 × 52 system left by eliminating points 10..17 from the reduced Jacobian
-        (DOF columns removed), and its reciprocal condition (1-norm estimate)."""
-        lus, rcond = self._factor_block(J[None], np.array([check]))
+        J (100, 102) (DOF columns removed), and its reciprocal condition (1-norm estimate)."""
+        lus, rcond = self._factor_block(self._jac_of_full(J[None]), np.array([check]))
         return lus[0], float(rcond[0])
 
     @staticmethod
-    def _factor_block(J: np.ndarray, check: np.ndarray) -> tuple[list[_LU | None], np.ndarray]:
-        """:meth:`_factor` of each Jacobian of a block J (n, 100, 102): the factors (None where
-        LAPACK finds an exact zero pivot) and the reciprocal conditions (1 where not ``check``)."""
-        n = J.shape[0]
-        S = J.reshape(n, -1)[:, _S_FLAT].reshape(n, _YDEP.size, _YDEP.size)
-        anorm = np.abs(S).sum(axis=2).max(axis=1)  # 1-norm of Sᵀ, the matrix that is factored
+    def _factor_block(jac: _Jac, check: np.ndarray) -> tuple[list[_LU | None], np.ndarray]:
+        """:meth:`_factor` of each Jacobian of a block (``jac.S`` is overwritten): the factors
+        (None where LAPACK finds an exact zero pivot) and the reciprocal conditions (1 where not
+        ``check``)."""
+        S = jac.S
+        n = S.shape[0]
         rcond = np.ones(n)
+        anorm = np.zeros(n)
+        if check.any():  # 1-norm of Sᵀ, the matrix that is factored
+            anorm[check] = np.abs(S[check]).sum(axis=2).max(axis=1)
         lus: list[_LU | None] = []
         for i in range(n):
             lu, piv, info = lapack.dgetrf(S[i].T, overwrite_a=1)  # Sᵀ, Fortran-ordered, in place
@@ -1024,16 +1095,15 @@ class PaperFormulation:
         return lus, rcond
 
     @staticmethod
-    def _reduced_solve(J: np.ndarray, lus: Sequence[_LU | None], b: np.ndarray,
+    def _reduced_solve(jac: _Jac, lus: Sequence[_LU | None], b: np.ndarray,
                        known: np.ndarray | None) -> np.ndarray:
         """x (n, 102) with Φ_q·x = b and x[DOF] = ``known`` (zero if None), by elimination, for
-        a block: J (n, 100, 102) with its factors ``lus``, b (n, 100), known (n, 2).
+        a block: Φ_q in pieces ``jac`` with the factors ``lus``, b (n, 100), known (n, 2).
 
         The 52 × 52 factored system gives the dependent variables of points 1..9; the tyre and
         ground points follow from their explicit rows (docs/paper-formulation.md, "Solving").
         """
         n = b.shape[0]
-        Jf = J.reshape(n, -1)
         x = np.empty((n, NUM_VARIABLES))
         rhs = b[:, _S_ROWS]
         rhs[:, -4:] += b[:, _D_Z] - b[:, _G_PT[:, 2]]
@@ -1041,37 +1111,35 @@ class PaperFormulation:
             x[:, _DOF] = 0.0
         else:
             x[:, _DOF] = known
-            rhs -= np.einsum("nij,nj->ni", Jf[:, _S_DOF_FLAT].reshape(n, -1, 2), known)
+            rhs -= np.einsum("nij,nj->ni", jac.SD, known)
         y = np.empty((n, _YDEP.size))
         for i, lu in enumerate(lus):
             if lu is None:
                 raise AssertionError("solve with a singular factorisation")  # pragma: no cover
             y[i] = lapack.dgetrs(lu.lu, lu.piv, rhs[i], trans=1)[0]
         x[:, _YDEP] = y
-        pc = np.einsum("nij,nj->ni", Jf[:, _T_FLAT].reshape(n, 12, _NY),
-                       x[:, :_NY]) - b[:, _T_ROWS]  # A = B − R·u
+        pc = np.einsum("nij,nj->ni", jac.T, x[:, :_NY]) - b[:, _T_ROWS]  # A = B − R·u
         x[:, _PC] = pc
         x[:, _EC] = x[:, _EW] - b[:, _TANG_ROWS]  # tyre point angles = wheel angles
         x[:, _PG] = pc + b[:, _G_ROWS]  # ground point = tyre point
         x[:, _EG] = b[:, _DANG_ROWS]  # ground angles = 0
         return x
 
-    @staticmethod
-    def _linear_residual(J: np.ndarray, x: np.ndarray, b: np.ndarray) -> np.ndarray:
+    def _linear_residual(self, jac: _Jac, x: np.ndarray, b: np.ndarray) -> np.ndarray:
         """‖Φ_q·x − b‖∞ (n,) of a block."""
-        return np.abs(b - np.einsum("nij,nj->ni", J, x)).max(axis=1)
+        return np.abs(b - self._matvec(jac, x)).max(axis=1)
 
     def _newton(self, q0: np.ndarray, sm: MotionSample, tol: float,
                 max_iterations: int, roundoff: float = ROUNDOFF) -> tuple[_Newton, _State | None]:
         """Newton on the reduced system until |Φ_i| ≤ tol + c·ε·scale_i for every row: one
         configuration, as a block of one (:meth:`_newton_block`); also its last state."""
         q0 = np.asarray(q0, dtype=float)
-        res = self._newton_block(q0[None], _Inputs.of(sm), tol, max_iterations, roundoff)[0]
+        res = self._newton_block(q0[None], _Inputs.of(sm), tol, max_iterations, roundoff)[0][0]
         st = None if not np.isfinite(res.norm) else self._state(res.q, sm)
         return res, st
 
     def _newton_block(self, q0: np.ndarray, inp: _Inputs, tol: float, max_iterations: int,
-                      roundoff: float = ROUNDOFF) -> list[_Newton]:
+                      roundoff: float = ROUNDOFF) -> tuple[list[_Newton], _State | None]:
         """Newton on the reduced systems of a block of independent configurations at once.
 
         Every iteration evaluates Φ, the row scales and, for the configurations not yet
@@ -1086,7 +1154,8 @@ class PaperFormulation:
             tol, max_iterations, roundoff: As :meth:`solve_position`.
 
         Returns:
-            One :class:`_Newton` per configuration, converged or failed.
+            One :class:`_Newton` per configuration, converged or failed, and the states of the
+            block's solutions when every configuration converged (else None).
         """
         Q = np.array(q0, dtype=float)
         Q[:, _DOF] = inp.wheel_angles
@@ -1094,15 +1163,18 @@ class PaperFormulation:
         out: list[_Newton | None] = [None] * n
         history: list[list[float]] = [[] for _ in range(n)]
         active = np.arange(n)
+        done: list[tuple[np.ndarray, _State, np.ndarray]] = []  # states of converged ones
         for it in range(max_iterations + 1):
             sub = inp.take(active) if active.size < n else inp
             st = self._state(Q[active], sub)
             phi = self._residual(st, sub)
             norm = np.abs(phi).max(axis=1)
-            scale = self._scale(st, sub)
             ok = np.isfinite(norm)
-            conv = ok & ((norm <= tol) | (np.abs(phi) <= row_tolerance(scale, tol, roundoff)
-                                          ).all(axis=1))
+            conv = norm <= tol
+            if not conv.all():  # the row scales only where the absolute test does not suffice
+                scale = self._scale(st, sub)
+                conv |= ok & (np.abs(phi) <= row_tolerance(scale, tol, roundoff)).all(axis=1)
+            done.append((active, st, conv))
             go = []
             for j, i in enumerate(active.tolist()):
                 h = history[i]
@@ -1126,26 +1198,35 @@ class PaperFormulation:
                 break
             g = np.array(go)
             stg = st.take(g) if g.size < active.size else st
-            J = self._jacobians(stg)
-            lus, rcond = self._factor_block(J, (norm[g] > 1e-6) | (it == 0))
+            jac = self._jac_block(stg)
+            lus, rcond = self._factor_block(jac, (norm[g] > 1e-6) | (it == 0))
             step = []
             for m, j in enumerate(go):
                 i = int(active[j])
                 if not rcond[m] >= 1.0 / _COND_LIMIT:
-                    out[i] = self._singular(Q[i], it, float(norm[j]), history[i], J[m],
-                                            lus[m] is None, float(rcond[m]))
+                    out[i] = self._singular(Q[i], it, float(norm[j]), history[i],
+                                            self._full(jac.vals[m:m + 1])[0], lus[m] is None,
+                                            float(rcond[m]))
                 else:
                     step.append(m)
             if not step:
                 break
             s = np.array(step)
             if s.size < g.size:
-                J, lus = J[s], [lus[m] for m in step]
+                jac, lus = jac.take(s), [lus[m] for m in step]
             rows = active[g[s]]
             # the DOF entries of the steps are 0
-            Q[rows] -= self._reduced_solve(J, lus, phi[g[s]], None)
+            Q[rows] -= self._reduced_solve(jac, lus, phi[g[s]], None)
             active = rows
-        return [r for r in out if r is not None]
+        results = [r for r in out if r is not None]
+        if not all(r.converged for r in results):
+            return results, None
+        parts = [(idx[c], state.take(np.flatnonzero(c)) if not c.all() else state)
+                 for idx, state, c in done if c.any()]
+        if len(parts) == 1:
+            return results, parts[0][1]
+        order = np.argsort(np.concatenate([idx for idx, _ in parts]))
+        return results, _State.join([state for _, state in parts]).take(order)
 
     def _failed(self, q: np.ndarray, phi: np.ndarray, scale: np.ndarray | None, tol: float,
                 roundoff: float, it: int, history: list[float], reason: str) -> _Newton:
@@ -1246,7 +1327,8 @@ class PaperFormulation:
                               res.message, res.rows)
 
     def solve_block(self, guesses: np.ndarray, inputs: MotionGrid | MotionSample,
-                    start: int = 0, *, tol: float = 1e-12, max_iterations: int = 25) -> PaperBlock:
+                    start: int = 0, *, tol: float = 1e-12, max_iterations: int = 25,
+                    jacobians: bool = False) -> PaperBlock:
         """Position, velocity and acceleration of a block of independent configurations.
 
         The n configurations are solved together (:func:`simulate_paper` predicts them all from
@@ -1265,6 +1347,7 @@ class PaperFormulation:
             start: Row of ``inputs`` (a grid) of the first configuration.
             tol: Newton tolerance, the floor of every row's (see :meth:`solve_position`).
             max_iterations: Largest number of Newton steps.
+            jacobians: Also return the full Φ_q (n, 100, 102) at the solutions.
 
         Returns:
             A :class:`PaperBlock`.
@@ -1286,29 +1369,32 @@ class PaperFormulation:
         if inp.t.size != n or start < 0:
             raise InputError(f"{n} configurations but {inp.t.size} rows of inputs from row "
                              f"{start}", name="inputs")
-        res = self._newton_block(Q, inp, tol, max_iterations)
+        res, final = self._newton_block(Q, inp, tol, max_iterations)
         bad = next((i for i, r in enumerate(res) if not r.converged), n)
         positions = [PositionResult(r.q, True, r.iterations, r.norm, r.history)
                      for r in res[:bad]]
         rates = self._rates(positions, np.array([r.checked for r in res[:bad]], bool),
-                            inp.take(np.arange(bad)) if bad < n else inp)
+                            inp.take(np.arange(bad)) if bad < n else inp,
+                            final if bad == n else None, jacobians)
         if bad < n:
             self._raise(res[bad], float(inp.t[bad]))
         return PaperBlock(positions, rates)
 
-    def _rates(self, positions: Sequence[PositionResult], checked: np.ndarray,
-               inp: _Inputs) -> PaperRates:
-        """Velocities and accelerations (eqs. 30, 31) of a block of converged configurations,
-        with their checks (reciprocal condition where not ``checked``, the rocker limits)."""
+    def _rates(self, positions: Sequence[PositionResult], checked: np.ndarray, inp: _Inputs,
+               st: _State | None = None, jacobians: bool = False) -> PaperRates:
+        """Velocities and accelerations (eqs. 30, 31) of a block of converged configurations
+        (their states ``st`` if known), with their checks (reciprocal condition where not
+        ``checked``, the rocker limits); the full Φ_q too with ``jacobians``."""
         n = len(positions)
         if n == 0:
             empty = np.zeros((0, NUM_VARIABLES))
-            return PaperRates(empty, empty, np.zeros(0), np.zeros(0), np.zeros((0, 4)),
-                              np.zeros((0, NUM_EQUATIONS, NUM_VARIABLES)))
+            return PaperRates(empty, empty, np.zeros(0), np.zeros(0), np.zeros((0, 4)), None)
         Q = np.array([p.q for p in positions])
-        st = self._state(Q, inp)
-        J = self._jacobians(st)
-        lus, rcond = self._factor_block(J, ~checked)
+        if st is None:
+            st = self._state(Q, inp)
+        jac = self._jac_block(st)
+        J = self._full(jac.vals) if jacobians else None
+        lus, rcond = self._factor_block(jac, ~checked)
         qr = self.rocker_angles(Q, st.R)
         lo, hi = self.rocker_limits[:, 0], self.rocker_limits[:, 1]
         out = (qr < lo) | (qr > hi)
@@ -1318,27 +1404,27 @@ class PaperFormulation:
             pos, t = positions[i], float(inp.t[i])
             if not rcond[i] >= 1.0 / _COND_LIMIT:
                 self._raise(self._singular(pos.q, pos.iterations, pos.residual_norm,
-                                           list(pos.history), J[i], lus[i] is None,
-                                           float(rcond[i])), t)
+                                           list(pos.history), self._full(jac.vals[i:i + 1])[0],
+                                           lus[i] is None, float(rcond[i])), t)
             names = [self.robot.corners[int(b)].corner.rocker_joint for b in np.flatnonzero(out[i])]
             raise GroundReachError(
                 f"joint(s) {', '.join(names)} beyond their limits to keep the wheels on the "
                 f"ground: {qr[i][out[i]]} rad", q=pos.q, rows=names, time=t)
-        v, rv = self._velocities(J, lus, inp)
-        a, ra = self._accelerations(st, J, lus, v, inp)
+        v, rv = self._velocities(jac, lus, inp)
+        a, ra = self._accelerations(st, jac, lus, v, inp)
         return PaperRates(v, a, rv, ra, qr, J)
 
-    def _velocities(self, J: np.ndarray, lus: Sequence[_LU | None],
+    def _velocities(self, jac: _Jac, lus: Sequence[_LU | None],
                     inp: _Inputs) -> tuple[np.ndarray, np.ndarray]:
         rhs = -self._phi_t(inp)
-        v = self._reduced_solve(J, lus, rhs, inp.wheel_rates)
-        return v, self._linear_residual(J, v, rhs)
+        v = self._reduced_solve(jac, lus, rhs, inp.wheel_rates)
+        return v, self._linear_residual(jac, v, rhs)
 
-    def _accelerations(self, st: _State, J: np.ndarray, lus: Sequence[_LU | None],
+    def _accelerations(self, st: _State, jac: _Jac, lus: Sequence[_LU | None],
                        v: np.ndarray, inp: _Inputs) -> tuple[np.ndarray, np.ndarray]:
         rhs = self._gamma(st, v, inp)
-        a = self._reduced_solve(J, lus, rhs, inp.wheel_accelerations)
-        return a, self._linear_residual(J, a, rhs)
+        a = self._reduced_solve(jac, lus, rhs, inp.wheel_accelerations)
+        return a, self._linear_residual(jac, a, rhs)
 
     def solve(self, q_guess: np.ndarray, sample: MotionSample, *, tol: float = 1e-12,
               max_iterations: int = 25) -> PaperStep:
@@ -1369,24 +1455,25 @@ class PaperFormulation:
                              name="sample")
         q_guess = self._check_q(q_guess, "q_guess")
         self._sample = sample
-        block = self.solve_block(q_guess[None], sample, tol=tol, max_iterations=max_iterations)
+        block = self.solve_block(q_guess[None], sample, tol=tol, max_iterations=max_iterations,
+                                 jacobians=True)
         rates, p = block.rates, block.positions[0]
+        J = rates.jacobian
         pos = PositionResult(p.q, True, p.iterations, p.residual_norm, p.history,
-                             rates.jacobian[0])
+                             None if J is None else J[0])
         return PaperStep(pos, rates.velocity(0), rates.acceleration(0), rates.rocker_angles[0])
 
-    def _one(self, q: np.ndarray, t: float) -> tuple[_State, np.ndarray, list[_LU | None],
-                                                     _Inputs]:
+    def _one(self, q: np.ndarray, t: float) -> tuple[_State, _Jac, list[_LU | None], _Inputs]:
         """State, Φ_q and its factors at (q, t) as a block of one; singular raises."""
         inp = _Inputs.of(self.sample(t))
         st = self._state(q[None], inp)
-        J = self._jacobians(st)
-        lus, rcond = self._factor_block(J, np.array([True]))
+        jac = self._jac_block(st)
+        lus, rcond = self._factor_block(jac, np.array([True]))
         if not rcond[0] >= 1.0 / _COND_LIMIT:
             raise SingularJacobianError("singular reduced Jacobian", q=q,
-                                        rows=singular_rows(J[0][:, _DEP], ROW_NAMES),
-                                        time=float(t))
-        return st, J, lus, inp
+                                        rows=singular_rows(self._full(jac.vals)[0][:, _DEP],
+                                                           ROW_NAMES), time=float(t))
+        return st, jac, lus, inp
 
     def solve_velocity(self, q: np.ndarray, t: float) -> VelocityResult:
         """Φ_q·q̇ = −Φ_t with the DOF rates known (eq. 30): q̇ (102,) and ‖Φ_q q̇ + Φ_t‖∞.
@@ -1395,8 +1482,8 @@ class PaperFormulation:
             SingularJacobianError: the reduced Jacobian is singular at ``q``.
         """
         q = self._check_q(q)
-        _, J, lus, inp = self._one(q, t)
-        v, res = self._velocities(J, lus, inp)
+        _, jac, lus, inp = self._one(q, t)
+        v, res = self._velocities(jac, lus, inp)
         return VelocityResult(v[0], float(res[0]), linear_converged(float(res[0]),
                                                                     self._phi_t(inp)))
 
@@ -1407,8 +1494,8 @@ class PaperFormulation:
             SingularJacobianError: the reduced Jacobian is singular at ``q``.
         """
         q, qd = self._check_q(q), self._check_q(qd, "qd")
-        st, J, lus, inp = self._one(q, t)
-        a, res = self._accelerations(st, J, lus, qd[None], inp)
+        st, jac, lus, inp = self._one(q, t)
+        a, res = self._accelerations(st, jac, lus, qd[None], inp)
         return AccelerationResult(a[0], float(res[0]), linear_converged(
             float(res[0]), self._gamma(st, qd[None], inp)))
 
