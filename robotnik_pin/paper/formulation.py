@@ -716,17 +716,19 @@ class PaperFormulation:
         """:meth:`_path_state` of a block q (n, 102), vectorised: from the inputs where
         s(q) is the sample's s (the DOF are the inputs), from the path elsewhere."""
         s = self._path_radius * (q[:, DOF_INDICES[0]] + q[:, DOF_INDICES[1]]) / 2 - self._s0
-        e, h = inp.euler, self.cm_height
-        cf, sf = np.cos(e[:, 0]), np.sin(e[:, 0])
-        st, ct = np.sin(e[:, 1]), np.cos(e[:, 1])
-        cp, sp = np.cos(e[:, 2]), np.sin(e[:, 2])
-        G = np.stack([inp.position[:, 0] - h * (cf * st * cp + sf * sp),
-                      inp.position[:, 1] - h * (sf * st * cp - cf * sp)], axis=-1)
+        e, h, n = inp.euler, self.cm_height, q.shape[0]
+        c, sn = np.cos(e), np.sin(e)
+        cf, sf, st, ct, cp, sp = c[:, 0], sn[:, 0], sn[:, 1], c[:, 1], c[:, 2], sn[:, 2]
+        stcp = st * cp
+        G = inp.position[:, :2].copy()  # G = p₁* − h·R₁(e*)·e_z
+        G[:, 0] -= h * (cf * stcp + sf * sp)
+        G[:, 1] -= h * (sf * stcp - cf * sp)
         if np.any(np.abs(inp.position[:, 2] - h * ct * cp - self.ground_height) > 1e-9):
             raise AssertionError("sample inconsistent with G + h R e_z")  # pragma: no cover
-        T = np.stack([cf, sf], axis=-1)
-        ps = _PathState(s, G, T, np.stack([-sf, cf], axis=-1), e[:, 0].copy(),
-                        np.array(inp.curvature, float), self._dcurvature[inp.section])
+        T, N = np.empty((n, 2)), np.empty((n, 2))
+        T[:, 0], T[:, 1], N[:, 0], N[:, 1] = cf, sf, -sf, cf
+        ps = _PathState(s, G, T, N, e[:, 0].copy(), np.array(inp.curvature, float),
+                        self._dcurvature[inp.section])
         for i in np.flatnonzero(s != inp.s):
             P = self.motion.path.evaluate(float(s[i]))
             hd = float(P.heading)
@@ -783,7 +785,8 @@ class PaperFormulation:
         first = cols[..., 0, :]
         later = cols.reshape(*lead, 81)[..., _ROT_LATER]  # (..., 2, 9, 3): 2nd and 3rd rotations
         f2 = first + later[..., 0, :, :]
-        pair = _cross(np.stack([first, f2], axis=-3), later)  # both crosses at once
+        pair = _cross(np.concatenate([first[..., None, :, :], f2[..., None, :, :]], axis=-3),
+                      later)  # both crosses at once
         return f2 + later[..., 1, :, :], pair[..., 0, :, :] + pair[..., 1, :, :]
 
     def _state(self, q: np.ndarray, sm: MotionSample | _Inputs) -> _State:
@@ -914,9 +917,14 @@ class PaperFormulation:
         half_r = -0.5 * self._path_radius
         T0, T1 = half_r * ps.T[..., 0], half_r * ps.T[..., 1]
         k = half_r * np.asarray(ps.kappa)
-        path = np.stack(np.broadcast_arrays(T0, T0, T1, T1, k, k), axis=-1)
-        return np.concatenate([(NS[..., :13, :, :] * self._sk_scale).reshape(*lead, -1),
-                               M.reshape(*lead, -1), D.reshape(*lead, -1), path], axis=-1)
+        vals = np.empty((*lead, self._flat.size))
+        a = 13 * 9
+        vals[..., :a] = (NS[..., :13, :, :] * self._sk_scale).reshape(*lead, a)
+        vals[..., a:a + 36] = M.reshape(*lead, 36)
+        vals[..., a + 36:-6] = D.reshape(*lead, -1)
+        vals[..., -6], vals[..., -5], vals[..., -4] = T0, T0, T1
+        vals[..., -3], vals[..., -2], vals[..., -1] = T1, k, k
+        return vals
 
     def _quadratic(self, st: _State, qd: np.ndarray) -> np.ndarray:
         """Φ̇_q·q̇: the second time derivative of Φ at q̈ = 0 (no explicit time terms)."""
@@ -924,15 +932,17 @@ class PaperFormulation:
         lead = st.q.shape[:-1]
         om, al = self._omega_alpha(st.E, qd.reshape(*lead, NUM_POINTS, 6)[..., :9, 3:])
         OM = om[..., _V_BODY, :]
-        first = _cross(np.stack([OM, al[..., _V_BODY, :]], axis=-3),
-                       W[..., None, :, :])  # ω × w and α₀ × w
+        OA = np.empty((*lead, 2, _V_BODY.size, 3))
+        OA[..., 0, :, :], OA[..., 1, :, :] = OM, al[..., _V_BODY, :]
+        first = _cross(OA, W[..., None, :, :])  # ω × w and α₀ × w
         Wd = first[..., 0, :, :]  # first derivatives of the world vectors
         Wdd = first[..., 1, :, :] + _cross(OM, Wd)  # second, at zero angle accelerations
         Q = np.zeros((*lead, NUM_EQUATIONS))
         Q[..., _B_PT] = Wdd[..., _V_B, :]
         Q[..., _C_PT] = Wdd[..., _V_C1, :] - Wdd[..., _V_CR, :]
         # axes rows: (a·b)¨ = ä·b + 2ȧ·ḃ + a·b̈
-        S = np.stack([W, Wd, Wdd], axis=-3)
+        S = np.empty((*lead, 3, _V_BODY.size, 3))
+        S[..., 0, :, :], S[..., 1, :, :], S[..., 2, :, :] = W, Wd, Wdd
         Q[..., _AX_ROWS] = np.einsum("...kni,...kni->...n", S[..., _AX_A, :],
                                      S[..., ::-1, _AX_B, :] * _AX_WEIGHTS)
         # tyre points: Ä = B̈ − R·ü with u = w/r, w = n − (n·a)a, r = |w| = c; with ṙ = u·ẇ,
@@ -1529,7 +1539,7 @@ def simulate_paper(
 ) -> Trajectory:
     """Direct kinematics with the paper's 102-variable formulation at every time of ``times``.
 
-    The configurations are solved in blocks of up to :data:`BLOCK` (1, 1, 2, 4, 8, 8, … from the
+    The configurations are solved in blocks of up to :data:`BLOCK` (1, 1, 2, 4, 8, 16, 16, … from the
     start of the run), each with :meth:`PaperFormulation.solve_block`: Newton–Raphson on the
     reduced 100 × 100 systems (solved with points 10–17 eliminated, 52 × 52), then the velocity
     and acceleration problems with one LU per configuration at its converged q. Configuration k
@@ -1566,7 +1576,7 @@ def simulate_paper(
 
 #: Largest block of configurations :func:`simulate_paper_to` solves at once; also the largest
 #: lag of its predictor (docs/paper-formulation.md, "Speed").
-BLOCK = 8
+BLOCK = 16
 _GRID_ROWS = 256 * BLOCK  # times sampled at once by simulate_paper_to (a multiple of BLOCK)
 
 
