@@ -354,6 +354,22 @@ def test_agrees_with_pinocchio_case_d(robot):
     assert paper.residual.max() <= 1e-10
 
 
+@pytest.mark.parametrize(("name", "dt"), [("C", 0.25), ("D", 0.2)])
+def test_agrees_with_pinocchio_at_large_time_steps(robot, name, dt):
+    """At large steps the block predictor reaches back up to 16·dt: the blocks shrink where
+    Newton needs three steps or more, and the result still agrees with the Pinocchio formulation
+    (every CSV column, every configuration) to 1e-9."""
+    spec = case_motion(name, robot.params)
+    times = spec.times(dt)
+    paper = simulate_paper(robot, spec.motion, times)
+    pino = simulate(robot, spec.motion, times)
+    diff = (paper.to_csv_frame() - pino.to_csv_frame()).abs().max()
+    print(f"{name} at dt = {dt} s: max |paper − Pinocchio| = {diff.max():.2e}, iterations "
+          f"{paper.iterations[1:].mean():.2f} on average, at most {paper.iterations.max()}")
+    assert diff.max() <= AGREE_TOL
+    assert paper.iterations.max() <= 8
+
+
 def test_path_state_from_sample_matches_the_path(robot):
     """The fast path (G, heading, κ, κ′ from the motion sample) equals evaluating the path."""
     spec = case_motion("D", robot.params)

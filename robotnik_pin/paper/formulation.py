@@ -1641,6 +1641,8 @@ def simulate_paper_to(
         pf = PaperFormulation(robot, motion)
         N = times.size
         hist = _History()
+        size = 1  # the next block's size (and lag): doubled up to BLOCK while Newton takes at
+        # most one step, halved when it takes three or more
         # the motion sampled per chunk of _GRID_ROWS (row j = motion.sample(times[start + j]) to
         # the bit); the blocks, hence the results, do not depend on the recorder's chunk size
         for start in range(0, N, _GRID_ROWS):
@@ -1651,7 +1653,7 @@ def simulate_paper_to(
             while k < stop:
                 inputs: MotionGrid | MotionSample
                 if k < end:
-                    m = min(max(k, 1), BLOCK, end - k)
+                    m = min(size, max(k, 1), end - k)
                     inputs, row = grid, k - start
                     tk = grid.t[row:row + m]
                 else:  # where the grid stops: the per-time sample, for its error
@@ -1672,6 +1674,9 @@ def simulate_paper_to(
                                sample=label, history=pos.history)
                     if progress is not None:
                         progress(k + i + 1, N)
+                worst = max(p.iterations for p in block.positions)
+                if k > 0:
+                    size = max(1, m // 2) if worst >= 3 else min(BLOCK, 2 * m) if worst <= 1 else m
                 k += m
         rec.finish()
     finally:
