@@ -22,8 +22,11 @@ the Pinocchio formulation (docs/kinematics.md): both give the same 17-point tabl
 :class:`PaperFormulation` evaluates Φ, the analytic Jacobian Φ_q (100 × 102), Φ_t and
 γ = −Φ̇_q·q̇ − 2Φ_qt·q̇ − Φ_tt, and solves the position (Newton–Raphson), velocity and acceleration
 problems with the DOF columns eliminated (eqs. 29–31) and, before the LU, the 48 variables of
-points 10–17 (a 52 × 52 system; docs/paper-formulation.md, "Solving"). A time step is
-:meth:`PaperFormulation.solve`. :func:`simulate_paper` returns the same
+points 10–17 (a 52 × 52 system; docs/paper-formulation.md, "Solving"). Its kinematic functions
+take a leading axis: :meth:`PaperFormulation.solve_block` solves a block of independent
+configurations at once, :meth:`PaperFormulation.solve` one time step; :func:`simulate_paper`
+solves the run in blocks of up to :data:`BLOCK` (docs/paper-formulation.md, "Blocks") and
+returns the same
 :class:`~robotnik_pin.core.trajectory.Trajectory` as :func:`~robotnik_pin.core.trajectory.simulate`, with
 ``q``, ``v``, ``a`` holding the (N, 102) vectors. The rank and conditioning of this system and of
 the system as printed in the paper are analysed in :mod:`robotnik_pin.paper.analysis`.
