@@ -1232,6 +1232,8 @@ class PaperFormulation:
             Q[rows] -= self._reduced_solve(jac, lus, phi[g[s]], None)
             active = rows
         results = [r for r in out if r is not None]
+        if len(results) != n:
+            raise AssertionError("a configuration left without a result")  # pragma: no cover
         if not all(r.converged for r in results):
             return results, None
         parts = [(idx[c], state.take(np.flatnonzero(c)) if not c.all() else state)
