@@ -23,6 +23,7 @@ from robotnik_pin.motion.paths import Line
 from robotnik_pin.paper.cases import case_motion
 from robotnik_pin.paper.formulation import PaperFormulation
 from robotnik_pin.robot.model import robot_from_parameters
+from robotnik_pin.util.rotations import matrix_from_angles
 
 EPS = np.finfo(float).eps
 
@@ -65,6 +66,31 @@ def test_singular_jacobian_is_reported_with_rows(robot):
     assert isinstance(err.value, RobotnikError)
 
 
+def _rodrigues_scan(pf: PaperFormulation, t: float, samples: int = 721) -> list[int]:
+    """Independent truth for the diagnosis: each rocker turned over its range by Rodrigues'
+    formula about its own axis in the paper formulation's geometry (points C, B and the axes read
+    from the model at rest), the lowest tyre point's height computed in closed form."""
+    sm = pf.sample(t)
+    R1 = matrix_from_angles(sm.euler, "zyx")
+    n = pf.normal
+    out = []
+    for k in range(4):
+        C = sm.position + R1 @ pf._cC1[k]
+        lo_k, hi_k = pf.rocker_limits[k]
+        beta = np.linspace(lo_k, hi_k, samples)
+        kr = pf._kCr[k]
+        K = np.array([[0.0, -kr[2], kr[1]], [kr[2], 0.0, -kr[0]], [-kr[1], kr[0], 0.0]])
+        rot = (np.eye(3) + np.sin(beta)[:, None, None] * K
+               + (1 - np.cos(beta))[:, None, None] * (K @ K))
+        Rr = R1 @ pf._R1r0[k] @ rot
+        B = C + Rr @ (pf._bBr[k] - pf._cCr[k])
+        a = (Rr @ pf._Rrw0[k]) @ pf._kBw[k]
+        gap = B @ n - pf.ground_height - pf.radius * np.sqrt(1 - (a @ n) ** 2)
+        if gap.min() > 0 or gap.max() < 0:
+            out.append(6 + k)
+    return out
+
+
 def test_wheel_that_cannot_reach_the_ground(robot):
     """A huge roll gain leans the chassis so far that the inner rockers cannot reach.
 
@@ -79,7 +105,8 @@ def test_wheel_that_cannot_reach_the_ground(robot):
     named = re.match(r"t = 0 s: wheel\(s\) ([\d, ]+) cannot", str(err.value))
     assert named, str(err.value)
     wheels = [int(w) for w in named.group(1).split(", ")]
-    assert wheels == PaperFormulation(r, spec.motion).unreachable_wheels(0.0) and wheels
+    assert wheels == _rodrigues_scan(PaperFormulation(r, spec.motion), 0.0) and wheels
+    assert list(PaperFormulation(r, spec.motion).unreachable_wheels(0.0)) == wheels
     contact = {6: "contact_10", 7: "contact_11", 8: "contact_12", 9: "contact_13"}
     assert [contact[w] for w in wheels] == err.value.rows[:len(wheels)]
     assert "round-off" not in str(err.value)

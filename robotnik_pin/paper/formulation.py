@@ -42,6 +42,7 @@ from typing import Any, NoReturn
 import numpy as np
 from scipy.linalg import lapack
 
+from robotnik_pin.core.formulation import ground_message, ground_reach
 from robotnik_pin.core.points import COORDINATES, NUM_POINTS
 from robotnik_pin.core.solvers import (
     ROUNDOFF,
@@ -1257,32 +1258,11 @@ class PaperFormulation:
                        f"singular reduced Jacobian (condition number ≈ {cond:.3e})",
                        singular_rows(J[:, _DEP], ROW_NAMES), singular=True)
 
-    def unreachable_wheels(self, t: float, samples: int = 721) -> list[int]:
-        """Wheels (6..9) whose tyre cannot touch the ground at ``t`` within the rocker range.
-
-        With the chassis at the mode's pose (rows (c) and (e) fix it), the lowest point of each
-        tyre is scanned over the rocker's joint range; a wheel is unreachable when its height
-        above the ground keeps one sign over the whole range.
-        """
-        sm = self.sample(t)
-        R1 = matrix_from_angles(sm.euler, "zyx")
-        n = self.normal
-        out = []
-        for k in range(4):
-            C = sm.position + R1 @ self._cC1[k]
-            lo_k, hi_k = self.rocker_limits[k]
-            beta = np.linspace(lo_k, hi_k, samples)
-            kr = self._kCr[k]
-            K = _skew(kr)
-            rot = (np.eye(3) + np.sin(beta)[:, None, None] * K
-                   + (1 - np.cos(beta))[:, None, None] * (K @ K))  # Rodrigues, about the axis
-            Rr = R1 @ self._R1r0[k] @ rot
-            B = C + Rr @ (self._bBr[k] - self._cCr[k])
-            a = (Rr @ self._Rrw0[k]) @ self._kBw[k]
-            gap = B @ n - self.ground_height - self.radius * np.sqrt(1 - (a @ n) ** 2)
-            if gap.min() > 0 or gap.max() < 0:
-                out.append(6 + k)
-        return out
+    def unreachable_wheels(self, t: float, samples: int = 721) -> dict[int, tuple[float, float]]:
+        """Wheels (6..9) whose tyre cannot touch the ground at ``t`` within the rocker range, with
+        their gap range (m): the one diagnosis of every formulation,
+        :func:`~robotnik_pin.core.formulation.ground_reach`, at the mode's chassis pose."""
+        return ground_reach(self.robot, self.motion.terrain, self.sample(t), samples)
 
     def _raise(self, res: _Newton, t: float) -> NoReturn:
         """Raise the project's error for a failed Newton solve (never returns).
@@ -1296,12 +1276,10 @@ class PaperFormulation:
         err: type[ConvergenceError | SingularJacobianError | GroundReachError]
         err = SingularJacobianError if res.singular else ConvergenceError
         message, rows = res.message, list(res.rows)
-        wheels = [] if res.roundoff else self.unreachable_wheels(t)
+        wheels = {} if res.roundoff else self.unreachable_wheels(t)
         if wheels:
             err = GroundReachError
-            message = (f"wheel(s) {', '.join(map(str, wheels))} cannot reach the ground: with the "
-                       f"chassis at the mode's pose its tyre stays off the ground over the whole "
-                       f"range of its rocker ({message})")
+            message = f"{ground_message(wheels)} ({message})"
             contact = [r for w in wheels for r in (f"ground_{w + 8}_z", f"ground_{w + 8}_height")]
             rows = contact + [r for r in rows if r not in contact]
         raise err(message, q=res.q, rows=rows, history=res.history, time=t)
