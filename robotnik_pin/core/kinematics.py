@@ -18,7 +18,6 @@ import numpy as np
 import pinocchio as pin
 
 from robotnik_pin.robot.model import RobotModel
-from robotnik_pin.util.rotations import cross
 
 __all__ = ["Kinematics"]
 
@@ -41,6 +40,9 @@ class Kinematics:
         JB: Their translational Jacobians (4, 3, nv), LOCAL_WORLD_ALIGNED.
         Jw_ang: Wheel angular Jacobians (4, 3, nv), world.
         J1: Chassis frame Jacobian (6, nv), LOCAL_WORLD_ALIGNED (linear; angular = world ω).
+        H: Homogeneous placements (5, 4, 4) of :attr:`frames` (chassis, wheels 6..9), world; p1,
+            R1, axis, B and Rw are views of it.
+        J: Their frame Jacobians (5, 6, nv), LOCAL_WORLD_ALIGNED; J1, JB and Jw_ang are views.
 
     Attributes (after :meth:`update_velocity`):
         v: Velocity (14,).
@@ -50,6 +52,11 @@ class Kinematics:
         p1dd0, alpha1_0: Chassis drift linear / angular acceleration at zero joint acceleration.
         Bdd0: Axle point drift accelerations (4, 3).
         omega_w, alpha_w0: Wheel world angular velocities and drift angular accelerations (4, 3).
+        V: Frame velocities J·v (5, 6) of :attr:`frames`, (linear, angular), world.
+        A0: Their classical drift accelerations (5, 6) at zero joint acceleration.
+
+    Every :meth:`update` and :meth:`update_velocity` writes fresh arrays, so an array taken from
+    one configuration keeps its values after the next update.
     """
 
     def __init__(self, robot: RobotModel) -> None:
@@ -58,47 +65,73 @@ class Kinematics:
         self.data = robot.data
         self.wheel_frames = tuple(c.wheel_frame for c in robot.corners)
         self.chassis_frame = robot.chassis_frame
+        #: Frames of the stacked arrays: the chassis (point 1), then the wheels 6..9 (points 6–9).
+        self.frames = (self.chassis_frame, *self.wheel_frames)
         self._zero_v = np.zeros(robot.nv)
         #: Changed by every :meth:`update` (increasing, never reused), so that constraints can cache
         #: per configuration.
         self.version = 0
 
     def update(self, q: np.ndarray) -> Kinematics:
-        """Compute placements and Jacobians at ``q``."""
+        """Compute placements and Jacobians at ``q``.
+
+        One ``computeJointJacobians`` + ``updateFramePlacements``, then one placement and one
+        Jacobian getter per frame of :attr:`frames`, written into fresh stacked arrays
+        (:attr:`H`, :attr:`J`); the named attributes are views of them.
+        """
         m, d = self.model, self.data
         self.version = next(_VERSIONS)
         pin.computeJointJacobians(m, d, q)
         pin.updateFramePlacements(m, d)
         self.q = np.array(q, dtype=float)
-        M1 = d.oMf[self.chassis_frame]
-        self.p1 = M1.translation.copy()
-        self.R1 = M1.rotation.copy()
-        self.axis = self.R1[:, 1].copy()
-        self.B = np.array([d.oMf[f].translation for f in self.wheel_frames])
-        self.Rw = np.array([d.oMf[f].rotation for f in self.wheel_frames])
-        Jw = np.array([pin.getFrameJacobian(m, d, f, _LWA) for f in self.wheel_frames])
-        self.JB = Jw[:, :3]
-        self.Jw_ang = Jw[:, 3:]
-        self.J1 = pin.getFrameJacobian(m, d, self.chassis_frame, _LWA)
+        oMf = d.oMf
+        H = np.empty((5, 4, 4))
+        J = np.empty((5, 6, m.nv))
+        for i, f in enumerate(self.frames):
+            H[i] = oMf[f].homogeneous
+            J[i] = pin.getFrameJacobian(m, d, f, _LWA)
+        self.H, self.J = H, J
+        self.p1 = H[0, :3, 3]
+        self.R1 = H[0, :3, :3]
+        self.axis = H[0, :3, 1]
+        self.B = H[1:, :3, 3]
+        self.Rw = H[1:, :3, :3]
+        self.J1 = J[0]
+        self.JB = J[1:, :3]
+        self.Jw_ang = J[1:, 3:]
         return self
 
     def update_velocity(self, v: np.ndarray) -> Kinematics:
-        """Velocities and drift accelerations at (q, v); call :meth:`update` first."""
+        """Velocities and drift accelerations at (q, v); call :meth:`update` first.
+
+        One ``forwardKinematics(q, v, 0)`` and one classical-acceleration getter per frame; the
+        velocities are J·v of the Jacobians :meth:`update` holds.
+        """
         m, d = self.model, self.data
         self.v = np.array(v, dtype=float)
         pin.forwardKinematics(m, d, self.q, self.v, self._zero_v)
-        self.omega1 = self.J1[3:] @ self.v
-        self.p1d = self.J1[:3] @ self.v
-        self.Bd = np.einsum("kij,j->ki", self.JB, self.v)
-        acc = pin.getFrameClassicalAcceleration(m, d, self.chassis_frame, _LWA)
-        self.p1dd0 = acc.linear.copy()
-        self.alpha1_0 = acc.angular.copy()
-        accs = [pin.getFrameClassicalAcceleration(m, d, f, _LWA) for f in self.wheel_frames]
-        self.Bdd0 = np.array([acc.linear for acc in accs])
-        self.alpha_w0 = np.array([acc.angular for acc in accs])
-        self.omega_w = np.einsum("kij,j->ki", self.Jw_ang, self.v)
-        self._axis_rate = cross(self.omega1, self.axis)
-        self._axis_drift = cross(self.alpha1_0, self.axis) + cross(self.omega1, self._axis_rate)
+        A0 = np.empty((5, 6))
+        for i, f in enumerate(self.frames):
+            A0[i] = pin.getFrameClassicalAcceleration(m, d, f, _LWA).vector
+        V = self.J @ self.v
+        self.V, self.A0 = V, A0
+        self.p1d = V[0, :3]
+        self.omega1 = V[0, 3:]
+        self.Bd = V[1:, :3]
+        self.omega_w = V[1:, 3:]
+        self.p1dd0 = A0[0, :3]
+        self.alpha1_0 = A0[0, 3:]
+        self.Bdd0 = A0[1:, :3]
+        self.alpha_w0 = A0[1:, 3:]
+        # ȧ = ω₁ × a and ä₀ = α₀ × a + ω₁ × ȧ on Python floats (DESIGN §9: no numpy on 3-vectors)
+        w0, w1, w2 = V[0, 3:].tolist()
+        x0, x1, x2 = A0[0, 3:].tolist()
+        a0, a1, a2 = self.axis.tolist()
+        d0, d1, d2 = w1 * a2 - w2 * a1, w2 * a0 - w0 * a2, w0 * a1 - w1 * a0
+        self._axis_rate = np.array([d0, d1, d2])
+        self._axis_drift = np.array([x1 * a2 - x2 * a1 + (w1 * d2 - w2 * d1),
+                                     x2 * a0 - x0 * a2 + (w2 * d0 - w0 * d2),
+                                     x0 * a1 - x1 * a0 + (w0 * d1 - w1 * d0)])
         return self
 
     @property
