@@ -24,6 +24,8 @@ The groups mirror the paper (docs/kinematics.md derives every row):
 
 from __future__ import annotations
 
+import itertools
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from typing import cast
@@ -33,14 +35,8 @@ import numpy as np
 from robotnik_pin.core.kinematics import Kinematics
 from robotnik_pin.motion.modes import MotionSample
 from robotnik_pin.robot.model import RobotModel
-from robotnik_pin.terrain.planes import DiscContact, Terrain
-from robotnik_pin.util.rotations import (
-    angle_rates,
-    angles_from_matrix,
-    cross,
-    rate_matrix_inverse,
-    wrap_to_pi,
-)
+from robotnik_pin.terrain.planes import DiscContact, PlaneTerrain, Terrain
+from robotnik_pin.util.rotations import cross
 
 __all__ = [
     "ChassisConstraint",
@@ -51,6 +47,8 @@ __all__ = [
     "RollingConstraint",
     "standard_constraints",
 ]
+
+_TWO_PI = 2.0 * math.pi
 
 
 class Constraint(ABC):
@@ -88,11 +86,99 @@ class Constraint(ABC):
         """
         return np.zeros(self.size)
 
+    # In-place forms, used by :class:`ConstraintSet` to write its preallocated buffers. The
+    # defaults copy the array methods; the standard groups compute in place (and their array
+    # methods are these on a fresh buffer), so a new group only needs the five methods above.
 
-class ContactConstraint(Constraint):
+    def calc_residual(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """Write Φ into ``out`` (size,)."""
+        out[:] = self.residual(k, s)
+
+    def calc_scale(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """Write the row scales into ``out`` (size,)."""
+        out[:] = self.scale(k, s)
+
+    def calc_jacobian(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """Write Φ_q into ``out`` (size, nv)."""
+        out[:] = self.jacobian(k, s)
+
+    def calc_phi_t(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """Write ∂Φ/∂t into ``out`` (size,)."""
+        out[:] = self.phi_t(k, s)
+
+    def calc_gamma(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """Write γ into ``out`` (size,)."""
+        out[:] = self.gamma(k, s)
+
+
+class _InPlaceConstraint(Constraint):
+    """A group computed in place: its array methods fill a fresh buffer with the calc_* form."""
+
+    def residual(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """Φ(q, t), (size,)."""
+        out = np.empty(self.size)
+        self.calc_residual(k, s, out)
+        return out
+
+    def scale(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """Row scales (size,), see :meth:`Constraint.scale`."""
+        out = np.empty(self.size)
+        self.calc_scale(k, s, out)
+        return out
+
+    def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """Φ_q (size, nv)."""
+        out = np.empty((self.size, k.model.nv))
+        self.calc_jacobian(k, s, out)
+        return out
+
+    def phi_t(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """∂Φ/∂t (size,)."""
+        out = np.empty(self.size)
+        self.calc_phi_t(k, s, out)
+        return out
+
+    def gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """γ (size,); needs :meth:`Kinematics.update_velocity`."""
+        out = np.empty(self.size)
+        self.calc_gamma(k, s, out)
+        return out
+
+    @abstractmethod
+    def calc_residual(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """Write Φ into ``out``."""
+
+    @abstractmethod
+    def calc_scale(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """Write the row scales into ``out``."""
+
+    @abstractmethod
+    def calc_jacobian(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """Write Φ_q into ``out``."""
+
+    @abstractmethod
+    def calc_phi_t(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """Write ∂Φ/∂t into ``out``."""
+
+    @abstractmethod
+    def calc_gamma(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """Write γ into ``out``."""
+
+
+def _wrap(x: float) -> float:
+    """:func:`wrap_to_pi` of one Python float."""
+    return -((-x + math.pi) % _TWO_PI - math.pi)
+
+
+class ContactConstraint(_InPlaceConstraint):
     """Tyre–ground contact: Φ_i = gap(B_i, a) for the four wheels (rows 'contact_10'…'contact_13').
 
     Φ̇ = g_B·Ḃ + g_a·ȧ with ȧ = ω₁ × a, so the Jacobian row is g_Bᵀ·J_B + (a × g_a)ᵀ·J_ω.
+
+    On a :class:`PlaneTerrain` (n·x = d) the four tyres share the axis a, so s = n·a,
+    c = √(1 − s²), g_B = n, g_a = (R·s/c)·n and ∂²gap/∂a² = (R/c³)·n·nᵀ are one set of numbers
+    (the formulas of :mod:`robotnik_pin.terrain.planes`), computed on Python floats once per
+    configuration; any other terrain goes through :meth:`Terrain.disc_contact`.
     """
 
     name = "contact"
@@ -103,6 +189,15 @@ class ContactConstraint(Constraint):
         self.row_names = tuple(f"contact_{c.corner.contact}" for c in robot.corners)
         self._cache_key: tuple[int, int] | None = None
         self._cache: DiscContact | None = None
+        self._plane = isinstance(terrain, PlaneTerrain)
+        if self._plane:
+            plane = cast(PlaneTerrain, terrain)
+            self._n = plane.n.copy()
+            self._abs_n = np.abs(self._n)
+            self._nf = tuple(self._n.tolist())
+            self._d = float(plane.d)
+        self._plane_key: tuple[int, int] | None = None
+        self._sc = (0.0, 1.0)
 
     def _geometry(self, k: Kinematics) -> DiscContact:
         key = (id(k), k.version)
@@ -112,38 +207,76 @@ class ContactConstraint(Constraint):
             self._cache_key = key
         return cast(DiscContact, self._cache)
 
-    def residual(self, k: Kinematics, s: MotionSample) -> np.ndarray:
-        """Signed gaps of the four tyres (m)."""
-        return self._geometry(k).gap
+    def _plane_sc(self, k: Kinematics) -> tuple[float, float]:
+        """(s, c) = (n·a, √(1 − s²)) on the plane, once per :meth:`Kinematics.update`."""
+        key = (id(k), k.version)
+        if self._plane_key != key:
+            n0, n1, n2 = self._nf
+            a0, a1, a2 = k.axis.tolist()
+            sa = a0 * n0 + a1 * n1 + a2 * n2
+            self._sc = (sa, math.sqrt(1.0 - sa * sa))
+            self._plane_key = key
+        return self._sc
 
-    def scale(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+    def calc_residual(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """Signed gaps of the four tyres (m)."""
+        if self._plane:
+            c = self._plane_sc(k)[1]
+            np.subtract(k.B @ self._n, self._d + self.radius * c, out=out)
+        else:
+            out[:] = self._geometry(k).gap
+
+    def calc_scale(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """|B|·|n| + |n·B − gap| (m): the terms of n·B and the offset it is compared with.
 
         On a plane n·x = d that is Σ|B_j n_j| + |d + R·c|: on flat ground about the tyre radius,
         on a slope it grows with the distance travelled.
         """
+        if self._plane:
+            c = self._plane_sc(k)[1]
+            np.add(np.abs(k.B) @ self._abs_n, abs(self._d + self.radius * c), out=out)
+            return
         g = self._geometry(k)
         nb = np.einsum("ki,ki->k", k.B, g.normal)
-        return np.einsum("ki,ki->k", np.abs(k.B), np.abs(g.normal)) + np.abs(nb - g.gap)
+        out[:] = np.einsum("ki,ki->k", np.abs(k.B), np.abs(g.normal)) + np.abs(nb - g.gap)
 
-    def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+    def calc_jacobian(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """Rows g_Bᵀ·J_B + (a × g_a)ᵀ·J_ω."""
-        g = self._geometry(k)
         Jw = k.J1[3:]
-        return (np.einsum("ki,kij->kj", g.g_B, k.JB)
-                + cross(k.axis[None, :], g.g_a) @ Jw)
+        if not self._plane:
+            g = self._geometry(k)
+            out[:] = (np.einsum("ki,kij->kj", g.g_B, k.JB)
+                      + cross(k.axis[None, :], g.g_a) @ Jw)
+            return
+        sa, c = self._plane_sc(k)
+        f = self.radius * sa / c
+        n0, n1, n2 = self._nf
+        a0, a1, a2 = k.axis.tolist()
+        w = np.array([f * (a1 * n2 - a2 * n1), f * (a2 * n0 - a0 * n2), f * (a0 * n1 - a1 * n0)])
+        np.matmul(self._n, k.JB, out=out)
+        out += w @ Jw
 
-    def phi_t(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+    def calc_phi_t(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """Zero: the terrain does not move."""
-        return np.zeros(self.size)
+        out[:] = 0.0
 
-    def gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+    def calc_gamma(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """−(g_B·B̈₀ + g_a·ä₀ + quadratic velocity terms)."""
-        g = self._geometry(k)
-        ad = np.broadcast_to(k.axis_rate, k.B.shape)
-        add0 = k.axis_drift_acceleration
-        return -(np.einsum("ki,ki->k", g.g_B, k.Bdd0) + g.g_a @ add0
-                 + g.second_order(k.Bd, ad))
+        if not self._plane:
+            g = self._geometry(k)
+            ad = np.broadcast_to(k.axis_rate, k.B.shape)
+            add0 = k.axis_drift_acceleration
+            out[:] = -(np.einsum("ki,ki->k", g.g_B, k.Bdd0) + g.g_a @ add0
+                       + g.second_order(k.Bd, ad))
+            return
+        sa, c = self._plane_sc(k)
+        n0, n1, n2 = self._nf
+        d0, d1, d2 = k.axis_rate_floats
+        e0, e1, e2 = k.axis_drift_floats
+        nad = n0 * d0 + n1 * d1 + n2 * d2  # n·ȧ
+        common = (self.radius * sa / c) * (n0 * e0 + n1 * e1 + n2 * e2) \
+            + (self.radius / c**3) * nad * nad
+        np.subtract(-common, k.Bdd0 @ self._n, out=out)
 
 
 def _spin_selector(robot: RobotModel, wheel: int) -> np.ndarray:
@@ -155,7 +288,7 @@ def _spin_selector(robot: RobotModel, wheel: int) -> np.ndarray:
     return row
 
 
-class _LinearConstraint(Constraint):
+class _LinearConstraint(_InPlaceConstraint):
     """Rows Φ = C·(q_joints) + f(t) with a constant selector C on joint coordinates."""
 
     def __init__(self, robot: RobotModel, rows: np.ndarray, row_names: Sequence[str]) -> None:
@@ -164,14 +297,15 @@ class _LinearConstraint(Constraint):
         # Joint coordinates of q sit at idx_q = idx_v + 1 (after the 7-entry free-flyer).
         self._qsel = np.zeros((rows.shape[0], robot.nq))
         self._qsel[:, 7:] = rows[:, 6:]
+        self._abs_qsel = np.abs(self._qsel)
 
-    def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+    def calc_jacobian(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """The constant selector."""
-        return self.C
+        out[:] = self.C
 
-    def scale(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+    def calc_scale(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """|C|·|q_joints| (rad): the joint angles the row adds up, e.g. the wheel spins."""
-        return np.abs(self._qsel) @ np.abs(k.q)
+        np.matmul(self._abs_qsel, np.abs(k.q), out=out)
 
 
 class RollingConstraint(_LinearConstraint):
@@ -189,25 +323,26 @@ class RollingConstraint(_LinearConstraint):
                          _spin_selector(robot, 9) - _spin_selector(robot, 8)])
         super().__init__(robot, rows, ("rolling_7", "rolling_9"))
 
-    def residual(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+    def calc_residual(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """ρ7 − ρ6, ρ9 − ρ8 (rad)."""
-        return self._qsel @ k.q
+        np.matmul(self._qsel, k.q, out=out)
 
-    def phi_t(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+    def calc_phi_t(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """Zero."""
-        return np.zeros(2)
+        out[:] = 0.0
 
-    def gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+    def calc_gamma(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """Zero (linear rows)."""
-        return np.zeros(2)
+        out[:] = 0.0
 
 
-class DriverConstraint(Constraint):
+class DriverConstraint(_InPlaceConstraint):
     """The two DOF: the rear wheels' spin angles θ6(t), θ8(t) (rows 'driver_6', 'driver_8').
 
     θ_w is the wheel's θ in R_w = RotZ(φ)·RotX(ψ)·RotY(θ) (the table's angles of points 6, 8): the
     paper's DOF variables. With e_w = (φ, θ, ψ) of the wheel, ė_w = E(e_w)⁻¹·ω_w, so the Jacobian row
-    is the θ row of E⁻¹·J_ω,w and γ = θ̈_w(t) − [E⁻¹(α_w,0 − Ė·ė_w)]_θ.
+    is the θ row of E⁻¹·J_ω,w and γ = θ̈_w(t) − [E⁻¹(α_w,0 − Ė·ė_w)]_θ. Computed on Python floats
+    (the closed forms of :mod:`robotnik_pin.util.rotations`), once per configuration.
     """
 
     name = "driver"
@@ -217,52 +352,69 @@ class DriverConstraint(Constraint):
     def __init__(self, robot: RobotModel) -> None:
         del robot
         self._cache_key: tuple[int, int] | None = None
-        self._cache = (np.zeros((2, 3)), np.zeros((2, 3, 3)))
+        self._cache: list[tuple[float, ...]] = []
 
-    def _angles_and_inverse(self, k: Kinematics) -> tuple[np.ndarray, np.ndarray]:
-        """Z-X-Y angles e_w of wheels 6 and 8 and E(e_w)⁻¹, once per :meth:`Kinematics.update`."""
+    def _angles_and_inverse(self, k: Kinematics) -> list[tuple[float, ...]]:
+        """Per wheel 6, 8: (φ, θ, ψ, cos φ, sin φ, cos ψ, sin ψ) of its Z-X-Y angles."""
         key = (id(k), k.version)
-        if self._cache_key != key:  # wheel by wheel: the scalar (math) branches are faster
-            e = np.array([angles_from_matrix(k.Rw[w], "zxy") for w in self._WHEELS])
-            self._cache = (e, np.array([rate_matrix_inverse(row, "zxy") for row in e]))
+        if self._cache_key != key:
+            out = []
+            for R in k.Rw[::2].tolist():  # wheels 6 and 8
+                phi = math.atan2(-R[0][1], R[1][1])
+                theta = math.atan2(-R[2][0], R[2][2])
+                psi = math.atan2(R[2][1], math.hypot(R[2][0], R[2][2]))
+                out.append((phi, theta, psi, math.cos(phi), math.sin(phi), math.cos(psi),
+                            math.sin(psi)))
+            self._cache = out
             self._cache_key = key
         return self._cache
 
-    def _angles(self, k: Kinematics) -> np.ndarray:
-        return self._angles_and_inverse(k)[0]
-
-    def residual(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+    def calc_residual(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """θ_w(q) − θ_w(t), wrapped to (−π, π] (rad)."""
-        return wrap_to_pi(self._angles(k)[:, 1] - s.wheel_angles)
+        e6, e8 = self._angles_and_inverse(k)
+        t6, t8 = s.wheel_angles.tolist()
+        out[0] = _wrap(e6[1] - t6)
+        out[1] = _wrap(e8[1] - t8)
 
-    def scale(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+    def calc_scale(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """π + |θ_w(t)| (rad): the principal angle θ_w(q) (at most π) and the unbounded target it
         is wrapped against (one ulp of θ = 1065 rad is 2.3e-13 rad)."""
-        return np.pi + np.abs(s.wheel_angles)
+        np.add(np.pi, np.abs(s.wheel_angles), out=out)
 
-    def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
-        """θ rows of E⁻¹·J_ω for wheels 6 and 8."""
-        Einv = self._angles_and_inverse(k)[1]
-        return np.einsum("kj,kjn->kn", Einv[:, 1], k.Jw_ang[list(self._WHEELS)])
+    def calc_jacobian(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """θ rows of E⁻¹·J_ω for wheels 6 and 8: (−sφ/cψ, cφ/cψ, 0)·J_ω."""
+        coef = np.array([[[-e[4] / e[5], e[3] / e[5], 0.0]] for e in self._angles_and_inverse(k)])
+        np.matmul(coef, k.Jw_ang[::2], out=out[:, None, :])
 
-    def phi_t(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+    def calc_phi_t(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """−θ̇_w(t)."""
-        return -s.wheel_rates
+        np.negative(s.wheel_rates, out=out)
 
-    def gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+    def calc_gamma(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """θ̈_w(t) − [E⁻¹(α_w,0 − Ė·ė_w)]_θ."""
-        e, Einv = self._angles_and_inverse(k)
-        edd0 = [cast(np.ndarray, angle_rates(e[i], k.omega_w[w], k.alpha_w0[w], "zxy",
-                                             inverse=Einv[i])[1])[1]
-                for i, w in enumerate(self._WHEELS)]
-        return s.wheel_accelerations - np.array(edd0)
+        omegas = k.omega_w[::2].tolist()
+        alphas = k.alpha_w0[::2].tolist()
+        acc = s.wheel_accelerations.tolist()
+        for i, e in enumerate(self._angles_and_inverse(k)):
+            _, _, _, cf, sf, cp, sp = e
+            w0, w1, w2 = omegas[i]
+            x0, x1, _ = alphas[i]
+            # ė = E⁻¹ω (Z-X-Y), then the first two entries of Ė·ė
+            f1 = (sf * sp / cp) * w0 + (-cf * sp / cp) * w1 + w2
+            t1 = (-sf / cp) * w0 + (cf / cp) * w1
+            p1 = cf * w0 + sf * w1
+            r0 = t1 * (-cf * cp * f1 + sf * sp * p1) - p1 * sf * f1
+            r1 = t1 * (-sf * cp * f1 - cf * sp * p1) + p1 * cf * f1
+            out[i] = acc[i] - ((-sf / cp) * (x0 - r0) + (cf / cp) * (x1 - r1))
 
 
-class ChassisConstraint(Constraint):
+class ChassisConstraint(_InPlaceConstraint):
     """The driving mode's chassis equations: p₁ − p*(t) and (φ₁, θ₁, ψ₁) − e*(t) (Z-Y-X).
 
     Rows 'chassis_x', 'chassis_y', 'chassis_z', 'chassis_phi', 'chassis_theta', 'chassis_psi'.
     Angle rows: ė₁ = E(e₁)⁻¹·ω₁, so their Jacobian is E⁻¹·J_ω and γ = ë* − E⁻¹·(α₀ − Ė·ė₁).
+    Computed on Python floats (the closed forms of :mod:`robotnik_pin.util.rotations`), once per
+    configuration.
     """
 
     name = "chassis"
@@ -272,48 +424,78 @@ class ChassisConstraint(Constraint):
     def __init__(self, robot: RobotModel) -> None:
         del robot
         self._cache_key: tuple[int, int] | None = None
-        self._cache = (np.zeros(3), np.eye(3))
+        self._cache: tuple[tuple[float, float, float], np.ndarray] = ((0.0, 0.0, 0.0), np.eye(3))
 
-    def _angles_and_inverse(self, k: Kinematics) -> tuple[np.ndarray, np.ndarray]:
+    def _angles_and_inverse(self, k: Kinematics) -> tuple[tuple[float, float, float], np.ndarray]:
         """Z-Y-X angles e₁ of the chassis and E(e₁)⁻¹, once per :meth:`Kinematics.update`."""
         key = (id(k), k.version)
         if self._cache_key != key:
-            e1 = angles_from_matrix(k.R1, "zyx")
-            self._cache = (e1, rate_matrix_inverse(e1, "zyx"))
+            R = k.R1.tolist()
+            phi = math.atan2(R[1][0], R[0][0])
+            theta = math.atan2(-R[2][0], math.hypot(R[2][1], R[2][2]))
+            psi = math.atan2(R[2][1], R[2][2])
+            cf, sf = math.cos(phi), math.sin(phi)
+            ct, st = math.cos(theta), math.sin(theta)
+            Einv = np.array([[cf * st / ct, sf * st / ct, 1.0], [-sf, cf, 0.0],
+                             [cf / ct, sf / ct, 0.0]])
+            self._cache = ((phi, theta, psi), Einv)
             self._cache_key = key
         return self._cache
 
-    def _angles(self, k: Kinematics) -> np.ndarray:
-        return self._angles_and_inverse(k)[0]
-
-    def residual(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+    def calc_residual(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """Position (m) and wrapped angle (rad) errors."""
-        e1 = self._angles(k)
-        return np.concatenate([k.p1 - s.position, wrap_to_pi(e1 - s.euler)])
+        e1 = self._angles_and_inverse(k)[0]
+        np.subtract(k.p1, s.position, out=out[:3])
+        f, t, p = s.euler.tolist()
+        out[3] = _wrap(e1[0] - f)
+        out[4] = _wrap(e1[1] - t)
+        out[5] = _wrap(e1[2] - p)
 
-    def scale(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+    def calc_scale(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """|p₁| + |p*| (m) and π + |e*| (rad; the principal e₁ is at most π), per row: the chassis
         far from the origin, and the yaw target that grows by 2π per lap of a circle."""
-        return np.concatenate([np.abs(k.p1) + np.abs(s.position), np.pi + np.abs(s.euler)])
+        np.add(np.abs(k.p1), np.abs(s.position), out=out[:3])
+        np.add(np.pi, np.abs(s.euler), out=out[3:])
 
-    def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+    def calc_jacobian(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """[J_lin; E⁻¹·J_ω]."""
         Einv = self._angles_and_inverse(k)[1]
-        return np.vstack([k.J1[:3], Einv @ k.J1[3:]])
+        out[:3] = k.J1[:3]
+        np.matmul(Einv, k.J1[3:], out=out[3:])
 
-    def phi_t(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+    def calc_phi_t(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """−(ṗ*, ė*)."""
-        return -np.concatenate([s.velocity, s.euler_rate])
+        np.negative(s.velocity, out=out[:3])
+        np.negative(s.euler_rate, out=out[3:])
 
-    def gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+    def calc_gamma(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """(p̈* − p̈₀, ë* − E⁻¹(α₀ − Ė·ė₁))."""
         e1, Einv = self._angles_and_inverse(k)
-        _, ang = angle_rates(e1, k.omega1, k.alpha1_0, "zyx", inverse=Einv)
-        return np.concatenate([s.acceleration - k.p1dd0, s.euler_acceleration - ang])
+        (a00, a01, _), (a10, a11, _), (a20, a21, _) = Einv.tolist()
+        w0, w1, w2 = k.omega1.tolist()
+        x0, x1, x2 = k.alpha1_0.tolist()
+        f1 = a00 * w0 + a01 * w1 + w2  # ė₁ = E⁻¹ω₁ (Z-Y-X)
+        t1 = a10 * w0 + a11 * w1
+        p1 = a20 * w0 + a21 * w1
+        cf, sf = math.cos(e1[0]), math.sin(e1[0])
+        ct, st = math.cos(e1[1]), math.sin(e1[1])
+        y0 = x0 - (-t1 * cf * f1 + p1 * (-sf * ct * f1 - cf * st * t1))  # α₀ − Ė·ė₁
+        y1 = x1 - (-t1 * sf * f1 + p1 * (cf * ct * f1 - sf * st * t1))
+        y2 = x2 - (-p1 * ct * t1)
+        np.subtract(s.acceleration, k.p1dd0, out=out[:3])
+        f, t, p = s.euler_acceleration.tolist()
+        out[3] = f - (a00 * y0 + a01 * y1 + y2)
+        out[4] = t - (a10 * y0 + a11 * y1)
+        out[5] = p - (a20 * y0 + a21 * y1)
 
 
 class ConstraintSet:
-    """Stacked constraint groups with named rows.
+    """Stacked constraint groups with named rows, written into preallocated buffers.
+
+    The ``calc_*`` methods write Φ, row scales, Φ_q, Φ_t and γ into the set's own buffers, group by
+    group (each group's in-place ``calc_*``), and return the buffer: it is overwritten by the next
+    call of the same method (copy what you keep). :meth:`residual`, :meth:`jacobian`,
+    :meth:`phi_t`, :meth:`gamma` and :meth:`scale` return fresh arrays.
 
     Args:
         constraints: The groups, stacked in order.
@@ -323,31 +505,77 @@ class ConstraintSet:
         self.constraints = tuple(constraints)
         self.row_names = tuple(n for c in self.constraints for n in c.row_names)
         self.groups = tuple((c.name, c.size) for c in self.constraints)
+        n = self.size
+        self._phi, self._scale = np.zeros(n), np.zeros(n)
+        self._phi_t, self._gamma = np.zeros(n), np.zeros(n)
+        self._jac = np.zeros((n, 0))
+        offsets = np.cumsum([0, *(c.size for c in self.constraints)]).tolist()
+        self._slices = [slice(lo, hi) for lo, hi in itertools.pairwise(offsets)]
+        self._views = {key: [(c, buf[sl]) for c, sl in zip(self.constraints, self._slices,
+                                                            strict=True)]
+                       for key, buf in (("phi", self._phi), ("scale", self._scale),
+                                        ("phi_t", self._phi_t), ("gamma", self._gamma))}
+        self._jac_views: list[tuple[Constraint, np.ndarray]] = []
 
     @property
     def size(self) -> int:
         """Total number of rows."""
         return len(self.row_names)
 
+    def calc_residual(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """Φ into the set's buffer (returned; overwritten by the next call)."""
+        for c, out in self._views["phi"]:
+            c.calc_residual(k, s, out)
+        return self._phi
+
+    def calc_scale(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """Row scales into the set's buffer (returned; overwritten by the next call)."""
+        for c, out in self._views["scale"]:
+            c.calc_scale(k, s, out)
+        return self._scale
+
+    def calc_jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """Φ_q into the set's (rows × nv) buffer (returned; overwritten by the next call)."""
+        nv = k.model.nv
+        if self._jac.shape[1] != nv:
+            self._jac = np.zeros((self.size, nv))
+            self._jac_views = [(c, self._jac[sl]) for c, sl in zip(self.constraints,
+                                                                   self._slices, strict=True)]
+        for c, out in self._jac_views:
+            c.calc_jacobian(k, s, out)
+        return self._jac
+
+    def calc_phi_t(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """Φ_t into the set's buffer (returned; overwritten by the next call)."""
+        for c, out in self._views["phi_t"]:
+            c.calc_phi_t(k, s, out)
+        return self._phi_t
+
+    def calc_gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """γ into the set's buffer (returned; overwritten by the next call)."""
+        for c, out in self._views["gamma"]:
+            c.calc_gamma(k, s, out)
+        return self._gamma
+
     def residual(self, k: Kinematics, s: MotionSample) -> np.ndarray:
-        """Stacked Φ."""
-        return np.concatenate([c.residual(k, s) for c in self.constraints])
+        """Stacked Φ (a new array)."""
+        return self.calc_residual(k, s).copy()
 
     def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
-        """Stacked Φ_q."""
-        return np.vstack([c.jacobian(k, s) for c in self.constraints])
+        """Stacked Φ_q (a new array)."""
+        return self.calc_jacobian(k, s).copy()
 
     def phi_t(self, k: Kinematics, s: MotionSample) -> np.ndarray:
-        """Stacked Φ_t."""
-        return np.concatenate([c.phi_t(k, s) for c in self.constraints])
+        """Stacked Φ_t (a new array)."""
+        return self.calc_phi_t(k, s).copy()
 
     def gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
-        """Stacked γ."""
-        return np.concatenate([c.gamma(k, s) for c in self.constraints])
+        """Stacked γ (a new array)."""
+        return self.calc_gamma(k, s).copy()
 
     def scale(self, k: Kinematics, s: MotionSample) -> np.ndarray:
-        """Stacked row scales (see :meth:`Constraint.scale`)."""
-        return np.concatenate([c.scale(k, s) for c in self.constraints])
+        """Stacked row scales (see :meth:`Constraint.scale`; a new array)."""
+        return self.calc_scale(k, s).copy()
 
 
 def standard_constraints(robot: RobotModel, terrain: Terrain) -> ConstraintSet:

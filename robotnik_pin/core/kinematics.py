@@ -17,6 +17,7 @@ import itertools
 import numpy as np
 import pinocchio as pin
 
+from robotnik_pin.exceptions import InputError
 from robotnik_pin.robot.model import RobotModel
 
 __all__ = ["Kinematics"]
@@ -40,9 +41,9 @@ class Kinematics:
         JB: Their translational Jacobians (4, 3, nv), LOCAL_WORLD_ALIGNED.
         Jw_ang: Wheel angular Jacobians (4, 3, nv), world.
         J1: Chassis frame Jacobian (6, nv), LOCAL_WORLD_ALIGNED (linear; angular = world ω).
-        H: Homogeneous placements (5, 4, 4) of :attr:`frames` (chassis, wheels 6..9), world; p1,
-            R1, axis, B and Rw are views of it.
-        J: Their frame Jacobians (5, 6, nv), LOCAL_WORLD_ALIGNED; J1, JB and Jw_ang are views.
+        H: Homogeneous placements (F, 4, 4) of :attr:`frames` (chassis, [rockers,] wheels 6..9),
+            world; p1, R1, axis, B and Rw are views of it.
+        J: Their frame Jacobians (F, 6, nv), LOCAL_WORLD_ALIGNED; J1, JB and Jw_ang are views.
 
     Attributes (after :meth:`update_velocity`):
         v: Velocity (14,).
@@ -52,21 +53,40 @@ class Kinematics:
         p1dd0, alpha1_0: Chassis drift linear / angular acceleration at zero joint acceleration.
         Bdd0: Axle point drift accelerations (4, 3).
         omega_w, alpha_w0: Wheel world angular velocities and drift angular accelerations (4, 3).
-        V: Frame velocities J·v (5, 6) of :attr:`frames`, (linear, angular), world.
-        A0: Their classical drift accelerations (5, 6) at zero joint acceleration.
+        V: Frame velocities J·v (F, 6) of :attr:`frames`, (linear, angular), world.
+        A0: Their classical drift accelerations (F, 6) at zero joint acceleration.
+        axis_rate_floats, axis_drift_floats: ȧ and its drift part ä₀ (as :attr:`axis_rate`,
+            :attr:`axis_drift_acceleration`) as tuples of three Python floats.
+
+    Args:
+        robot: The robot.
+        all_points: Also the rocker CMs (points 2–5), so that :attr:`H`, :attr:`J` and
+            :attr:`A0` hold the frames of points 1–9 (F = 9; else F = 5).
+
+    Raises:
+        InputError: ``robot.point_frames`` not ordered chassis, rockers, wheels 6..9.
 
     Every :meth:`update` and :meth:`update_velocity` writes fresh arrays, so an array taken from
     one configuration keeps its values after the next update.
     """
 
-    def __init__(self, robot: RobotModel) -> None:
+    def __init__(self, robot: RobotModel, *, all_points: bool = False) -> None:
         self.robot = robot
         self.model = robot.model
         self.data = robot.data
         self.wheel_frames = tuple(c.wheel_frame for c in robot.corners)
         self.chassis_frame = robot.chassis_frame
-        #: Frames of the stacked arrays: the chassis (point 1), then the wheels 6..9 (points 6–9).
-        self.frames = (self.chassis_frame, *self.wheel_frames)
+        #: Frames of the stacked arrays: the chassis (point 1) and the wheels 6..9 (points 6–9);
+        #: with ``all_points`` the nine frames of points 1–9 (``robot.point_frames``: the rocker
+        #: CMs 2–5 between them), for the table.
+        self.frames = (tuple(robot.point_frames) if all_points
+                       else (self.chassis_frame, *self.wheel_frames))
+        #: Rows of the wheels 6..9 in the stacked arrays.
+        self.wheel_rows = slice(5, 9) if all_points else slice(1, 5)
+        if tuple(self.frames[i] for i in range(self.wheel_rows.start, self.wheel_rows.stop)) \
+                != self.wheel_frames or self.frames[0] != self.chassis_frame:
+            raise InputError("point frames must be the chassis, the rockers, then the wheels",
+                             name="robot.point_frames")
         self._zero_v = np.zeros(robot.nv)
         #: Changed by every :meth:`update` (increasing, never reused), so that constraints can cache
         #: per configuration.
@@ -85,8 +105,9 @@ class Kinematics:
         pin.updateFramePlacements(m, d)
         self.q = np.array(q, dtype=float)
         oMf = d.oMf
-        H = np.empty((5, 4, 4))
-        J = np.empty((5, 6, m.nv))
+        nf, w = len(self.frames), self.wheel_rows
+        H = np.empty((nf, 4, 4))
+        J = np.empty((nf, 6, m.nv))
         for i, f in enumerate(self.frames):
             H[i] = oMf[f].homogeneous
             J[i] = pin.getFrameJacobian(m, d, f, _LWA)
@@ -94,11 +115,11 @@ class Kinematics:
         self.p1 = H[0, :3, 3]
         self.R1 = H[0, :3, :3]
         self.axis = H[0, :3, 1]
-        self.B = H[1:, :3, 3]
-        self.Rw = H[1:, :3, :3]
+        self.B = H[w, :3, 3]
+        self.Rw = H[w, :3, :3]
         self.J1 = J[0]
-        self.JB = J[1:, :3]
-        self.Jw_ang = J[1:, 3:]
+        self.JB = J[w, :3]
+        self.Jw_ang = J[w, 3:]
         return self
 
     def update_velocity(self, v: np.ndarray) -> Kinematics:
@@ -110,28 +131,31 @@ class Kinematics:
         m, d = self.model, self.data
         self.v = np.array(v, dtype=float)
         pin.forwardKinematics(m, d, self.q, self.v, self._zero_v)
-        A0 = np.empty((5, 6))
+        w = self.wheel_rows
+        A0 = np.empty((len(self.frames), 6))
         for i, f in enumerate(self.frames):
             A0[i] = pin.getFrameClassicalAcceleration(m, d, f, _LWA).vector
         V = self.J @ self.v
         self.V, self.A0 = V, A0
         self.p1d = V[0, :3]
         self.omega1 = V[0, 3:]
-        self.Bd = V[1:, :3]
-        self.omega_w = V[1:, 3:]
+        self.Bd = V[w, :3]
+        self.omega_w = V[w, 3:]
         self.p1dd0 = A0[0, :3]
         self.alpha1_0 = A0[0, 3:]
-        self.Bdd0 = A0[1:, :3]
-        self.alpha_w0 = A0[1:, 3:]
+        self.Bdd0 = A0[w, :3]
+        self.alpha_w0 = A0[w, 3:]
         # ȧ = ω₁ × a and ä₀ = α₀ × a + ω₁ × ȧ on Python floats (DESIGN §9: no numpy on 3-vectors)
         w0, w1, w2 = V[0, 3:].tolist()
         x0, x1, x2 = A0[0, 3:].tolist()
         a0, a1, a2 = self.axis.tolist()
         d0, d1, d2 = w1 * a2 - w2 * a1, w2 * a0 - w0 * a2, w0 * a1 - w1 * a0
-        self._axis_rate = np.array([d0, d1, d2])
-        self._axis_drift = np.array([x1 * a2 - x2 * a1 + (w1 * d2 - w2 * d1),
-                                     x2 * a0 - x0 * a2 + (w2 * d0 - w0 * d2),
-                                     x0 * a1 - x1 * a0 + (w0 * d1 - w1 * d0)])
+        self.axis_rate_floats = (d0, d1, d2)
+        self.axis_drift_floats = (x1 * a2 - x2 * a1 + (w1 * d2 - w2 * d1),
+                                  x2 * a0 - x0 * a2 + (w2 * d0 - w0 * d2),
+                                  x0 * a1 - x1 * a0 + (w0 * d1 - w1 * d0))
+        self._axis_rate = np.array(self.axis_rate_floats)
+        self._axis_drift = np.array(self.axis_drift_floats)
         return self
 
     @property

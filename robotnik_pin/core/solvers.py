@@ -54,6 +54,8 @@ __all__ = [
 ]
 
 _COND_LIMIT = 1e12
+#: LU pivots spread by more than this factor make Newton check the condition number of Φ_q.
+_SUSPICIOUS = 1e8
 #: Machine epsilon of float64, 2.22e-16.
 EPS = float(np.finfo(float).eps)
 #: c in the row tolerance tol + c·ε·scale_i. A row that subtracts numbers of size X cannot be
@@ -331,6 +333,10 @@ def solve_position(
     term the round-off of rows whose terms grow along a run (wheel spins, the chassis far from the
     origin, the yaw on a circle). See docs/kinematics.md, "Tolerances".
 
+    Each step factors Φ_q once (LAPACK ``getrf``/``getrs``). The 2-norm condition number (an SVD)
+    is computed only when the factors look suspicious (a zero pivot, or pivots spread by more than
+    1e8) and when the solve fails; above 1e12 Φ_q counts as singular.
+
     Raises (only with ``raise_on_failure``):
         SingularJacobianError: Φ_q singular (condition number > 1e12).
         GroundReachError: a wheel's tyre cannot touch the ground anywhere in its rocker's range at
@@ -344,38 +350,58 @@ def solve_position(
     J = None
 
     def fail(res: PositionResult, kind: str, reason: str) -> PositionResult:
+        if kind != "singular" and res.jacobian is not None and np.isfinite(res.residual_norm):
+            # a singular Φ_q behind the failure?
+            cond = _condition(res.jacobian)
+            if not np.isfinite(cond) or cond > _COND_LIMIT:
+                res.rows = singular_rows(res.jacobian, constraints.row_names)
+                kind, reason = "singular", (f"{reason}; singular constraint Jacobian (condition "
+                                            f"number {cond:.3e}, rows {', '.join(res.rows)})")
         return _fail(res, kin, constraints, sample, kind, reason, tol=tol, roundoff=roundoff,
                      raise_=raise_on_failure)
 
     for it in range(max_iterations + 1):
         kin.update(q)
-        phi = constraints.residual(kin, sample)
+        phi = constraints.calc_residual(kin, sample)
         norm = float(np.abs(phi).max()) if phi.size else 0.0
         history.append(norm)
-        J = constraints.jacobian(kin, sample)
+        J = constraints.calc_jacobian(kin, sample)
         if not np.isfinite(norm):
-            res = PositionResult(q, False, it, norm, history, J)
+            res = PositionResult(q, False, it, norm, history, J.copy())
             return fail(res, "unconverged", "residual is not finite")
         if norm <= tol or bool(np.all(np.abs(phi) <= row_tolerance(
-                constraints.scale(kin, sample), tol, roundoff))):
-            return PositionResult(q, True, it, norm, history, J)
+                constraints.calc_scale(kin, sample), tol, roundoff))):
+            return PositionResult(q, True, it, norm, history, J.copy())
         if it == max_iterations:
             break
         if it >= 3 and norm > 1e3 * max(history[0], tol):
-            res = PositionResult(q, False, it, norm, history, J)
+            res = PositionResult(q, False, it, norm, history, J.copy())
             return fail(res, "diverged",
                         f"Newton diverged (‖Φ‖∞ grew from {history[0]:.3e} to {norm:.3e})")
-        cond = np.linalg.cond(J) if it == 0 or norm > 1e-6 else 1.0
-        if not np.isfinite(cond) or cond > _COND_LIMIT:
-            res = PositionResult(q, False, it, norm, history, J,
-                                 rows=singular_rows(J, constraints.row_names))
-            return fail(res, "singular", f"singular constraint Jacobian (condition number "
-                                         f"{cond:.3e}, rows {', '.join(res.rows)})")
-        dq = np.linalg.solve(J, -phi)
+        lu, piv, info = lapack.dgetrf(J)
+        # The condition number (an SVD, ~20 µs) only when LU looks suspicious: an exact zero pivot
+        # or pivots spread over more than _SUSPICIOUS orders of magnitude.
+        pivots = np.abs(lu.diagonal())
+        if info != 0 or not pivots.min() * _SUSPICIOUS > pivots.max():
+            cond = _condition(J)
+            if not np.isfinite(cond) or cond > _COND_LIMIT:
+                res = PositionResult(q, False, it, norm, history, J.copy(),
+                                     rows=singular_rows(J, constraints.row_names))
+                return fail(res, "singular", f"singular constraint Jacobian (condition number "
+                                             f"{cond:.3e}, rows {', '.join(res.rows)})")
+        dq, _ = lapack.dgetrs(lu, piv, -phi)
         q = pin.integrate(model, q, dq)
-    res = PositionResult(q, False, max_iterations, history[-1], history, J)
+    res = PositionResult(q, False, max_iterations, history[-1], history,
+                         None if J is None else J.copy())
     return fail(res, "unconverged",
                 f"no convergence in {max_iterations} iterations (‖Φ‖∞ = {history[-1]:.3e})")
+
+
+def _condition(J: np.ndarray) -> float:
+    """2-norm condition number of Φ_q (inf when it is not finite)."""
+    if not np.all(np.isfinite(J)):
+        return float("inf")
+    return float(np.linalg.cond(J))
 
 
 #: LU factors of Φ_q from :func:`factor_jacobian`: (packed L and U, pivots); ``None`` when singular.
@@ -410,7 +436,7 @@ def solve_velocity(kin: Kinematics, constraints: ConstraintSet, sample: MotionSa
             :func:`solve_acceleration` so that Φ_q is factored once per configuration; default:
             a fresh ``np.linalg.solve``.
     """
-    rhs = -constraints.phi_t(kin, sample)
+    rhs = -constraints.calc_phi_t(kin, sample)
     v = _lu_solve(jacobian, factors, rhs)
     res = float(np.abs(jacobian @ v - rhs).max())
     return VelocityResult(v, res, linear_converged(res, rhs))
@@ -426,7 +452,7 @@ def solve_acceleration(kin: Kinematics, constraints: ConstraintSet, sample: Moti
             ``np.linalg.solve``.
     """
     kin.update_velocity(v)
-    rhs = constraints.gamma(kin, sample)
+    rhs = constraints.calc_gamma(kin, sample)
     a = _lu_solve(jacobian, factors, rhs)
     res = float(np.abs(jacobian @ a - rhs).max())
     return AccelerationResult(a, res, linear_converged(res, rhs))
