@@ -24,11 +24,10 @@ from robotnik_pin.motion.modes import MotionGrid, PathMotion
 from robotnik_pin.robot.model import RobotModel
 from robotnik_pin.robot.points import (
     COORDINATES,
+    NUM_FRAMES,
     NUM_POINTS,
-    PointKinematics,
     contact_point_kinematics,
-    empty_point_kinematics,
-    fill_point_kinematics_from_jacobians,
+    points_from_frames,
     points_table,
 )
 from robotnik_pin.util.limits import check_run_size
@@ -556,11 +555,16 @@ def simulate_to(
     """
     times = check_times(times)
     dt = float(times[1] - times[0]) if times.size > 1 else None
-    raw = empty_point_kinematics((chunk_rows(chunk_size, times.size),))
+    rows = chunk_rows(chunk_size, times.size)
+    # Placements, Jacobians and drift accelerations of the frames of points 1–9, per configuration
+    # of the chunk: the table's point velocities and accelerations are J·v and J·a + drift,
+    # batched over the chunk.
+    raw = _FrameBuffer(np.zeros((rows, NUM_FRAMES, 4, 4)), np.zeros((rows, NUM_FRAMES, 6, robot.nv)),
+                       np.zeros((rows, NUM_FRAMES, 6)))
     unwrappers: dict[str, AngleUnwrapper] = {}
 
     def table(n: int, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-        pk = PointKinematics(*(getattr(raw, f)[:n] for f in _PK_FIELDS))
+        pk = points_from_frames(raw.H[:n], raw.J[:n], raw.A0[:n], v, a)
         contact_point_kinematics(robot, motion.terrain, pk)  # points 10–17 of the whole chunk
         return points_table(pk, dt, unwrappers=unwrappers)
 
@@ -573,17 +577,25 @@ def simulate_to(
         rec.close()
 
 
-_PK_FIELDS = ("position", "rotation", "velocity", "omega", "acceleration", "alpha")
+@dataclass
+class _FrameBuffer:
+    """Per configuration of a chunk: H (n, 9, 4, 4), J (n, 9, 6, nv), A0 (n, 9, 6) of points 1–9."""
+
+    H: np.ndarray
+    J: np.ndarray
+    A0: np.ndarray
 
 
 def _solve_loop(robot: RobotModel, motion: PathMotion, rec: TrajectoryRecorder,
-                raw: PointKinematics, constraints: ConstraintSet | None,
+                raw: _FrameBuffer, constraints: ConstraintSet | None,
                 progress: Callable[[int, int], None] | None, tol: float) -> None:
     times = rec.times
     cs = constraints if constraints is not None else standard_constraints(robot, motion.terrain)
-    kin = Kinematics(robot)
+    kin = Kinematics(robot, all_points=True)  # the frames of points 1–9, for the table
     N = times.size
     lower, upper = robot.joint_limits()
+    lower_j, upper_j = lower[7:], upper[7:]
+    model = robot.model
     # The motion sampled vectorised, one chunk of times at a time (rows equal motion.sample(t)
     # bit for bit); from the first time the grid stops at, the per-time call (and its error).
     sample_grid = getattr(motion, "sample_grid", None)
@@ -602,12 +614,13 @@ def _solve_loop(robot: RobotModel, motion: PathMotion, rec: TrajectoryRecorder,
         else:
             h = rec.step(k)
             q0, v0, a0 = rec.previous()
-            guess = pin.integrate(robot.model, q0, v0 * h + 0.5 * a0 * h * h)
+            guess = pin.integrate(model, q0, (v0 + (0.5 * h) * a0) * h)
         pos = solve_position(kin, cs, sample, guess, tol=tol, raise_on_failure=True,
                              max_iterations=40 if k == 0 else 25)
         q = pos.q
-        bad = np.nonzero((q[7:] < lower[7:]) | (q[7:] > upper[7:]))[0]
-        if bad.size:
+        qj = q[7:]
+        if (qj < lower_j).any() or (qj > upper_j).any():
+            bad = np.nonzero((qj < lower_j) | (qj > upper_j))[0]
             names = [_joint_of_q(robot, 7 + int(b)) for b in bad]
             raise GroundReachError(
                 f"joint(s) {', '.join(names)} beyond their limits to keep the wheels on the "
@@ -616,7 +629,8 @@ def _solve_loop(robot: RobotModel, motion: PathMotion, rec: TrajectoryRecorder,
         lu = factor_jacobian(J)  # one LU of Φ_q for both linear solves
         vel = solve_velocity(kin, cs, sample, J, factors=lu)
         acc = solve_acceleration(kin, cs, sample, J, vel.v, factors=lu)
-        fill_point_kinematics_from_jacobians(kin, acc.a, raw, rec.slot)  # at (q, v) of kin
+        j = rec.slot  # the frames of points 1–9 at (q, v) of kin
+        raw.H[j], raw.J[j], raw.A0[j] = kin.H, kin.J, kin.A0
         rec.record(k, q, vel.v, acc.a, iterations=pos.iterations, residual=pos.residual_norm,
                    velocity_residual=vel.residual_norm, acceleration_residual=acc.residual_norm,
                    sample=sample, history=pos.history)

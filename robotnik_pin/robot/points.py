@@ -24,19 +24,24 @@ from robotnik_pin.util.rotations import AngleUnwrapper, angle_rates, angles_from
 
 __all__ = [
     "COORDINATES",
+    "NUM_FRAMES",
     "NUM_POINTS",
     "PointKinematics",
     "contact_point_kinematics",
     "empty_point_kinematics",
     "fill_point_kinematics",
     "fill_point_kinematics_from_jacobians",
+    "point_frames",
     "point_kinematics",
     "point_placements",
+    "points_from_frames",
     "points_table",
     "significant_points",
 ]
 
 NUM_POINTS = 17
+#: Points 1–9 are model frames (chassis, rocker CMs, wheel centres); 10–17 are computed.
+NUM_FRAMES = 9
 COORDINATES = ("x", "y", "z", "phi", "theta", "psi")
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _SEQUENCE_POINTS = {seq: [i for i, s in enumerate(POINT_ANGLE_SEQUENCE) if s == seq]
@@ -116,16 +121,72 @@ def fill_point_kinematics(robot: RobotModel, terrain: Terrain, q: np.ndarray, v:
         contact_point_kinematics(robot, terrain, out, index)
 
 
+def point_frames(kin: Kinematics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Placements, Jacobians and drift accelerations of the frames of points 1–9 at (q, v) of ``kin``.
+
+    A :class:`Kinematics` built with ``all_points=True`` holds them already (its :attr:`H`,
+    :attr:`J`, :attr:`A0`, no copy); otherwise the four rocker CMs' are read from the same
+    ``robot.data`` and stacked with the chassis' and wheels'.
+
+    Args:
+        kin: Kinematics after ``update(q)`` then ``update_velocity(v)``, the last calls on
+            ``robot.data``.
+
+    Returns:
+        (H (9, 4, 4) world placements, J (9, 6, nv) ``LOCAL_WORLD_ALIGNED`` frame Jacobians,
+        A0 (9, 6) classical accelerations at zero joint acceleration), index i ↔ point i + 1.
+    """
+    if len(kin.frames) == NUM_FRAMES:
+        return kin.H, kin.J, kin.A0
+    robot, m, d = kin.robot, kin.model, kin.data
+    H = np.empty((NUM_FRAMES, 4, 4))
+    J = np.empty((NUM_FRAMES, 6, robot.nv))
+    A0 = np.empty((NUM_FRAMES, 6))
+    H[0], J[0], A0[0] = kin.H[0], kin.J[0], kin.A0[0]
+    H[5:9], J[5:9], A0[5:9] = kin.H[kin.wheel_rows], kin.J[kin.wheel_rows], kin.A0[kin.wheel_rows]
+    for r, c in enumerate(robot.corners, start=1):
+        H[r] = d.oMf[c.rocker_frame].homogeneous
+        J[r] = pin.getFrameJacobian(m, d, c.rocker_frame, _LWA)
+        A0[r] = pin.getFrameClassicalAcceleration(m, d, c.rocker_frame, _LWA).vector
+    return H, J, A0
+
+
+def points_from_frames(H: np.ndarray, J: np.ndarray, A0: np.ndarray, v: np.ndarray,
+                       a: np.ndarray) -> PointKinematics:
+    """Points 1–9 of many configurations at once from their frames (:func:`point_frames`).
+
+    The velocity of point i is J_i·v and its classical acceleration J_i·a + A0_i (its classical
+    acceleration at a = 0), with J_i its ``LOCAL_WORLD_ALIGNED`` frame Jacobian: no second
+    forward-kinematics pass, one batched product for a whole chunk. Points 10–17 are zeros, left
+    to :func:`contact_point_kinematics`.
+
+    Args:
+        H: (..., 9, 4, 4) world placements of the frames of points 1–9.
+        J: (..., 9, 6, nv) their frame Jacobians.
+        A0: (..., 9, 6) their drift accelerations.
+        v: (..., nv) velocities.
+        a: (..., nv) accelerations.
+
+    Returns:
+        :class:`PointKinematics` with leading axes (...).
+    """
+    lead = H.shape[:-3]
+    pk = empty_point_kinematics(lead)
+    V = (J @ v[..., None, :, None])[..., 0]
+    A = (J @ a[..., None, :, None])[..., 0] + A0
+    pk.position[..., :NUM_FRAMES, :] = H[..., :3, 3]
+    pk.rotation[..., :NUM_FRAMES, :, :] = H[..., :3, :3]
+    pk.velocity[..., :NUM_FRAMES, :], pk.omega[..., :NUM_FRAMES, :] = V[..., :3], V[..., 3:]
+    pk.acceleration[..., :NUM_FRAMES, :], pk.alpha[..., :NUM_FRAMES, :] = A[..., :3], A[..., 3:]
+    return pk
+
+
 def fill_point_kinematics_from_jacobians(kin: Kinematics, a: np.ndarray, out: PointKinematics,
                                          index: int | tuple[()]) -> None:
     """Points 1–9 of ``out[index]`` at (q, v, a) from the Jacobians and drift terms of ``kin``.
 
-    The velocity of point i is J_i·v and its classical acceleration J_i·a + (its classical
-    acceleration at a = 0), with J_i its ``LOCAL_WORLD_ALIGNED`` frame Jacobian: the chassis and
-    wheel Jacobians and drifts that :meth:`Kinematics.update` and
-    :meth:`Kinematics.update_velocity` hold already, plus the four rocker CMs' from the same
-    ``robot.data``. No second forward-kinematics pass. Points 10–17 are left to
-    :func:`contact_point_kinematics`.
+    :func:`point_frames` then :func:`points_from_frames` for one configuration. Points 10–17 are
+    left to :func:`contact_point_kinematics`.
 
     Args:
         kin: Kinematics after ``update(q)`` then ``update_velocity(v)``, the last calls on
@@ -134,28 +195,10 @@ def fill_point_kinematics_from_jacobians(kin: Kinematics, a: np.ndarray, out: Po
         out: Buffer with leading axes that ``index`` selects.
         index: Row of the buffer.
     """
-    robot, m, d = kin.robot, kin.model, kin.data
-    pos, rot = out.position[index], out.rotation[index]
-    vel, omg = out.velocity[index], out.omega[index]
-    acc, alp = out.acceleration[index], out.alpha[index]
-    J = np.empty((9, 6, robot.nv))
-    drift = np.empty((9, 6))
-    J[0] = kin.J1
-    drift[0, :3], drift[0, 3:] = kin.p1dd0, kin.alpha1_0
-    for r, c in enumerate(robot.corners, start=1):
-        M = d.oMf[c.rocker_frame]
-        pos[r], rot[r] = M.translation, M.rotation
-        J[r] = pin.getFrameJacobian(m, d, c.rocker_frame, _LWA)
-        fa = pin.getFrameClassicalAcceleration(m, d, c.rocker_frame, _LWA)
-        drift[r, :3], drift[r, 3:] = fa.linear, fa.angular
-    J[5:9, :3], J[5:9, 3:] = kin.JB, kin.Jw_ang
-    drift[5:9, :3], drift[5:9, 3:] = kin.Bdd0, kin.alpha_w0
-    pos[0], rot[0] = kin.p1, kin.R1
-    pos[5:9], rot[5:9] = kin.B, kin.Rw
-    V = J @ kin.v
-    A = J @ a + drift
-    vel[:9], omg[:9] = V[:, :3], V[:, 3:]
-    acc[:9], alp[:9] = A[:, :3], A[:, 3:]
+    H, J, A0 = point_frames(kin)
+    pk = points_from_frames(H, J, A0, kin.v, np.asarray(a, dtype=float))
+    for f in ("position", "rotation", "velocity", "omega", "acceleration", "alpha"):
+        getattr(out, f)[index][:NUM_FRAMES] = getattr(pk, f)[:NUM_FRAMES]
 
 
 def contact_point_kinematics(robot: RobotModel, terrain: Terrain, pk: PointKinematics,
