@@ -165,6 +165,11 @@ class _InPlaceConstraint(Constraint):
         """Write γ into ``out``."""
 
 
+def _frame_coefficients(k: Kinematics, rows: int) -> np.ndarray:
+    """Zero coefficients (rows, 6·F) on the stacked frame Jacobian ``k.J_flat`` of ``k``."""
+    return np.zeros((rows, 6 * len(k.frames)))
+
+
 def _wrap(x: float) -> float:
     """:func:`wrap_to_pi` of one Python float."""
     return -((-x + math.pi) % _TWO_PI - math.pi)
@@ -198,6 +203,7 @@ class ContactConstraint(_InPlaceConstraint):
             self._d = float(plane.d)
         self._plane_key: tuple[int, int] | None = None
         self._sc = (0.0, 1.0)
+        self._coef: np.ndarray | None = None
 
     def _geometry(self, k: Kinematics) -> DiscContact:
         key = (id(k), k.version)
@@ -248,13 +254,24 @@ class ContactConstraint(_InPlaceConstraint):
             out[:] = (np.einsum("ki,kij->kj", g.g_B, k.JB)
                       + cross(k.axis[None, :], g.g_a) @ Jw)
             return
+        # One product with the stacked frame Jacobian: row i = n on wheel i's linear rows, and
+        # a × g_a = (R·s/c)·(a × n) on the chassis' angular rows.
+        C = self._coefficients(k)
         sa, c = self._plane_sc(k)
         f = self.radius * sa / c
         n0, n1, n2 = self._nf
         a0, a1, a2 = k.axis.tolist()
-        w = np.array([f * (a1 * n2 - a2 * n1), f * (a2 * n0 - a0 * n2), f * (a0 * n1 - a1 * n0)])
-        np.matmul(self._n, k.JB, out=out)
-        out += w @ Jw
+        C[:, 3:6] = (f * (a1 * n2 - a2 * n1), f * (a2 * n0 - a0 * n2), f * (a0 * n1 - a1 * n0))
+        np.dot(C, k.J_flat, out=out)
+
+    def _coefficients(self, k: Kinematics) -> np.ndarray:
+        """The (4, 6·F) coefficients of the plane rows on ``k.J_flat`` (n constant, once per F)."""
+        if self._coef is None or self._coef.shape[1] != 6 * len(k.frames):
+            C = _frame_coefficients(k, 4)
+            for i, row in enumerate(range(k.wheel_rows.start, k.wheel_rows.stop)):
+                C[i, 6 * row:6 * row + 3] = self._n
+            self._coef = C
+        return self._coef
 
     def calc_phi_t(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """Zero: the terrain does not move."""
@@ -353,6 +370,7 @@ class DriverConstraint(_InPlaceConstraint):
         del robot
         self._cache_key: tuple[int, int] | None = None
         self._cache: list[tuple[float, ...]] = []
+        self._coef: np.ndarray | None = None
 
     def _angles_and_inverse(self, k: Kinematics) -> list[tuple[float, ...]]:
         """Per wheel 6, 8: (φ, θ, ψ, cos φ, sin φ, cos ψ, sin ψ) of its Z-X-Y angles."""
@@ -383,8 +401,14 @@ class DriverConstraint(_InPlaceConstraint):
 
     def calc_jacobian(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """θ rows of E⁻¹·J_ω for wheels 6 and 8: (−sφ/cψ, cφ/cψ, 0)·J_ω."""
-        coef = np.array([[[-e[4] / e[5], e[3] / e[5], 0.0]] for e in self._angles_and_inverse(k)])
-        np.matmul(coef, k.Jw_ang[::2], out=out[:, None, :])
+        C = self._coef
+        if C is None or C.shape[1] != 6 * len(k.frames):
+            C = self._coef = _frame_coefficients(k, 2)
+        for i, e in enumerate(self._angles_and_inverse(k)):
+            col = 6 * (k.wheel_rows.start + self._WHEELS[i]) + 3  # the wheel's angular rows
+            C[i, col] = -e[4] / e[5]
+            C[i, col + 1] = e[3] / e[5]
+        np.dot(C, k.J_flat, out=out)
 
     def calc_phi_t(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """−θ̇_w(t)."""
@@ -425,6 +449,7 @@ class ChassisConstraint(_InPlaceConstraint):
         del robot
         self._cache_key: tuple[int, int] | None = None
         self._cache: tuple[tuple[float, float, float], np.ndarray] = ((0.0, 0.0, 0.0), np.eye(3))
+        self._coef: np.ndarray | None = None
 
     def _angles_and_inverse(self, k: Kinematics) -> tuple[tuple[float, float, float], np.ndarray]:
         """Z-Y-X angles e₁ of the chassis and E(e₁)⁻¹, once per :meth:`Kinematics.update`."""
@@ -459,9 +484,12 @@ class ChassisConstraint(_InPlaceConstraint):
 
     def calc_jacobian(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """[J_lin; E⁻¹·J_ω]."""
-        Einv = self._angles_and_inverse(k)[1]
-        out[:3] = k.J1[:3]
-        np.matmul(Einv, k.J1[3:], out=out[3:])
+        C = self._coef
+        if C is None or C.shape[1] != 6 * len(k.frames):
+            C = self._coef = _frame_coefficients(k, 6)
+            C[:3, :3] = np.eye(3)  # the chassis' linear rows
+        C[3:, 3:6] = self._angles_and_inverse(k)[1]
+        np.dot(C, k.J_flat, out=out)
 
     def calc_phi_t(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """−(ṗ*, ė*)."""

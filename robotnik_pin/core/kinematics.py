@@ -44,6 +44,8 @@ class Kinematics:
         H: Homogeneous placements (F, 4, 4) of :attr:`frames` (chassis, [rockers,] wheels 6..9),
             world; p1, R1, axis, B and Rw are views of it.
         J: Their frame Jacobians (F, 6, nv), LOCAL_WORLD_ALIGNED; J1, JB and Jw_ang are views.
+        J_flat: J as (6·F, nv) (a view): frame f's rows are 6f … 6f + 5 (linear, then angular),
+            so that a group's rows are one product with a (rows, 6·F) coefficient matrix.
 
     Attributes (after :meth:`update_velocity`):
         v: Velocity (14,).
@@ -87,6 +89,11 @@ class Kinematics:
                 != self.wheel_frames or self.frames[0] != self.chassis_frame:
             raise InputError("point frames must be the chassis, the rockers, then the wheels",
                              name="robot.point_frames")
+        rows = [0, *range(self.wheel_rows.start, self.wheel_rows.stop)]
+        #: (row, frame) read by update (the constraints' frames), and by update_velocity (the
+        #: rocker CMs, only for the table: Newton's iterations do not pay for them).
+        self._solver_frames = [(i, self.frames[i]) for i in rows]
+        self._point_frames = [(i, f) for i, f in enumerate(self.frames) if i not in rows]
         self._zero_v = np.zeros(robot.nv)
         #: Changed by every :meth:`update` (increasing, never reused), so that constraints can cache
         #: per configuration.
@@ -96,8 +103,9 @@ class Kinematics:
         """Compute placements and Jacobians at ``q``.
 
         One ``computeJointJacobians`` + ``updateFramePlacements``, then one placement and one
-        Jacobian getter per frame of :attr:`frames`, written into fresh stacked arrays
-        (:attr:`H`, :attr:`J`); the named attributes are views of them.
+        Jacobian getter per frame of the chassis and the wheels, written into fresh stacked
+        arrays (:attr:`H`, :attr:`J`); the named attributes are views of them. The rows of the
+        rocker CMs (``all_points``) stay zero until :meth:`update_velocity` fills them.
         """
         m, d = self.model, self.data
         self.version = next(_VERSIONS)
@@ -106,12 +114,13 @@ class Kinematics:
         self.q = np.array(q, dtype=float)
         oMf = d.oMf
         nf, w = len(self.frames), self.wheel_rows
-        H = np.empty((nf, 4, 4))
-        J = np.empty((nf, 6, m.nv))
-        for i, f in enumerate(self.frames):
+        H = np.zeros((nf, 4, 4))
+        J = np.zeros((nf, 6, m.nv))
+        for i, f in self._solver_frames:
             H[i] = oMf[f].homogeneous
             J[i] = pin.getFrameJacobian(m, d, f, _LWA)
         self.H, self.J = H, J
+        self.J_flat = J.reshape(-1, m.nv)
         self.p1 = H[0, :3, 3]
         self.R1 = H[0, :3, :3]
         self.axis = H[0, :3, 1]
@@ -126,12 +135,17 @@ class Kinematics:
         """Velocities and drift accelerations at (q, v); call :meth:`update` first.
 
         One ``forwardKinematics(q, v, 0)`` and one classical-acceleration getter per frame; the
-        velocities are J·v of the Jacobians :meth:`update` holds.
+        velocities are J·v of the Jacobians :meth:`update` holds. With ``all_points``, first the
+        placements and Jacobians of the rocker CMs at q (rows 1–4 of :attr:`H` and :attr:`J`).
         """
         m, d = self.model, self.data
         self.v = np.array(v, dtype=float)
         pin.forwardKinematics(m, d, self.q, self.v, self._zero_v)
         w = self.wheel_rows
+        H, J, oMf = self.H, self.J, d.oMf
+        for i, f in self._point_frames:  # the rocker CMs: still at q (same oMi, oMf and J)
+            H[i] = oMf[f].homogeneous
+            J[i] = pin.getFrameJacobian(m, d, f, _LWA)
         A0 = np.empty((len(self.frames), 6))
         for i, f in enumerate(self.frames):
             A0[i] = pin.getFrameClassicalAcceleration(m, d, f, _LWA).vector

@@ -14,6 +14,7 @@ non-convergence.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -427,6 +428,14 @@ def _lu_solve(jacobian: np.ndarray, factors: LUFactors, rhs: np.ndarray) -> np.n
     return x
 
 
+def _linear_residual(jacobian: np.ndarray, x: np.ndarray, rhs: np.ndarray) -> tuple[float, bool]:
+    """‖Φ_q·x − rhs‖∞ and :func:`linear_converged` of it, with few temporaries."""
+    r = jacobian @ x
+    r -= rhs
+    res = float(np.abs(r, out=r).max())
+    return res, math.isfinite(res) and res <= LINEAR_TOL * (1.0 + float(np.abs(rhs).max()))
+
+
 def solve_velocity(kin: Kinematics, constraints: ConstraintSet, sample: MotionSample,
                    jacobian: np.ndarray, *, factors: LUFactors = None) -> VelocityResult:
     """Solve Φ_q·v = −Φ_t at the configuration last passed to ``kin.update``.
@@ -438,8 +447,8 @@ def solve_velocity(kin: Kinematics, constraints: ConstraintSet, sample: MotionSa
     """
     rhs = -constraints.calc_phi_t(kin, sample)
     v = _lu_solve(jacobian, factors, rhs)
-    res = float(np.abs(jacobian @ v - rhs).max())
-    return VelocityResult(v, res, linear_converged(res, rhs))
+    res, ok = _linear_residual(jacobian, v, rhs)
+    return VelocityResult(v, res, ok)
 
 
 def solve_acceleration(kin: Kinematics, constraints: ConstraintSet, sample: MotionSample,
@@ -454,5 +463,5 @@ def solve_acceleration(kin: Kinematics, constraints: ConstraintSet, sample: Moti
     kin.update_velocity(v)
     rhs = constraints.calc_gamma(kin, sample)
     a = _lu_solve(jacobian, factors, rhs)
-    res = float(np.abs(jacobian @ a - rhs).max())
-    return AccelerationResult(a, res, linear_converged(res, rhs))
+    res, ok = _linear_residual(jacobian, a, rhs)
+    return AccelerationResult(a, res, ok)

@@ -172,8 +172,10 @@ def points_from_frames(H: np.ndarray, J: np.ndarray, A0: np.ndarray, v: np.ndarr
     """
     lead = H.shape[:-3]
     pk = empty_point_kinematics(lead)
-    V = (J @ v[..., None, :, None])[..., 0]
-    A = (J @ a[..., None, :, None])[..., 0] + A0
+    nv = J.shape[-1]
+    flat = J.reshape(*lead, NUM_FRAMES * 6, nv)  # one (54 × nv) product per configuration
+    V = (flat @ v[..., :, None]).reshape(*lead, NUM_FRAMES, 6)
+    A = (flat @ a[..., :, None]).reshape(*lead, NUM_FRAMES, 6) + A0
     pk.position[..., :NUM_FRAMES, :] = H[..., :3, 3]
     pk.rotation[..., :NUM_FRAMES, :, :] = H[..., :3, :3]
     pk.velocity[..., :NUM_FRAMES, :], pk.omega[..., :NUM_FRAMES, :] = V[..., :3], V[..., 3:]
