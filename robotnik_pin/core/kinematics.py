@@ -23,6 +23,13 @@ from robotnik_pin.robot.model import RobotModel
 __all__ = ["Kinematics"]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+# Module-level names of the Pinocchio calls of the hot loop (a lookup on the pinocchio module
+# costs ~0.15 µs, a third of a getter).
+_joint_jacobians = pin.computeJointJacobians
+_frame_placements = pin.updateFramePlacements
+_frame_jacobian = pin.getFrameJacobian
+_forward_kinematics = pin.forwardKinematics
+_classical_acceleration = pin.getFrameClassicalAcceleration
 #: Versions of every Kinematics object come from one counter: (id, version) names an update even
 #: after a Kinematics object is freed and another one gets its id.
 _VERSIONS = itertools.count(1)
@@ -92,8 +99,14 @@ class Kinematics:
         rows = [0, *range(self.wheel_rows.start, self.wheel_rows.stop)]
         #: (row, frame) read by update (the constraints' frames), and by update_velocity (the
         #: rocker CMs, only for the table: Newton's iterations do not pay for them).
-        self._solver_frames = [(i, self.frames[i]) for i in rows]
-        self._point_frames = [(i, f) for i, f in enumerate(self.frames) if i not in rows]
+        # Per frame: its row, a live reference to its placement in data.oMf (DESIGN §9: updated
+        # in place by every updateFramePlacements), its id, and its parent joint and placement
+        # (the cheaper overload of the acceleration getter).
+        frames = [(i, self.data.oMf[f], f, self.model.frames[f].parentJoint,
+                   self.model.frames[f].placement) for i, f in enumerate(self.frames)]
+        self._solver_frames = [fr for fr in frames if fr[0] in rows]
+        self._point_frames = [fr for fr in frames if fr[0] not in rows]
+        self._all_frames = frames
         self._zero_v = np.zeros(robot.nv)
         #: Changed by every :meth:`update` (increasing, never reused), so that constraints can cache
         #: per configuration.
@@ -109,16 +122,15 @@ class Kinematics:
         """
         m, d = self.model, self.data
         self.version = next(_VERSIONS)
-        pin.computeJointJacobians(m, d, q)
-        pin.updateFramePlacements(m, d)
+        _joint_jacobians(m, d, q)
+        _frame_placements(m, d)
         self.q = np.array(q, dtype=float)
-        oMf = d.oMf
         nf, w = len(self.frames), self.wheel_rows
         H = np.zeros((nf, 4, 4))
         J = np.zeros((nf, 6, m.nv))
-        for i, f in self._solver_frames:
-            H[i] = oMf[f].homogeneous
-            J[i] = pin.getFrameJacobian(m, d, f, _LWA)
+        for i, oMf, f, _, _ in self._solver_frames:
+            H[i] = oMf.homogeneous
+            J[i] = _frame_jacobian(m, d, f, _LWA)
         self.H, self.J = H, J
         self.J_flat = J.reshape(-1, m.nv)
         self.p1 = H[0, :3, 3]
@@ -140,15 +152,15 @@ class Kinematics:
         """
         m, d = self.model, self.data
         self.v = np.array(v, dtype=float)
-        pin.forwardKinematics(m, d, self.q, self.v, self._zero_v)
+        _forward_kinematics(m, d, self.q, self.v, self._zero_v)
         w = self.wheel_rows
-        H, J, oMf = self.H, self.J, d.oMf
-        for i, f in self._point_frames:  # the rocker CMs: still at q (same oMi, oMf and J)
-            H[i] = oMf[f].homogeneous
-            J[i] = pin.getFrameJacobian(m, d, f, _LWA)
+        H, J = self.H, self.J
+        for i, oMf, f, _, _ in self._point_frames:  # the rocker CMs: still at q (same oMi, J)
+            H[i] = oMf.homogeneous
+            J[i] = _frame_jacobian(m, d, f, _LWA)
         A0 = np.empty((len(self.frames), 6))
-        for i, f in enumerate(self.frames):
-            A0[i] = pin.getFrameClassicalAcceleration(m, d, f, _LWA).vector
+        for i, _, _, joint, placement in self._all_frames:
+            A0[i] = _classical_acceleration(m, d, joint, placement, _LWA).vector
         V = self.J @ self.v
         self.V, self.A0 = V, A0
         self.p1d = V[0, :3]
