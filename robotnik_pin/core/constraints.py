@@ -373,16 +373,18 @@ class DriverConstraint(_InPlaceConstraint):
         self._coef: np.ndarray | None = None
 
     def _angles_and_inverse(self, k: Kinematics) -> list[tuple[float, ...]]:
-        """Per wheel 6, 8: (φ, θ, ψ, cos φ, sin φ, cos ψ, sin ψ) of its Z-X-Y angles."""
+        """Per wheel 6, 8: (φ, θ, ψ, cos φ, sin φ, cos ψ, sin ψ) of its Z-X-Y angles, once per
+        :meth:`Kinematics.update`."""
         key = (id(k), k.version)
         if self._cache_key != key:
             out = []
             for R in k.Rw[::2].tolist():  # wheels 6 and 8
-                phi = math.atan2(-R[0][1], R[1][1])
-                theta = math.atan2(-R[2][0], R[2][2])
-                psi = math.atan2(R[2][1], math.hypot(R[2][0], R[2][2]))
-                out.append((phi, theta, psi, math.cos(phi), math.sin(phi), math.cos(psi),
-                            math.sin(psi)))
+                # Z-X-Y: R[0][1] = −sφ·cψ, R[1][1] = cφ·cψ, R[2][1] = sψ, hypot(R20, R22) = cψ
+                # (≥ 0), so the sines and cosines come from the matrix, without trigonometry.
+                cp = math.hypot(R[2][0], R[2][2])
+                r = math.hypot(R[0][1], R[1][1])
+                out.append((math.atan2(-R[0][1], R[1][1]), math.atan2(-R[2][0], R[2][2]),
+                            math.atan2(R[2][1], cp), R[1][1] / r, -R[0][1] / r, cp, R[2][1]))
             self._cache = out
             self._cache_key = key
         return self._cache
@@ -449,6 +451,8 @@ class ChassisConstraint(_InPlaceConstraint):
         del robot
         self._cache_key: tuple[int, int] | None = None
         self._cache: tuple[tuple[float, float, float], np.ndarray] = ((0.0, 0.0, 0.0), np.eye(3))
+        self._trig = (1.0, 0.0, 1.0, 0.0)  # cos φ₁, sin φ₁, cos θ₁, sin θ₁ of the cached angles
+        self._einv = (0.0, 0.0, 0.0, 1.0, 1.0, 0.0)
         self._coef: np.ndarray | None = None
 
     def _angles_and_inverse(self, k: Kinematics) -> tuple[tuple[float, float, float], np.ndarray]:
@@ -456,14 +460,19 @@ class ChassisConstraint(_InPlaceConstraint):
         key = (id(k), k.version)
         if self._cache_key != key:
             R = k.R1.tolist()
+            # Z-Y-X: R[0][0] = cφ·cθ, R[1][0] = sφ·cθ, R[2][0] = −sθ, hypot(R21, R22) = cθ (> 0):
+            # the sines and cosines come from the matrix, without trigonometry.
+            ct, st = math.hypot(R[2][1], R[2][2]), -R[2][0]
+            r = math.hypot(R[0][0], R[1][0])
+            cf, sf = R[0][0] / r, R[1][0] / r
             phi = math.atan2(R[1][0], R[0][0])
-            theta = math.atan2(-R[2][0], math.hypot(R[2][1], R[2][2]))
+            theta = math.atan2(st, ct)
             psi = math.atan2(R[2][1], R[2][2])
-            cf, sf = math.cos(phi), math.sin(phi)
-            ct, st = math.cos(theta), math.sin(theta)
-            Einv = np.array([[cf * st / ct, sf * st / ct, 1.0], [-sf, cf, 0.0],
-                             [cf / ct, sf / ct, 0.0]])
+            a00, a01, a20, a21 = cf * st / ct, sf * st / ct, cf / ct, sf / ct
+            Einv = np.array([[a00, a01, 1.0], [-sf, cf, 0.0], [a20, a21, 0.0]])
+            self._einv = (a00, a01, -sf, cf, a20, a21)  # E⁻¹'s entries that are not 0 or 1
             self._cache = ((phi, theta, psi), Einv)
+            self._trig = (cf, sf, ct, st)
             self._cache_key = key
         return self._cache
 
@@ -498,15 +507,14 @@ class ChassisConstraint(_InPlaceConstraint):
 
     def calc_gamma(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """(p̈* − p̈₀, ë* − E⁻¹(α₀ − Ė·ė₁))."""
-        e1, Einv = self._angles_and_inverse(k)
-        (a00, a01, _), (a10, a11, _), (a20, a21, _) = Einv.tolist()
+        self._angles_and_inverse(k)
+        a00, a01, a10, a11, a20, a21 = self._einv
         w0, w1, w2 = k.omega1.tolist()
         x0, x1, x2 = k.alpha1_0.tolist()
         f1 = a00 * w0 + a01 * w1 + w2  # ė₁ = E⁻¹ω₁ (Z-Y-X)
         t1 = a10 * w0 + a11 * w1
         p1 = a20 * w0 + a21 * w1
-        cf, sf = math.cos(e1[0]), math.sin(e1[0])
-        ct, st = math.cos(e1[1]), math.sin(e1[1])
+        cf, sf, ct, st = self._trig
         y0 = x0 - (-t1 * cf * f1 + p1 * (-sf * ct * f1 - cf * st * t1))  # α₀ − Ė·ė₁
         y1 = x1 - (-t1 * sf * f1 + p1 * (cf * ct * f1 - sf * st * t1))
         y2 = x2 - (-p1 * ct * t1)

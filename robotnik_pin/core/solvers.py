@@ -55,6 +55,7 @@ __all__ = [
 ]
 
 _COND_LIMIT = 1e12
+_integrate = pin.integrate  # a module-level name: a lookup on pinocchio costs ~0.15 µs
 #: LU pivots spread by more than this factor make Newton check the condition number of Φ_q.
 _SUSPICIOUS = 1e8
 #: Machine epsilon of float64, 2.22e-16.
@@ -391,7 +392,7 @@ def solve_position(
                 return fail(res, "singular", f"singular constraint Jacobian (condition number "
                                              f"{cond:.3e}, rows {', '.join(res.rows)})")
         dq, _ = lapack.dgetrs(lu, piv, -phi)
-        q = pin.integrate(model, q, dq)
+        q = _integrate(model, q, dq)
     res = PositionResult(q, False, max_iterations, history[-1], history,
                          None if J is None else J.copy())
     return fail(res, "unconverged",

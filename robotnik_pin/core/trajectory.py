@@ -596,6 +596,7 @@ def _solve_loop(robot: RobotModel, motion: PathMotion, rec: TrajectoryRecorder,
     lower, upper = robot.joint_limits()
     lower_j, upper_j = lower[7:], upper[7:]
     model = robot.model
+    integrate = pin.integrate
     # The motion sampled vectorised, one chunk of times at a time (rows equal motion.sample(t)
     # bit for bit); from the first time the grid stops at, the per-time call (and its error).
     sample_grid = getattr(motion, "sample_grid", None)
@@ -614,7 +615,7 @@ def _solve_loop(robot: RobotModel, motion: PathMotion, rec: TrajectoryRecorder,
         else:
             h = rec.step(k)
             q0, v0, a0 = rec.previous()
-            guess = pin.integrate(model, q0, (v0 + (0.5 * h) * a0) * h)
+            guess = integrate(model, q0, (v0 + (0.5 * h) * a0) * h)
         pos = solve_position(kin, cs, sample, guess, tol=tol, raise_on_failure=True,
                              max_iterations=40 if k == 0 else 25)
         q = pos.q
