@@ -227,8 +227,7 @@ class ContactConstraint(_InPlaceConstraint):
     def calc_residual(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """Signed gaps of the four tyres (m)."""
         if self._plane:
-            c = self._plane_sc(k)[1]
-            np.subtract(k.B @ self._n, self._d + self.radius * c, out=out)
+            np.subtract(k.B @ self._n, self._plane_gap_offset(k), out=out)
         else:
             out[:] = self._geometry(k).gap
 
@@ -257,12 +256,30 @@ class ContactConstraint(_InPlaceConstraint):
         # One product with the stacked frame Jacobian: row i = n on wheel i's linear rows, and
         # a × g_a = (R·s/c)·(a × n) on the chassis' angular rows.
         C = self._coefficients(k)
+        C[:, 3:6] = self._plane_axis_term(k)
+        np.dot(C, k.J_flat, out=out)
+
+    def _plane_axis_term(self, k: Kinematics) -> tuple[float, float, float]:
+        """a × g_a = (R·s/c)·(a × n) on the plane: the rows' coefficients on J_ω of the chassis."""
         sa, c = self._plane_sc(k)
         f = self.radius * sa / c
         n0, n1, n2 = self._nf
         a0, a1, a2 = k.axis.tolist()
-        C[:, 3:6] = (f * (a1 * n2 - a2 * n1), f * (a2 * n0 - a0 * n2), f * (a0 * n1 - a1 * n0))
-        np.dot(C, k.J_flat, out=out)
+        return (f * (a1 * n2 - a2 * n1), f * (a2 * n0 - a0 * n2), f * (a0 * n1 - a1 * n0))
+
+    def _plane_gap_offset(self, k: Kinematics) -> float:
+        """d + R·c on the plane: gap_i = n·B_i − (d + R·c)."""
+        return self._d + self.radius * self._plane_sc(k)[1]
+
+    def _plane_gamma_common(self, k: Kinematics) -> float:
+        """g_a·ä₀ + (R/c³)·(n·ȧ)² on the plane, the same for the four tyres: γ_i = −(n·B̈₀_i + it)."""
+        sa, c = self._plane_sc(k)
+        n0, n1, n2 = self._nf
+        d0, d1, d2 = k.axis_rate_floats
+        e0, e1, e2 = k.axis_drift_floats
+        nad = n0 * d0 + n1 * d1 + n2 * d2  # n·ȧ
+        return ((self.radius * sa / c) * (n0 * e0 + n1 * e1 + n2 * e2)
+                + (self.radius / c**3) * nad * nad)
 
     def _coefficients(self, k: Kinematics) -> np.ndarray:
         """The (4, 6·F) coefficients of the plane rows on ``k.J_flat`` (n constant, once per F)."""
@@ -286,14 +303,7 @@ class ContactConstraint(_InPlaceConstraint):
             out[:] = -(np.einsum("ki,ki->k", g.g_B, k.Bdd0) + g.g_a @ add0
                        + g.second_order(k.Bd, ad))
             return
-        sa, c = self._plane_sc(k)
-        n0, n1, n2 = self._nf
-        d0, d1, d2 = k.axis_rate_floats
-        e0, e1, e2 = k.axis_drift_floats
-        nad = n0 * d0 + n1 * d1 + n2 * d2  # n·ȧ
-        common = (self.radius * sa / c) * (n0 * e0 + n1 * e1 + n2 * e2) \
-            + (self.radius / c**3) * nad * nad
-        np.subtract(-common, k.Bdd0 @ self._n, out=out)
+        np.subtract(-self._plane_gamma_common(k), k.Bdd0 @ self._n, out=out)
 
 
 def _spin_selector(robot: RobotModel, wheel: int) -> np.ndarray:
@@ -339,10 +349,17 @@ class RollingConstraint(_LinearConstraint):
         rows = np.array([_spin_selector(robot, 7) - _spin_selector(robot, 6),
                          _spin_selector(robot, 9) - _spin_selector(robot, 8)])
         super().__init__(robot, rows, ("rolling_7", "rolling_9"))
+        # (q index of +1, +1, −1, −1) per row: rocker and wheel of the front, then of the rear wheel
+        self._terms = [(*np.nonzero(r > 0)[0].tolist(), *np.nonzero(r < 0)[0].tolist())
+                       for r in self._qsel]
 
     def calc_residual(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """ρ7 − ρ6, ρ9 − ρ8 (rad)."""
         np.matmul(self._qsel, k.q, out=out)
+
+    def _residual_values(self, q: list[float]) -> list[float]:
+        """The rows from q as Python floats (the ±1 entries of the selector)."""
+        return [(q[a] + q[b]) - (q[c] + q[d]) for a, b, c, d in self._terms]
 
     def calc_phi_t(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """Zero."""
@@ -391,10 +408,19 @@ class DriverConstraint(_InPlaceConstraint):
 
     def calc_residual(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """θ_w(q) − θ_w(t), wrapped to (−π, π] (rad)."""
+        out[:] = self._residual_values(k, s)
+
+    def _residual_values(self, k: Kinematics, s: MotionSample) -> list[float]:
         e6, e8 = self._angles_and_inverse(k)
         t6, t8 = s.wheel_angles.tolist()
-        out[0] = _wrap(e6[1] - t6)
-        out[1] = _wrap(e8[1] - t8)
+        return [_wrap(e6[1] - t6), _wrap(e8[1] - t8)]
+
+    def _jacobian_coefficients(self, k: Kinematics, C: np.ndarray) -> None:
+        """Write (−sφ/cψ, cφ/cψ) of wheels 6, 8 into their angular columns of C (2, 6·F)."""
+        for i, e in enumerate(self._angles_and_inverse(k)):
+            col = 6 * (k.wheel_rows.start + self._WHEELS[i]) + 3  # the wheel's angular rows
+            C[i, col] = -e[4] / e[5]
+            C[i, col + 1] = e[3] / e[5]
 
     def calc_scale(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """π + |θ_w(t)| (rad): the principal angle θ_w(q) (at most π) and the unbounded target it
@@ -406,10 +432,7 @@ class DriverConstraint(_InPlaceConstraint):
         C = self._coef
         if C is None or C.shape[1] != 6 * len(k.frames):
             C = self._coef = _frame_coefficients(k, 2)
-        for i, e in enumerate(self._angles_and_inverse(k)):
-            col = 6 * (k.wheel_rows.start + self._WHEELS[i]) + 3  # the wheel's angular rows
-            C[i, col] = -e[4] / e[5]
-            C[i, col + 1] = e[3] / e[5]
+        self._jacobian_coefficients(k, C)
         np.dot(C, k.J_flat, out=out)
 
     def calc_phi_t(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
@@ -418,9 +441,13 @@ class DriverConstraint(_InPlaceConstraint):
 
     def calc_gamma(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """θ̈_w(t) − [E⁻¹(α_w,0 − Ė·ė_w)]_θ."""
+        out[:] = self._gamma_values(k, s)
+
+    def _gamma_values(self, k: Kinematics, s: MotionSample) -> list[float]:
         omegas = k.omega_w[::2].tolist()
         alphas = k.alpha_w0[::2].tolist()
         acc = s.wheel_accelerations.tolist()
+        out = [0.0, 0.0]
         for i, e in enumerate(self._angles_and_inverse(k)):
             _, _, _, cf, sf, cp, sp = e
             w0, w1, w2 = omegas[i]
@@ -432,6 +459,7 @@ class DriverConstraint(_InPlaceConstraint):
             r0 = t1 * (-cf * cp * f1 + sf * sp * p1) - p1 * sf * f1
             r1 = t1 * (-sf * cp * f1 - cf * sp * p1) + p1 * cf * f1
             out[i] = acc[i] - ((-sf / cp) * (x0 - r0) + (cf / cp) * (x1 - r1))
+        return out
 
 
 class ChassisConstraint(_InPlaceConstraint):
@@ -478,12 +506,14 @@ class ChassisConstraint(_InPlaceConstraint):
 
     def calc_residual(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """Position (m) and wrapped angle (rad) errors."""
+        out[:] = self._residual_values(k, s)
+
+    def _residual_values(self, k: Kinematics, s: MotionSample) -> list[float]:
         e1 = self._angles_and_inverse(k)[0]
-        np.subtract(k.p1, s.position, out=out[:3])
+        x, y, z = k.p1.tolist()
+        px, py, pz = s.position.tolist()
         f, t, p = s.euler.tolist()
-        out[3] = _wrap(e1[0] - f)
-        out[4] = _wrap(e1[1] - t)
-        out[5] = _wrap(e1[2] - p)
+        return [x - px, y - py, z - pz, _wrap(e1[0] - f), _wrap(e1[1] - t), _wrap(e1[2] - p)]
 
     def calc_scale(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """|p₁| + |p*| (m) and π + |e*| (rad; the principal e₁ is at most π), per row: the chassis
@@ -507,6 +537,9 @@ class ChassisConstraint(_InPlaceConstraint):
 
     def calc_gamma(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """(p̈* − p̈₀, ë* − E⁻¹(α₀ − Ė·ė₁))."""
+        out[:] = self._gamma_values(k, s)
+
+    def _gamma_values(self, k: Kinematics, s: MotionSample) -> list[float]:
         self._angles_and_inverse(k)
         a00, a01, a10, a11, a20, a21 = self._einv
         w0, w1, w2 = k.omega1.tolist()
@@ -518,11 +551,68 @@ class ChassisConstraint(_InPlaceConstraint):
         y0 = x0 - (-t1 * cf * f1 + p1 * (-sf * ct * f1 - cf * st * t1))  # α₀ − Ė·ė₁
         y1 = x1 - (-t1 * sf * f1 + p1 * (cf * ct * f1 - sf * st * t1))
         y2 = x2 - (-p1 * ct * t1)
-        np.subtract(s.acceleration, k.p1dd0, out=out[:3])
+        ax, ay, az = s.acceleration.tolist()
+        bx, by, bz = k.p1dd0.tolist()
         f, t, p = s.euler_acceleration.tolist()
-        out[3] = f - (a00 * y0 + a01 * y1 + y2)
-        out[4] = t - (a10 * y0 + a11 * y1)
-        out[5] = p - (a20 * y0 + a21 * y1)
+        return [ax - bx, ay - by, az - bz, f - (a00 * y0 + a01 * y1 + y2),
+                t - (a10 * y0 + a11 * y1), p - (a20 * y0 + a21 * y1)]
+
+
+class _StandardRows:
+    """The 14 rows of :func:`standard_constraints` on a plane, each quantity in one pass.
+
+    The same formulas as the groups (their per-configuration caches and helpers), assembled without
+    the per-group calls: Φ, Φ_t and γ as one list of Python floats (plus one product for the four
+    gaps), Φ_q as one product of a (14, 6·F) coefficient matrix with the stacked frame Jacobian
+    :attr:`Kinematics.J_flat` (the rolling rows, constant, copied in).
+    """
+
+    def __init__(self, contact: ContactConstraint, rolling: RollingConstraint,
+                 chassis: ChassisConstraint, driver: DriverConstraint) -> None:
+        self.contact, self.rolling, self.chassis, self.driver = contact, rolling, chassis, driver
+        self._coef: np.ndarray | None = None
+
+    @staticmethod
+    def matches(constraints: Sequence[Constraint]) -> bool:
+        """The groups are exactly contact (on a plane), rolling, chassis, driver, in this order."""
+        kinds = (ContactConstraint, RollingConstraint, ChassisConstraint, DriverConstraint)
+        return (len(constraints) == 4
+                and all(type(c) is t for c, t in zip(constraints, kinds, strict=True))
+                and cast(ContactConstraint, constraints[0])._plane)
+
+    def residual(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """Φ (14,)."""
+        contact = self.contact
+        np.subtract(k.B @ contact._n, contact._plane_gap_offset(k), out=out[:4])
+        out[4:] = (self.rolling._residual_values(k.q.tolist())
+                   + self.chassis._residual_values(k, s) + self.driver._residual_values(k, s))
+
+    def jacobian(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """Φ_q (14, nv)."""
+        C = self._coef
+        if C is None or C.shape[1] != 6 * len(k.frames):
+            C = _frame_coefficients(k, 14)
+            C[0:4] = self.contact._coefficients(k)
+            C[6:9, :3] = np.eye(3)  # the chassis' linear rows
+            self._coef = C
+        C[0:4, 3:6] = self.contact._plane_axis_term(k)
+        C[9:12, 3:6] = self.chassis._angles_and_inverse(k)[1]
+        self.driver._jacobian_coefficients(k, C[12:14])
+        np.dot(C, k.J_flat, out=out)
+        out[4:6] = self.rolling.C
+
+    def phi_t(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """Φ_t (14,)."""
+        vx, vy, vz = s.velocity.tolist()
+        f, t, p = s.euler_rate.tolist()
+        w6, w8 = s.wheel_rates.tolist()
+        out[:] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -vx, -vy, -vz, -f, -t, -p, -w6, -w8)
+
+    def gamma(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """γ (14,)."""
+        contact = self.contact
+        np.subtract(-contact._plane_gamma_common(k), k.Bdd0 @ contact._n, out=out[:4])
+        out[4:] = [0.0, 0.0, *self.chassis._gamma_values(k, s), *self.driver._gamma_values(k, s)]
 
 
 class ConstraintSet:
@@ -531,7 +621,9 @@ class ConstraintSet:
     The ``calc_*`` methods write Φ, row scales, Φ_q, Φ_t and γ into the set's own buffers, group by
     group (each group's in-place ``calc_*``), and return the buffer: it is overwritten by the next
     call of the same method (copy what you keep). :meth:`residual`, :meth:`jacobian`,
-    :meth:`phi_t`, :meth:`gamma` and :meth:`scale` return fresh arrays.
+    :meth:`phi_t`, :meth:`gamma` and :meth:`scale` return fresh arrays. The standard set on a plane
+    (:func:`standard_constraints`) is assembled in one pass instead (the same formulas, fewer
+    calls); any other set, e.g. with new constraint classes, goes group by group.
 
     Args:
         constraints: The groups, stacked in order.
@@ -552,6 +644,10 @@ class ConstraintSet:
                        for key, buf in (("phi", self._phi), ("scale", self._scale),
                                         ("phi_t", self._phi_t), ("gamma", self._gamma))}
         self._jac_views: list[tuple[Constraint, np.ndarray]] = []
+        self._fused = (_StandardRows(*cast(tuple[ContactConstraint, RollingConstraint,
+                                                 ChassisConstraint, DriverConstraint],
+                                           self.constraints))
+                       if _StandardRows.matches(self.constraints) else None)
 
     @property
     def size(self) -> int:
@@ -560,6 +656,9 @@ class ConstraintSet:
 
     def calc_residual(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """Φ into the set's buffer (returned; overwritten by the next call)."""
+        if self._fused is not None:
+            self._fused.residual(k, s, self._phi)
+            return self._phi
         for c, out in self._views["phi"]:
             c.calc_residual(k, s, out)
         return self._phi
@@ -577,18 +676,27 @@ class ConstraintSet:
             self._jac = np.zeros((self.size, nv))
             self._jac_views = [(c, self._jac[sl]) for c, sl in zip(self.constraints,
                                                                    self._slices, strict=True)]
+        if self._fused is not None:
+            self._fused.jacobian(k, s, self._jac)
+            return self._jac
         for c, out in self._jac_views:
             c.calc_jacobian(k, s, out)
         return self._jac
 
     def calc_phi_t(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """Φ_t into the set's buffer (returned; overwritten by the next call)."""
+        if self._fused is not None:
+            self._fused.phi_t(k, s, self._phi_t)
+            return self._phi_t
         for c, out in self._views["phi_t"]:
             c.calc_phi_t(k, s, out)
         return self._phi_t
 
     def calc_gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """γ into the set's buffer (returned; overwritten by the next call)."""
+        if self._fused is not None:
+            self._fused.gamma(k, s, self._gamma)
+            return self._gamma
         for c, out in self._views["gamma"]:
             c.calc_gamma(k, s, out)
         return self._gamma
