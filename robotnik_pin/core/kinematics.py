@@ -180,16 +180,14 @@ class Kinematics:
         self.axis_drift_floats = (x1 * a2 - x2 * a1 + (w1 * d2 - w2 * d1),
                                   x2 * a0 - x0 * a2 + (w2 * d0 - w0 * d2),
                                   x0 * a1 - x1 * a0 + (w0 * d1 - w1 * d0))
-        self._axis_rate = np.array(self.axis_rate_floats)
-        self._axis_drift = np.array(self.axis_drift_floats)
         return self
 
     @property
     def axis_rate(self) -> np.ndarray:
         """ȧ = ω₁ × a (3,) (computed by :meth:`update_velocity`; a copy)."""
-        return self._axis_rate.copy()
+        return np.array(self.axis_rate_floats)
 
     @property
     def axis_drift_acceleration(self) -> np.ndarray:
         """Part of ä at zero generalised acceleration: α₀ × a + ω₁ × (ω₁ × a) (3,; a copy)."""
-        return self._axis_drift.copy()
+        return np.array(self.axis_drift_floats)

@@ -365,7 +365,7 @@ def solve_position(
     for it in range(max_iterations + 1):
         kin.update(q)
         phi = constraints.calc_residual(kin, sample)
-        norm = float(np.abs(phi).max()) if phi.size else 0.0
+        norm = _max_abs(phi)
         history.append(norm)
         J = constraints.calc_jacobian(kin, sample)
         if not np.isfinite(norm):
@@ -433,8 +433,19 @@ def _linear_residual(jacobian: np.ndarray, x: np.ndarray, rhs: np.ndarray) -> tu
     """‖Φ_q·x − rhs‖∞ and :func:`linear_converged` of it, with few temporaries."""
     r = jacobian @ x
     r -= rhs
-    res = float(np.abs(r, out=r).max())
-    return res, math.isfinite(res) and res <= LINEAR_TOL * (1.0 + float(np.abs(rhs).max()))
+    res = _max_abs(r)
+    return res, math.isfinite(res) and res <= LINEAR_TOL * (1.0 + _max_abs(rhs))
+
+
+def _max_abs(x: np.ndarray) -> float:
+    """‖x‖∞ of a short vector, on Python floats (NaN if any entry is NaN; 0 if empty)."""
+    values = x.tolist()
+    if not values:
+        return 0.0
+    m = max(map(abs, values))
+    if math.isnan(sum(values)) and any(map(math.isnan, values)):  # max() may skip a NaN
+        return math.nan
+    return m
 
 
 def solve_velocity(kin: Kinematics, constraints: ConstraintSet, sample: MotionSample,
