@@ -65,7 +65,7 @@ def test_arrays_of_one_update_survive_the_next(robot, case_d):
 
 def test_the_fused_standard_set_equals_its_groups(robot, rng, case_d):
     """The standard set assembles its rows in one pass; stacking the groups one by one (each a
-    ConstraintSet of its own, the generic path) gives Φ, Φ_q, Φ_t and γ to 1e-14, on both
+    ConstraintSet of its own, the generic path) gives Φ, Φ_q, Φ_t, γ and the row scales to 1e-14, on both
     Kinematics layouts. (Both are checked against finite differences in test_constraints.)"""
     spec, tr = case_d
     cs = standard_constraints(robot, spec.motion.terrain)
@@ -78,7 +78,7 @@ def test_the_fused_standard_set_equals_its_groups(robot, rng, case_d):
             sample = spec.motion.sample(float(tr.t[k]))
             q = pin.integrate(robot.model, tr.q[k], rng.normal(0, 0.01, robot.nv))
             kin.update(q).update_velocity(tr.v[k] + rng.normal(0, 0.1, robot.nv))
-            for method in ("residual", "jacobian", "phi_t", "gamma"):
+            for method in ("residual", "jacobian", "phi_t", "gamma", "scale"):
                 fused = getattr(cs, method)(kin, sample)
                 stacked = np.concatenate([getattr(g, method)(kin, sample) for g in singles])
                 np.testing.assert_allclose(fused, stacked, rtol=0, atol=1e-14, err_msg=method)

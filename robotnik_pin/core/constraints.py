@@ -587,6 +587,21 @@ class _StandardRows:
         out[4:] = (self.rolling._residual_values(k.q.tolist())
                    + self.chassis._residual_values(k, s) + self.driver._residual_values(k, s))
 
+    def scale(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """Row scales (14,): the groups' :meth:`Constraint.scale` formulas on Python floats."""
+        contact = self.contact
+        np.add(np.abs(k.B) @ contact._abs_n, abs(contact._plane_gap_offset(k)), out=out[:4])
+        q = k.q.tolist()
+        p = k.p1.tolist()
+        pt = s.position.tolist()
+        e = s.euler.tolist()
+        w6, w8 = s.wheel_angles.tolist()
+        pi = math.pi
+        out[4:] = [*(abs(q[a]) + abs(q[b]) + abs(q[c]) + abs(q[d])
+                     for a, b, c, d in self.rolling._terms),
+                   abs(p[0]) + abs(pt[0]), abs(p[1]) + abs(pt[1]), abs(p[2]) + abs(pt[2]),
+                   pi + abs(e[0]), pi + abs(e[1]), pi + abs(e[2]), pi + abs(w6), pi + abs(w8)]
+
     def jacobian(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """Φ_q (14, nv)."""
         C = self._coef
@@ -665,6 +680,9 @@ class ConstraintSet:
 
     def calc_scale(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """Row scales into the set's buffer (returned; overwritten by the next call)."""
+        if self._fused is not None:
+            self._fused.scale(k, s, self._scale)
+            return self._scale
         for c, out in self._views["scale"]:
             c.calc_scale(k, s, out)
         return self._scale

@@ -368,11 +368,10 @@ def solve_position(
         norm = _max_abs(phi)
         history.append(norm)
         J = constraints.calc_jacobian(kin, sample)
-        if not np.isfinite(norm):
+        if not math.isfinite(norm):
             res = PositionResult(q, False, it, norm, history, J.copy())
             return fail(res, "unconverged", "residual is not finite")
-        if norm <= tol or bool(np.all(np.abs(phi) <= row_tolerance(
-                constraints.calc_scale(kin, sample), tol, roundoff))):
+        if norm <= tol or _within(phi, constraints.calc_scale(kin, sample), tol, roundoff):
             return PositionResult(q, True, it, norm, history, J.copy())
         if it == max_iterations:
             break
@@ -397,6 +396,13 @@ def solve_position(
                          None if J is None else J.copy())
     return fail(res, "unconverged",
                 f"no convergence in {max_iterations} iterations (‖Φ‖∞ = {history[-1]:.3e})")
+
+
+def _within(phi: np.ndarray, scale: np.ndarray, tol: float, roundoff: float) -> bool:
+    """Every |Φ_i| ≤ tol + c·ε·scale_i (:func:`row_tolerance`), on Python floats."""
+    ce = roundoff * EPS
+    return all(abs(p) <= tol + ce * sc for p, sc in zip(phi.tolist(), scale.tolist(),
+                                                        strict=True))
 
 
 def _condition(J: np.ndarray) -> float:

@@ -595,6 +595,7 @@ def _solve_loop(robot: RobotModel, motion: PathMotion, rec: TrajectoryRecorder,
     N = times.size
     lower, upper = robot.joint_limits()
     lower_j, upper_j = lower[7:], upper[7:]
+    limits_lo, limits_hi = lower_j.tolist(), upper_j.tolist()
     model = robot.model
     integrate = pin.integrate
     # The motion sampled vectorised, one chunk of times at a time (rows equal motion.sample(t)
@@ -619,8 +620,9 @@ def _solve_loop(robot: RobotModel, motion: PathMotion, rec: TrajectoryRecorder,
         pos = solve_position(kin, cs, sample, guess, tol=tol, raise_on_failure=True,
                              max_iterations=40 if k == 0 else 25)
         q = pos.q
-        qj = q[7:]
-        if (qj < lower_j).any() or (qj > upper_j).any():
+        if any(x < lo or x > hi for x, lo, hi in zip(q[7:].tolist(), limits_lo, limits_hi,
+                                                     strict=True)):
+            qj = q[7:]
             bad = np.nonzero((qj < lower_j) | (qj > upper_j))[0]
             names = [_joint_of_q(robot, 7 + int(b)) for b in bad]
             raise GroundReachError(
