@@ -394,7 +394,7 @@ class DriverConstraint(_InPlaceConstraint):
         :meth:`Kinematics.update`."""
         key = (id(k), k.version)
         if self._cache_key != key:
-            out = []
+            out: list[tuple[float, ...]] = []
             for R in k.Rw[::2].tolist():  # wheels 6 and 8
                 # Z-X-Y: R[0][1] = −sφ·cψ, R[1][1] = cφ·cψ, R[2][1] = sψ, hypot(R20, R22) = cψ
                 # (≥ 0), so the sines and cosines come from the matrix, without trigonometry.
