@@ -46,6 +46,10 @@ COORDINATES = ("x", "y", "z", "phi", "theta", "psi")
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _SEQUENCE_POINTS = {seq: [i for i, s in enumerate(POINT_ANGLE_SEQUENCE) if s == seq]
                     for seq in ("zyx", "zxy")}
+# The same points as a slice where they are contiguous (a view instead of a gathered copy).
+_SEQUENCE_INDEX: dict[str, list[int] | slice] = {
+    seq: (slice(idx[0], idx[-1] + 1) if idx == list(range(idx[0], idx[-1] + 1)) else idx)
+    for seq, idx in _SEQUENCE_POINTS.items()}
 
 
 @dataclass
@@ -268,7 +272,7 @@ def points_table(pk: PointKinematics, dt: float | None = None, *,
     out[:, 1, :, :3] = pk.velocity
     out[:, 2, :, :3] = pk.acceleration
     for seq in ("zyx", "zxy"):
-        idx = _SEQUENCE_POINTS[seq]
+        idx = _SEQUENCE_INDEX[seq]
         e = angles_from_matrix(pk.rotation[:, idx], seq)
         ed, edd = angle_rates(e, pk.omega[:, idx], pk.alpha[:, idx], seq)
         if unwrappers is not None and dt is not None:
