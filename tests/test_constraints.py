@@ -8,7 +8,8 @@ import pytest
 
 from robotnik_pin.core.constraints import ConstraintSet, standard_constraints
 from robotnik_pin.core.kinematics import Kinematics
-from robotnik_pin.core.solvers import solve_position
+from robotnik_pin.core.pinocchio_formulation import PinocchioFormulation
+from robotnik_pin.core.solvers import newton
 from robotnik_pin.core.trajectory import _initial_guess
 from robotnik_pin.paper.cases import case_motion
 
@@ -118,8 +119,9 @@ def test_row_scales_are_the_magnitudes_subtracted(robot):
     sample = spec.motion.sample(3000.0)
     cs = standard_constraints(robot, spec.motion.terrain)
     kin = Kinematics(robot)
-    q = solve_position(kin, cs, sample, _initial_guess(robot, sample), tol=1e-13,
-                       raise_on_failure=True).q
+    form = PinocchioFormulation(robot, spec.motion.terrain, constraints=cs)
+    q = newton(form, form.create_data(), _initial_guess(robot, sample), sample, tol=1e-13,
+               raise_on_failure=True).q
     kin.update(q)
     sc = dict(zip(cs.row_names, cs.scale(kin, sample), strict=True))
     p = robot.params

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 import robotnik_pin as rp
-from robotnik_pin.core.formulation import newton, solve_rates, velocity_at
 from robotnik_pin.core.pinocchio_formulation import PinocchioFormulation
+from robotnik_pin.core.solvers import newton, solve_rates, velocity_at
 from robotnik_pin.motion.wheel_driven import WheelDrivenMotion
 
 

@@ -10,7 +10,8 @@ import pytest
 
 from robotnik_pin.core.constraints import standard_constraints
 from robotnik_pin.core.kinematics import Kinematics
-from robotnik_pin.core.solvers import ROUNDOFF, solve_position
+from robotnik_pin.core.pinocchio_formulation import PinocchioFormulation
+from robotnik_pin.core.solvers import ROUNDOFF, newton, solve_rates
 from robotnik_pin.core.trajectory import _initial_guess, simulate, time_grid
 from robotnik_pin.exceptions import (
     ConvergenceError,
@@ -28,6 +29,14 @@ from robotnik_pin.util.rotations import matrix_from_angles
 EPS = np.finfo(float).eps
 
 
+def _newton(kin, cs, sample, q0, **options):
+    """The one Newton on the Pinocchio formulation of the set ``cs`` (its terrain from the
+    contact rows)."""
+    terrain = next(c.terrain for c in cs.constraints if hasattr(c, "terrain"))
+    form = PinocchioFormulation(kin.robot, terrain, constraints=cs)
+    return newton(form, form.create_data(), q0, sample, **options)
+
+
 def _problem(robot, case="C", t=1.0):
     spec = case_motion(case, robot.params)
     return Kinematics(robot), standard_constraints(robot, spec.motion.terrain), spec.motion.sample(t)
@@ -36,7 +45,7 @@ def _problem(robot, case="C", t=1.0):
 def test_newton_converges_quadratically(robot):
     kin, cs, sample = _problem(robot)
     q0 = _initial_guess(robot, sample)
-    res = solve_position(kin, cs, sample, q0)
+    res = _newton(kin, cs, sample, q0)
     assert res.converged and res.residual_norm <= 1e-12
     h = res.history
     assert len(h) >= 4
@@ -47,10 +56,10 @@ def test_newton_converges_quadratically(robot):
 def test_result_reports_failure_without_raising(robot):
     kin, cs, sample = _problem(robot)
     q0 = _initial_guess(robot, sample)
-    res = solve_position(kin, cs, sample, q0, max_iterations=1)
+    res = _newton(kin, cs, sample, q0, max_iterations=1)
     assert not res.converged and res.iterations == 1 and res.rows
     with pytest.raises(ConvergenceError) as err:
-        solve_position(kin, cs, sample, q0, max_iterations=1, raise_on_failure=True)
+        _newton(kin, cs, sample, q0, max_iterations=1, raise_on_failure=True)
     assert err.value.q is not None and err.value.history and "t = 1" in str(err.value)
 
 
@@ -61,7 +70,7 @@ def test_singular_jacobian_is_reported_with_rows(robot):
     c = robot.corner(6)
     q[c.rocker_q] = robot.params.rocker_rest_angle - np.pi / 2
     with pytest.raises(SingularJacobianError) as err:
-        solve_position(kin, cs, sample, q, raise_on_failure=True)
+        _newton(kin, cs, sample, q, raise_on_failure=True)
     assert "contact_10" in err.value.rows
     assert isinstance(err.value, RobotnikError)
 
@@ -139,14 +148,14 @@ def test_roundoff_stall_is_a_convergence_error(robot, case, t):
     kin, cs, sample = _case_sample(robot, case, t)
     q0 = _initial_guess(robot, sample)
     with pytest.raises(ConvergenceError) as err:
-        solve_position(kin, cs, sample, q0, tol=1e-13, roundoff=0.0, raise_on_failure=True)
+        _newton(kin, cs, sample, q0, tol=1e-13, roundoff=0.0, raise_on_failure=True)
     assert not isinstance(err.value, GroundReachError)
     msg = str(err.value)
     assert "stalled at the round-off level of rows" in msg and "cannot reach" not in msg
     assert set(err.value.rows) == {"driver_6", "driver_8"}, msg
     theta = sample.wheel_angles[0]
     assert 1000.0 < theta < 1100.0 and np.spacing(theta) > 1e-13  # the premise
-    res = solve_position(kin, cs, sample, q0, tol=1e-13, raise_on_failure=True)
+    res = _newton(kin, cs, sample, q0, tol=1e-13, raise_on_failure=True)
     assert res.converged
     # the driver rows' tolerance: tol + c·ε·(|θ principal| + |θ*|) ≤ tol + c·ε·(π + θ*)
     driver = np.abs(res_phi(kin, cs, sample, res.q)[-2:])
@@ -162,20 +171,20 @@ def test_tolerance_below_roundoff_names_the_rows(robot):
     """tol = 1e-17 with no scale term: far below what double resolves at θ ≈ 1065 rad."""
     kin, cs, sample = _case_sample(robot, "A", 177.5)
     q0 = _initial_guess(robot, sample)
-    res = solve_position(kin, cs, sample, q0, tol=1e-17, roundoff=0.0)
+    res = _newton(kin, cs, sample, q0, tol=1e-17, roundoff=0.0)
     assert not res.converged and "round-off" in res.message
     assert res.rows and all(r in cs.row_names for r in res.rows)
     for r in res.rows:
         assert r in res.message
     # the row scales keep even tol = 1e-17 meaningful: it converges to a few ulps of each row
-    assert solve_position(kin, cs, sample, q0, tol=1e-17).converged
+    assert _newton(kin, cs, sample, q0, tol=1e-17).converged
 
 
 def test_newton_quadratic_far_from_the_origin(robot):
     """At t = 3000 s on case C's circle (θ8 ≈ 20 000 rad, yaw ≈ −990 rad): e_{k+1} ≤ C·e_k²."""
     kin, cs, sample = _case_sample(robot, "C", 3000.0, duration=3010.0)
     assert sample.wheel_angles[1] > 2e4 and sample.euler[0] < -980.0
-    res = solve_position(kin, cs, sample, _initial_guess(robot, sample), tol=1e-13,
+    res = _newton(kin, cs, sample, _initial_guess(robot, sample), tol=1e-13,
                          raise_on_failure=True)
     h = res.history
     print("‖Φ‖∞ per iteration:", " → ".join(f"{x:.2e}" for x in h))
@@ -190,7 +199,7 @@ def test_nan_configuration_is_a_convergence_error(robot):
     q = _initial_guess(robot, sample)
     q[0] = np.nan
     with pytest.raises(ConvergenceError, match="not finite"):
-        solve_position(kin, cs, sample, q, raise_on_failure=True)
+        _newton(kin, cs, sample, q, raise_on_failure=True)
 
 
 def test_integrate_keeps_the_quaternion_normalised(robot, solved_cases):
@@ -200,46 +209,53 @@ def test_integrate_keeps_the_quaternion_normalised(robot, solved_cases):
 
 
 def test_linear_results_report_convergence(robot):
-    from robotnik_pin.core.solvers import solve_acceleration, solve_velocity
+    from robotnik_pin.core.solvers import LinearResult, linear_converged
 
-    kin, cs, sample = _problem(robot)
-    pos = solve_position(kin, cs, sample, _initial_guess(robot, sample))
-    vel = solve_velocity(kin, cs, sample, pos.jacobian)
-    acc = solve_acceleration(kin, cs, sample, pos.jacobian, vel.v)
+    _, _, sample = _problem(robot)
+    form = PinocchioFormulation(robot, case_motion("C", robot.params).motion.terrain)
+    data = form.create_data()
+    pos = newton(form, data, _initial_guess(robot, sample), sample)
+    vel, acc = solve_rates(form, data, sample)
     for res in (pos, vel, acc):
         assert res.converged and res.iterations >= 0 and res.residual_norm <= 1e-12
     assert pos.value is pos.q and vel.value is vel.v and acc.value is acc.a
-    from robotnik_pin.core.solvers import linear_converged
-
+    assert type(vel) is type(acc) is LinearResult  # one result type for the linear solves
     assert not linear_converged(float("nan"), np.ones(3))
     assert not linear_converged(1e-6, np.ones(3))
     assert linear_converged(1e-12, np.ones(3))
 
 
-def test_one_lu_serves_velocity_and_acceleration(robot):
-    """The shared LU factors give v and a that satisfy Φ_q·v = −Φ_t and Φ_q·a = γ to round-off,
-    and agree with independent dense solves of the same systems to 1e-12."""
-    from robotnik_pin.core.solvers import factor_jacobian, solve_acceleration, solve_velocity
-
+def test_one_lu_serves_velocity_and_acceleration(robot, monkeypatch):
+    """One factorisation per configuration: v and a satisfy Φ_q·v = −Φ_t and Φ_q·a = γ to
+    round-off and agree with independent dense solves of the same systems to 1e-12."""
     kin, cs, sample = _problem(robot)
-    pos = solve_position(kin, cs, sample, _initial_guess(robot, sample))
-    J = pos.jacobian
-    lu = factor_jacobian(J)
-    assert lu is not None
-    vel = solve_velocity(kin, cs, sample, J, factors=lu)
+    form = PinocchioFormulation(robot, case_motion("C", robot.params).motion.terrain)
+    data = form.create_data()
+    q = newton(form, data, _initial_guess(robot, sample), sample).q
+    J = data.jacobian.copy()
+    calls = []
+    factor = form.factor
+
+    def counted(M):
+        calls.append(1)
+        return factor(M)
+
+    monkeypatch.setattr(form, "factor", counted)
+    vel, acc = solve_rates(form, data, sample)
+    assert len(calls) == 1
+    kin.update(q)
     rhs_v = -cs.phi_t(kin, sample)
     assert np.max(np.abs(J @ vel.v - rhs_v)) <= 1e-12 * (1 + np.max(np.abs(rhs_v)))
     assert np.allclose(vel.v, np.linalg.lstsq(J, rhs_v, rcond=None)[0], rtol=0, atol=1e-12)
-    acc = solve_acceleration(kin, cs, sample, J, vel.v, factors=lu)
+    kin.update_velocity(vel.v)
     rhs_a = cs.gamma(kin, sample)
     assert np.max(np.abs(J @ acc.a - rhs_a)) <= 1e-12 * (1 + np.max(np.abs(rhs_a)))
     assert np.allclose(acc.a, np.linalg.lstsq(J, rhs_a, rcond=None)[0], rtol=0, atol=1e-12)
 
 
-def test_singular_matrix_has_no_lu_factors():
-    from robotnik_pin.core.solvers import factor_jacobian
-
+def test_singular_matrix_has_no_lu_factors(robot):
+    form = PinocchioFormulation(robot, case_motion("C", robot.params).motion.terrain)
     J = np.eye(4)
     J[2] = J[1]  # two equal rows: an exact zero pivot
-    assert factor_jacobian(J) is None
-    assert factor_jacobian(np.eye(4)) is not None
+    assert form.factor(J) is None
+    assert form.factor(np.eye(4)) is not None

@@ -1,12 +1,14 @@
-"""Position, velocity and acceleration solvers.
+"""The solver pieces, one of each, for every formulation (:mod:`robotnik_pin.core.formulation`).
 
-- Position: Newton–Raphson on the configuration manifold, Φ_q(q_i)·Δ = −Φ(q_i),
-  q_{i+1} = ``pin.integrate``(q_i, Δ), until |Φ_i| ≤ tol + c·ε·scale_i for every row
+- :func:`newton` — Newton–Raphson on the formulation's manifold, Φ_q(q_i)·Δ = −Φ(q_i),
+  q_{i+1} = q_i ⊕ Δ (the formulation's ``integrate``), until |Φ_i| ≤ tol + c·ε·scale_i for every row
   (quadratic convergence; the scale term keeps the test meaningful at any distance).
-- Velocity: Φ_q·v = −Φ_t.
-- Acceleration: Φ_q·a = γ.
+- :func:`solve_rates` — the velocity Φ_q,v·v = −Φ_t and the acceleration Φ_q,v·a = γ with one
+  factorisation of Φ_q,v; :func:`velocity_at` — the velocity alone at any q (integrator stages).
+- :func:`ground_reach` — the one diagnosis of a wheel that cannot reach the ground.
 
-Each returns a small result dataclass; raising is opt-in (``raise_on_failure=True``), and the error
+Each returns a small result: :class:`PositionResult`, or :class:`LinearResult` (the one result type
+of the linear solves). Raising is opt-in for Newton (``raise_on_failure=True``), and the error
 carries the configuration, the offending rows and the real reason: a stall at the round-off level,
 a wheel that cannot reach the ground (with the evidence), a singular Jacobian, or plain
 non-convergence.
@@ -14,14 +16,13 @@ non-convergence.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg import lapack
 
-from robotnik_pin.core.constraints import ChassisConstraint, ConstraintSet, ContactConstraint
-from robotnik_pin.core.kinematics import Kinematics
+from robotnik_pin.core.formulation import Formulation, FormulationData
 from robotnik_pin.exceptions import (
     ConvergenceError,
     GroundReachError,
@@ -29,6 +30,8 @@ from robotnik_pin.exceptions import (
     SolverError,
 )
 from robotnik_pin.motion.modes import MotionSample
+from robotnik_pin.robot.model import RobotModel
+from robotnik_pin.terrain.planes import Terrain
 from robotnik_pin.util.rotations import matrix_from_angles
 
 __all__ = [
@@ -37,23 +40,25 @@ __all__ = [
     "ROUNDOFF",
     "ROUNDOFF_LEVEL",
     "AccelerationResult",
-    "LUFactors",
+    "LinearResult",
     "PositionResult",
     "VelocityResult",
     "diagnose",
-    "factor_jacobian",
+    "ground_message",
+    "ground_reach",
     "largest_rows",
     "linear_converged",
+    "newton",
     "roundoff_level",
     "row_tolerance",
     "singular_rows",
-    "solve_acceleration",
-    "solve_position",
-    "solve_velocity",
-    "unreachable_wheels",
+    "solve_rates",
+    "velocity_at",
 ]
 
 _COND_LIMIT = 1e12
+#: LU pivots spread by more than this factor make Newton check the condition number of Φ_q.
+_SUSPICIOUS = 1e8
 #: Machine epsilon of float64, 2.22e-16.
 EPS = float(np.finfo(float).eps)
 #: c in the row tolerance tol + c·ε·scale_i. A row that subtracts numbers of size X cannot be
@@ -100,47 +105,42 @@ LINEAR_TOL = 1e-9
 
 
 @dataclass
-class VelocityResult:
-    """Outcome of the velocity problem Φ_q·v = −Φ_t (one direct solve).
+class LinearResult:
+    """Outcome of a linear solve Φ_q·x = rhs (one direct LU solve): the velocity problem
+    (rhs = −Φ_t) or the acceleration problem (rhs = γ); the one result type of both.
 
     Attributes:
-        v: Velocity (nv,).
-        residual_norm: ‖Φ_q·v + Φ_t‖∞.
-        converged: The residual is finite and ≤ LINEAR_TOL·(1 + ‖Φ_t‖∞).
+        x: The solution (nv,): the velocity v or the acceleration a.
+        residual_norm: ‖Φ_q·x − rhs‖∞.
+        converged: The residual is finite and ≤ LINEAR_TOL·(1 + ‖rhs‖∞).
         iterations: Always 1 (a direct LU solve).
     """
 
-    v: np.ndarray
+    x: np.ndarray
     residual_norm: float
     converged: bool = True
     iterations: int = 1
 
     @property
     def value(self) -> np.ndarray:
-        """The solution, ``v``."""
-        return self.v
-
-
-@dataclass
-class AccelerationResult:
-    """Outcome of the acceleration problem Φ_q·a = γ (one direct solve).
-
-    Attributes:
-        a: Acceleration (nv,).
-        residual_norm: ‖Φ_q·a − γ‖∞.
-        converged: The residual is finite and ≤ LINEAR_TOL·(1 + ‖γ‖∞).
-        iterations: Always 1 (a direct LU solve).
-    """
-
-    a: np.ndarray
-    residual_norm: float
-    converged: bool = True
-    iterations: int = 1
+        """The solution, ``x``."""
+        return self.x
 
     @property
-    def value(self) -> np.ndarray:
-        """The solution, ``a``."""
-        return self.a
+    def v(self) -> np.ndarray:
+        """The solution of a velocity problem, ``x``."""
+        return self.x
+
+    @property
+    def a(self) -> np.ndarray:
+        """The solution of an acceleration problem, ``x``."""
+        return self.x
+
+
+#: The velocity problem's result: a :class:`LinearResult` (``.v``).
+VelocityResult = LinearResult
+#: The acceleration problem's result: a :class:`LinearResult` (``.a``).
+AccelerationResult = LinearResult
 
 
 def linear_converged(residual: float, rhs: np.ndarray) -> bool:
@@ -220,28 +220,61 @@ def diagnose(phi: np.ndarray, scale: np.ndarray, tol: float, names: tuple[str, .
     return msg, rows, at_roundoff
 
 
-def unreachable_wheels(kin: Kinematics, constraints: ConstraintSet, sample: MotionSample,
-                       samples: int = 721) -> dict[int, tuple[float, float]]:
-    """Wheels whose tyre cannot touch the ground at the mode's chassis pose, with their gap range.
+def _within(phi: np.ndarray, scale: np.ndarray, tol: float, roundoff: float) -> bool:
+    """Every |Φ_i| ≤ tol + c·ε·scale_i (:func:`row_tolerance`), on Python floats."""
+    ce = roundoff * EPS
+    return all(abs(p) <= tol + ce * sc for p, sc in zip(phi.tolist(), scale.tolist(),
+                                                        strict=True))
 
-    The chassis rows fix the whole chassis pose (p*, e*) of ``sample``; a wheel's contact then
-    depends on its rocker angle only. Each rocker is scanned over its joint range (``samples``
-    angles; ±π when unbounded) and a wheel is unreachable when its gap keeps one sign over the whole
-    range: that is the evidence behind a :class:`GroundReachError`. Needs a
-    :class:`ChassisConstraint` and a :class:`ContactConstraint` in ``constraints`` (else ``{}``).
+
+def _condition(J: np.ndarray) -> float:
+    """2-norm condition number of Φ_q (inf when it is not finite)."""
+    if not np.all(np.isfinite(J)):
+        return float("inf")
+    return float(np.linalg.cond(J))
+
+
+def _linear_residual(jacobian: np.ndarray, x: np.ndarray, rhs: np.ndarray) -> tuple[float, bool]:
+    """‖Φ_q·x − rhs‖∞ and :func:`linear_converged` of it, with few temporaries."""
+    r = jacobian @ x
+    r -= rhs
+    res = _max_abs(r)
+    return res, math.isfinite(res) and res <= LINEAR_TOL * (1.0 + _max_abs(rhs))
+
+
+def _max_abs(x: np.ndarray) -> float:
+    """‖x‖∞ of a short vector, on Python floats (NaN if any entry is NaN; 0 if empty)."""
+    values = x.tolist()
+    if not values:
+        return 0.0
+    m = max(map(abs, values))
+    if math.isnan(sum(values)) and any(map(math.isnan, values)):  # max() may skip a NaN
+        return math.nan
+    return m
+
+
+def ground_reach(robot: RobotModel, terrain: Terrain, sample: MotionSample,
+                 samples: int = 721) -> dict[int, tuple[float, float]]:
+    """Wheels whose tyre cannot touch the ground at the sample's chassis pose, with their gap range.
+
+    The one diagnosis of a wheel that cannot reach the ground, for every formulation: with the
+    chassis at the pose (p*, e*) of ``sample`` a wheel's contact depends on its rocker angle only.
+    Each rocker is scanned over its joint range (``samples`` angles; ±π when unbounded) and a wheel
+    is unreachable when its gap keeps one sign over the whole range: the evidence behind a
+    :class:`~robotnik_pin.exceptions.GroundReachError`.
 
     Returns:
-        {wheel (6..9): (smallest, largest gap over the range, m)} for the unreachable wheels.
+        {wheel (6..9): (smallest, largest gap over the range, m)} for the unreachable wheels;
+        ``{}`` when the sample's pose is not finite.
     """
-    groups = constraints.constraints
-    contact = next((c for c in groups if isinstance(c, ContactConstraint)), None)
-    if contact is None or not any(isinstance(c, ChassisConstraint) for c in groups):
+    position = np.asarray(sample.position, dtype=float)
+    euler = np.asarray(sample.euler, dtype=float)
+    if not (np.all(np.isfinite(position)) and np.all(np.isfinite(euler))):
         return {}
-    robot = kin.robot
     model = robot.model
     data = model.createData()
-    R1 = matrix_from_angles(np.asarray(sample.euler, dtype=float), "zyx")
-    chassis = pin.SE3(R1, np.asarray(sample.position, dtype=float))  # point 1 at the mode's pose
+    R1 = matrix_from_angles(euler, "zyx")
+    chassis = pin.SE3(R1, position)  # point 1 at the mode's pose
     root = chassis * model.frames[robot.chassis_frame].placement.inverse()
     q = robot.rest_configuration()
     q[:3] = root.translation
@@ -260,7 +293,7 @@ def unreachable_wheels(kin: Kinematics, constraints: ConstraintSet, sample: Moti
         pin.framesForwardKinematics(model, data, q)
         B[j] = [data.oMf[c.wheel_frame].translation for c in robot.corners]
     axis = np.broadcast_to(R1[:, 1], (B.size // 3, 3))  # the wheel axes: the chassis y axis
-    gap = contact.terrain.disc_contact(B.reshape(-1, 3), axis, contact.radius).gap
+    gap = terrain.disc_contact(B.reshape(-1, 3), axis, robot.wheel_radius).gap
     gap = gap.reshape(samples, -1)
     out = {}
     for i, c in enumerate(robot.corners):
@@ -270,7 +303,8 @@ def unreachable_wheels(kin: Kinematics, constraints: ConstraintSet, sample: Moti
     return out
 
 
-def _ground_message(wheels: dict[int, tuple[float, float]]) -> str:
+def ground_message(wheels: dict[int, tuple[float, float]]) -> str:
+    """The words of a :class:`GroundReachError` from :func:`ground_reach`'s evidence."""
     parts = []
     for w, (lo, hi) in wheels.items():
         where = "above" if lo > 0 else "into"
@@ -280,32 +314,29 @@ def _ground_message(wheels: dict[int, tuple[float, float]]) -> str:
             f"the mode's pose and each rocker over its whole range, {'; '.join(parts)}")
 
 
-def _fail(result: PositionResult, kin: Kinematics, constraints: ConstraintSet,
-          sample: MotionSample, kind: str, reason: str, *, tol: float, roundoff: float,
-          raise_: bool) -> PositionResult:
-    """Diagnose a failed solve (``kin`` at its final iterate); return it, or raise its error.
+def _fail(form: Formulation, data: FormulationData, result: PositionResult, sample: MotionSample,
+          kind: str, reason: str, *, tol: float, roundoff: float, raise_: bool) -> PositionResult:
+    """Diagnose a failed solve (``data`` at its final iterate); return it, or raise its error.
 
     ``kind`` is ``"singular"``, ``"diverged"`` or ``"unconverged"``. In order:
 
     1. every row above its tolerance is at its round-off level: ConvergenceError saying so;
-    2. :func:`unreachable_wheels` finds a wheel whose tyre cannot touch the ground anywhere in its
-       rocker's range: GroundReachError naming the wheel, its gap and the rows;
+    2. the formulation's :meth:`Formulation.unreachable_wheels` finds a wheel whose tyre cannot
+       touch the ground anywhere in its rocker's range: GroundReachError naming the wheel, its
+       gap and the contact rows;
     3. otherwise SingularJacobianError (``"singular"``, rows of the left null vector) or
        ConvergenceError (the rows furthest above their tolerance).
     """
-    names = constraints.row_names
-    phi = constraints.residual(kin, sample)
-    scale = constraints.scale(kin, sample)
-    msg, rows, at_roundoff = diagnose(phi, scale, tol, names, reason, roundoff=roundoff)
+    names = form.row_names
+    msg, rows, at_roundoff = diagnose(data.phi, data.scale, tol, names, reason, roundoff=roundoff)
     err: type[SolverError] = ConvergenceError
     if kind == "singular" and not at_roundoff:
         err, rows = SingularJacobianError, result.rows
-    wheels = {} if at_roundoff else unreachable_wheels(kin, constraints, sample)
+    wheels = {} if at_roundoff else form.unreachable_wheels(sample)
     if wheels:
         err = GroundReachError
-        contact = [f"contact_{c.corner.contact}" for c in kin.robot.corners
-                   if c.corner.wheel in wheels]
-        msg = f"{_ground_message(wheels)} ({msg})"
+        contact = [n for n in names if n.startswith("contact")]
+        msg = f"{ground_message(wheels)} ({msg})"
         rows = contact + [r for r in rows if r not in contact]
     result.message, result.rows = msg, rows
     if raise_:
@@ -313,120 +344,105 @@ def _fail(result: PositionResult, kin: Kinematics, constraints: ConstraintSet,
     return result
 
 
-def solve_position(
-    kin: Kinematics,
-    constraints: ConstraintSet,
-    sample: MotionSample,
-    q0: np.ndarray,
-    *,
-    tol: float = 1e-12,
-    roundoff: float = ROUNDOFF,
-    max_iterations: int = 25,
-    raise_on_failure: bool = False,
-) -> PositionResult:
-    """Newton–Raphson for Φ(q, t) = 0 from the guess ``q0``.
+def newton(form: Formulation, data: FormulationData, q0: np.ndarray, sample: MotionSample, *,
+           tol: float = 1e-12, roundoff: float = ROUNDOFF, max_iterations: int = 25,
+           raise_on_failure: bool = False) -> PositionResult:
+    """Newton–Raphson for Φ(q, t) = 0 from the guess ``q0``, on the formulation's manifold.
 
-    Converged when every row satisfies |Φ_i| ≤ tol + c·ε·scale_i (:func:`row_tolerance`, c =
-    ``roundoff``, scale from :meth:`ConstraintSet.scale`): ``tol`` is the absolute floor, the second
-    term the round-off of rows whose terms grow along a run (wheel spins, the chassis far from the
-    origin, the yaw on a circle). See docs/kinematics.md, "Tolerances".
+    Converged when every row satisfies |Φ_i| ≤ tol + c·ε·scale_i
+    (:func:`row_tolerance`; the scales are asked for only when the absolute test fails). Each step
+    factors Φ_q once (:meth:`Formulation.factor`) and the 2-norm condition number (an SVD) is
+    computed only when the factors look suspicious (a zero pivot, pivots spread by more than 1e8)
+    or the solve fails; above 1e12 Φ_q counts as singular. On return ``data`` holds Φ and Φ_q at
+    the final iterate; ``PositionResult.jacobian`` is a copy of that Φ_q.
 
     Raises (only with ``raise_on_failure``):
-        SingularJacobianError: Φ_q singular (condition number > 1e12).
-        GroundReachError: a wheel's tyre cannot touch the ground anywhere in its rocker's range at
-            the mode's chassis pose (:func:`unreachable_wheels`).
-        ConvergenceError: no convergence in ``max_iterations``, divergence, NaN, or a stall at the
-            round-off level (the message says which, and names the rows).
+        SingularJacobianError, GroundReachError, ConvergenceError: see :func:`_fail`.
     """
-    model = kin.model
     q = np.array(q0, dtype=float)
     history: list[float] = []
-    J = None
 
     def fail(res: PositionResult, kind: str, reason: str) -> PositionResult:
-        return _fail(res, kin, constraints, sample, kind, reason, tol=tol, roundoff=roundoff,
+        form.calc_scale(data, sample)  # for the diagnosis
+        if kind != "singular" and np.isfinite(res.residual_norm):  # a singular Φ_q behind it?
+            cond = _condition(data.jacobian)
+            if not np.isfinite(cond) or cond > _COND_LIMIT:
+                res.rows = singular_rows(data.jacobian, form.row_names)
+                kind, reason = "singular", (f"{reason}; singular constraint Jacobian (condition "
+                                            f"number {cond:.3e}, rows {', '.join(res.rows)})")
+        return _fail(form, data, res, sample, kind, reason, tol=tol, roundoff=roundoff,
                      raise_=raise_on_failure)
 
     for it in range(max_iterations + 1):
-        kin.update(q)
-        phi = constraints.residual(kin, sample)
-        norm = float(np.abs(phi).max()) if phi.size else 0.0
+        form.calc(data, q, sample)
+        phi = data.phi
+        norm = _max_abs(phi)
         history.append(norm)
-        J = constraints.jacobian(kin, sample)
-        if not np.isfinite(norm):
-            res = PositionResult(q, False, it, norm, history, J)
-            return fail(res, "unconverged", "residual is not finite")
-        if norm <= tol or bool(np.all(np.abs(phi) <= row_tolerance(
-                constraints.scale(kin, sample), tol, roundoff))):
-            return PositionResult(q, True, it, norm, history, J)
+        if not math.isfinite(norm):
+            return fail(PositionResult(q, False, it, norm, history, data.jacobian.copy()),
+                        "unconverged", "residual is not finite")
+        if norm <= tol:
+            return PositionResult(q, True, it, norm, history, data.jacobian.copy())
+        form.calc_scale(data, sample)
+        if _within(phi, data.scale, tol, roundoff):
+            return PositionResult(q, True, it, norm, history, data.jacobian.copy())
         if it == max_iterations:
             break
         if it >= 3 and norm > 1e3 * max(history[0], tol):
-            res = PositionResult(q, False, it, norm, history, J)
-            return fail(res, "diverged",
+            return fail(PositionResult(q, False, it, norm, history, data.jacobian.copy()),
+                        "diverged",
                         f"Newton diverged (‖Φ‖∞ grew from {history[0]:.3e} to {norm:.3e})")
-        cond = np.linalg.cond(J) if it == 0 or norm > 1e-6 else 1.0
-        if not np.isfinite(cond) or cond > _COND_LIMIT:
-            res = PositionResult(q, False, it, norm, history, J,
-                                 rows=singular_rows(J, constraints.row_names))
-            return fail(res, "singular", f"singular constraint Jacobian (condition number "
-                                         f"{cond:.3e}, rows {', '.join(res.rows)})")
-        dq = np.linalg.solve(J, -phi)
-        q = pin.integrate(model, q, dq)
-    res = PositionResult(q, False, max_iterations, history[-1], history, J)
+        factors = form.factor(data.jacobian)
+        pivots = None if factors is None else form.pivots(factors)
+        if pivots is None or not pivots.min() * _SUSPICIOUS > pivots.max():
+            cond = _condition(data.jacobian)
+            if factors is None or not np.isfinite(cond) or cond > _COND_LIMIT:
+                res = PositionResult(q, False, it, norm, history, data.jacobian.copy(),
+                                     rows=singular_rows(data.jacobian, form.row_names))
+                return fail(res, "singular", f"singular constraint Jacobian (condition number "
+                                             f"{cond:.3e}, rows {', '.join(res.rows)})")
+        q = form.integrate(q, form.solve(factors, -phi))
+    res = PositionResult(q, False, max_iterations, history[-1], history, data.jacobian.copy())
     return fail(res, "unconverged",
                 f"no convergence in {max_iterations} iterations (‖Φ‖∞ = {history[-1]:.3e})")
 
 
-#: LU factors of Φ_q from :func:`factor_jacobian`: (packed L and U, pivots); ``None`` when singular.
-LUFactors = tuple[np.ndarray, np.ndarray] | None
+def solve_rates(form: Formulation, data: FormulationData,
+                sample: MotionSample) -> tuple[LinearResult, LinearResult]:
+    """Velocity and acceleration at ``data.q`` (after a converged :func:`newton`), one factoring.
 
+    Φ_q,v·v = −Φ_t, then γ at (q, v) and Φ_q,v·a = γ, with one factorisation of Φ_q,v.
 
-def factor_jacobian(jacobian: np.ndarray) -> LUFactors:
-    """LU factors of the square Φ_q (LAPACK ``getrf``), to solve for v and a with one factoring.
-
-    Returns ``None`` when ``getrf`` reports an exact zero pivot; the solves then fall back to
-    ``np.linalg.solve`` and raise its error, as before.
+    Raises:
+        SingularJacobianError: Φ_q,v is singular (the position system may not be).
     """
-    lu, piv, info = lapack.dgetrf(jacobian)
-    return (lu, piv) if info == 0 else None
-
-
-def _lu_solve(jacobian: np.ndarray, factors: LUFactors, rhs: np.ndarray) -> np.ndarray:
+    form.calc_velocity(data, sample)
+    J = data.velocity_jacobian
+    factors = form.factor(J)
     if factors is None:
-        return np.linalg.solve(jacobian, rhs)
-    x, info = lapack.dgetrs(factors[0], factors[1], rhs)
-    if info != 0:  # pragma: no cover - getrs only fails on bad arguments
-        return np.linalg.solve(jacobian, rhs)
-    return x
+        raise SingularJacobianError("singular velocity-problem Jacobian",
+                                    rows=singular_rows(J, form.row_names), q=data.q,
+                                    time=sample.t)
+    rhs = -data.phi_t
+    v = form.solve(factors, rhs)
+    res_v, ok_v = _linear_residual(J, v, rhs)
+    form.calc_gamma(data, v, sample)
+    a = form.solve(factors, data.gamma)
+    res_a, ok_a = _linear_residual(J, a, data.gamma)
+    return LinearResult(v, res_v, ok_v), LinearResult(a, res_a, ok_a)
 
 
-def solve_velocity(kin: Kinematics, constraints: ConstraintSet, sample: MotionSample,
-                   jacobian: np.ndarray, *, factors: LUFactors = None) -> VelocityResult:
-    """Solve Φ_q·v = −Φ_t at the configuration last passed to ``kin.update``.
-
-    Args:
-        factors: LU factors of ``jacobian`` (:func:`factor_jacobian`), shared with
-            :func:`solve_acceleration` so that Φ_q is factored once per configuration; default:
-            a fresh ``np.linalg.solve``.
-    """
-    rhs = -constraints.phi_t(kin, sample)
-    v = _lu_solve(jacobian, factors, rhs)
-    res = float(np.abs(jacobian @ v - rhs).max())
-    return VelocityResult(v, res, linear_converged(res, rhs))
-
-
-def solve_acceleration(kin: Kinematics, constraints: ConstraintSet, sample: MotionSample,
-                       jacobian: np.ndarray, v: np.ndarray, *,
-                       factors: LUFactors = None) -> AccelerationResult:
-    """Solve Φ_q·a = γ at (q, v); runs ``kin.update_velocity(v)``.
-
-    Args:
-        factors: LU factors of ``jacobian`` (:func:`factor_jacobian`); default: a fresh
-            ``np.linalg.solve``.
-    """
-    kin.update_velocity(v)
-    rhs = constraints.gamma(kin, sample)
-    a = _lu_solve(jacobian, factors, rhs)
-    res = float(np.abs(jacobian @ a - rhs).max())
-    return AccelerationResult(a, res, linear_converged(res, rhs))
+def velocity_at(form: Formulation, data: FormulationData, q: np.ndarray,
+                sample: MotionSample) -> np.ndarray:
+    """v solving the velocity system at (q, t), q off the position constraints allowed (the
+    stages of an integrator)."""
+    form.update(data, q, sample)
+    if not form.separate_velocity:  # the velocity system is the position system's Φ_q
+        form.calc_position(data, sample)
+    form.calc_velocity(data, sample)
+    factors = form.factor(data.velocity_jacobian)
+    if factors is None:
+        raise SingularJacobianError("singular velocity-problem Jacobian at an integrator stage",
+                                    rows=singular_rows(data.velocity_jacobian, form.row_names),
+                                    q=q, time=sample.t)
+    return form.solve(factors, -data.phi_t)

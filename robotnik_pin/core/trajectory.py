@@ -12,26 +12,25 @@ import dataclasses
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol, cast, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 import pandas as pd
 import pinocchio as pin
 
 from robotnik_pin.core.constraints import ConstraintSet
-from robotnik_pin.core.kinematics import Kinematics
+from robotnik_pin.core.formulation import Formulation, FormulationData
+from robotnik_pin.core.pinocchio_formulation import PinocchioFormulation
 from robotnik_pin.core.points import (
     COORDINATES,
+    NUM_FRAMES,
     NUM_POINTS,
-    PointKinematics,
     contact_point_kinematics,
-    empty_point_kinematics,
-    fill_point_kinematics_from_jacobians,
+    points_from_frames,
     points_table,
 )
-from robotnik_pin.core.solvers import factor_jacobian, solve_acceleration, solve_position, solve_velocity
-from robotnik_pin.core.wheel_rows import constraint_sets
-from robotnik_pin.exceptions import GroundReachError, InputError
+from robotnik_pin.core.solvers import newton, solve_rates, velocity_at
+from robotnik_pin.exceptions import InputError
 from robotnik_pin.motion.modes import PATH_PLAN, ChassisPlan, MotionGrid, MotionSample, PathMotion
 from robotnik_pin.motion.scenario import Scenario, load_scenario
 from robotnik_pin.motion.wheel_driven import WheelDrivenMotion
@@ -487,31 +486,25 @@ def _with_planar_pose(sample: MotionSample, x: float, y: float, yaw: float) -> M
     return dataclasses.replace(sample, position=pos, euler=eul)
 
 
-def _velocity_at(kin: Kinematics, constraints: ConstraintSet, sample: MotionSample,
-                 q: np.ndarray) -> np.ndarray:
-    """v solving Φ_q·v = −Φ_t at (q, t) (holonomic and velocity-level rows alike)."""
-    kin.update(q)
-    return np.linalg.solve(constraints.jacobian(kin, sample), -constraints.phi_t(kin, sample))
-
-
-def _stage_velocity(kin: Kinematics, constraints: ConstraintSet, half: MotionSample,
+def _stage_velocity(form: Formulation, data: FormulationData, half: MotionSample,
                     end: MotionSample) -> Callable[[np.ndarray, int], np.ndarray]:
     """The RKMK stages' v(q, stage): at t_n + h/2 (stage 1) or t_n + h (stage 2)."""
     def velocity(q: np.ndarray, stage: int) -> np.ndarray:
-        return _velocity_at(kin, constraints, half if stage == 1 else end, q)
+        return velocity_at(form, data, q, half if stage == 1 else end)
     return velocity
 
 
-def rkmk4_step(model: pin.Model, q: np.ndarray, v: np.ndarray, h: float,
+def rkmk4_step(form: Formulation, q: np.ndarray, v: np.ndarray, h: float,
                velocity: Callable[[np.ndarray, int], np.ndarray]) -> np.ndarray:
     """One step of the Runge–Kutta–Munthe-Kaas method of order 4 on the configuration manifold.
 
-    q(t_n + τ) = q_n ⊕ ξ(τ) (``pin.integrate``) with ξ̇ = dexp⁻¹_ξ(v(q_n ⊕ ξ, t)), where
-    dexp⁻¹_ξ is the inverse of ``pin.dIntegrate(model, q_n, ξ, ARG1)`` (the right Jacobian of the
-    exponential for the free-flyer, the identity for the revolute joints); classical RK4 on ξ.
+    q(t_n + τ) = q_n ⊕ ξ(τ) (the formulation's ``integrate``) with ξ̇ = dexp⁻¹_ξ(v(q_n ⊕ ξ, t)),
+    where dexp⁻¹_ξ is the inverse of ``form.integrate_jacobian(q_n, ξ)`` (Pinocchio:
+    ``pin.dIntegrate(model, q_n, ξ, ARG1)``, the right Jacobian of the exponential for the
+    free-flyer, the identity for the revolute joints); classical RK4 on ξ.
 
     Args:
-        model: The Pinocchio model.
+        form: The formulation (its integrate and integrate_jacobian).
         q, v: Configuration and velocity at t_n (v in the tangent space at q).
         h: Step (s).
         velocity: ``velocity(q, stage)`` → v at q and t_n + h/2 (stage 1) or t_n + h (stage 2).
@@ -520,23 +513,16 @@ def rkmk4_step(model: pin.Model, q: np.ndarray, v: np.ndarray, h: float,
         q at t_n + h.
     """
     def dexp_inv(xi: np.ndarray, w: np.ndarray) -> np.ndarray:
-        return np.linalg.solve(pin.dIntegrate(model, q, xi, pin.ArgumentPosition.ARG1), w)
+        return np.linalg.solve(form.integrate_jacobian(q, xi), w)
 
     k1 = v
     xi = 0.5 * h * k1
-    k2 = dexp_inv(xi, velocity(pin.integrate(model, q, xi), 1))
+    k2 = dexp_inv(xi, velocity(form.integrate(q, xi), 1))
     xi = 0.5 * h * k2
-    k3 = dexp_inv(xi, velocity(pin.integrate(model, q, xi), 1))
+    k3 = dexp_inv(xi, velocity(form.integrate(q, xi), 1))
     xi = h * k3
-    k4 = dexp_inv(xi, velocity(pin.integrate(model, q, xi), 2))
-    return pin.integrate(model, q, (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
-
-
-def _joint_of_q(robot: RobotModel, iq: int) -> str:
-    for jid in range(1, robot.model.njoints):
-        if robot.model.joints[jid].idx_q == iq:
-            return robot.model.names[jid]
-    return f"q[{iq}]"
+    k4 = dexp_inv(xi, velocity(form.integrate(q, xi), 2))
+    return form.integrate(q, (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
 
 
 #: The motions :func:`simulate` drives: path-driven (the paper's modes) or wheel-driven.
@@ -626,11 +612,16 @@ def simulate_to(
     """
     times = check_times(times)
     dt = float(times[1] - times[0]) if times.size > 1 else None
-    raw = empty_point_kinematics((chunk_rows(chunk_size, times.size),))
+    rows = chunk_rows(chunk_size, times.size)
+    # Placements, Jacobians and drift accelerations of the frames of points 1–9, per configuration
+    # of the chunk: the table's point velocities and accelerations are J·v and J·a + drift,
+    # batched over the chunk.
+    raw = _FrameBuffer(np.zeros((rows, NUM_FRAMES, 4, 4)), np.zeros((rows, NUM_FRAMES, 6, robot.nv)),
+                       np.zeros((rows, NUM_FRAMES, 6)))
     unwrappers: dict[str, AngleUnwrapper] = {}
 
     def table(n: int, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-        pk = PointKinematics(*(getattr(raw, f)[:n] for f in _PK_FIELDS))
+        pk = points_from_frames(raw.H[:n], raw.J[:n], raw.A0[:n], v, a)
         contact_point_kinematics(robot, motion.terrain, pk)  # points 10–17 of the whole chunk
         return points_table(pk, dt, unwrappers=unwrappers)
 
@@ -643,24 +634,31 @@ def simulate_to(
         rec.close()
 
 
-_PK_FIELDS = ("position", "rotation", "velocity", "omega", "acceleration", "alpha")
+@dataclass
+class _FrameBuffer:
+    """Per configuration of a chunk: H (n, 9, 4, 4), J (n, 9, 6, nv), A0 (n, 9, 6) of points 1–9."""
+
+    H: np.ndarray
+    J: np.ndarray
+    A0: np.ndarray
 
 
 def _solve_loop(robot: RobotModel, motion: Motion, rec: TrajectoryRecorder,
-                raw: PointKinematics, constraints: ConstraintSet | None,
+                raw: _FrameBuffer, constraints: ConstraintSet | None,
                 progress: Callable[[int, int], None] | None, tol: float) -> None:
+    """The one simulate loop: predictor, :func:`~robotnik_pin.core.solvers.newton`,
+    :func:`~robotnik_pin.core.solvers.solve_rates` on the mode's
+    :class:`~robotnik_pin.core.pinocchio_formulation.PinocchioFormulation`."""
     times = rec.times
     plan: ChassisPlan = motion.plan
-    cs, vs = constraint_sets(robot, motion.terrain, plan)
-    if constraints is not None:
-        if plan.planar is not None:
-            raise InputError("a custom constraint set is for path-driven motions only",
-                             name="constraints")
-        cs = vs = constraints
+    form = PinocchioFormulation(robot, motion.terrain, plan, constraints=constraints,
+                                all_points=True)  # the frames of points 1–9, for the table
+    data = form.create_data()
+    stage = form.create_data()  # the integrator's stages: the step's data stays untouched
+    kin = form.kinematics
     rolling = plan.planar is not None
-    kin = Kinematics(robot)
     N = times.size
-    lower, upper = robot.joint_limits()
+    integrate = form.integrate
     # The motion sampled vectorised, one chunk of times at a time (rows equal motion.sample(t)
     # bit for bit); from the first time the grid stops at, the per-time call (and its error).
     sample_grid = getattr(motion, "sample_grid", None)
@@ -693,30 +691,21 @@ def _solve_loop(robot: RobotModel, motion: Motion, rec: TrajectoryRecorder,
             q0, v0, _ = rec.previous()
             half = (mid.row(k - mid_start) if mid is not None and k - mid_start < mid.valid
                     else motion.sample(0.5 * float(times[k - 1] + t)))
-            guess = rkmk4_step(robot.model, q0, v0, h, _stage_velocity(kin, vs, half, sample))
+            guess = rkmk4_step(form, q0, v0, h, _stage_velocity(form, stage, half, sample))
             kin.update(guess)
             yaw = float(angles_from_matrix(kin.R1, "zyx")[0])
             sample = _with_planar_pose(sample, float(kin.p1[0]), float(kin.p1[1]), yaw)
         else:
             h = rec.step(k)
             q0, v0, a0 = rec.previous()
-            guess = pin.integrate(robot.model, q0, v0 * h + 0.5 * a0 * h * h)
-        pos = solve_position(kin, cs, sample, guess, tol=tol, raise_on_failure=True,
-                             max_iterations=40 if k == 0 else 25)
+            guess = integrate(q0, (v0 + (0.5 * h) * a0) * h)
+        pos = newton(form, data, guess, sample, tol=tol, raise_on_failure=True,
+                     max_iterations=40 if k == 0 else 25)
         q = pos.q
-        bad = np.nonzero((q[7:] < lower[7:]) | (q[7:] > upper[7:]))[0]
-        if bad.size:
-            names = [_joint_of_q(robot, 7 + int(b)) for b in bad]
-            raise GroundReachError(
-                f"joint(s) {', '.join(names)} beyond their limits to keep the wheels on the "
-                f"ground: {q[7 + bad]} rad", q=q, rows=names, time=float(t))
-        J = cast(np.ndarray, pos.jacobian)  # set: the solve converged (kin is at q)
-        if vs is not cs:  # the velocity-level rows replace the held x, y, φ
-            J = vs.jacobian(kin, sample)
-        lu = factor_jacobian(J)  # one LU of Φ_q for both linear solves
-        vel = solve_velocity(kin, vs, sample, J, factors=lu)
-        acc = solve_acceleration(kin, vs, sample, J, vel.v, factors=lu)
-        fill_point_kinematics_from_jacobians(kin, acc.a, raw, rec.slot)  # at (q, v) of kin
+        form.check_joint_limits(q, float(t))
+        vel, acc = solve_rates(form, data, sample)
+        j = rec.slot  # the frames of points 1–9 at (q, v) of the kinematics
+        raw.H[j], raw.J[j], raw.A0[j] = kin.H, kin.J, kin.A0
         rec.record(k, q, vel.v, acc.a, iterations=pos.iterations, residual=pos.residual_norm,
                    velocity_residual=vel.residual_norm, acceleration_residual=acc.residual_norm,
                    sample=sample, history=pos.history)

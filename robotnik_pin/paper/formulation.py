@@ -42,7 +42,6 @@ from typing import Any, NoReturn
 import numpy as np
 from scipy.linalg import lapack
 
-from robotnik_pin.core.formulation import ground_message, ground_reach
 from robotnik_pin.core.points import COORDINATES, NUM_POINTS
 from robotnik_pin.core.solvers import (
     ROUNDOFF,
@@ -50,6 +49,8 @@ from robotnik_pin.core.solvers import (
     PositionResult,
     VelocityResult,
     diagnose,
+    ground_message,
+    ground_reach,
     linear_converged,
     row_tolerance,
     singular_rows,
