@@ -120,3 +120,62 @@ def test_integrate_and_difference_are_inverse(robot):
     e = np.random.default_rng(3).normal(0, 1.0, form.nv)
     fd = form.difference(q1, form.integrate(traj.q[3], dq + eps * e)) / eps
     np.testing.assert_allclose(J @ e, fd, atol=1e-5)
+
+
+# --------------------------------------------------------------------------------------------------
+# The paper's formulation on the same interface, solved by the same Newton
+# --------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("case", ["A", "C", "D"])
+def test_the_one_newton_solves_the_paper_formulation(robot, case):
+    """newton + solve_rates on PaperSystem (102 rows: the paper's 100 and the DOF rows) land on
+    simulate_paper's block solutions (q 1e-10, v and a 1e-9) from guesses 1e-4 away, converge
+    quadratically, and agree with the Pinocchio formulation's table (1e-9)."""
+    from robotnik_pin.paper.formulation import PaperFormulation, PaperSystem
+
+    spec = rp.case_motion(case, robot.params)
+    times = spec.times(0.2) if case == "D" else rp.time_grid(2.0, 0.2)
+    paper = rp.simulate_paper(robot, spec.motion, times)
+    pin_traj = rp.simulate(robot, spec.motion, times)
+    form = PaperSystem(PaperFormulation(robot, spec.motion))
+    assert (form.nq, form.nv, len(form.row_names)) == (102, 102, 102)
+    data = form.create_data()
+    rng = np.random.default_rng(0)
+    for k in range(0, times.size, 4):
+        s = spec.motion.sample(float(times[k]))
+        res = newton(form, data, paper.q[k] + rng.normal(0, 1e-4, 102), s, tol=1e-13,
+                     raise_on_failure=True)
+        vel, acc = solve_rates(form, data, s)
+        assert np.abs(res.q - paper.q[k]).max() < 1e-10  # both within their row tolerances
+        np.testing.assert_allclose(vel.v, paper.v[k], atol=1e-9)
+        np.testing.assert_allclose(acc.a, paper.a[k], atol=1e-9)
+        h = [e for e in res.history if e > 1e-12]
+        assert all(b <= 100 * a * a for a, b in itertools.pairwise(h)), res.history
+        table = res.q.reshape(17, 6)  # the paper's variables are the table's positions
+        np.testing.assert_allclose(table[:, :3], pin_traj.table[k, 0, :, :3], atol=1e-9)
+
+
+def test_the_paper_system_jacobian_against_differences(robot):
+    """The paper system's dense Φ_q (100 paper rows + DOF selectors) against central differences
+    of its Φ (1e-7), and its elimination solve against numpy.linalg.solve of that Φ_q (1e-10)."""
+    from robotnik_pin.paper.formulation import PaperFormulation, PaperSystem
+
+    spec = rp.case_motion("C", robot.params)
+    pf = PaperFormulation(robot, spec.motion)
+    form = PaperSystem(pf)
+    data = form.create_data()
+    s = spec.motion.sample(0.7)
+    q = newton(form, data, pf.initial_guess(0.7), s, tol=1e-13, raise_on_failure=True).q
+    dq = np.random.default_rng(4).normal(0, 1.0, 102)
+    eps = 1e-6
+    form.calc(data, q, s)
+    J = form.jacobian_matrix(data).copy()
+    rhs = np.random.default_rng(5).normal(0, 1.0, 102)
+    factors, rcond = form.factor(data, check=True)
+    assert rcond > 1e-12
+    np.testing.assert_allclose(form.solve(factors, rhs), np.linalg.solve(J, rhs), atol=1e-10)
+    form.calc(data, q + eps * dq, s)
+    plus = data.phi.copy()
+    form.calc(data, q - eps * dq, s)
+    np.testing.assert_allclose(J @ dq, (plus - data.phi) / (2 * eps), atol=1e-7)

@@ -236,9 +236,9 @@ def test_one_lu_serves_velocity_and_acceleration(robot, monkeypatch):
     calls = []
     factor = form.factor
 
-    def counted(M):
+    def counted(*args, **kwargs):
         calls.append(1)
-        return factor(M)
+        return factor(*args, **kwargs)
 
     monkeypatch.setattr(form, "factor", counted)
     vel, acc = solve_rates(form, data, sample)
@@ -254,8 +254,18 @@ def test_one_lu_serves_velocity_and_acceleration(robot, monkeypatch):
 
 
 def test_singular_matrix_has_no_lu_factors(robot):
+    """An exact zero pivot gives no factors; a near-singular matrix a reciprocal condition
+    below 1e-12 (getcon), against the closed form 1/cond₁ of a diagonal matrix."""
+    from robotnik_pin.core.formulation import FormulationData
+
     form = PinocchioFormulation(robot, case_motion("C", robot.params).motion.terrain)
+    data = FormulationData(4, 4)
     J = np.eye(4)
     J[2] = J[1]  # two equal rows: an exact zero pivot
-    assert form.factor(J) is None
-    assert form.factor(np.eye(4)) is not None
+    data.jacobian = J
+    assert form.factor(data) == (None, 0.0)
+    data.jacobian = np.diag([1.0, 2.0, 1e-14, 4.0])
+    factors, rcond = form.factor(data)  # pivots spread by 4e14: checked without being asked
+    assert factors is not None and rcond == pytest.approx(1e-14 / 4.0, rel=1e-12)
+    data.jacobian = np.diag([1.0, 2.0, 3.0, 4.0])
+    assert form.factor(data)[1] == 1.0 and form.factor(data, check=True)[1] == pytest.approx(0.25)

@@ -34,7 +34,10 @@ from scipy.linalg import lapack
 
 from robotnik_pin.motion.modes import MotionSample
 
-__all__ = ["Formulation", "FormulationData"]
+__all__ = ["SUSPICIOUS_PIVOTS", "Formulation", "FormulationData"]
+
+#: LU pivots spread by more than this factor: :meth:`Formulation.factor` estimates the condition.
+SUSPICIOUS_PIVOTS = 1e8
 
 
 class FormulationData:
@@ -127,19 +130,43 @@ class Formulation(ABC):
         del q, dq
         return np.eye(self.nv)
 
-    def factor(self, jacobian: np.ndarray) -> Any:
-        """Factors of a square Φ_q for :meth:`solve` (LAPACK getrf); ``None`` when singular."""
-        lu, piv, info = lapack.dgetrf(jacobian)
-        return (lu, piv) if info == 0 else None
+    def factor(self, data: FormulationData, *, velocity: bool = False,
+               check: bool = False) -> tuple[Any, float]:
+        """Factors of the position system's Φ_q (or, with ``velocity``, of Φ_q,v) at ``data``,
+        for :meth:`solve`, and the reciprocal condition number of the factored matrix.
 
-    def pivots(self, factors: Any) -> np.ndarray:
-        """Magnitudes of the pivots of ``factors`` (for the singularity test)."""
-        return np.abs(np.diagonal(factors[0]))
+        The default factors the dense ``data.jacobian`` (``data.velocity_jacobian``) by LAPACK
+        getrf. The reciprocal condition (1-norm estimate, getcon) is computed when ``check`` or
+        when the pivots look suspicious (spread by more than :data:`SUSPICIOUS_PIVOTS`); else it is
+        1. Returns ``(None, 0.0)`` when getrf finds an exact zero pivot.
+        """
+        J = data.velocity_jacobian if velocity else data.jacobian
+        lu, piv, info = lapack.dgetrf(J)
+        if info != 0:
+            return None, 0.0
+        if not check:
+            pivots = np.abs(np.diagonal(lu))
+            check = not pivots.min() * SUSPICIOUS_PIVOTS > pivots.max()
+        rcond = float(lapack.dgecon(lu, float(np.abs(J).sum(axis=0).max()), "1")[0]) if check \
+            else 1.0
+        return (lu, piv), rcond
 
     def solve(self, factors: Any, rhs: np.ndarray) -> np.ndarray:
         """x with Φ_q·x = rhs from :meth:`factor`'s factors."""
         x, _ = lapack.dgetrs(factors[0], factors[1], rhs)
         return x
+
+    def matvec(self, data: FormulationData, x: np.ndarray, *, velocity: bool = False) -> np.ndarray:
+        """Φ_q·x (or Φ_q,v·x) at ``data``: the linear solves' residual checks."""
+        return (data.velocity_jacobian if velocity else data.jacobian) @ x
+
+    def jacobian_matrix(self, data: FormulationData, *, velocity: bool = False) -> np.ndarray:
+        """The dense Φ_q (or Φ_q,v) at ``data`` (rows × nv), for diagnoses and results."""
+        return data.velocity_jacobian if velocity else data.jacobian
+
+    def check_limits(self, q: np.ndarray, t: float) -> None:
+        """Raise GroundReachError when a solved q leaves the joints' ranges (default: none)."""
+        del q, t
 
     def unreachable_wheels(self, sample: MotionSample) -> dict[int, tuple[float, float]]:
         """Wheels that cannot touch the ground at the sample's chassis pose

@@ -109,7 +109,7 @@ class PinocchioFormulation(Formulation):
         """:func:`~robotnik_pin.core.formulation.ground_reach` at the sample's chassis pose."""
         return ground_reach(self.robot, self.terrain, sample)
 
-    def check_joint_limits(self, q: np.ndarray, t: float) -> None:
+    def check_limits(self, q: np.ndarray, t: float) -> None:
         """GroundReachError when a joint left its range to keep the wheels on the ground."""
         if all(lo <= x <= hi for x, (lo, hi) in zip(q[7:].tolist(), self._limits, strict=True)):
             return

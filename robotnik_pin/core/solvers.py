@@ -56,9 +56,8 @@ __all__ = [
     "velocity_at",
 ]
 
+#: Φ_q counts as singular above this condition number (1-norm estimate).
 _COND_LIMIT = 1e12
-#: LU pivots spread by more than this factor make Newton check the condition number of Φ_q.
-_SUSPICIOUS = 1e8
 #: Machine epsilon of float64, 2.22e-16.
 EPS = float(np.finfo(float).eps)
 #: c in the row tolerance tol + c·ε·scale_i. A row that subtracts numbers of size X cannot be
@@ -234,10 +233,9 @@ def _condition(J: np.ndarray) -> float:
     return float(np.linalg.cond(J))
 
 
-def _linear_residual(jacobian: np.ndarray, x: np.ndarray, rhs: np.ndarray) -> tuple[float, bool]:
-    """‖Φ_q·x − rhs‖∞ and :func:`linear_converged` of it, with few temporaries."""
-    r = jacobian @ x
-    r -= rhs
+def _linear_residual(product: np.ndarray, rhs: np.ndarray) -> tuple[float, bool]:
+    """‖Φ_q·x − rhs‖∞ from the product Φ_q·x, and :func:`linear_converged` of it."""
+    r = product - rhs
     res = _max_abs(r)
     return res, math.isfinite(res) and res <= LINEAR_TOL * (1.0 + _max_abs(rhs))
 
@@ -365,9 +363,10 @@ def newton(form: Formulation, data: FormulationData, q0: np.ndarray, sample: Mot
     def fail(res: PositionResult, kind: str, reason: str) -> PositionResult:
         form.calc_scale(data, sample)  # for the diagnosis
         if kind != "singular" and np.isfinite(res.residual_norm):  # a singular Φ_q behind it?
-            cond = _condition(data.jacobian)
+            J = form.jacobian_matrix(data)
+            cond = _condition(J)
             if not np.isfinite(cond) or cond > _COND_LIMIT:
-                res.rows = singular_rows(data.jacobian, form.row_names)
+                res.rows = singular_rows(J, form.row_names)
                 kind, reason = "singular", (f"{reason}; singular constraint Jacobian (condition "
                                             f"number {cond:.3e}, rows {', '.join(res.rows)})")
         return _fail(form, data, res, sample, kind, reason, tol=tol, roundoff=roundoff,
@@ -379,56 +378,64 @@ def newton(form: Formulation, data: FormulationData, q0: np.ndarray, sample: Mot
         norm = _max_abs(phi)
         history.append(norm)
         if not math.isfinite(norm):
-            return fail(PositionResult(q, False, it, norm, history, data.jacobian.copy()),
+            return fail(PositionResult(q, False, it, norm, history, form.jacobian_matrix(data).copy()),
                         "unconverged", "residual is not finite")
         if norm <= tol:
-            return PositionResult(q, True, it, norm, history, data.jacobian.copy())
+            return PositionResult(q, True, it, norm, history, form.jacobian_matrix(data).copy())
         form.calc_scale(data, sample)
         if _within(phi, data.scale, tol, roundoff):
-            return PositionResult(q, True, it, norm, history, data.jacobian.copy())
+            return PositionResult(q, True, it, norm, history, form.jacobian_matrix(data).copy())
         if it == max_iterations:
             break
         if it >= 3 and norm > 1e3 * max(history[0], tol):
-            return fail(PositionResult(q, False, it, norm, history, data.jacobian.copy()),
+            return fail(PositionResult(q, False, it, norm, history, form.jacobian_matrix(data).copy()),
                         "diverged",
                         f"Newton diverged (‖Φ‖∞ grew from {history[0]:.3e} to {norm:.3e})")
-        factors = form.factor(data.jacobian)
-        pivots = None if factors is None else form.pivots(factors)
-        if pivots is None or not pivots.min() * _SUSPICIOUS > pivots.max():
-            cond = _condition(data.jacobian)
-            if factors is None or not np.isfinite(cond) or cond > _COND_LIMIT:
-                res = PositionResult(q, False, it, norm, history, data.jacobian.copy(),
-                                     rows=singular_rows(data.jacobian, form.row_names))
-                return fail(res, "singular", f"singular constraint Jacobian (condition number "
-                                             f"{cond:.3e}, rows {', '.join(res.rows)})")
+        # The condition (a getcon estimate) at the first step, far from the solution, or where
+        # the pivots look suspicious; above 1e12 Φ_q counts as singular.
+        factors, rcond = form.factor(data, check=it == 0 or norm > 1e-6)
+        if factors is None or not rcond >= 1.0 / _COND_LIMIT:
+            J = form.jacobian_matrix(data)
+            cond = math.inf if factors is None or rcond == 0.0 else 1.0 / rcond
+            res = PositionResult(q, False, it, norm, history, J.copy(),
+                                 rows=singular_rows(J, form.row_names))
+            return fail(res, "singular", f"singular constraint Jacobian (condition number "
+                                         f"≈ {cond:.3e}, rows {', '.join(res.rows)})")
         q = form.integrate(q, form.solve(factors, -phi))
-    res = PositionResult(q, False, max_iterations, history[-1], history, data.jacobian.copy())
+    res = PositionResult(q, False, max_iterations, history[-1], history,
+                         form.jacobian_matrix(data).copy())
     return fail(res, "unconverged",
                 f"no convergence in {max_iterations} iterations (‖Φ‖∞ = {history[-1]:.3e})")
 
 
-def solve_rates(form: Formulation, data: FormulationData,
-                sample: MotionSample) -> tuple[LinearResult, LinearResult]:
+def solve_rates(form: Formulation, data: FormulationData, sample: MotionSample, *,
+                check: bool = True) -> tuple[LinearResult, LinearResult]:
     """Velocity and acceleration at ``data.q`` (after a converged :func:`newton`), one factoring.
 
     Φ_q,v·v = −Φ_t, then γ at (q, v) and Φ_q,v·a = γ, with one factorisation of Φ_q,v.
 
+    Args:
+        check: Estimate the condition of Φ_q,v (skip it only where Newton just checked Φ_q at
+            this configuration's neighbourhood and the systems are one).
+
     Raises:
-        SingularJacobianError: Φ_q,v is singular (the position system may not be).
+        SingularJacobianError: Φ_q,v is singular (condition above 1e12): e.g. a rocker at its
+            reach limit, or velocity-level rows that do not fix the motion.
     """
     form.calc_velocity(data, sample)
-    J = data.velocity_jacobian
-    factors = form.factor(J)
-    if factors is None:
-        raise SingularJacobianError("singular velocity-problem Jacobian",
-                                    rows=singular_rows(J, form.row_names), q=data.q,
-                                    time=sample.t)
+    factors, rcond = form.factor(data, velocity=True, check=check)
+    if factors is None or not rcond >= 1.0 / _COND_LIMIT:
+        J = form.jacobian_matrix(data, velocity=True)
+        cond = math.inf if factors is None or rcond == 0.0 else 1.0 / rcond
+        raise SingularJacobianError(
+            f"singular Jacobian of the velocity problem (condition number ≈ {cond:.3e})",
+            rows=singular_rows(J, form.row_names), q=data.q, time=sample.t)
     rhs = -data.phi_t
     v = form.solve(factors, rhs)
-    res_v, ok_v = _linear_residual(J, v, rhs)
+    res_v, ok_v = _linear_residual(form.matvec(data, v, velocity=True), rhs)
     form.calc_gamma(data, v, sample)
     a = form.solve(factors, data.gamma)
-    res_a, ok_a = _linear_residual(J, a, data.gamma)
+    res_a, ok_a = _linear_residual(form.matvec(data, a, velocity=True), data.gamma)
     return LinearResult(v, res_v, ok_v), LinearResult(a, res_a, ok_a)
 
 
@@ -440,9 +447,10 @@ def velocity_at(form: Formulation, data: FormulationData, q: np.ndarray,
     if not form.separate_velocity:  # the velocity system is the position system's Φ_q
         form.calc_position(data, sample)
     form.calc_velocity(data, sample)
-    factors = form.factor(data.velocity_jacobian)
+    factors, _ = form.factor(data, velocity=True)
     if factors is None:
-        raise SingularJacobianError("singular velocity-problem Jacobian at an integrator stage",
-                                    rows=singular_rows(data.velocity_jacobian, form.row_names),
-                                    q=q, time=sample.t)
+        raise SingularJacobianError(
+            "singular Jacobian of the velocity problem at an integrator stage",
+            rows=singular_rows(form.jacobian_matrix(data, velocity=True), form.row_names),
+            q=q, time=sample.t)
     return form.solve(factors, -data.phi_t)

@@ -37,11 +37,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
-from typing import Any, NoReturn
+from typing import Any, NoReturn, cast
 
 import numpy as np
 from scipy.linalg import lapack
 
+from robotnik_pin.core.formulation import Formulation, FormulationData
 from robotnik_pin.core.points import COORDINATES, NUM_POINTS
 from robotnik_pin.core.solvers import (
     ROUNDOFF,
@@ -86,6 +87,7 @@ __all__ = [
     "PaperFormulation",
     "PaperRates",
     "PaperStep",
+    "PaperSystem",
     "simulate_paper",
     "simulate_paper_to",
     "variable_index",
@@ -1506,6 +1508,128 @@ class PaperFormulation:
         x = np.einsum("kj,...ij->...ki", self._R1r0[:, :, 0], R[..., 0, :, :])  # rest x, world
         c = np.einsum("...ki,...kij->...kj", x, R[..., 1:5, :, :])  # x·(columns of R_r)
         return np.arctan2(c[..., 2], c[..., 0])
+
+
+class PaperSystem(Formulation):
+    """The paper's formulation on the one formulation interface (:mod:`robotnik_pin.core.formulation`).
+
+    q ∈ R^102 (Euclidean: ``integrate`` is q + dq), 102 rows: the paper's 100 equations (rows in
+    :data:`ROW_NAMES`) and the two DOF rows θ6 − θ6(t), θ8 − θ8(t) (``dof_theta_6``,
+    ``dof_theta_8``). Φ_q of the DOF rows selects the DOF columns, so :meth:`solve` is exactly the
+    paper's elimination (eqs. 29–31, and points 10–17 before the LU: a 52 × 52 system); Φ_t of the
+    DOF rows is −θ̇(t) and γ is θ̈(t). :func:`~robotnik_pin.core.solvers.newton` and
+    :func:`~robotnik_pin.core.solvers.solve_rates` solve it as they solve the Pinocchio
+    formulation; :meth:`PaperFormulation.solve_block` is the same solve batched over a block of
+    independent configurations (the speed path of :func:`simulate_paper`).
+
+    Args:
+        paper: The formulation of one robot and one motion.
+    """
+
+    name = "paper"
+    nq = NUM_VARIABLES
+    nv = NUM_VARIABLES
+    row_names = (*ROW_NAMES, "dof_theta_6", "dof_theta_8")
+
+    def __init__(self, paper: PaperFormulation) -> None:
+        self.paper = paper
+
+    def update(self, data: FormulationData, q: np.ndarray, sample: MotionSample) -> None:
+        """The rotations, images and path state of q (:meth:`PaperFormulation._state`)."""
+        q = np.asarray(q, dtype=float)
+        inp = _Inputs.of(sample)
+        data.q = q
+        data.extra["inputs"] = inp
+        data.extra["state"] = self.paper._state(q[None], inp)
+        data.extra.pop("jac", None)
+
+    def _jac(self, data: FormulationData) -> _Jac:
+        if "jac" not in data.extra:  # Φ_q in the solvers' pieces, once per update
+            data.extra["jac"] = self.paper._jac_block(data.extra["state"])
+        return cast(_Jac, data.extra["jac"])
+
+    def calc_position(self, data: FormulationData, sample: MotionSample) -> None:
+        """Φ (100 paper rows + the 2 DOF rows); Φ_q stays in pieces until asked for."""
+        inp = data.extra["inputs"]
+        data.phi[:NUM_EQUATIONS] = self.paper._residual(data.extra["state"], inp)[0]
+        data.phi[NUM_EQUATIONS:] = data.q[_DOF] - inp.wheel_angles[0]
+        data.extra.pop("jac", None)
+
+    def calc_scale(self, data: FormulationData, sample: MotionSample) -> None:
+        """The paper rows' scales; the DOF rows': |θ(q)| + |θ(t)| (rad)."""
+        inp = data.extra["inputs"]
+        data.scale[:NUM_EQUATIONS] = self.paper._scale(data.extra["state"], inp)[0]
+        data.scale[NUM_EQUATIONS:] = np.abs(data.q[_DOF]) + np.abs(inp.wheel_angles[0])
+
+    def calc_velocity(self, data: FormulationData, sample: MotionSample) -> None:
+        """Φ_t: the rheonomic pitch and roll rows, and −θ̇(t) of the DOF rows."""
+        inp = data.extra["inputs"]
+        data.phi_t[:NUM_EQUATIONS] = self.paper._phi_t(inp)[0]
+        data.phi_t[NUM_EQUATIONS:] = -inp.wheel_rates[0]
+
+    def calc_gamma(self, data: FormulationData, v: np.ndarray, sample: MotionSample) -> None:
+        """γ = −Φ̇_q·q̇ − Φ_tt of the paper rows, θ̈(t) of the DOF rows."""
+        inp = data.extra["inputs"]
+        data.gamma[:NUM_EQUATIONS] = self.paper._gamma(data.extra["state"], v[None], inp)[0]
+        data.gamma[NUM_EQUATIONS:] = inp.wheel_accelerations[0]
+
+    def integrate(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """q + dq (natural coordinates)."""
+        return q + dq
+
+    def difference(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+        """q1 − q0."""
+        return q1 - q0
+
+    def factor(self, data: FormulationData, *, velocity: bool = False,
+               check: bool = False) -> tuple[Any, float]:
+        """The 52 × 52 LU of the eliminated system and its reciprocal condition (getcon where
+        ``check``; the systems of position and velocity are one)."""
+        del velocity
+        jac = self._jac(data)
+        fresh = _Jac(jac.vals, jac.S.copy(), jac.SD, jac.T)  # getrf overwrites S
+        lus, rcond = self.paper._factor_block(fresh, np.array([check]))
+        if lus[0] is None:
+            return None, 0.0
+        return (fresh, lus), float(rcond[0])
+
+    def solve(self, factors: Any, rhs: np.ndarray) -> np.ndarray:
+        """x with Φ_q·x = rhs: the DOF from the DOF rows, the rest by elimination."""
+        jac, lus = factors
+        return self.paper._reduced_solve(jac, lus, rhs[None, :NUM_EQUATIONS],
+                                         rhs[None, NUM_EQUATIONS:])[0]
+
+    def matvec(self, data: FormulationData, x: np.ndarray, *, velocity: bool = False) -> np.ndarray:
+        """Φ_q·x: the paper rows from the pieces, the DOF rows select θ6, θ8."""
+        del velocity
+        out = np.empty(NUM_VARIABLES)
+        out[:NUM_EQUATIONS] = self.paper._matvec(self._jac(data), x[None])[0]
+        out[NUM_EQUATIONS:] = x[_DOF]
+        return out
+
+    def jacobian_matrix(self, data: FormulationData, *, velocity: bool = False) -> np.ndarray:
+        """The dense 102 × 102 Φ_q (the paper's 100 × 102 and the DOF selector rows)."""
+        del velocity
+        J = np.zeros((NUM_VARIABLES, NUM_VARIABLES))
+        J[:NUM_EQUATIONS] = self.paper._full(self._jac(data).vals)[0]
+        J[NUM_EQUATIONS + np.arange(2), _DOF] = 1.0
+        return J
+
+    def unreachable_wheels(self, sample: MotionSample) -> dict[int, tuple[float, float]]:
+        """:func:`~robotnik_pin.core.solvers.ground_reach` at the sample's chassis pose."""
+        return ground_reach(self.paper.robot, self.paper.motion.terrain, sample)
+
+    def check_limits(self, q: np.ndarray, t: float) -> None:
+        """GroundReachError when a rocker angle of q leaves its joint range."""
+        qr = self.paper.rocker_angles(q)
+        lo, hi = self.paper.rocker_limits[:, 0], self.paper.rocker_limits[:, 1]
+        out = (qr < lo) | (qr > hi)
+        if out.any():
+            names = [self.paper.robot.corners[int(b)].corner.rocker_joint
+                     for b in np.flatnonzero(out)]
+            raise GroundReachError(
+                f"joint(s) {', '.join(names)} beyond their limits to keep the wheels on the "
+                f"ground: {qr[out]} rad", q=q, rows=names, time=float(t))
 
 
 # ----------------------------------------------------------------------------------------------
