@@ -703,8 +703,9 @@ def _solve_loop(robot: RobotModel, motion: Motion, rec: TrajectoryRecorder,
                      max_iterations=40 if k == 0 else 25)
         q = pos.q
         form.check_limits(q, float(t))
-        # Φ_q's condition was estimated where Newton stepped; else it is checked here
-        vel, acc = solve_rates(form, data, sample, check=pos.iterations == 0 or rolling)
+        # Φ_q's condition: estimated where Newton stepped far from the solution; here the LU
+        # pivots' spread decides whether to estimate it (Formulation.factor)
+        vel, acc = solve_rates(form, data, sample, check=False)
         j = rec.slot  # the frames of points 1–9 at (q, v) of the kinematics
         raw.H[j], raw.J[j], raw.A0[j] = kin.H, kin.J, kin.A0
         rec.record(k, q, vel.v, acc.a, iterations=pos.iterations, residual=pos.residual_norm,
