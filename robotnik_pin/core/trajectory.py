@@ -12,10 +12,9 @@ import dataclasses
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
-import pandas as pd
 import pinocchio as pin
 
 from robotnik_pin.core.constraints import ConstraintSet
@@ -39,6 +38,9 @@ from robotnik_pin.robot.parameters import RobotParameters, default_parameters
 from robotnik_pin.util.limits import check_run_size
 from robotnik_pin.util.rotations import AngleUnwrapper, angles_from_matrix, matrix_from_angles
 from robotnik_pin.util.validation import REAL_TYPES, check_number, uniform_times
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = [
     "DEFAULT_CHUNK_SIZE",
@@ -150,6 +152,8 @@ class Trajectory:
 
     def to_frame(self) -> pd.DataFrame:
         """The table as a DataFrame, columns MultiIndex (quantity, point, coordinate), index t."""
+        import pandas as pd  # imported when a table is asked for: it costs ~60 MB
+
         cols = pd.MultiIndex.from_product(
             [QUANTITIES, range(1, NUM_POINTS + 1), COORDINATES],
             names=["quantity", "point", "coordinate"])
@@ -158,6 +162,8 @@ class Trajectory:
 
     def to_csv_frame(self) -> pd.DataFrame:
         """The flat CSV layout: ``t``, then ``c_i``, ``dc_i``, ``ddc_i`` for i = 1..17."""
+        import pandas as pd
+
         data = {"t": self.t}
         for i in range(NUM_POINTS):
             for ci, c in enumerate(COORDINATES):

@@ -59,6 +59,10 @@ def _start_error(i: int) -> Callable[[str], InputError]:
     return lambda message: InputError(message, name=f"start[{i}]")
 
 
+#: Times per call of the lag quadrature (memory: ~τ/Δt·8 nodes per time).
+_RESPONSE_BLOCK = 128
+
+
 class WheelDrivenMotion:
     """Driving from the rear wheels' angles on flat horizontal ground (module docstring).
 
@@ -130,8 +134,14 @@ class WheelDrivenMotion:
             D = np.asarray(self.inputs.derivatives_at(u.reshape(-1)), dtype=float)
             return self._accelerations(D.reshape(*u.shape, 5, 2))
 
-        return lag_response_grid(np.asarray(times, dtype=float).reshape(-1), self.t0, self._tau,
-                                 self._breaks, self._history, accelerations)
+        times = np.asarray(times, dtype=float).reshape(-1)
+        # In blocks of _RESPONSE_BLOCK times: a wheel log's knots split every window into
+        # ~τ/Δt pieces of 8 nodes, and the nodes' derivatives of a whole chunk would take
+        # hundreds of MB.
+        return np.concatenate([
+            lag_response_grid(times[i:i + _RESPONSE_BLOCK], self.t0, self._tau, self._breaks,
+                              self._history, accelerations)
+            for i in range(0, times.size, _RESPONSE_BLOCK)]) if times.size else np.zeros((0, 3, 2))
 
     def sample_grid(self, times: np.ndarray) -> MotionGrid:
         """The closure at many times (n rows; x, y and φ are NaN: the solver integrates them).

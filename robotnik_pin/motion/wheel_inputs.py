@@ -16,21 +16,25 @@ rates are in rad/s. Every class here implements :class:`robotnik_pin.motion.mode
 
 from __future__ import annotations
 
+import csv
 import io
 import itertools
 import math
 import re
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
-import pandas as pd
 from scipy.interpolate import CubicSpline, PPoly
 
 from robotnik_pin.exceptions import InputError, OutputError, WheelInputError
 from robotnik_pin.motion.modes import WheelInputs
 from robotnik_pin.util.io import atomic_write_with
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = [
     "ANGLE_COLUMNS",
@@ -525,8 +529,30 @@ def _read_lines(path: Path) -> list[tuple[int, str]]:
     return lines
 
 
+def _fast_numbers(lines: list[tuple[int, str]]) -> np.ndarray | None:
+    """Every cell of the data lines as finite floats (n, columns), by numpy's C reader: the
+    common case of a clean log, in a few bytes per cell. ``None`` when anything is unusual (a
+    cell that is not a finite number, a ragged line, a quote, fewer than one data line): the
+    exact parse (:func:`_parse`, :func:`_numbers`) then names the culprit."""
+    if len(lines) < 2 or any('"' in line for _, line in lines):
+        return None
+    text = "\n".join(line for _, line in lines[1:])
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            values = np.loadtxt(io.StringIO(text), delimiter=",", dtype=float, ndmin=2,
+                                comments=None)
+    except ValueError:
+        return None
+    if values.shape[0] != len(lines) - 1 or not np.isfinite(values).all():
+        return None
+    return values
+
+
 def _parse(path: Path, lines: list[tuple[int, str]]) -> pd.DataFrame:
     """The cells of every line (header first, one row per line), as strings."""
+    import pandas as pd  # imported when a log is read or written: it costs ~60 MB
+
     text = "\n".join(line for _, line in lines)
     try:
         frame = pd.read_csv(io.StringIO(text), header=None, dtype=str, keep_default_na=False,
@@ -592,6 +618,8 @@ def _columns(path: Path, header: list[str], row: int) -> tuple[Literal["angles",
 def _numbers(path: Path, rows: list[int], cells: pd.DataFrame, names: Sequence[str],
              index: list[int]) -> np.ndarray:
     """(n, 3) finite floats of the columns ``index`` (named ``names``) of the data lines."""
+    import pandas as pd  # imported when a log is read or written: it costs ~60 MB
+
     raw = cells.iloc[:, index].apply(lambda col: col.str.strip())
     with np.errstate(all="ignore"):
         values = raw.apply(lambda col: pd.to_numeric(col, errors="coerce")).to_numpy(dtype=float)
@@ -642,15 +670,24 @@ def load_wheel_log(path: str | Path, *, breaks: Sequence[float] = ()) -> SplineI
     except TypeError:
         raise WheelInputError(f"not a file path: {path!r}") from None
     lines = _read_lines(path)
-    cells = _parse(path, lines)
     header_row = lines[0][0]
-    kind, index = _columns(path, [str(c) for c in cells.iloc[0]], header_row)
+    values = _fast_numbers(lines)
+    if values is None:  # something to name: the exact parse finds it, with its line and column
+        cells = _parse(path, lines)
+        header = [str(c) for c in cells.iloc[0]]
+    else:
+        header = next(csv.reader([lines[0][1]]))
+    kind, index = _columns(path, header, header_row)
     names = RATE_COLUMNS if kind == "rates" else ANGLE_COLUMNS
     rows = [row for row, _ in lines[1:]]
     if len(rows) < MIN_SAMPLES:
         raise WheelInputError(f"{len(rows)} sample(s): at least {MIN_SAMPLES} are needed for a "
                               f"cubic spline", path=path, row=rows[-1] if rows else header_row)
-    values = _numbers(path, rows, cells.iloc[1:], names, index)
+    if values is not None and values.shape[1] == len(header):
+        values = values[:, index]
+    else:
+        cells = _parse(path, lines)
+        values = _numbers(path, rows, cells.iloc[1:], names, index)
     t = values[:, 0]
     wheels = values[:, 1:]
     steps = np.diff(t)
@@ -701,6 +738,8 @@ def write_wheel_log(path: str | Path, t: Any, theta: Any) -> Path:
         InputError: invalid data (as :meth:`SplineInputs.from_angles`).
         OutputError: the file cannot be written (nothing is left behind).
     """
+    import pandas as pd  # imported when a log is read or written: it costs ~60 MB
+
     SplineInputs.from_angles(t, theta)
     tt = np.asarray(t, dtype=float)
     vv = np.asarray(theta, dtype=float)
