@@ -8,6 +8,12 @@ from __future__ import annotations
 from typing import Any
 
 
+def _located(message: str, source: Any, where: str) -> str:
+    """``source: where: message``, leaving out the parts that are missing."""
+    parts = ([str(source)] if source is not None else []) + ([where] if where else [])
+    return f"{': '.join(parts)}: {message}" if parts else message
+
+
 class RobotnikError(Exception):
     """Root of every error raised on purpose by robotnik_pin."""
 
@@ -86,16 +92,9 @@ class WheelInputError(InputError):
 
     def __init__(self, message: str, *, path: Any = None, column: str | None = None,
                  row: int | None = None) -> None:
-        parts = [] if path is None else [str(path)]
-        where = []
-        if row is not None:
-            where.append(f"line {row}")
-        if column is not None:
-            where.append(f"column '{column}'")
-        if where:
-            parts.append(", ".join(where))
-        prefix = ": ".join(parts)
-        RobotnikError.__init__(self, f"{prefix}: {message}" if prefix else message)
+        where = ([f"line {row}"] if row is not None else []) + (
+            [f"column '{column}'"] if column is not None else [])
+        RobotnikError.__init__(self, _located(message, path, ", ".join(where)))
         self.name = column
         self.detail = message
         self.path = path
@@ -209,18 +208,9 @@ class ScenarioError(InputError):
         key: str | None = None,
         source: Any = None,
     ) -> None:
-        parts = []
-        if source is not None:
-            parts.append(str(source))
-        where = []
-        if section is not None:
-            where.append(f"section {section}")
-        if key is not None:
-            where.append(f"'{key}'")
-        if where:
-            parts.append(" ".join(where))
-        prefix = ": ".join(parts)
-        RobotnikError.__init__(self, f"{prefix}: {message}" if prefix else message)
+        where = ([f"section {section}"] if section is not None else []) + (
+            [f"'{key}'"] if key is not None else [])
+        RobotnikError.__init__(self, _located(message, source, " ".join(where)))
         self.name = key
         self.detail = message
         self.section = section
