@@ -24,7 +24,7 @@
 
 from __future__ import annotations
 
-from typing import cast
+import math
 
 import numpy as np
 
@@ -35,12 +35,13 @@ from robotnik_pin.core.constraints import (
     ContactConstraint,
     DriverConstraint,
     RollingConstraint,
+    _InPlaceConstraint,
 )
 from robotnik_pin.core.kinematics import Kinematics
 from robotnik_pin.motion.modes import CHASSIS_COORDINATES, ChassisPlan, MotionSample
 from robotnik_pin.robot.model import RobotModel
 from robotnik_pin.terrain.planes import Terrain
-from robotnik_pin.util.rotations import angle_rates, angles_from_matrix, rate_matrix_inverse
+from robotnik_pin.util.rotations import cross
 
 __all__ = [
     "ChassisRows",
@@ -127,12 +128,26 @@ class ChassisRows(Constraint):
         return self.full.gamma(k, s)[self.index]
 
 
-class PlanarRollingConstraint(Constraint):
+def _zero_sample() -> MotionSample:
+    """A sample whose targets and their derivatives are all zero: the γ of the driver and chassis
+    rows at it is minus their drift (the rows' second derivative at zero acceleration)."""
+    z2, z3 = np.zeros(2), np.zeros(3)
+    return MotionSample(t=0.0, mode="", section=0, s_derivs=np.zeros(5), curvature=0.0,
+                        wheel_angles=z2, wheel_rates=z2, wheel_accelerations=z2, position=z3,
+                        velocity=z3, acceleration=z3, euler=z3, euler_rate=z3,
+                        euler_acceleration=z3)
+
+
+class PlanarRollingConstraint(_InPlaceConstraint):
     """The velocity-level rolling rows (module docstring): A(q)·v = 0.
 
     ``jacobian`` is A(q) (3 × nv), ``phi_t`` is −b = 0 and ``gamma`` = −Ȧ·v (the rows' drift at
     zero generalised acceleration, with a minus). ``residual`` is zero: the rows have no position
     function; the position problem holds x, y and φ instead (:func:`constraint_sets`).
+
+    The wheels' spin rows D_w and the chassis' yaw row Y₁, and their drifts, are those of
+    :class:`DriverConstraint` and :class:`ChassisConstraint` (their Jacobian rows, and their γ at a
+    sample of zero targets: minus the drift).
     """
 
     name = "rolling_planar"
@@ -143,73 +158,75 @@ class PlanarRollingConstraint(Constraint):
         self.R = robot.wheel_radius
         self.a = robot.params.track
         self.h = robot.params.cm_height
-        self._cache_key: tuple[int, int] | None = None
-
-    def _angles(self, k: Kinematics) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Chassis Z-Y-X angles and E⁻¹, wheels 6, 8 Z-X-Y angles and E⁻¹ (once per update)."""
-        key = (id(k), k.version)
-        if self._cache_key != key:
-            e1 = angles_from_matrix(k.R1, "zyx")
-            ew = np.array([angles_from_matrix(k.Rw[w], "zxy") for w in _WHEELS])
-            self._cache = (e1, rate_matrix_inverse(e1, "zyx"), ew,
-                           np.array([rate_matrix_inverse(row, "zxy") for row in ew]))
-            self._cache_key = key
-        return self._cache
+        self.driver = DriverConstraint(robot)
+        self.chassis = ChassisConstraint(robot)
+        self._zero = _zero_sample()
+        nv = robot.nv
+        self._D = np.empty((2, nv))
+        self._C = np.empty((6, nv))
+        self._g2 = np.empty(2)
+        self._g6 = np.empty(6)
 
     def _frames(self, k: Kinematics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        phi = self._angles(k)[0][0]
-        u = np.array([np.cos(phi), np.sin(phi), 0.0])
-        n = np.array([-np.sin(phi), np.cos(phi), 0.0])
-        return u, n, k.R1[:, 2]
+        """u = (cos φ₁, sin φ₁, 0), n = (−sin φ₁, cos φ₁, 0) from R₁ (Z-Y-X yaw), and c = R₁·e_z."""
+        R = k.R1
+        r00, r10 = float(R[0, 0]), float(R[1, 0])
+        norm = math.hypot(r00, r10)
+        cf, sf = r00 / norm, r10 / norm
+        return np.array([cf, sf, 0.0]), np.array([-sf, cf, 0.0]), R[:, 2]
 
-    def residual(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+    def calc_residual(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """Zero: velocity-level rows have no position residual."""
-        return np.zeros(3)
+        out[:] = 0.0
 
-    def jacobian(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+    def calc_scale(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """Zero (no position residual)."""
+        out[:] = 0.0
+
+    def calc_jacobian(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """A(q): rows uᵀ·J_P − (R/2)(D₆ + D₈), nᵀ·J_P, Y₁ − (R/a)(D₆ − D₈).
 
         J_P = J_lin,1 + h·[c]×·J_ω,1 maps v to v_P; D_w = θ row of E⁻¹(e_w)·J_ω,w; Y₁ = φ row of
         E⁻¹(e₁)·J_ω,1.
         """
-        _, Einv1, _, Einvw = self._angles(k)
+        D, C = self._D, self._C
+        self.driver.calc_jacobian(k, s, D)
+        self.chassis.calc_jacobian(k, s, C)
         u, n, c = self._frames(k)
-        Jlin, Jang = k.J1[:3], k.J1[3:]
-        cx = np.array([[0.0, -c[2], c[1]], [c[2], 0.0, -c[0]], [-c[1], c[0], 0.0]])
-        JP = Jlin + self.h * (cx @ Jang)
-        D = np.einsum("kj,kjn->kn", Einvw[:, 1], k.Jw_ang[list(_WHEELS)])
-        Y = Einv1[0] @ Jang
+        Jang = k.J1[3:]
+        JP = C[:3] + self.h * cross(c[None, :], Jang.T).T  # [c]×·J_ω column by column
         R, a = self.R, self.a
-        return np.vstack([u @ JP - 0.5 * R * (D[0] + D[1]), n @ JP, Y - (R / a) * (D[0] - D[1])])
+        out[0] = u @ JP - (0.5 * R) * (D[0] + D[1])
+        out[1] = n @ JP
+        out[2] = C[3] - (R / a) * (D[0] - D[1])
 
-    def phi_t(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+    def calc_phi_t(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """Zero: b(t) = 0 (the wheels' rates enter through the driver rows)."""
-        return np.zeros(3)
+        out[:] = 0.0
 
-    def gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+    def calc_gamma(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """−(d/dt of A(q)·v at a = 0); needs :meth:`Kinematics.update_velocity`.
 
         d/dt(u·v_P) = φ̇₁·(n·v_P) + u·a_P,0;  d/dt(n·v_P) = −φ̇₁·(u·v_P) + n·a_P,0, with
-        a_P,0 = p̈₁,0 − h·(α₁,0 × c + ω₁ × (ω₁ × c)); the angle rows from
-        :func:`~robotnik_pin.util.rotations.angle_rates` at the drift accelerations.
+        a_P,0 = p̈₁,0 − h·(α₁,0 × c + ω₁ × (ω₁ × c)); the angle rows' drifts from the driver and
+        chassis rows' γ at zero targets.
         """
-        e1, Einv1, ew, Einvw = self._angles(k)
+        g2, g6 = self._g2, self._g6
+        self.driver.calc_gamma(k, self._zero, g2)  # −θ̈_w at a = 0
+        self.chassis.calc_gamma(k, self._zero, g6)  # −(p̈₁,0, ë₁ at a = 0)
         u, n, c = self._frames(k)
-        w1, al1 = k.omega1, k.alpha1_0
-        wc = np.cross(w1, c)
+        w1 = k.omega1
+        wc = cross(w1, c)
         vP = k.p1d - self.h * wc
-        aP0 = k.p1dd0 - self.h * (np.cross(al1, c) + np.cross(w1, wc))
-        ed1, edd1 = angle_rates(e1, w1, al1, "zyx", inverse=Einv1)
-        edd1 = cast(np.ndarray, edd1)
-        thdd = np.array([cast(np.ndarray, angle_rates(ew[i], k.omega_w[w], k.alpha_w0[w], "zxy",
-                                                       inverse=Einvw[i])[1])[1]
-                         for i, w in enumerate(_WHEELS)])
+        aP0 = k.p1dd0 - self.h * (cross(k.alpha1_0, c) + cross(w1, wc))
+        C = self._C
+        self.chassis.calc_jacobian(k, s, C)
+        phid = float(C[3] @ k.v)  # φ̇₁ = Y₁·v
         R, a = self.R, self.a
-        phid = ed1[0]
-        drift = np.array([phid * (n @ vP) + u @ aP0 - 0.5 * R * (thdd[0] + thdd[1]),
-                          -phid * (u @ vP) + n @ aP0,
-                          edd1[0] - (R / a) * (thdd[0] - thdd[1])])
-        return -drift
+        th6, th8 = -g2[0], -g2[1]  # θ̈_w at a = 0
+        out[0] = -(phid * float(n @ vP) + float(u @ aP0) - 0.5 * R * (th6 + th8))
+        out[1] = -(-phid * float(u @ vP) + float(n @ aP0))
+        out[2] = -(-g6[3] - (R / a) * (th6 - th8))
 
 
 def constraint_sets(robot: RobotModel, terrain: Terrain,
