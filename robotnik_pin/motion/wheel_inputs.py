@@ -19,7 +19,6 @@ from __future__ import annotations
 import csv
 import io
 import itertools
-import math
 import re
 import warnings
 from collections.abc import Callable, Sequence
@@ -32,6 +31,7 @@ from scipy.interpolate import CubicSpline, PPoly
 from robotnik_pin.exceptions import InputError, OutputError, WheelInputError
 from robotnik_pin.motion.modes import WheelInputs
 from robotnik_pin.util.io import atomic_write_with
+from robotnik_pin.util.validation import REAL_TYPES, check_number
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -78,13 +78,12 @@ def _steps(times: np.ndarray, step: float) -> tuple[np.ndarray, ...]:
 
 
 def _check_time(t: Any) -> float:
-    try:
-        value = float(t)
-    except (TypeError, ValueError, OverflowError):
-        raise InputError(f"must be a number, got {t!r}", name="t") from None
-    if not math.isfinite(value):
-        raise InputError(f"must be finite, got {value!r}", name="t")
-    return value
+    """A time (s): the project's number rule (:func:`~robotnik_pin.util.validation.check_number`)."""
+    return float(check_number(t, _time_error, types=REAL_TYPES))
+
+
+def _time_error(message: str) -> InputError:
+    return InputError(message, name="t")
 
 
 def _check_times(times: Any) -> np.ndarray:
