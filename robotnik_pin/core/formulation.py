@@ -27,14 +27,15 @@ wheel that cannot reach the ground); the one simulate loop is
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Any
+from collections.abc import Sequence
+from typing import Any, cast
 
 import numpy as np
 from scipy.linalg import lapack
 
 from robotnik_pin.motion.modes import MotionSample
 
-__all__ = ["SUSPICIOUS_PIVOTS", "Formulation", "FormulationData"]
+__all__ = ["SUSPICIOUS_PIVOTS", "BlockData", "Formulation", "FormulationData"]
 
 #: LU pivots spread by more than this factor: :meth:`Formulation.factor` estimates the condition.
 SUSPICIOUS_PIVOTS = 1e8
@@ -64,6 +65,24 @@ class FormulationData:
         self.velocity_jacobian = np.zeros((rows, tangent)) if separate_velocity else self.jacobian
         self.phi_t = np.zeros(rows)
         self.gamma = np.zeros(rows)
+        self.extra: dict[str, Any] = {}
+
+
+class BlockData:
+    """The buffers of one formulation at a block of configurations (:meth:`Formulation.create_block_data`).
+
+    Attributes:
+        datas: One :class:`FormulationData` per configuration of the block, for the default
+            block methods (which loop over the single-configuration ones); empty when the
+            formulation keeps its block state in ``extra``.
+        active: Indices in the block of the configurations last passed to
+            :meth:`Formulation.update_block` (in that order).
+        extra: Formulation-specific block state (e.g. the paper's batched kinematics).
+    """
+
+    def __init__(self, datas: list[FormulationData] | None = None) -> None:
+        self.datas: list[FormulationData] = [] if datas is None else datas
+        self.active: np.ndarray = np.zeros(0, dtype=int)
         self.extra: dict[str, Any] = {}
 
 
@@ -163,6 +182,96 @@ class Formulation(ABC):
     def jacobian_matrix(self, data: FormulationData, *, velocity: bool = False) -> np.ndarray:
         """The dense Φ_q (or Φ_q,v) at ``data`` (rows × nv), for diagnoses and results."""
         return data.velocity_jacobian if velocity else data.jacobian
+
+    # ------------------------------------------------------------------------------------------
+    # Block methods: a block of k independent configurations, what the one Newton
+    # (:func:`~robotnik_pin.core.solvers.newton_block`) calls. The defaults loop over the
+    # single-configuration methods above, one FormulationData per configuration; a formulation
+    # with batched internals overrides them (the paper's).
+    # ------------------------------------------------------------------------------------------
+    def create_block_data(self, m: int) -> BlockData:
+        """Buffers for a block of ``m`` configurations."""
+        return BlockData([self.create_data() for _ in range(m)])
+
+    def block_of(self, data: FormulationData) -> BlockData:
+        """A block of one configuration whose buffers are ``data`` (left at the final iterate)."""
+        return BlockData([data])
+
+    def inputs_of(self, samples: Sequence[MotionSample]) -> Any:
+        """The inputs of a block from its samples (default: the list of samples)."""
+        return list(samples)
+
+    def block_sample(self, inputs: Any, i: int) -> MotionSample:
+        """The sample of configuration ``i`` of a block's inputs (for diagnoses and errors)."""
+        return cast(MotionSample, inputs[i])
+
+    def prepare_block(self, Q: np.ndarray, inputs: Any) -> np.ndarray:
+        """The guesses (m, nq) made ready for Newton, e.g. the inputs' coordinates set (default:
+        unchanged; ``Q`` is Newton's own copy and may be changed in place)."""
+        del inputs
+        return Q
+
+    def update_block(self, block: BlockData, Q: np.ndarray, inputs: Any,
+                     active: np.ndarray) -> None:
+        """Move the configurations ``active`` (indices in the block) to Q (k, nq), row j that of
+        configuration ``active[j]``, with Φ and Φ_q of the position system there."""
+        block.active = active
+        datas = block.datas
+        for j, i in enumerate(active.tolist()):
+            self.calc(datas[i], Q[j], inputs[i])
+
+    def residual_block(self, block: BlockData, inputs: Any) -> np.ndarray:
+        """Φ (k, rows) of the active configurations (valid until the next update)."""
+        del inputs
+        datas, active = block.datas, block.active
+        if active.size == 1:
+            return datas[int(active[0])].phi[None]
+        return np.array([datas[i].phi for i in active.tolist()])
+
+    def scale_block(self, block: BlockData, inputs: Any) -> np.ndarray:
+        """Row scales (k, rows) of the active configurations."""
+        datas, active = block.datas, block.active
+        for i in active.tolist():
+            self.calc_scale(datas[i], inputs[i])
+        if active.size == 1:
+            return datas[int(active[0])].scale[None]
+        return np.array([datas[i].scale for i in active.tolist()])
+
+    def factor_block(self, block: BlockData, rows: np.ndarray,
+                     check: Sequence[bool]) -> tuple[Any, np.ndarray]:
+        """:meth:`factor` of the position system at the active configurations ``rows`` (indices
+        into the active ones), estimating the condition where ``check``: the factors (for
+        :meth:`solve_block`) and the reciprocal conditions (len(rows),), 0 at an exact zero pivot."""
+        datas, active = block.datas, block.active
+        factors, rcond = [], np.empty(rows.size)
+        for r, (j, c) in enumerate(zip(rows.tolist(), check, strict=True)):
+            f, rcond[r] = self.factor(datas[int(active[j])], check=bool(c))
+            factors.append(f)
+        return factors, rcond
+
+    def solve_block(self, factors: Any, rhs: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """x (k', nv) with Φ_q·x = rhs (k', rows) for the factored configurations ``rows``
+        (indices into :meth:`factor_block`'s)."""
+        if rows.size == 1:
+            return self.solve(factors[int(rows[0])], rhs[0])[None]
+        return np.array([self.solve(factors[r], b) for r, b in zip(rows.tolist(), rhs,
+                                                                  strict=True)])
+
+    def integrate_block(self, Q: np.ndarray, dQ: np.ndarray) -> np.ndarray:
+        """Q ⊕ dQ row by row (k, nq)."""
+        if Q.shape[0] == 1:
+            return self.integrate(Q[0], dQ[0])[None]
+        return np.array([self.integrate(q, dq) for q, dq in zip(Q, dQ, strict=True)])
+
+    def jacobian_block(self, block: BlockData, j: int) -> np.ndarray:
+        """The dense Φ_q (rows × nv) of active configuration ``j`` (for diagnoses and results)."""
+        return self.jacobian_matrix(block.datas[int(block.active[j])])
+
+    def contact_rows(self, wheels: dict[int, tuple[float, float]]) -> list[str]:
+        """The rows that put the wheels on the ground (named in a GroundReachError; default: the
+        rows named ``contact…``)."""
+        del wheels
+        return [n for n in self.row_names if n.startswith("contact")]
 
     def check_limits(self, q: np.ndarray, t: float) -> None:
         """Raise GroundReachError when a solved q leaves the joints' ranges (default: none)."""

@@ -1,8 +1,9 @@
 """The solver pieces, one of each, for every formulation (:mod:`robotnik_pin.core.formulation`).
 
-- :func:`newton` — Newton–Raphson on the formulation's manifold, Φ_q(q_i)·Δ = −Φ(q_i),
-  q_{i+1} = q_i ⊕ Δ (the formulation's ``integrate``), until |Φ_i| ≤ tol + c·ε·scale_i for every row
-  (quadratic convergence; the scale term keeps the test meaningful at any distance).
+- :func:`newton_block` — the one Newton: Newton–Raphson on the formulation's manifold for a block
+  of independent configurations, Φ_q(q_i)·Δ = −Φ(q_i), q_{i+1} = q_i ⊕ Δ (the formulation's
+  ``integrate_block``), until |Φ_i| ≤ tol + c·ε·scale_i for every row (quadratic convergence; the
+  scale term keeps the test meaningful at any distance); :func:`newton` is it on a block of one.
 - :func:`solve_rates` — the velocity Φ_q,v·v = −Φ_t and the acceleration Φ_q,v·a = γ with one
   factorisation of Φ_q,v; :func:`velocity_at` — the velocity alone at any q (integrator stages).
 - :func:`ground_reach` — the one diagnosis of a wheel that cannot reach the ground.
@@ -18,11 +19,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any, NoReturn, cast
 
 import numpy as np
 import pinocchio as pin
 
-from robotnik_pin.core.formulation import Formulation, FormulationData
+from robotnik_pin.core.formulation import BlockData, Formulation, FormulationData
 from robotnik_pin.exceptions import (
     ConvergenceError,
     GroundReachError,
@@ -40,6 +42,7 @@ __all__ = [
     "ROUNDOFF",
     "ROUNDOFF_LEVEL",
     "AccelerationResult",
+    "BlockResult",
     "LinearResult",
     "PositionResult",
     "VelocityResult",
@@ -49,6 +52,8 @@ __all__ = [
     "largest_rows",
     "linear_converged",
     "newton",
+    "newton_block",
+    "raise_failure",
     "roundoff_level",
     "row_tolerance",
     "singular_rows",
@@ -312,100 +317,236 @@ def ground_message(wheels: dict[int, tuple[float, float]]) -> str:
             f"the mode's pose and each rocker over its whole range, {'; '.join(parts)}")
 
 
-def _fail(form: Formulation, data: FormulationData, result: PositionResult, sample: MotionSample,
-          kind: str, reason: str, *, tol: float, roundoff: float, raise_: bool) -> PositionResult:
-    """Diagnose a failed solve (``data`` at its final iterate); return it, or raise its error.
+def _fail(form: Formulation, phi: np.ndarray, scale: np.ndarray, result: PositionResult,
+          sample: MotionSample, kind: str, reason: str, *, tol: float,
+          roundoff: float) -> type[SolverError]:
+    """Diagnose a failed solve from its final Φ and row scales: set ``result.message`` and
+    ``result.rows``, and return the error class that :func:`raise_failure` raises.
 
     ``kind`` is ``"singular"``, ``"diverged"`` or ``"unconverged"``. In order:
 
     1. every row above its tolerance is at its round-off level: ConvergenceError saying so;
     2. the formulation's :meth:`Formulation.unreachable_wheels` finds a wheel whose tyre cannot
        touch the ground anywhere in its rocker's range: GroundReachError naming the wheel, its
-       gap and the contact rows;
+       gap and the contact rows (:meth:`Formulation.contact_rows`);
     3. otherwise SingularJacobianError (``"singular"``, rows of the left null vector) or
        ConvergenceError (the rows furthest above their tolerance).
     """
     names = form.row_names
-    msg, rows, at_roundoff = diagnose(data.phi, data.scale, tol, names, reason, roundoff=roundoff)
+    msg, rows, at_roundoff = diagnose(phi, scale, tol, names, reason, roundoff=roundoff)
     err: type[SolverError] = ConvergenceError
     if kind == "singular" and not at_roundoff:
         err, rows = SingularJacobianError, result.rows
     wheels = {} if at_roundoff else form.unreachable_wheels(sample)
     if wheels:
         err = GroundReachError
-        contact = [n for n in names if n.startswith("contact")]
+        contact = form.contact_rows(wheels)
         msg = f"{ground_message(wheels)} ({msg})"
         rows = contact + [r for r in rows if r not in contact]
     result.message, result.rows = msg, rows
-    if raise_:
-        raise err(msg, q=result.q, rows=rows, history=result.history, time=sample.t)
-    return result
+    return err
+
+
+def raise_failure(result: PositionResult, error: type[SolverError], t: float) -> NoReturn:
+    """Raise ``error`` for a failed :class:`PositionResult` (its message, rows, q, history)."""
+    raise error(result.message, q=result.q, rows=result.rows, history=result.history, time=t)
+
+
+@dataclass
+class BlockResult:
+    """Outcome of :func:`newton_block` on a block of m configurations.
+
+    Attributes:
+        positions: One :class:`PositionResult` per configuration, in the block's order.
+        checked: (m,) True where Φ_q's condition was estimated at the configuration's
+            neighbourhood (Newton iterated: the estimate is taken at the first step), False where
+            the guess already met the tolerance.
+        errors: Per configuration, the error class of its failure (None where converged):
+            :func:`raise_failure` raises it.
+    """
+
+    positions: list[PositionResult]
+    checked: np.ndarray
+    errors: list[type[SolverError] | None]
+
+    def first_failure(self) -> int:
+        """Index of the earliest configuration that did not converge (m if none)."""
+        return next((i for i, e in enumerate(self.errors) if e is not None), len(self.errors))
+
+    def raise_for(self, i: int, t: float) -> NoReturn:
+        """Raise configuration ``i``'s error (it failed) at time ``t`` (s)."""
+        error = self.errors[i]
+        if error is None:
+            raise AssertionError("raise_for a converged configuration")  # pragma: no cover
+        raise_failure(self.positions[i], error, t)
+
+
+def _norms(phi: np.ndarray) -> list[float]:
+    """‖Φ‖∞ of each row of a block (k, rows); a block of one on Python floats."""
+    if phi.shape[0] == 1:
+        return [_max_abs(phi[0])]
+    return np.abs(phi).max(axis=1).tolist()
+
+
+def _all_within(phi: np.ndarray, scale: np.ndarray, tol: float, roundoff: float) -> list[bool]:
+    """Per configuration of a block: every |Φ_i| ≤ tol + c·ε·scale_i (:func:`row_tolerance`)."""
+    if phi.shape[0] == 1:
+        return [_within(phi[0], scale[0], tol, roundoff)]
+    return (np.abs(phi) <= row_tolerance(scale, tol, roundoff)).all(axis=1).tolist()
+
+
+def newton_block(form: Formulation, block: BlockData, Q0: np.ndarray, inputs: Any, *,
+                 tol: float = 1e-12, roundoff: float = ROUNDOFF, max_iterations: int = 25,
+                 jacobians: bool = True) -> BlockResult:
+    """Newton–Raphson for Φ(q, t) = 0 on a block of m independent configurations at once.
+
+    The one Newton of the package (:func:`newton` is this with m = 1). ``Q0`` (m, nq) are the
+    guesses, ``inputs`` the block's inputs in the formulation's form
+    (:meth:`Formulation.inputs_of`); the formulation first prepares the guesses
+    (:meth:`Formulation.prepare_block`, e.g. the paper's DOF set to θ(t)). Every iteration
+    updates the configurations still active (:meth:`Formulation.update_block`), takes their Φ,
+    and, only where the absolute test ‖Φ‖∞ ≤ tol fails, their row scales; a configuration
+    converges when |Φ_i| ≤ tol + c·ε·scale_i for every row (:func:`row_tolerance`). The others
+    stop on a non-finite Φ, on the iteration cap, or on divergence (‖Φ‖∞ above 1e3 times its
+    first value after three steps); the rest are factored together
+    (:meth:`Formulation.factor_block`), the reciprocal condition (1-norm estimate) taken at the
+    first iteration or where ‖Φ‖∞ > 1e-6 (and where the pivots look suspicious); above 1e12 a Φ_q
+    counts as singular. The steps Φ_q·Δ = −Φ (:meth:`Formulation.solve_block`) move the rest,
+    q ⊕ Δ (:meth:`Formulation.integrate_block`).
+
+    Failures are diagnosed by :func:`_fail` (round-off stall, a wheel that cannot reach the
+    ground, singular, divergence or no convergence; a failure behind which the 2-norm
+    condition of Φ_q exceeds 1e12 counts as singular) but not raised:
+    :meth:`BlockResult.raise_for` raises them.
+
+    Args:
+        form: The formulation.
+        block: Its block buffers (:meth:`Formulation.create_block_data`, or
+            :meth:`Formulation.block_of` one :class:`FormulationData`).
+        Q0: Guesses (m, nq).
+        inputs: The block's inputs (:meth:`Formulation.inputs_of`).
+        tol: Absolute tolerance, the floor of every row's.
+        roundoff: c of :func:`row_tolerance`; 0 leaves ``tol`` alone.
+        max_iterations: Largest number of Newton steps.
+        jacobians: Give each :class:`PositionResult` a copy of its final Φ_q (dense).
+
+    Returns:
+        A :class:`BlockResult`.
+    """
+    Q = form.prepare_block(np.array(Q0, dtype=float), inputs)
+    m = Q.shape[0]
+    positions: list[PositionResult | None] = [None] * m
+    errors: list[type[SolverError] | None] = [None] * m
+    checked = np.zeros(m, dtype=bool)
+    history: list[list[float]] = [[] for _ in range(m)]
+    active = np.arange(m)
+    names = form.row_names
+
+    def finish(j: int, i: int, res: PositionResult, phi: np.ndarray, scale: np.ndarray,
+               kind: str, reason: str) -> None:
+        if kind != "singular" and math.isfinite(res.residual_norm):  # a singular Φ_q behind it?
+            J = form.jacobian_block(block, j)
+            cond = _condition(J)
+            if not np.isfinite(cond) or cond > _COND_LIMIT:
+                res.rows = singular_rows(J, names)
+                kind, reason = "singular", (f"{reason}; singular constraint Jacobian (condition "
+                                            f"number {cond:.3e}, rows {', '.join(res.rows)})")
+        errors[i] = _fail(form, phi, scale, res, form.block_sample(inputs, i), kind, reason,
+                          tol=tol, roundoff=roundoff)
+        positions[i] = res
+
+    def jacobian(j: int) -> np.ndarray | None:
+        return form.jacobian_block(block, j).copy() if jacobians else None
+
+    for it in range(max_iterations + 1):
+        form.update_block(block, Q, inputs, active)
+        phi = form.residual_block(block, inputs)
+        norms = _norms(phi)
+        conv = [n <= tol for n in norms]
+        scale = None
+        if not all(conv):  # the row scales only where the absolute test does not suffice
+            scale = form.scale_block(block, inputs)
+            conv = [c or (math.isfinite(n) and w) for c, n, w
+                    in zip(conv, norms, _all_within(phi, scale, tol, roundoff), strict=True)]
+        go: list[int] = []
+        for j, i in enumerate(active.tolist()):
+            h = history[i]
+            norm = norms[j]
+            h.append(norm)
+            if conv[j]:
+                positions[i] = PositionResult(Q[j].copy(), True, it, norm, h, jacobian(j))
+                checked[i] = it > 0
+                continue
+            assert scale is not None
+            if not math.isfinite(norm):
+                finish(j, i, PositionResult(Q[j].copy(), False, it, norm, h, jacobian(j)),
+                       phi[j].copy(), scale[j].copy(), "unconverged", "residual is not finite")
+            elif it == max_iterations:
+                finish(j, i, PositionResult(Q[j].copy(), False, it, norm, h, jacobian(j)),
+                       phi[j].copy(), scale[j].copy(), "unconverged",
+                       f"no convergence in {max_iterations} iterations (‖Φ‖∞ = {norm:.3e})")
+            elif it >= 3 and norm > 1e3 * max(h[0], tol):
+                finish(j, i, PositionResult(Q[j].copy(), False, it, norm, h, jacobian(j)),
+                       phi[j].copy(), scale[j].copy(), "diverged",
+                       f"Newton diverged (‖Φ‖∞ grew from {h[0]:.3e} to {norm:.3e})")
+            else:
+                go.append(j)
+        if not go:
+            break
+        sel = np.array(go)
+        # the condition (a getcon estimate) at the first step, far from the solution, or where
+        # the pivots look suspicious; above 1e12 Φ_q counts as singular
+        factors, rcond = form.factor_block(
+            block, sel, [it == 0 or norms[j] > 1e-6 for j in go])
+        step: list[int] = []
+        for r, j in enumerate(go):
+            if rcond[r] >= 1.0 / _COND_LIMIT:
+                step.append(r)
+                continue
+            i = int(active[j])
+            J = form.jacobian_block(block, j)
+            cond = math.inf if rcond[r] == 0.0 else 1.0 / rcond[r]
+            res = PositionResult(Q[j].copy(), False, it, norms[j], history[i],
+                                 J.copy() if jacobians else None, rows=singular_rows(J, names))
+            if scale is None:  # pragma: no cover - a converged-by-tol row is never stepped
+                scale = form.scale_block(block, inputs)
+            finish(j, i, res, phi[j].copy(), scale[j].copy(), "singular",
+                   f"singular constraint Jacobian (condition number ≈ {cond:.3e}, rows "
+                   f"{', '.join(res.rows)})")
+        if not step:
+            break
+        rows = np.array(step)
+        moving = sel[rows] if rows.size < sel.size else sel
+        dQ = form.solve_block(factors, -phi[moving], rows)
+        Q = form.integrate_block(Q[moving] if moving.size < Q.shape[0] else Q, dQ)
+        active = active[moving] if moving.size < active.size else active
+    if any(p is None for p in positions):
+        raise AssertionError("a configuration left without a result")  # pragma: no cover
+    return BlockResult(cast(list[PositionResult], positions), checked, errors)
 
 
 def newton(form: Formulation, data: FormulationData, q0: np.ndarray, sample: MotionSample, *,
            tol: float = 1e-12, roundoff: float = ROUNDOFF, max_iterations: int = 25,
            raise_on_failure: bool = False) -> PositionResult:
-    """Newton–Raphson for Φ(q, t) = 0 from the guess ``q0``, on the formulation's manifold.
+    """Newton–Raphson for Φ(q, t) = 0 from the guess ``q0``, on the formulation's manifold:
+    :func:`newton_block` on a block of one.
 
     Converged when every row satisfies |Φ_i| ≤ tol + c·ε·scale_i
     (:func:`row_tolerance`; the scales are asked for only when the absolute test fails). Each step
-    factors Φ_q once (:meth:`Formulation.factor`) and the 2-norm condition number (an SVD) is
-    computed only when the factors look suspicious (a zero pivot, pivots spread by more than 1e8)
-    or the solve fails; above 1e12 Φ_q counts as singular. On return ``data`` holds Φ and Φ_q at
-    the final iterate; ``PositionResult.jacobian`` is a copy of that Φ_q.
+    factors Φ_q once (:meth:`Formulation.factor`); the condition is estimated at the first step,
+    where ‖Φ‖∞ > 1e-6 or where the pivots look suspicious; above 1e12 Φ_q counts as singular. On
+    return ``data`` holds Φ and Φ_q at the final iterate (:meth:`Formulation.block_of`);
+    ``PositionResult.jacobian`` is a copy of that Φ_q.
 
     Raises (only with ``raise_on_failure``):
         SingularJacobianError, GroundReachError, ConvergenceError: see :func:`_fail`.
     """
-    q = np.array(q0, dtype=float)
-    history: list[float] = []
-
-    def fail(res: PositionResult, kind: str, reason: str) -> PositionResult:
-        form.calc_scale(data, sample)  # for the diagnosis
-        if kind != "singular" and np.isfinite(res.residual_norm):  # a singular Φ_q behind it?
-            J = form.jacobian_matrix(data)
-            cond = _condition(J)
-            if not np.isfinite(cond) or cond > _COND_LIMIT:
-                res.rows = singular_rows(J, form.row_names)
-                kind, reason = "singular", (f"{reason}; singular constraint Jacobian (condition "
-                                            f"number {cond:.3e}, rows {', '.join(res.rows)})")
-        return _fail(form, data, res, sample, kind, reason, tol=tol, roundoff=roundoff,
-                     raise_=raise_on_failure)
-
-    for it in range(max_iterations + 1):
-        form.calc(data, q, sample)
-        phi = data.phi
-        norm = _max_abs(phi)
-        history.append(norm)
-        if not math.isfinite(norm):
-            return fail(PositionResult(q, False, it, norm, history, form.jacobian_matrix(data).copy()),
-                        "unconverged", "residual is not finite")
-        if norm <= tol:
-            return PositionResult(q, True, it, norm, history, form.jacobian_matrix(data).copy())
-        form.calc_scale(data, sample)
-        if _within(phi, data.scale, tol, roundoff):
-            return PositionResult(q, True, it, norm, history, form.jacobian_matrix(data).copy())
-        if it == max_iterations:
-            break
-        if it >= 3 and norm > 1e3 * max(history[0], tol):
-            return fail(PositionResult(q, False, it, norm, history, form.jacobian_matrix(data).copy()),
-                        "diverged",
-                        f"Newton diverged (‖Φ‖∞ grew from {history[0]:.3e} to {norm:.3e})")
-        # The condition (a getcon estimate) at the first step, far from the solution, or where
-        # the pivots look suspicious; above 1e12 Φ_q counts as singular.
-        factors, rcond = form.factor(data, check=it == 0 or norm > 1e-6)
-        if factors is None or not rcond >= 1.0 / _COND_LIMIT:
-            J = form.jacobian_matrix(data)
-            cond = math.inf if factors is None or rcond == 0.0 else 1.0 / rcond
-            res = PositionResult(q, False, it, norm, history, J.copy(),
-                                 rows=singular_rows(J, form.row_names))
-            return fail(res, "singular", f"singular constraint Jacobian (condition number "
-                                         f"≈ {cond:.3e}, rows {', '.join(res.rows)})")
-        q = form.integrate(q, form.solve(factors, -phi))
-    res = PositionResult(q, False, max_iterations, history[-1], history,
-                         form.jacobian_matrix(data).copy())
-    return fail(res, "unconverged",
-                f"no convergence in {max_iterations} iterations (‖Φ‖∞ = {history[-1]:.3e})")
+    out = newton_block(form, form.block_of(data), np.asarray(q0, dtype=float)[None],
+                       form.inputs_of([sample]), tol=tol, roundoff=roundoff,
+                       max_iterations=max_iterations)
+    if raise_on_failure and out.errors[0] is not None:
+        out.raise_for(0, sample.t)
+    return out.positions[0]
 
 
 def solve_rates(form: Formulation, data: FormulationData, sample: MotionSample, *,

@@ -36,24 +36,24 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from typing import Any, NoReturn, cast
 
 import numpy as np
 from scipy.linalg import lapack
 
-from robotnik_pin.core.formulation import Formulation, FormulationData
+from robotnik_pin.core.formulation import BlockData, Formulation, FormulationData
 from robotnik_pin.core.points import COORDINATES, NUM_POINTS
 from robotnik_pin.core.solvers import (
     ROUNDOFF,
     AccelerationResult,
     PositionResult,
     VelocityResult,
-    diagnose,
     ground_message,
     ground_reach,
     linear_converged,
-    row_tolerance,
+    newton,
+    newton_block,
     singular_rows,
 )
 from robotnik_pin.core.trajectory import (
@@ -64,7 +64,6 @@ from robotnik_pin.core.trajectory import (
     TrajectorySink,
 )
 from robotnik_pin.exceptions import (
-    ConvergenceError,
     GroundReachError,
     InputError,
     SingularJacobianError,
@@ -459,20 +458,6 @@ class _Jac:
         return _Jac(self.vals[rows], self.S[rows], self.SD[rows], self.T[rows])
 
 
-@dataclass
-class _Newton:
-    q: np.ndarray
-    converged: bool
-    iterations: int
-    norm: float
-    history: list[float]
-    message: str = ""
-    rows: list[str] = field(default_factory=list)
-    singular: bool = False
-    roundoff: bool = False  # stalled at the round-off level of its rows (not a geometric failure)
-    checked: bool = False  # the reduced Jacobian's condition was checked (Newton iterated)
-
-
 @dataclass(frozen=True)
 class PaperStep:
     """The three problems solved at one time by :meth:`PaperFormulation.solve`.
@@ -578,6 +563,8 @@ class PaperFormulation:
         self._geometry_from_model()
         self._build_template()
         self._sample: MotionSample | None = None
+        #: This formulation on the one interface, what the one Newton solves.
+        self.system = PaperSystem(self)
 
     # ------------------------------------------------------------------------------------------
     # Geometry and constant structure
@@ -1146,146 +1133,29 @@ class PaperFormulation:
         """‖Φ_q·x − b‖∞ (n,) of a block."""
         return np.abs(b - self._matvec(jac, x)).max(axis=1)
 
-    def _newton(self, q0: np.ndarray, sm: MotionSample, tol: float,
-                max_iterations: int, roundoff: float = ROUNDOFF) -> tuple[_Newton, _State | None]:
-        """Newton on the reduced system until |Φ_i| ≤ tol + c·ε·scale_i for every row: one
-        configuration, as a block of one (:meth:`_newton_block`); also its last state."""
-        q0 = np.asarray(q0, dtype=float)
-        res = self._newton_block(q0[None], _Inputs.of(sm), tol, max_iterations, roundoff)[0][0]
-        st = None if not np.isfinite(res.norm) else self._state(res.q, sm)
-        return res, st
-
-    def _newton_block(self, q0: np.ndarray, inp: _Inputs, tol: float, max_iterations: int,
-                      roundoff: float = ROUNDOFF) -> tuple[list[_Newton], _State | None]:
-        """Newton on the reduced systems of a block of independent configurations at once.
-
-        Every iteration evaluates Φ, the row scales and, for the configurations not yet
-        converged, Φ_q for the whole block; each 52 × 52 matrix is factored by LAPACK. The
-        reciprocal condition of the reduced Jacobian is checked at the first iteration (and
-        wherever ‖Φ‖∞ > 1e-6); a guess that already meets the tolerance is returned without a
-        Jacobian (``checked`` False: :meth:`_rates` checks it where it factors).
-
-        Args:
-            q0: Guesses (n, 102); their DOF are replaced by the inputs.
-            inp: The block's inputs.
-            tol, max_iterations, roundoff: As :meth:`solve_position`.
-
-        Returns:
-            One :class:`_Newton` per configuration, converged or failed, and the states of the
-            block's solutions when every configuration converged (else None).
-        """
-        Q = np.array(q0, dtype=float)
-        Q[:, _DOF] = inp.wheel_angles
-        n = Q.shape[0]
-        out: list[_Newton | None] = [None] * n
-        history: list[list[float]] = [[] for _ in range(n)]
-        active = np.arange(n)
-        done: list[tuple[np.ndarray, _State, np.ndarray]] = []  # states of converged ones
-        for it in range(max_iterations + 1):
-            sub = inp.take(active) if active.size < n else inp
-            st = self._state(Q[active], sub)
-            phi = self._residual(st, sub)
-            norm = np.abs(phi).max(axis=1)
-            ok = np.isfinite(norm)
-            conv = norm <= tol
-            if not conv.all():  # the row scales only where the absolute test does not suffice
-                scale = self._scale(st, sub)
-                conv |= ok & (np.abs(phi) <= row_tolerance(scale, tol, roundoff)).all(axis=1)
-            done.append((active, st, conv))
-            go = []
-            for j, i in enumerate(active.tolist()):
-                h = history[i]
-                h.append(float(norm[j]))
-                if conv[j]:
-                    out[i] = _Newton(Q[i].copy(), True, it, h[-1], h, checked=it > 0)
-                elif not ok[j]:
-                    out[i] = self._failed(Q[i], phi[j], None, tol, roundoff, it, h,
-                                          "residual is not finite")
-                elif it == max_iterations:
-                    out[i] = self._failed(Q[i], phi[j], scale[j], tol, roundoff, it, h,
-                                          f"no convergence in {max_iterations} iterations "
-                                          f"(‖Φ‖∞ = {h[-1]:.3e})")
-                elif it >= 3 and h[-1] > 1e3 * max(h[0], tol):
-                    out[i] = self._failed(Q[i], phi[j], scale[j], tol, roundoff, it, h,
-                                          f"Newton diverged (‖Φ‖∞ grew from {h[0]:.3e} to "
-                                          f"{h[-1]:.3e})")
-                else:
-                    go.append(j)
-            if not go:
-                break
-            g = np.array(go)
-            stg = st.take(g) if g.size < active.size else st
-            jac = self._jac_block(stg)
-            lus, rcond = self._factor_block(jac, (norm[g] > 1e-6) | (it == 0))
-            step = []
-            for m, j in enumerate(go):
-                i = int(active[j])
-                if not rcond[m] >= 1.0 / _COND_LIMIT:
-                    out[i] = self._singular(Q[i], it, float(norm[j]), history[i],
-                                            self._full(jac.vals[m:m + 1])[0], lus[m] is None,
-                                            float(rcond[m]))
-                else:
-                    step.append(m)
-            if not step:
-                break
-            s = np.array(step)
-            if s.size < g.size:
-                jac, lus = jac.take(s), [lus[m] for m in step]
-            rows = active[g[s]]
-            # the DOF entries of the steps are 0
-            Q[rows] -= self._reduced_solve(jac, lus, phi[g[s]], None)
-            active = rows
-        results = [r for r in out if r is not None]
-        if len(results) != n:
-            raise AssertionError("a configuration left without a result")  # pragma: no cover
-        if not all(r.converged for r in results):
-            return results, None
-        parts = [(idx[c], state.take(np.flatnonzero(c)) if not c.all() else state)
-                 for idx, state, c in done if c.any()]
-        if len(parts) == 1:
-            return results, parts[0][1]
-        order = np.argsort(np.concatenate([idx for idx, _ in parts]))
-        return results, _State.join([state for _, state in parts]).take(order)
-
-    def _failed(self, q: np.ndarray, phi: np.ndarray, scale: np.ndarray | None, tol: float,
-                roundoff: float, it: int, history: list[float], reason: str) -> _Newton:
-        sc = np.zeros(NUM_EQUATIONS) if scale is None else scale
-        msg, rows, at_roundoff = diagnose(phi, sc, tol, ROW_NAMES, reason, roundoff=roundoff)
-        return _Newton(q.copy(), False, it, history[-1], history, msg, rows, roundoff=at_roundoff)
-
-    @staticmethod
-    def _singular(q: np.ndarray, it: int, norm: float, history: list[float], J: np.ndarray,
-                  zero_pivot: bool, rcond: float) -> _Newton:
-        cond = math.inf if zero_pivot or rcond == 0.0 else 1.0 / rcond
-        return _Newton(q, False, it, norm, history,
-                       f"singular reduced Jacobian (condition number ≈ {cond:.3e})",
-                       singular_rows(J[:, _DEP], ROW_NAMES), singular=True)
-
     def unreachable_wheels(self, t: float, samples: int = 721) -> dict[int, tuple[float, float]]:
         """Wheels (6..9) whose tyre cannot touch the ground at ``t`` within the rocker range, with
         their gap range (m): the one diagnosis of every formulation,
         :func:`~robotnik_pin.core.formulation.ground_reach`, at the mode's chassis pose."""
         return ground_reach(self.robot, self.motion.terrain, self.sample(t), samples)
 
-    def _raise(self, res: _Newton, t: float) -> NoReturn:
-        """Raise the project's error for a failed Newton solve (never returns).
-
-        A stall at the round-off level of its rows is a ConvergenceError that says so; a wheel
-        "cannot reach the ground" only when :meth:`unreachable_wheels` shows it (its tyre stays off
-        the ground over the whole rocker range at the mode's chassis pose): GroundReachError naming
-        the wheel and its contact rows; otherwise SingularJacobianError or ConvergenceError with
-        the rows furthest above their tolerance.
-        """
-        err: type[ConvergenceError | SingularJacobianError | GroundReachError]
-        err = SingularJacobianError if res.singular else ConvergenceError
-        message, rows = res.message, list(res.rows)
-        wheels = {} if res.roundoff else self.unreachable_wheels(t)
+    def _raise_singular(self, pos: PositionResult, jac: _Jac, i: int, zero_pivot: bool,
+                        rcond: float, t: float) -> NoReturn:
+        """Raise for a converged configuration (block row ``i`` of ``jac``) whose reduced Jacobian
+        is singular: GroundReachError naming the wheel and its contact rows when
+        :meth:`unreachable_wheels` shows a tyre off the ground over the whole rocker range at the
+        mode's chassis pose, else SingularJacobianError."""
+        cond = math.inf if zero_pivot or rcond == 0.0 else 1.0 / rcond
+        message = f"singular reduced Jacobian (condition number ≈ {cond:.3e})"
+        rows = singular_rows(self._full(jac.vals[i:i + 1])[0][:, _DEP], ROW_NAMES)
+        err: type[SingularJacobianError | GroundReachError] = SingularJacobianError
+        wheels = self.unreachable_wheels(t)
         if wheels:
             err = GroundReachError
             message = f"{ground_message(wheels)} ({message})"
-            contact = [r for w in wheels for r in (f"ground_{w + 8}_z", f"ground_{w + 8}_height")]
+            contact = self.system.contact_rows(wheels)
             rows = contact + [r for r in rows if r not in contact]
-        raise err(message, q=res.q, rows=rows, history=res.history, time=t)
+        raise err(message, q=pos.q, rows=rows, history=pos.history, time=t)
 
     def solve_position(self, q0: np.ndarray, t: float, *, tol: float = 1e-12,
                        roundoff: float = ROUNDOFF, max_iterations: int = 25,
@@ -1315,12 +1185,12 @@ class PaperFormulation:
         """
         q0 = self._check_q(q0, "q0")
         sm = self.sample(t)
-        res, st = self._newton(q0, sm, tol, max_iterations, roundoff)
-        if not res.converged and raise_on_failure:
-            self._raise(res, float(t))
-        J = self._jacobian(st).copy() if st is not None else None
-        return PositionResult(res.q, res.converged, res.iterations, res.norm, res.history, J,
-                              res.message, res.rows)
+        res = newton(self.system, self.system.create_data(), q0, sm, tol=tol, roundoff=roundoff,
+                     max_iterations=max_iterations, raise_on_failure=raise_on_failure)
+        J = (res.jacobian[:NUM_EQUATIONS] if res.jacobian is not None
+             and math.isfinite(res.residual_norm) else None)
+        return PositionResult(res.q, res.converged, res.iterations, res.residual_norm,
+                              res.history, J, res.message, res.rows)
 
     def solve_block(self, guesses: np.ndarray, inputs: MotionGrid | MotionSample,
                     start: int = 0, *, tol: float = 1e-12, max_iterations: int = 25,
@@ -1365,15 +1235,16 @@ class PaperFormulation:
         if inp.t.size != n or start < 0:
             raise InputError(f"{n} configurations but {inp.t.size} rows of inputs from row "
                              f"{start}", name="inputs")
-        res, final = self._newton_block(Q, inp, tol, max_iterations)
-        bad = next((i for i, r in enumerate(res) if not r.converged), n)
-        positions = [PositionResult(r.q, True, r.iterations, r.norm, r.history)
-                     for r in res[:bad]]
-        rates = self._rates(positions, np.array([r.checked for r in res[:bad]], bool),
-                            inp.take(np.arange(bad)) if bad < n else inp,
-                            final if bad == n else None, jacobians)
+        block = self.system.create_block_data(n)
+        res = newton_block(self.system, block, Q, inp, tol=tol, max_iterations=max_iterations,
+                           jacobians=False)
+        bad = res.first_failure()
+        positions = res.positions[:bad]
+        final = self.system.converged_states(block, positions) if bad == n else None
+        rates = self._rates(positions, res.checked[:bad],
+                            inp.take(np.arange(bad)) if bad < n else inp, final, jacobians)
         if bad < n:
-            self._raise(res[bad], float(inp.t[bad]))
+            res.raise_for(bad, float(inp.t[bad]))
         return PaperBlock(positions, rates)
 
     def _rates(self, positions: Sequence[PositionResult], checked: np.ndarray, inp: _Inputs,
@@ -1399,9 +1270,7 @@ class PaperFormulation:
             i = int(bad[0])
             pos, t = positions[i], float(inp.t[i])
             if not rcond[i] >= 1.0 / _COND_LIMIT:
-                self._raise(self._singular(pos.q, pos.iterations, pos.residual_norm,
-                                           list(pos.history), self._full(jac.vals[i:i + 1])[0],
-                                           lus[i] is None, float(rcond[i])), t)
+                self._raise_singular(pos, jac, i, lus[i] is None, float(rcond[i]), t)
             names = [self.robot.corners[int(b)].corner.rocker_joint for b in np.flatnonzero(out[i])]
             raise GroundReachError(
                 f"joint(s) {', '.join(names)} beyond their limits to keep the wheels on the "
@@ -1618,6 +1487,114 @@ class PaperSystem(Formulation):
     def unreachable_wheels(self, sample: MotionSample) -> dict[int, tuple[float, float]]:
         """:func:`~robotnik_pin.core.solvers.ground_reach` at the sample's chassis pose."""
         return ground_reach(self.paper.robot, self.paper.motion.terrain, sample)
+
+    # ------------------------------------------------------------------------------------------
+    # Block methods: the paper's batched internals under the one Newton
+    # ------------------------------------------------------------------------------------------
+    def create_block_data(self, m: int) -> BlockData:
+        """Block buffers: the batched state lives in ``extra`` (no per-configuration data)."""
+        del m
+        return BlockData()
+
+    def inputs_of(self, samples: Sequence[MotionSample]) -> _Inputs:
+        """The samples as one block of inputs (:class:`_Inputs`)."""
+        parts = [_Inputs.of(s) for s in samples]
+        if len(parts) == 1:
+            return parts[0]
+        return _Inputs(*(np.concatenate([getattr(p, f.name) for p in parts])
+                         for f in fields(_Inputs)))
+
+    def block_sample(self, inputs: _Inputs, i: int) -> MotionSample:
+        """The motion's sample at configuration ``i``'s time."""
+        return self.paper.sample(float(inputs.t[i]))
+
+    def prepare_block(self, Q: np.ndarray, inputs: _Inputs) -> np.ndarray:
+        """The DOF of the guesses set to θ(t): the DOF rows hold from the start and every step's
+        DOF entries are 0, so Newton iterates the paper's reduced system (eq. 29 without the DOF
+        columns) and the DOF rows cost no iteration."""
+        Q[:, _DOF] = inputs.wheel_angles
+        return Q
+
+    def update_block(self, block: BlockData, Q: np.ndarray, inputs: _Inputs,
+                     active: np.ndarray) -> None:
+        """The batched state (:meth:`PaperFormulation._state`) of the active configurations;
+        each state is kept (``extra["states"]``) for :meth:`converged_states`. A block of one made
+        by :meth:`block_of` also moves its :class:`FormulationData` there."""
+        block.active = active
+        sub = inputs.take(active) if active.size < inputs.t.size else inputs
+        st = self.paper._state(Q, sub)
+        block.extra["inputs"], block.extra["state"] = sub, st
+        block.extra.setdefault("states", []).append((active, st))
+        if block.datas:
+            data = block.datas[0]
+            data.q, data.extra["inputs"], data.extra["state"] = Q[0], sub, st
+            data.extra.pop("jac", None)
+
+    def residual_block(self, block: BlockData, inputs: _Inputs) -> np.ndarray:
+        """Φ (k, 102): the paper's 100 rows and the DOF rows."""
+        st, sub = block.extra["state"], block.extra["inputs"]
+        phi = np.concatenate([self.paper._residual(st, sub), st.q[:, _DOF] - sub.wheel_angles],
+                             axis=1)
+        if block.datas:
+            block.datas[0].phi[:] = phi[0]
+        return phi
+
+    def scale_block(self, block: BlockData, inputs: _Inputs) -> np.ndarray:
+        """Row scales (k, 102) (:meth:`calc_scale` of each)."""
+        st, sub = block.extra["state"], block.extra["inputs"]
+        scale = np.concatenate([self.paper._scale(st, sub),
+                                np.abs(st.q[:, _DOF]) + np.abs(sub.wheel_angles)], axis=1)
+        if block.datas:
+            block.datas[0].scale[:] = scale[0]
+        return scale
+
+    def factor_block(self, block: BlockData, rows: np.ndarray,
+                     check: Sequence[bool]) -> tuple[Any, np.ndarray]:
+        """The 52 × 52 LU of each active configuration ``rows`` (Φ_q in the solvers' pieces,
+        :meth:`PaperFormulation._jac_block`) and the reciprocal conditions (getcon where
+        ``check``, 0 at an exact zero pivot)."""
+        st = block.extra["state"]
+        sub = st.take(rows) if rows.size < block.active.size else st
+        jac = self.paper._jac_block(sub)
+        lus, rcond = self.paper._factor_block(jac, np.asarray(check, dtype=bool))
+        return (jac, lus), rcond
+
+    def solve_block(self, factors: Any, rhs: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """x (k', 102) with Φ_q·x = rhs by the paper's elimination (the DOF from the DOF rows)."""
+        jac, lus = factors
+        if rows.size < len(lus):
+            jac, lus = jac.take(rows), [lus[r] for r in rows.tolist()]
+        return self.paper._reduced_solve(jac, lus, rhs[:, :NUM_EQUATIONS], rhs[:, NUM_EQUATIONS:])
+
+    def integrate_block(self, Q: np.ndarray, dQ: np.ndarray) -> np.ndarray:
+        """Q + dQ."""
+        return Q + dQ
+
+    def jacobian_block(self, block: BlockData, j: int) -> np.ndarray:
+        """The dense 102 × 102 Φ_q of active configuration ``j``."""
+        st = block.extra["state"].take(np.array([j]))
+        J = np.zeros((NUM_VARIABLES, NUM_VARIABLES))
+        J[:NUM_EQUATIONS] = self.paper._full(self.paper._jacobian_values(st))[0]
+        J[NUM_EQUATIONS + np.arange(2), _DOF] = 1.0
+        return J
+
+    def converged_states(self, block: BlockData,
+                         positions: Sequence[PositionResult]) -> _State:
+        """The states of a block's solutions, one per configuration (all converged): each
+        configuration's state at the iteration it converged (kept by :meth:`update_block`)."""
+        parts = []
+        for it, (active, st) in enumerate(block.extra["states"]):
+            c = np.array([positions[i].iterations == it for i in active.tolist()])
+            if c.any():
+                parts.append((active[c], st.take(np.flatnonzero(c)) if not c.all() else st))
+        if len(parts) == 1:
+            return parts[0][1]
+        order = np.argsort(np.concatenate([idx for idx, _ in parts]))
+        return _State.join([state for _, state in parts]).take(order)
+
+    def contact_rows(self, wheels: dict[int, tuple[float, float]]) -> list[str]:
+        """The ground-point rows of the wheels' tyre points (``ground_{w+8}_z``, ``…_height``)."""
+        return [r for w in wheels for r in (f"ground_{w + 8}_z", f"ground_{w + 8}_height")]
 
     def check_limits(self, q: np.ndarray, t: float) -> None:
         """GroundReachError when a rocker angle of q leaves its joint range."""
