@@ -13,7 +13,8 @@ import pytest
 
 import robotnik_pin as rp
 from robotnik_pin.core.pinocchio_formulation import PinocchioFormulation
-from robotnik_pin.core.solvers import newton, solve_rates, velocity_at
+from robotnik_pin.core.solvers import newton, newton_block, solve_rates, velocity_at
+from robotnik_pin.exceptions import ConvergenceError
 from robotnik_pin.motion.wheel_driven import WheelDrivenMotion
 
 
@@ -75,6 +76,64 @@ def test_newton_converges_quadratically(robot):
         C = h[1] / h[0] ** 2
         assert all(b <= 10 * C * a * a for a, b in itertools.pairwise(h)), h
         assert res.history[-1] < 1e-12
+
+
+def _block_cases(robot):
+    """(formulation, samples, solved q) of 6 configurations: the Pinocchio formulation (its
+    default block methods, one FormulationData each) and the paper's (its batched internals)."""
+    from robotnik_pin.paper.formulation import PaperFormulation
+
+    form, motion, traj = _formulations(robot)[0]
+    ks = range(2, traj.t.size, max(1, traj.t.size // 6))[:6]
+    out = [(form, [_sample(motion, traj, k) for k in ks], traj.q[list(ks)])]
+    spec = rp.case_motion("C", robot.params)
+    times = rp.time_grid(2.0, 0.1)
+    paper = rp.simulate_paper(robot, spec.motion, times)
+    ks = range(1, times.size, 3)[:6]
+    pf = PaperFormulation(robot, spec.motion)
+    out.append((pf.system, [spec.motion.sample(float(times[k])) for k in ks], paper.q[list(ks)]))
+    return out
+
+
+def test_block_newton_equals_the_single_newton_on_each_configuration(robot):
+    """newton_block on a block of 6 configurations, from guesses 0 to 3e-2 away (they converge
+    after different numbers of steps, so the active set shrinks), gives each configuration what
+    newton gives it alone (q 1e-12, the same iterations), lands on the solved trajectory (1e-10)
+    and converges quadratically: ‖Φ‖ after each step ≤ 10·C·‖Φ‖² before it, C of the first step.
+    A NaN guess in the block fails alone, with the single Newton's error."""
+    rng = np.random.default_rng(11)
+    for form, samples, solved in _block_cases(robot):
+        m = len(samples)
+        sizes = [0.0, 1e-6, 1e-4, 1e-3, 1e-2, 3e-2][:m]
+        guesses = np.array([form.integrate(q, rng.normal(0, e, form.nv))
+                            for q, e in zip(solved, sizes, strict=True)])
+        inputs = form.inputs_of(samples)
+        block = newton_block(form, form.create_block_data(m), guesses, inputs, tol=1e-13)
+        assert block.first_failure() == m and block.errors == [None] * m
+        iterations = [p.iterations for p in block.positions]
+        assert len(set(iterations)) >= 3, iterations
+        for i, pos in enumerate(block.positions):
+            one = newton(form, form.create_data(), guesses[i], samples[i], tol=1e-13,
+                         raise_on_failure=True)
+            assert pos.converged and pos.iterations == one.iterations
+            assert np.abs(form.difference(one.q, pos.q)).max() < 1e-12
+            np.testing.assert_allclose(pos.history, one.history, rtol=1e-6, atol=1e-14)
+            assert np.abs(form.difference(solved[i], pos.q)).max() < 1e-10
+            np.testing.assert_allclose(pos.jacobian, one.jacobian, atol=1e-12)
+            assert block.checked[i] == (pos.iterations > 0)
+            h = [e for e in pos.history if e > 1e-11]
+            if len(h) >= 3:
+                C = h[1] / h[0] ** 2
+                assert all(b <= 10 * C * a * a for a, b in itertools.pairwise(h)), h
+        assert max(iterations) >= 3  # the 3e-2 guess shows at least two quadratic steps
+        bad = guesses.copy()
+        bad[2, 5] = np.nan
+        block = newton_block(form, form.create_block_data(m), bad, inputs, tol=1e-13)
+        assert block.first_failure() == 2 and block.errors[2] is ConvergenceError
+        assert "not finite" in block.positions[2].message
+        assert all(block.positions[i].converged for i in range(m) if i != 2)
+        with pytest.raises(ConvergenceError, match="not finite"):
+            block.raise_for(2, samples[2].t)
 
 
 @pytest.mark.parametrize("which", [0, 1])

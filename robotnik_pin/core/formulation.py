@@ -68,6 +68,9 @@ class FormulationData:
         self.extra: dict[str, Any] = {}
 
 
+_NONE = np.zeros(0, dtype=int)
+
+
 class BlockData:
     """The buffers of one formulation at a block of configurations (:meth:`Formulation.create_block_data`).
 
@@ -82,7 +85,7 @@ class BlockData:
 
     def __init__(self, datas: list[FormulationData] | None = None) -> None:
         self.datas: list[FormulationData] = [] if datas is None else datas
-        self.active: np.ndarray = np.zeros(0, dtype=int)
+        self.active: np.ndarray = _NONE
         self.extra: dict[str, Any] = {}
 
 
@@ -194,8 +197,12 @@ class Formulation(ABC):
         return BlockData([self.create_data() for _ in range(m)])
 
     def block_of(self, data: FormulationData) -> BlockData:
-        """A block of one configuration whose buffers are ``data`` (left at the final iterate)."""
-        return BlockData([data])
+        """A block of one configuration whose buffers are ``data`` (left at the final iterate;
+        made once per ``data``)."""
+        block = data.extra.get("block_of")
+        if block is None:
+            block = data.extra["block_of"] = BlockData([data])
+        return cast(BlockData, block)
 
     def inputs_of(self, samples: Sequence[MotionSample]) -> Any:
         """The inputs of a block from its samples (default: the list of samples)."""
@@ -214,38 +221,57 @@ class Formulation(ABC):
     def update_block(self, block: BlockData, Q: np.ndarray, inputs: Any,
                      active: np.ndarray) -> None:
         """Move the configurations ``active`` (indices in the block) to Q (k, nq), row j that of
-        configuration ``active[j]``, with Φ and Φ_q of the position system there."""
+        configuration ``active[j]``, with Φ and Φ_q of the position system there.
+
+        The default calls :meth:`calc` on each configuration's data in turn and keeps a copy of
+        each Φ (a formulation may keep its state in buffers that the next ``calc`` overwrites:
+        the later block methods re-``calc`` a configuration that is not the last one updated)."""
         block.active = active
         datas = block.datas
-        for j, i in enumerate(active.tolist()):
-            self.calc(datas[i], Q[j], inputs[i])
+        block.extra["Q"], block.extra["inputs"] = Q, inputs
+        if active.size == 1:
+            self.calc(datas[int(active[0])], Q[0], inputs[int(active[0])])
+            block.extra["phi"] = datas[int(active[0])].phi[None]
+        else:
+            phi = []
+            for j, i in enumerate(active.tolist()):
+                self.calc(datas[i], Q[j], inputs[i])
+                phi.append(datas[i].phi.copy())
+            block.extra["phi"] = np.array(phi)
+        block.extra["current"] = active.size - 1
+
+    def _data_of(self, block: BlockData, j: int) -> FormulationData:
+        """Active configuration ``j``'s data, its state reloaded (:meth:`calc`) if another one
+        was updated since."""
+        i = int(block.active[j])
+        data = block.datas[i]
+        if block.extra["current"] != j:
+            self.calc(data, block.extra["Q"][j], block.extra["inputs"][i])
+            block.extra["current"] = j
+        return data
 
     def residual_block(self, block: BlockData, inputs: Any) -> np.ndarray:
         """Φ (k, rows) of the active configurations (valid until the next update)."""
         del inputs
-        datas, active = block.datas, block.active
-        if active.size == 1:
-            return datas[int(active[0])].phi[None]
-        return np.array([datas[i].phi for i in active.tolist()])
+        return cast(np.ndarray, block.extra["phi"])
 
     def scale_block(self, block: BlockData, inputs: Any) -> np.ndarray:
         """Row scales (k, rows) of the active configurations."""
-        datas, active = block.datas, block.active
-        for i in active.tolist():
-            self.calc_scale(datas[i], inputs[i])
-        if active.size == 1:
-            return datas[int(active[0])].scale[None]
-        return np.array([datas[i].scale for i in active.tolist()])
+        scales = []
+        for j in range(block.active.size):
+            data = self._data_of(block, j)
+            self.calc_scale(data, inputs[int(block.active[j])])
+            scales.append(data.scale)
+        return scales[0][None] if len(scales) == 1 else np.array(scales)
 
     def factor_block(self, block: BlockData, rows: np.ndarray,
                      check: Sequence[bool]) -> tuple[Any, np.ndarray]:
         """:meth:`factor` of the position system at the active configurations ``rows`` (indices
         into the active ones), estimating the condition where ``check``: the factors (for
         :meth:`solve_block`) and the reciprocal conditions (len(rows),), 0 at an exact zero pivot."""
-        datas, active = block.datas, block.active
         factors, rcond = [], np.empty(rows.size)
         for r, (j, c) in enumerate(zip(rows.tolist(), check, strict=True)):
-            f, rcond[r] = self.factor(datas[int(active[j])], check=bool(c))
+            f, rcond[r] = self.factor(self._data_of(block, j), check=bool(c))
             factors.append(f)
         return factors, rcond
 
@@ -265,7 +291,7 @@ class Formulation(ABC):
 
     def jacobian_block(self, block: BlockData, j: int) -> np.ndarray:
         """The dense Φ_q (rows × nv) of active configuration ``j`` (for diagnoses and results)."""
-        return self.jacobian_matrix(block.datas[int(block.active[j])])
+        return self.jacobian_matrix(self._data_of(block, j))
 
     def contact_rows(self, wheels: dict[int, tuple[float, float]]) -> list[str]:
         """The rows that put the wheels on the ground (named in a GroundReachError; default: the

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, NoReturn, cast
+from typing import Any, NoReturn
 
 import numpy as np
 import pinocchio as pin
@@ -358,7 +358,7 @@ class BlockResult:
 
     Attributes:
         positions: One :class:`PositionResult` per configuration, in the block's order.
-        checked: (m,) True where Φ_q's condition was estimated at the configuration's
+        checked: Per configuration, True where Φ_q's condition was estimated at the configuration's
             neighbourhood (Newton iterated: the estimate is taken at the first step), False where
             the guess already met the tolerance.
         errors: Per configuration, the error class of its failure (None where converged):
@@ -366,7 +366,7 @@ class BlockResult:
     """
 
     positions: list[PositionResult]
-    checked: np.ndarray
+    checked: list[bool]
     errors: list[type[SolverError] | None]
 
     def first_failure(self) -> int:
@@ -435,94 +435,107 @@ def newton_block(form: Formulation, block: BlockData, Q0: np.ndarray, inputs: An
     """
     Q = form.prepare_block(np.array(Q0, dtype=float), inputs)
     m = Q.shape[0]
-    positions: list[PositionResult | None] = [None] * m
+    positions: list[Any] = [None] * m
     errors: list[type[SolverError] | None] = [None] * m
-    checked = np.zeros(m, dtype=bool)
+    checked = [False] * m
     history: list[list[float]] = [[] for _ in range(m)]
-    active = np.arange(m)
-    names = form.row_names
-
-    def finish(j: int, i: int, res: PositionResult, phi: np.ndarray, scale: np.ndarray,
-               kind: str, reason: str) -> None:
-        if kind != "singular" and math.isfinite(res.residual_norm):  # a singular Φ_q behind it?
-            J = form.jacobian_block(block, j)
-            cond = _condition(J)
-            if not np.isfinite(cond) or cond > _COND_LIMIT:
-                res.rows = singular_rows(J, names)
-                kind, reason = "singular", (f"{reason}; singular constraint Jacobian (condition "
-                                            f"number {cond:.3e}, rows {', '.join(res.rows)})")
-        errors[i] = _fail(form, phi, scale, res, form.block_sample(inputs, i), kind, reason,
-                          tol=tol, roundoff=roundoff)
-        positions[i] = res
-
-    def jacobian(j: int) -> np.ndarray | None:
-        return form.jacobian_block(block, j).copy() if jacobians else None
-
+    active = _RANGES[m] if m < len(_RANGES) else np.arange(m)
     for it in range(max_iterations + 1):
         form.update_block(block, Q, inputs, active)
         phi = form.residual_block(block, inputs)
         norms = _norms(phi)
-        conv = [n <= tol for n in norms]
         scale = None
-        if not all(conv):  # the row scales only where the absolute test does not suffice
+        conv: list[bool] | None = None  # None: every configuration meets the absolute test
+        # the row scales only where the absolute test does not suffice
+        if not ((norms[0] <= tol) if len(norms) == 1 else all(n <= tol for n in norms)):
             scale = form.scale_block(block, inputs)
-            conv = [c or (math.isfinite(n) and w) for c, n, w
-                    in zip(conv, norms, _all_within(phi, scale, tol, roundoff), strict=True)]
+            conv = [n <= tol or (math.isfinite(n) and w) for n, w
+                    in zip(norms, _all_within(phi, scale, tol, roundoff), strict=True)]
         go: list[int] = []
         for j, i in enumerate(active.tolist()):
             h = history[i]
             norm = norms[j]
             h.append(norm)
-            if conv[j]:
-                positions[i] = PositionResult(Q[j].copy(), True, it, norm, h, jacobian(j))
+            if conv is None or conv[j]:
+                positions[i] = PositionResult(Q[j], True, it, norm, h,  # Q: never changed
+                                              form.jacobian_block(block, j).copy()
+                                              if jacobians else None)
                 checked[i] = it > 0
+                continue
+            if math.isfinite(norm) and it < max_iterations and not (
+                    it >= 3 and norm > 1e3 * max(h[0], tol)):
+                go.append(j)
                 continue
             assert scale is not None
             if not math.isfinite(norm):
-                finish(j, i, PositionResult(Q[j].copy(), False, it, norm, h, jacobian(j)),
-                       phi[j].copy(), scale[j].copy(), "unconverged", "residual is not finite")
+                kind, reason = "unconverged", "residual is not finite"
             elif it == max_iterations:
-                finish(j, i, PositionResult(Q[j].copy(), False, it, norm, h, jacobian(j)),
-                       phi[j].copy(), scale[j].copy(), "unconverged",
-                       f"no convergence in {max_iterations} iterations (‖Φ‖∞ = {norm:.3e})")
-            elif it >= 3 and norm > 1e3 * max(h[0], tol):
-                finish(j, i, PositionResult(Q[j].copy(), False, it, norm, h, jacobian(j)),
-                       phi[j].copy(), scale[j].copy(), "diverged",
-                       f"Newton diverged (‖Φ‖∞ grew from {h[0]:.3e} to {norm:.3e})")
+                kind, reason = "unconverged", (f"no convergence in {max_iterations} iterations "
+                                               f"(‖Φ‖∞ = {norm:.3e})")
             else:
-                go.append(j)
+                kind, reason = "diverged", (f"Newton diverged (‖Φ‖∞ grew from {h[0]:.3e} to "
+                                            f"{norm:.3e})")
+            J = form.jacobian_block(block, j).copy()
+            positions[i] = res = PositionResult(Q[j].copy(), False, it, norm, h,
+                                                J if jacobians else None)
+            errors[i] = _failure(form, J, phi[j].copy(), scale[j].copy(), res,
+                                 form.block_sample(inputs, i), kind, reason, tol, roundoff)
         if not go:
             break
-        sel = np.array(go)
+        sel = _RANGES[len(go)] if len(go) == active.size and len(go) < len(_RANGES) \
+            else np.array(go)
         # the condition (a getcon estimate) at the first step, far from the solution, or where
         # the pivots look suspicious; above 1e12 Φ_q counts as singular
-        factors, rcond = form.factor_block(
-            block, sel, [it == 0 or norms[j] > 1e-6 for j in go])
+        factors, rcond = form.factor_block(block, sel,
+                                           [it == 0 or norms[j] > 1e-6 for j in go])
         step: list[int] = []
         for r, j in enumerate(go):
-            if rcond[r] >= 1.0 / _COND_LIMIT:
+            rc = float(rcond[r])
+            if rc >= 1.0 / _COND_LIMIT:
                 step.append(r)
                 continue
             i = int(active[j])
-            J = form.jacobian_block(block, j)
-            cond = math.inf if rcond[r] == 0.0 else 1.0 / rcond[r]
-            res = PositionResult(Q[j].copy(), False, it, norms[j], history[i],
-                                 J.copy() if jacobians else None, rows=singular_rows(J, names))
-            if scale is None:  # pragma: no cover - a converged-by-tol row is never stepped
+            J = form.jacobian_block(block, j).copy()
+            cond = math.inf if rc == 0.0 else 1.0 / rc
+            positions[i] = res = PositionResult(Q[j].copy(), False, it, norms[j], history[i],
+                                                J if jacobians else None,
+                                                rows=singular_rows(J, form.row_names))
+            if scale is None:
                 scale = form.scale_block(block, inputs)
-            finish(j, i, res, phi[j].copy(), scale[j].copy(), "singular",
-                   f"singular constraint Jacobian (condition number ≈ {cond:.3e}, rows "
-                   f"{', '.join(res.rows)})")
+            errors[i] = _failure(form, J, phi[j].copy(), scale[j].copy(), res,
+                                 form.block_sample(inputs, i), "singular",
+                                 f"singular constraint Jacobian (condition number ≈ {cond:.3e}, "
+                                 f"rows {', '.join(res.rows)})", tol, roundoff)
         if not step:
             break
-        rows = np.array(step)
-        moving = sel[rows] if rows.size < sel.size else sel
-        dQ = form.solve_block(factors, -phi[moving], rows)
-        Q = form.integrate_block(Q[moving] if moving.size < Q.shape[0] else Q, dQ)
-        active = active[moving] if moving.size < active.size else active
-    if any(p is None for p in positions):
-        raise AssertionError("a configuration left without a result")  # pragma: no cover
-    return BlockResult(cast(list[PositionResult], positions), checked, errors)
+        if len(step) < active.size:
+            rows = np.array(step)
+            moving = sel[rows]
+            dQ = form.solve_block(factors, -phi[moving], rows)
+            Q = form.integrate_block(Q[moving], dQ)
+            active = active[moving]
+        else:
+            Q = form.integrate_block(Q, form.solve_block(factors, -phi, sel))
+    return BlockResult(positions, checked, errors)
+
+
+#: np.arange(m) for small m (the active set of a fresh block).
+_RANGES = [np.arange(m) for m in range(65)]
+
+
+def _failure(form: Formulation, J: np.ndarray, phi: np.ndarray, scale: np.ndarray,
+             res: PositionResult, sample: MotionSample, kind: str, reason: str, tol: float,
+             roundoff: float) -> type[SolverError]:
+    """:func:`_fail` of a configuration of :func:`newton_block` at its final iterate (Φ_q ``J``,
+    Φ, row scales); a non-singular failure behind which the 2-norm condition of Φ_q exceeds 1e12
+    counts as singular."""
+    if kind != "singular" and math.isfinite(res.residual_norm):  # a singular Φ_q behind it?
+        cond = _condition(J)
+        if not np.isfinite(cond) or cond > _COND_LIMIT:
+            res.rows = singular_rows(J, form.row_names)
+            kind, reason = "singular", (f"{reason}; singular constraint Jacobian (condition "
+                                        f"number {cond:.3e}, rows {', '.join(res.rows)})")
+    return _fail(form, phi, scale, res, sample, kind, reason, tol=tol, roundoff=roundoff)
 
 
 def newton(form: Formulation, data: FormulationData, q0: np.ndarray, sample: MotionSample, *,
@@ -541,7 +554,7 @@ def newton(form: Formulation, data: FormulationData, q0: np.ndarray, sample: Mot
     Raises (only with ``raise_on_failure``):
         SingularJacobianError, GroundReachError, ConvergenceError: see :func:`_fail`.
     """
-    out = newton_block(form, form.block_of(data), np.asarray(q0, dtype=float)[None],
+    out = newton_block(form, form.block_of(data), np.asarray(q0)[None],
                        form.inputs_of([sample]), tol=tol, roundoff=roundoff,
                        max_iterations=max_iterations)
     if raise_on_failure and out.errors[0] is not None:

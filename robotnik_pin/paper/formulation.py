@@ -1241,7 +1241,7 @@ class PaperFormulation:
         bad = res.first_failure()
         positions = res.positions[:bad]
         final = self.system.converged_states(block, positions) if bad == n else None
-        rates = self._rates(positions, res.checked[:bad],
+        rates = self._rates(positions, np.array(res.checked[:bad], dtype=bool),
                             inp.take(np.arange(bad)) if bad < n else inp, final, jacobians)
         if bad < n:
             res.raise_for(bad, float(inp.t[bad]))
