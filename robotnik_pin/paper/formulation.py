@@ -1198,7 +1198,9 @@ class PaperFormulation:
         """Position, velocity and acceleration of a block of independent configurations.
 
         The n configurations are solved together (:func:`simulate_paper` predicts them all from
-        earlier blocks): Newton–Raphson on every reduced system at once, then eqs. 30 and 31 at
+        earlier blocks): Newton–Raphson on every reduced system at once (the one Newton,
+        :func:`~robotnik_pin.core.solvers.newton_block`, on :class:`PaperSystem`'s batched block
+        methods), then eqs. 30 and 31 at
         the converged configurations, each 52 × 52 matrix factored once for both. Everything but
         the LAPACK calls is evaluated for the whole block (rotations, Φ, Φ_q, Φ_t, Φ̇_q·q̇, the
         eliminations). Failures are raised for the earliest configuration at fault, in the order
@@ -1388,8 +1390,11 @@ class PaperSystem(Formulation):
     paper's elimination (eqs. 29–31, and points 10–17 before the LU: a 52 × 52 system); Φ_t of the
     DOF rows is −θ̇(t) and γ is θ̈(t). :func:`~robotnik_pin.core.solvers.newton` and
     :func:`~robotnik_pin.core.solvers.solve_rates` solve it as they solve the Pinocchio
-    formulation; :meth:`PaperFormulation.solve_block` is the same solve batched over a block of
-    independent configurations (the speed path of :func:`simulate_paper`).
+    formulation. Its block methods (``update_block``, ``residual_block``, ``scale_block``,
+    ``factor_block``, ``solve_block``, …) are the paper's batched internals, on which the one
+    Newton (:func:`~robotnik_pin.core.solvers.newton_block`) solves the blocks of
+    :meth:`PaperFormulation.solve_block` (the speed path of :func:`simulate_paper`);
+    :meth:`prepare_block` sets the DOF of the guesses to θ(t).
 
     Args:
         paper: The formulation of one robot and one motion.
