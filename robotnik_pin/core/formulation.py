@@ -227,27 +227,31 @@ class Formulation(ABC):
         each Φ (a formulation may keep its state in buffers that the next ``calc`` overwrites:
         the later block methods re-``calc`` a configuration that is not the last one updated)."""
         block.active = active
-        datas = block.datas
-        block.extra["Q"], block.extra["inputs"] = Q, inputs
+        datas, extra = block.datas, block.extra
+        extra["Q"], extra["inputs"] = Q, inputs
         if active.size == 1:
-            self.calc(datas[int(active[0])], Q[0], inputs[int(active[0])])
-            block.extra["phi"] = datas[int(active[0])].phi[None]
-        else:
-            phi = []
-            for j, i in enumerate(active.tolist()):
-                self.calc(datas[i], Q[j], inputs[i])
-                phi.append(datas[i].phi.copy())
-            block.extra["phi"] = np.array(phi)
-        block.extra["current"] = active.size - 1
+            i = int(active[0])
+            data = datas[i]
+            self.calc(data, Q[0], inputs[i])
+            extra["phi"], extra["current"] = data.phi[None], 0
+            return
+        phi = []
+        for j, i in enumerate(active.tolist()):
+            self.calc(datas[i], Q[j], inputs[i])
+            phi.append(datas[i].phi.copy())
+        extra["phi"], extra["current"] = np.array(phi), active.size - 1
 
     def _data_of(self, block: BlockData, j: int) -> FormulationData:
         """Active configuration ``j``'s data, its state reloaded (:meth:`calc`) if another one
         was updated since."""
+        extra = block.extra
+        if extra["current"] == j and len(block.datas) == 1:
+            return block.datas[0]
         i = int(block.active[j])
         data = block.datas[i]
-        if block.extra["current"] != j:
-            self.calc(data, block.extra["Q"][j], block.extra["inputs"][i])
-            block.extra["current"] = j
+        if extra["current"] != j:
+            self.calc(data, extra["Q"][j], extra["inputs"][i])
+            extra["current"] = j
         return data
 
     def residual_block(self, block: BlockData, inputs: Any) -> np.ndarray:
