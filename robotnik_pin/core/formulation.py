@@ -261,6 +261,10 @@ class Formulation(ABC):
 
     def scale_block(self, block: BlockData, inputs: Any) -> np.ndarray:
         """Row scales (k, rows) of the active configurations."""
+        if len(block.datas) == 1:  # a block of one (block_of)
+            data = block.datas[0]
+            self.calc_scale(data, inputs[0])
+            return data.scale[None]
         scales = []
         for j in range(block.active.size):
             data = self._data_of(block, j)
@@ -269,10 +273,13 @@ class Formulation(ABC):
         return scales[0][None] if len(scales) == 1 else np.array(scales)
 
     def factor_block(self, block: BlockData, rows: np.ndarray,
-                     check: Sequence[bool]) -> tuple[Any, np.ndarray]:
+                     check: Sequence[bool]) -> tuple[Any, Sequence[float] | np.ndarray]:
         """:meth:`factor` of the position system at the active configurations ``rows`` (indices
         into the active ones), estimating the condition where ``check``: the factors (for
         :meth:`solve_block`) and the reciprocal conditions (len(rows),), 0 at an exact zero pivot."""
+        if rows.size == 1:
+            f, rc = self.factor(self._data_of(block, int(rows[0])), check=bool(check[0]))
+            return [f], [rc]
         factors, rcond = [], np.empty(rows.size)
         for r, (j, c) in enumerate(zip(rows.tolist(), check, strict=True)):
             f, rcond[r] = self.factor(self._data_of(block, j), check=bool(c))

@@ -438,7 +438,7 @@ def newton_block(form: Formulation, block: BlockData, Q0: np.ndarray, inputs: An
     positions: list[Any] = [None] * m
     errors: list[type[SolverError] | None] = [None] * m
     checked = [False] * m
-    history: list[list[float]] = [[] for _ in range(m)]
+    history: list[list[float]] = [[]] if m == 1 else [[] for _ in range(m)]
     active = _RANGES[m] if m < len(_RANGES) else np.arange(m)
     for it in range(max_iterations + 1):
         form.update_block(block, Q, inputs, active)
@@ -446,11 +446,12 @@ def newton_block(form: Formulation, block: BlockData, Q0: np.ndarray, inputs: An
         norms = _norms(phi)
         scale = None
         conv: list[bool] | None = None  # None: every configuration meets the absolute test
-        # the row scales only where the absolute test does not suffice
-        if not ((norms[0] <= tol) if len(norms) == 1 else all(n <= tol for n in norms)):
+        if max(norms) > tol or not math.isfinite(sum(norms)):
+            # the row scales only where the absolute test does not suffice
             scale = form.scale_block(block, inputs)
-            conv = [n <= tol or (math.isfinite(n) and w) for n, w
-                    in zip(norms, _all_within(phi, scale, tol, roundoff), strict=True)]
+            conv = _all_within(phi, scale, tol, roundoff)
+            for j, n in enumerate(norms):
+                conv[j] = n <= tol or (conv[j] and math.isfinite(n))
         go: list[int] = []
         for j, i in enumerate(active.tolist()):
             h = history[i]
@@ -486,8 +487,8 @@ def newton_block(form: Formulation, block: BlockData, Q0: np.ndarray, inputs: An
             else np.array(go)
         # the condition (a getcon estimate) at the first step, far from the solution, or where
         # the pivots look suspicious; above 1e12 Φ_q counts as singular
-        factors, rcond = form.factor_block(block, sel,
-                                           [it == 0 or norms[j] > 1e-6 for j in go])
+        check = [True] * len(go) if it == 0 else [norms[j] > 1e-6 for j in go]
+        factors, rcond = form.factor_block(block, sel, check)
         step: list[int] = []
         for r, j in enumerate(go):
             rc = float(rcond[r])

@@ -1554,7 +1554,7 @@ class PaperSystem(Formulation):
         return scale
 
     def factor_block(self, block: BlockData, rows: np.ndarray,
-                     check: Sequence[bool]) -> tuple[Any, np.ndarray]:
+                     check: Sequence[bool]) -> tuple[Any, Sequence[float] | np.ndarray]:
         """The 52 × 52 LU of each active configuration ``rows`` (Φ_q in the solvers' pieces,
         :meth:`PaperFormulation._jac_block`) and the reciprocal conditions (getcon where
         ``check``, 0 at an exact zero pivot)."""
