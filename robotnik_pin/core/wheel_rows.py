@@ -152,7 +152,6 @@ class PlanarRollingConstraint(_InPlaceConstraint):
 
     name = "rolling_planar"
     row_names = ("rolling_speed", "rolling_lateral", "rolling_yaw")
-    velocity_level = True
 
     def __init__(self, robot: RobotModel) -> None:
         self.R = robot.wheel_radius
@@ -164,8 +163,18 @@ class PlanarRollingConstraint(_InPlaceConstraint):
         nv = robot.nv
         self._D = np.empty((2, nv))
         self._C = np.empty((6, nv))
+        self._C_key: tuple[int, int] | None = None
         self._g2 = np.empty(2)
         self._g6 = np.empty(6)
+
+    def _chassis_rows(self, k: Kinematics, s: MotionSample) -> np.ndarray:
+        """The chassis rows' Φ_q (6 × nv) at k's configuration, once per
+        :meth:`Kinematics.update` (the Jacobian and γ both need its yaw row)."""
+        key = (id(k), k.version)
+        if self._C_key != key:
+            self.chassis.calc_jacobian(k, s, self._C)
+            self._C_key = key
+        return self._C
 
     def _frames(self, k: Kinematics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """u = (cos φ₁, sin φ₁, 0), n = (−sin φ₁, cos φ₁, 0) from R₁ (Z-Y-X yaw), and c = R₁·e_z."""
@@ -189,9 +198,9 @@ class PlanarRollingConstraint(_InPlaceConstraint):
         J_P = J_lin,1 + h·[c]×·J_ω,1 maps v to v_P; D_w = θ row of E⁻¹(e_w)·J_ω,w; Y₁ = φ row of
         E⁻¹(e₁)·J_ω,1.
         """
-        D, C = self._D, self._C
+        D = self._D
         self.driver.calc_jacobian(k, s, D)
-        self.chassis.calc_jacobian(k, s, C)
+        C = self._chassis_rows(k, s)
         u, n, c = self._frames(k)
         Jang = k.J1[3:]
         JP = C[:3] + self.h * cross(c[None, :], Jang.T).T  # [c]×·J_ω column by column
@@ -219,9 +228,7 @@ class PlanarRollingConstraint(_InPlaceConstraint):
         wc = cross(w1, c)
         vP = k.p1d - self.h * wc
         aP0 = k.p1dd0 - self.h * (cross(k.alpha1_0, c) + cross(w1, wc))
-        C = self._C
-        self.chassis.calc_jacobian(k, s, C)
-        phid = float(C[3] @ k.v)  # φ̇₁ = Y₁·v
+        phid = float(self._chassis_rows(k, s)[3] @ k.v)  # φ̇₁ = Y₁·v
         R, a = self.R, self.a
         th6, th8 = -g2[0], -g2[1]  # θ̈_w at a = 0
         out[0] = -(phid * float(n @ vP) + float(u @ aP0) - 0.5 * R * (th6 + th8))
