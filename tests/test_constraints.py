@@ -9,8 +9,8 @@ import pytest
 from robotnik_pin.core.constraints import ConstraintSet, standard_constraints
 from robotnik_pin.core.kinematics import Kinematics
 from robotnik_pin.core.pinocchio_formulation import PinocchioFormulation
+from robotnik_pin.core.pinocchio_formulation import initial_guess as _initial_guess
 from robotnik_pin.core.solvers import newton
-from robotnik_pin.core.trajectory import _initial_guess
 from robotnik_pin.paper.cases import case_motion
 
 GROUPS = ("contact", "rolling", "chassis", "driver")

@@ -238,3 +238,26 @@ def test_the_paper_system_jacobian_against_differences(robot):
     plus = data.phi.copy()
     form.calc(data, q - eps * dq, s)
     np.testing.assert_allclose(J @ dq, (plus - data.phi) / (2 * eps), atol=1e-7)
+
+
+def test_the_one_loop_solves_the_pinocchio_formulation_in_blocks(robot):
+    """The one simulate loop is the same for every formulation: given a Pinocchio formulation
+    with ``max_block`` = 16 it runs the paper's block schedule on the interface's default block
+    methods (each configuration's state reloaded for its rates and its table) and lands on the
+    one-at-a-time run: q to 1e-10, v, a and the table to 1e-9 (both Newton solutions are within
+    tol = 1e-13 of Φ = 0, the rates are linear in them). The blocks grow past one and their
+    predictor, which reaches back m steps, needs more Newton steps."""
+    spec = rp.case_motion("D", robot.params)  # lines, clothoids and an arc
+    times = spec.times(0.02)
+    one = rp.simulate(robot, spec.motion, times)
+    form = PinocchioFormulation(robot, spec.motion.terrain, spec.motion.plan, all_points=True)
+    form.max_block = 16
+    blocks = rp.simulate(robot, spec.motion, times, formulation=form, chunk_size=37)
+    np.testing.assert_allclose(blocks.q, one.q, rtol=0, atol=1e-10)
+    for got, want in ((blocks.v, one.v), (blocks.a, one.a), (blocks.table, one.table)):
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
+    print(f"{times.size} configurations: Newton steps {blocks.iterations.sum()} in blocks, "
+          f"{one.iterations.sum()} one at a time")
+    assert blocks.iterations.sum() > one.iterations.sum() + 50, (
+        blocks.iterations.sum(), one.iterations.sum())
+    assert list(blocks.modes) == list(one.modes)

@@ -11,8 +11,9 @@ import pytest
 from robotnik_pin.core.constraints import standard_constraints
 from robotnik_pin.core.kinematics import Kinematics
 from robotnik_pin.core.pinocchio_formulation import PinocchioFormulation
+from robotnik_pin.core.pinocchio_formulation import initial_guess as _initial_guess
 from robotnik_pin.core.solvers import ROUNDOFF, newton, solve_rates
-from robotnik_pin.core.trajectory import _initial_guess, simulate, time_grid
+from robotnik_pin.core.trajectory import simulate, time_grid
 from robotnik_pin.exceptions import (
     ConvergenceError,
     GroundReachError,

@@ -19,23 +19,30 @@ rows (the wheel-driven mode's rolling rows replace the held x, y, φ).
 
 The solver pieces, one of each, work on this interface (:mod:`robotnik_pin.core.solvers`):
 ``newton`` (the position problem), ``solve_rates`` (velocity and acceleration with one
-factorisation), ``velocity_at`` (integrator stages), ``ground_reach`` (the one diagnosis of a
-wheel that cannot reach the ground); the one simulate loop is
-:mod:`robotnik_pin.core.trajectory`'s.
+factorisation), ``solve_block`` (both for a block of configurations), ``velocity_at`` (integrator
+stages), ``ground_reach`` (the one diagnosis of a wheel that cannot reach the ground). The one
+simulate loop (:func:`robotnik_pin.core.trajectory.simulate_to`) drives any formulation through
+``initial_guess``, ``grid_inputs``, ``solve_block`` and ``table_builder``, in blocks of up to
+``max_block`` configurations.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
-from typing import Any, cast
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Protocol, cast
 
 import numpy as np
 from scipy.linalg import lapack
 
 from robotnik_pin.motion.modes import MotionSample
 
-__all__ = ["SUSPICIOUS_PIVOTS", "BlockData", "Formulation", "FormulationData"]
+if TYPE_CHECKING:
+    from robotnik_pin.motion.modes import MotionGrid
+
+__all__ = ["SUSPICIOUS_PIVOTS", "BlockData", "BlockRates", "Formulation", "FormulationData",
+           "TableBuilder"]
 
 #: LU pivots spread by more than this factor: :meth:`Formulation.factor` estimates the condition.
 SUSPICIOUS_PIVOTS = 1e8
@@ -89,6 +96,41 @@ class BlockData:
         self.extra: dict[str, Any] = {}
 
 
+@dataclass(frozen=True)
+class BlockRates:
+    """Velocities and accelerations of a block of n solved configurations.
+
+    Attributes:
+        v: (n, nv) velocities (solutions of Φ_q,v·v = −Φ_t).
+        a: (n, nv) accelerations (solutions of Φ_q,v·a = γ).
+        velocity_residual: ‖Φ_q,v·v + Φ_t‖∞ (n,).
+        acceleration_residual: ‖Φ_q,v·a − γ‖∞ (n,).
+    """
+
+    v: np.ndarray
+    a: np.ndarray
+    velocity_residual: np.ndarray
+    acceleration_residual: np.ndarray
+
+
+class TableBuilder(Protocol):
+    """The 17-point table of a formulation, chunk by chunk (:meth:`Formulation.table_builder`).
+
+    The loop calls :meth:`keep` for each configuration of a block as it is solved, at the rows
+    the configurations will take in the chunk; a block may run past the chunk's end by up to
+    ``block − 1`` rows. After the table of a chunk's first n rows, the builder moves the rows
+    n … n + block − 2 to 0 … block − 2, where the next chunk's first configurations are then.
+    """
+
+    def keep(self, row: int) -> None:
+        """Keep what the table needs of the configuration just solved (the formulation's state
+        at its (q, v)) in row ``row`` (< rows + block − 1)."""
+
+    def __call__(self, n: int, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """The (n, 3, 17, 6) table of the chunk's first n configurations (q, v, a: (n, nq),
+        (n, nv), (n, nv))."""
+
+
 class Formulation(ABC):
     """(q, t) → Φ, Φ_q, Φ_t, γ into a :class:`FormulationData`; integrate, difference, solve.
 
@@ -111,6 +153,23 @@ class Formulation(ABC):
 
     #: True when the velocity system differs from the position system (velocity-level rows).
     separate_velocity: bool = False
+    #: Largest block of configurations the simulate loop solves at once (1: one at a time, each
+    #: predicted from the one before).
+    max_block: int = 1
+
+    @abstractmethod
+    def initial_guess(self, sample: MotionSample) -> np.ndarray:
+        """A configuration (nq,) near the solution at the first time of a run."""
+
+    @abstractmethod
+    def table_builder(self, times: np.ndarray, rows: int, block: int) -> TableBuilder:
+        """The table of a run on ``times``, in chunks of up to ``rows`` configurations solved in
+        blocks of up to ``block``."""
+
+    def grid_inputs(self, grid: MotionGrid, start: int, m: int) -> Any:
+        """The inputs of the block of grid rows ``start`` … ``start + m − 1`` (default: their
+        samples, :meth:`inputs_of`)."""
+        return self.inputs_of([grid.row(start + i) for i in range(m)])
 
     @abstractmethod
     def update(self, data: FormulationData, q: np.ndarray, sample: MotionSample) -> None:
@@ -303,6 +362,15 @@ class Formulation(ABC):
     def jacobian_block(self, block: BlockData, j: int) -> np.ndarray:
         """The dense Φ_q (rows × nv) of active configuration ``j`` (for diagnoses and results)."""
         return self.jacobian_matrix(self._data_of(block, j))
+
+    def rates_block(self, block: BlockData, result: Any, inputs: Any, n: int, *,
+                    jacobians: bool = False) -> BlockRates | None:
+        """Batched velocities and accelerations of the first ``n`` configurations of a block that
+        :func:`~robotnik_pin.core.solvers.newton_block` solved (``result``, a ``BlockResult``),
+        raising their errors; None (the default): none, the solver solves them one at a time
+        (:func:`~robotnik_pin.core.solvers.solve_block`)."""
+        del block, result, inputs, n, jacobians
+        return None
 
     def contact_rows(self, wheels: dict[int, tuple[float, float]]) -> list[str]:
         """The rows that put the wheels on the ground (named in a GroundReachError; default: the

@@ -16,17 +16,45 @@ import pinocchio as pin
 from robotnik_pin.core.constraints import ConstraintSet
 from robotnik_pin.core.formulation import Formulation, FormulationData
 from robotnik_pin.core.kinematics import Kinematics
+from robotnik_pin.core.points import (
+    NUM_FRAMES,
+    contact_point_kinematics,
+    points_from_frames,
+    points_table,
+)
 from robotnik_pin.core.solvers import ground_reach
 from robotnik_pin.core.wheel_rows import constraint_sets
 from robotnik_pin.exceptions import GroundReachError, InputError
 from robotnik_pin.motion.modes import PATH_PLAN, ChassisPlan, MotionSample
 from robotnik_pin.robot.model import RobotModel
 from robotnik_pin.terrain.planes import Terrain
+from robotnik_pin.util.rotations import AngleUnwrapper
 
-__all__ = ["PinocchioFormulation"]
+__all__ = ["PinocchioFormulation", "initial_guess"]
 
 _ARG1 = pin.ArgumentPosition.ARG1
 _integrate = pin.integrate  # a module-level name: a lookup on pinocchio costs ~0.15 µs
+
+
+def initial_guess(robot: RobotModel, sample: MotionSample,
+                  plan: ChassisPlan = PATH_PLAN) -> np.ndarray:
+    """The chassis at the sample's target pose, the rockers at rest, the wheels at the driver
+    angles: a Newton guess of the first configuration of a run.
+
+    The paper's θ_w is the wheel's spin relative to the ground (chassis pitch + ρ_w); an encoder's
+    angle (``plan.drivers == "encoder"``) is ρ_w itself (rockers at rest: q_rocker = 0).
+    """
+    q = robot.rest_configuration()
+    q[:3] = sample.position
+    phi, theta, psi = sample.euler
+    q[3:7] = pin.Quaternion(pin.rpy.rpyToMatrix(psi, theta, phi)).coeffs()
+    pitch = theta if plan.drivers == "ground" else 0.0
+    for c, val in ((robot.corner(6), sample.wheel_angles[0]),
+                   (robot.corner(8), sample.wheel_angles[1]),
+                   (robot.corner(7), sample.wheel_angles[0]),
+                   (robot.corner(9), sample.wheel_angles[1])):
+        q[c.wheel_q] = val - pitch
+    return q
 
 
 class PinocchioFormulation(Formulation):
@@ -63,6 +91,17 @@ class PinocchioFormulation(Formulation):
         lower, upper = robot.joint_limits()
         self._lower, self._upper = lower[7:], upper[7:]
         self._limits = list(zip(self._lower.tolist(), self._upper.tolist(), strict=True))
+
+    def initial_guess(self, sample: MotionSample) -> np.ndarray:
+        """:func:`initial_guess` of the robot, the sample and the plan."""
+        return initial_guess(self.robot, sample, self.plan)
+
+    def table_builder(self, times: np.ndarray, rows: int, block: int) -> _PinocchioTable:
+        """The table from the frames of points 1–9 kept per configuration (``all_points``)."""
+        if len(self.kinematics.frames) != NUM_FRAMES:
+            raise InputError("the table needs the frames of points 1–9 (all_points=True)",
+                             name="all_points")
+        return _PinocchioTable(self, times, rows, block)
 
     def update(self, data: FormulationData, q: np.ndarray, sample: MotionSample) -> None:
         """Joint Jacobians and frame placements at q (:meth:`Kinematics.update`)."""
@@ -125,3 +164,35 @@ class PinocchioFormulation(Formulation):
             if self.model.joints[jid].idx_q == iq:
                 return str(self.model.names[jid])
         return f"q[{iq}]"
+
+
+class _PinocchioTable:
+    """The table of a Pinocchio run: per configuration, the placements H (9, 4, 4), Jacobians J
+    (9, 6, nv) and drift accelerations A0 (9, 6) of the frames of points 1–9 at (q, v) of the
+    kinematics; per chunk, the points' velocities J·v and accelerations J·a + A0, the contact
+    points 10–17 and the paper's table (angles unwrapped across chunks). The buffers hold
+    ``block − 1`` rows past the chunk (:class:`~robotnik_pin.core.formulation.TableBuilder`)."""
+
+    def __init__(self, form: PinocchioFormulation, times: np.ndarray, rows: int,
+                 block: int) -> None:
+        self.kin = form.kinematics
+        self.robot, self.terrain = form.robot, form.terrain
+        self.dt = float(times[1] - times[0]) if times.size > 1 else None
+        self.extra = block - 1
+        size = rows + self.extra
+        self.H = np.zeros((size, NUM_FRAMES, 4, 4))
+        self.J = np.zeros((size, NUM_FRAMES, 6, form.nv))
+        self.A0 = np.zeros((size, NUM_FRAMES, 6))
+        self.unwrappers: dict[str, AngleUnwrapper] = {}
+
+    def keep(self, row: int) -> None:
+        kin = self.kin
+        self.H[row], self.J[row], self.A0[row] = kin.H, kin.J, kin.A0
+
+    def __call__(self, n: int, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        pk = points_from_frames(self.H[:n], self.J[:n], self.A0[:n], v, a)
+        contact_point_kinematics(self.robot, self.terrain, pk)  # points 10–17 of the chunk
+        if self.extra:  # the rows a block kept past the chunk: the next chunk's first
+            for X in (self.H, self.J, self.A0):
+                X[:self.extra] = X[n:n + self.extra]
+        return points_table(pk, self.dt, unwrappers=self.unwrappers)

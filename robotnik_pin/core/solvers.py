@@ -6,6 +6,10 @@
   scale term keeps the test meaningful at any distance); :func:`newton` is it on a block of one.
 - :func:`solve_rates` — the velocity Φ_q,v·v = −Φ_t and the acceleration Φ_q,v·a = γ with one
   factorisation of Φ_q,v; :func:`velocity_at` — the velocity alone at any q (integrator stages).
+- :func:`solve_block` — a block of configurations solved whole: :func:`newton_block`, then the
+  velocities and accelerations (:class:`BlockRates`; the formulation's batched
+  :meth:`~robotnik_pin.core.formulation.Formulation.rates_block`, or :func:`solve_rates` one
+  configuration at a time); what the one simulate loop (:mod:`robotnik_pin.core.trajectory`) calls.
 - :func:`ground_reach` — the one diagnosis of a wheel that cannot reach the ground.
 
 Each returns a small result: :class:`PositionResult`, or :class:`LinearResult` (the one result type
@@ -18,13 +22,14 @@ non-convergence.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, NoReturn
 
 import numpy as np
 import pinocchio as pin
 
-from robotnik_pin.core.formulation import BlockData, Formulation, FormulationData
+from robotnik_pin.core.formulation import BlockData, BlockRates, Formulation, FormulationData
 from robotnik_pin.exceptions import (
     ConvergenceError,
     GroundReachError,
@@ -42,6 +47,7 @@ __all__ = [
     "ROUNDOFF",
     "ROUNDOFF_LEVEL",
     "AccelerationResult",
+    "BlockRates",
     "BlockResult",
     "LinearResult",
     "PositionResult",
@@ -57,6 +63,7 @@ __all__ = [
     "roundoff_level",
     "row_tolerance",
     "singular_rows",
+    "solve_block",
     "solve_rates",
     "velocity_at",
 ]
@@ -433,6 +440,7 @@ def newton_block(form: Formulation, block: BlockData, Q0: np.ndarray, inputs: An
     Returns:
         A :class:`BlockResult`.
     """
+    block.extra.clear()  # a fresh solve: nothing of an earlier block's (the buffers are reused)
     Q = form.prepare_block(np.array(Q0, dtype=float), inputs)
     m = Q.shape[0]
     positions: list[Any] = [None] * m
@@ -592,6 +600,56 @@ def solve_rates(form: Formulation, data: FormulationData, sample: MotionSample, 
     a = form.solve(factors, data.gamma)
     res_a, ok_a = _linear_residual(form.matvec(data, a, velocity=True), data.gamma)
     return LinearResult(v, res_v, ok_v), LinearResult(a, res_a, ok_a)
+
+
+def solve_block(form: Formulation, block: BlockData, Q0: np.ndarray, inputs: Any, *,
+                tol: float = 1e-12, max_iterations: int = 25, jacobians: bool = False,
+                keep: Callable[[int], None] | None = None) -> tuple[BlockResult, BlockRates]:
+    """Position, velocity and acceleration of a block of m independent configurations.
+
+    :func:`newton_block` from the guesses ``Q0`` (m, nq), then the rates of the configurations
+    before the first failure: the formulation's batched :meth:`Formulation.rates_block` where it
+    has one (the paper's), else, one configuration at a time, :meth:`Formulation.check_limits`
+    and :func:`solve_rates` (the condition is estimated where the LU pivots look suspicious,
+    :meth:`Formulation.factor`). Errors are raised for the earliest configuration at fault: its
+    rates' errors (a joint beyond its limits, a singular Φ_q,v), then Newton's.
+
+    Args:
+        form, block, Q0, inputs, tol, max_iterations: As :func:`newton_block`.
+        jacobians: Ask the batched rates for Φ_q at the solutions (``BlockRates.jacobians``).
+        keep: Called as ``keep(i)`` right after configuration i's rates when they are solved one
+            at a time, while the formulation's state is at (q_i, v_i) (the Pinocchio table's
+            frames).
+
+    Returns:
+        (Newton's :class:`BlockResult`, the :class:`BlockRates` of the whole block).
+
+    Raises:
+        SolverError subclasses: see :func:`newton_block` and :func:`solve_rates`.
+    """
+    res = newton_block(form, block, Q0, inputs, tol=tol, max_iterations=max_iterations,
+                       jacobians=False)
+    n = res.first_failure()
+    rates = form.rates_block(block, res, inputs, n, jacobians=jacobians)
+    if rates is None:  # one configuration at a time
+        m = len(res.positions)
+        V, A = np.empty((n, form.nv)), np.empty((n, form.nv))
+        rv, ra = np.empty(n), np.empty(n)
+        for i in range(n):
+            sample = form.block_sample(inputs, i)
+            q = res.positions[i].q
+            data = block.datas[i]
+            if m > 1:  # the state of the last configuration Newton updated: reload i's
+                form.calc(data, q, sample)
+            form.check_limits(q, sample.t)
+            vel, acc = solve_rates(form, data, sample, check=False)
+            V[i], A[i], rv[i], ra[i] = vel.x, acc.x, vel.residual_norm, acc.residual_norm
+            if keep is not None:
+                keep(i)
+        rates = BlockRates(V, A, rv, ra)
+    if n < len(res.positions):
+        res.raise_for(n, form.block_sample(inputs, n).t)
+    return res, rates
 
 
 def velocity_at(form: Formulation, data: FormulationData, q: np.ndarray,

@@ -15,28 +15,20 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
-import pinocchio as pin
 
 from robotnik_pin.core.constraints import ConstraintSet
-from robotnik_pin.core.formulation import Formulation, FormulationData
+from robotnik_pin.core.formulation import Formulation, FormulationData, TableBuilder
 from robotnik_pin.core.pinocchio_formulation import PinocchioFormulation
-from robotnik_pin.core.points import (
-    COORDINATES,
-    NUM_FRAMES,
-    NUM_POINTS,
-    contact_point_kinematics,
-    points_from_frames,
-    points_table,
-)
-from robotnik_pin.core.solvers import newton, solve_rates, velocity_at
+from robotnik_pin.core.points import COORDINATES, NUM_POINTS
+from robotnik_pin.core.solvers import solve_block, velocity_at
 from robotnik_pin.exceptions import InputError
-from robotnik_pin.motion.modes import PATH_PLAN, ChassisPlan, MotionGrid, MotionSample, PathMotion
+from robotnik_pin.motion.modes import MotionGrid, MotionSample, PathMotion
 from robotnik_pin.motion.scenario import Scenario, load_scenario
 from robotnik_pin.motion.wheel_driven import WheelDrivenMotion
 from robotnik_pin.robot.model import RobotModel, load_robot, robot_from_parameters
 from robotnik_pin.robot.parameters import RobotParameters, default_parameters
 from robotnik_pin.util.limits import check_run_size
-from robotnik_pin.util.rotations import AngleUnwrapper, angles_from_matrix, matrix_from_angles
+from robotnik_pin.util.rotations import angles_from_matrix, matrix_from_angles
 from robotnik_pin.util.validation import REAL_TYPES, check_number, uniform_times
 
 if TYPE_CHECKING:
@@ -467,24 +459,6 @@ class TrajectoryRecorder:
             sink.close()
 
 
-def _initial_guess(robot: RobotModel, sample, plan: ChassisPlan = PATH_PLAN) -> np.ndarray:
-    """Chassis at the mode's target pose, rockers at rest, wheels at the driver angles."""
-    q = robot.rest_configuration()
-    q[:3] = sample.position
-    phi, theta, psi = sample.euler
-    R = pin.rpy.rpyToMatrix(psi, theta, phi)
-    q[3:7] = pin.Quaternion(R).coeffs()
-    # The paper's θ_w is the wheel's spin relative to the ground (chassis pitch + ρ_w); an
-    # encoder's angle is ρ_w itself (rockers at rest: q_rocker = 0).
-    pitch = theta if plan.drivers == "ground" else 0.0
-    for c, val in ((robot.corner(6), sample.wheel_angles[0]),
-                   (robot.corner(8), sample.wheel_angles[1]),
-                   (robot.corner(7), sample.wheel_angles[0]),
-                   (robot.corner(9), sample.wheel_angles[1])):
-        q[c.wheel_q] = val - pitch
-    return q
-
-
 def _with_planar_pose(sample: MotionSample, x: float, y: float, yaw: float) -> MotionSample:
     """``sample`` with the chassis targets x, y and φ set (the rolling plan's integrated pose)."""
     pos = np.array([x, y, sample.position[2]])
@@ -541,6 +515,7 @@ def simulate(
     times: np.ndarray,
     *,
     constraints: ConstraintSet | None = None,
+    formulation: Formulation | None = None,
     name: str = "trajectory",
     progress: Callable[[int, int], None] | None = None,
     tol: float = 1e-13,
@@ -559,6 +534,8 @@ def simulate(
         times: Increasing, evenly spaced times (s).
         constraints: Constraint set of a path-driven motion; default the plan's
             (:func:`~robotnik_pin.core.wheel_rows.constraint_sets`) on the motion's terrain.
+        formulation: The formulation to solve (default: the Pinocchio formulation of the
+            motion's plan; see :func:`simulate_to`).
         name: Label of the result.
         progress: Called as ``progress(k, N)`` after each configuration.
         tol: Newton tolerance on ‖Φ‖∞.
@@ -574,8 +551,9 @@ def simulate(
         cannot touch the ground).
     """
     collector = TrajectoryCollector(max_memory=max_memory)
-    simulate_to(robot, motion, times, [collector], constraints=constraints, name=name,
-                progress=progress, tol=tol, chunk_size=chunk_size)
+    simulate_to(robot, motion, times, [collector], constraints=constraints,
+                formulation=formulation, name=name, progress=progress, tol=tol,
+                chunk_size=chunk_size)
     return collector.trajectory()
 
 
@@ -586,6 +564,7 @@ def simulate_to(
     sinks: Sequence[TrajectorySink],
     *,
     constraints: ConstraintSet | None = None,
+    formulation: Formulation | None = None,
     name: str = "trajectory",
     progress: Callable[[int, int], None] | None = None,
     tol: float = 1e-13,
@@ -593,10 +572,14 @@ def simulate_to(
 ) -> None:
     """Solve the direct kinematics at every time of ``times``, streamed to ``sinks`` in chunks.
 
-    At each time: the position problem (Newton, warm-started from the previous configuration
-    advanced by its velocity and acceleration), then the velocity and acceleration problems; the
-    raw kinematics of the 17 points go into the chunk's buffers, and the paper's table is computed
-    once per chunk (angles unwrapped across chunks). Memory: one chunk, whatever the length.
+    The one simulate loop, for every formulation. The times go in blocks of up to the
+    formulation's ``max_block`` configurations (1 for the Pinocchio formulation; the paper's
+    doubles its blocks up to 16 while Newton takes at most one step, and halves them where it
+    takes three or more). Each block: the guesses (configuration k of a block of m predicted from
+    k − m, :class:`_Predictor`; a wheel-driven motion integrates its rolling rows instead, RKMK4,
+    one configuration at a time), then :func:`~robotnik_pin.core.solvers.solve_block` (Newton,
+    then the velocity and acceleration problems); the formulation's table builder keeps what the
+    table needs, and computes it once per chunk. Memory: one chunk, whatever the length.
 
     Args:
         robot: The robot model.
@@ -607,118 +590,208 @@ def simulate_to(
             failure.
         constraints: Constraint set of a path-driven motion; default the plan's
             (:func:`~robotnik_pin.core.wheel_rows.constraint_sets`) on the motion's terrain.
+        formulation: The formulation to solve (default: the Pinocchio formulation of the
+            motion's plan, :class:`PinocchioFormulation`); e.g. the paper's
+            (:func:`robotnik_pin.paper.formulation.simulate_paper_to`).
         name: Label of the run.
         progress: Called as ``progress(k, N)`` after each configuration.
         tol: Newton tolerance on ‖Φ‖∞.
-        chunk_size: Configurations per chunk.
+        chunk_size: Configurations per chunk (the results do not depend on it).
 
     Raises:
         InputError, ModeError: bad inputs; SolverError subclasses: a solve failed
-        (GroundReachError when a rocker leaves its range or a wheel cannot touch the ground).
+        (GroundReachError when a rocker leaves its range or a wheel cannot touch the ground), for
+        the earliest configuration at fault.
     """
     times = check_times(times)
-    dt = float(times[1] - times[0]) if times.size > 1 else None
-    rows = chunk_rows(chunk_size, times.size)
-    # Placements, Jacobians and drift accelerations of the frames of points 1–9, per configuration
-    # of the chunk: the table's point velocities and accelerations are J·v and J·a + drift,
-    # batched over the chunk.
-    raw = _FrameBuffer(np.zeros((rows, NUM_FRAMES, 4, 4)), np.zeros((rows, NUM_FRAMES, 6, robot.nv)),
-                       np.zeros((rows, NUM_FRAMES, 6)))
-    unwrappers: dict[str, AngleUnwrapper] = {}
-
-    def table(n: int, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-        pk = points_from_frames(raw.H[:n], raw.J[:n], raw.A0[:n], v, a)
-        contact_point_kinematics(robot, motion.terrain, pk)  # points 10–17 of the whole chunk
-        return points_table(pk, dt, unwrappers=unwrappers)
-
-    rec = TrajectoryRecorder(times, robot.nq, robot.nv, sinks=sinks, table=table, name=name,
-                             chunk_size=chunk_size)
+    if formulation is None:
+        formulation = PinocchioFormulation(robot, motion.terrain, motion.plan,
+                                           constraints=constraints, all_points=True)
+    elif constraints is not None:
+        raise InputError("give the constraints to the formulation", name="constraints")
+    rolling = motion.plan.planar is not None
+    if rolling and not isinstance(formulation, PinocchioFormulation):
+        raise InputError("a wheel-driven motion needs the Pinocchio formulation",
+                         name="formulation")
+    # the largest block: one configuration at a time where the rolling rows are integrated
+    block = 1 if rolling else max(1, int(formulation.max_block))
+    table = formulation.table_builder(times, chunk_rows(chunk_size, times.size), block)
+    rec = TrajectoryRecorder(times, formulation.nq, formulation.nv, sinks=sinks, table=table,
+                             name=name, chunk_size=chunk_size)
     try:
-        _solve_loop(robot, motion, rec, raw, constraints, progress, tol)
+        _solve_loop(formulation, motion, rec, table, block, progress, tol)
         rec.finish()
     finally:
         rec.close()
 
 
-@dataclass
-class _FrameBuffer:
-    """Per configuration of a chunk: H (n, 9, 4, 4), J (n, 9, 6, nv), A0 (n, 9, 6) of points 1–9."""
-
-    H: np.ndarray
-    J: np.ndarray
-    A0: np.ndarray
+#: Times sampled at once by the simulate loop (a multiple of every block size; the memory of a
+#: grid part stays that of a few hundred samples, whatever the chunk size).
+GRID_ROWS = 256
 
 
-def _solve_loop(robot: RobotModel, motion: Motion, rec: TrajectoryRecorder,
-                raw: _FrameBuffer, constraints: ConstraintSet | None,
-                progress: Callable[[int, int], None] | None, tol: float) -> None:
-    """The one simulate loop: predictor, :func:`~robotnik_pin.core.solvers.newton`,
-    :func:`~robotnik_pin.core.solvers.solve_rates` on the mode's
-    :class:`~robotnik_pin.core.pinocchio_formulation.PinocchioFormulation`."""
+class _Predictor:
+    """t, q, v, a of the last 2·B configurations (a ring, B the largest block) and the guesses of
+    a block.
+
+    Configuration k of a block of m is predicted from configuration k − m, which an earlier block
+    solved: q ⊕ (v·τ + ½a·τ² + ⅙j·τ³), τ = t_k − t_{k−m}, with the jerk j the difference of the
+    accelerations at k − m and k − 2m over their time (where k ≥ 2m; docs/kinematics.md,
+    "Solvers", the predictor). The tangent vectors of the Pinocchio formulation are in the local frame of the
+    free-flyer, so their Taylor sum is the exponential coordinates of the step, to its order.
+    """
+
+    def __init__(self, form: Formulation, block: int) -> None:
+        size = 2 * block
+        self.form = form
+        self.t = np.zeros(size)
+        self.q = np.zeros((size, form.nq))
+        self.v = np.zeros((size, form.nv))
+        self.a = np.zeros((size, form.nv))
+
+    def store(self, k: int, t: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
+        """Configurations k, k + 1, … (t (m,), q (m, nq), v, a (m, nv))."""
+        size = self.t.size
+        if t.size == 1:
+            r = k % size
+            self.t[r], self.q[r], self.v[r], self.a[r] = t[0], q[0], v[0], a[0]
+            return
+        j = (k + np.arange(t.size)) % size
+        self.t[j], self.q[j], self.v[j], self.a[j] = t, q, v, a
+
+    def previous(self, k: int) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+        """t, q, v, a of configuration k − 1 (rows of the ring)."""
+        j = (k - 1) % self.t.size
+        return float(self.t[j]), self.q[j], self.v[j], self.a[j]
+
+    def predict(self, k: int, t: np.ndarray) -> np.ndarray:
+        """Guesses (m, nq) of configurations k … k + m − 1 at times ``t`` (m,)."""
+        m, size = t.size, self.t.size
+        if m == 1:
+            r = (k - 1) % size
+            tau = float(t[0] - self.t[r])
+            dq = (self.v[r] + (0.5 * tau) * self.a[r]) * tau
+            if k >= 2:
+                p = (r - 1) % size
+                dq += (tau ** 3 / 6.0 / float(self.t[r] - self.t[p])) * (self.a[r] - self.a[p])
+            return self.form.integrate(self.q[r], dq)[None]
+        j = (k - m + np.arange(m)) % size
+        taus = (t - self.t[j])[:, None]
+        dq = taus * (self.v[j] + (0.5 * taus) * self.a[j])
+        if k >= 2 * m:
+            i = (j - m) % size
+            dq += (taus ** 3 / 6.0) * ((self.a[j] - self.a[i]) / (self.t[j] - self.t[i])[:, None])
+        return self.form.integrate_block(self.q[j], dq)
+
+
+@dataclass(frozen=True)
+class _RowLabel:
+    """The mode and section of a grid row, what :meth:`TrajectoryRecorder.record` reads."""
+
+    grid: MotionGrid
+    row: int
+
+    @property
+    def mode(self) -> str:
+        return str(self.grid.mode[self.row])
+
+    @property
+    def section(self) -> int:
+        return int(self.grid.section[self.row])
+
+
+def _rolling_start(robot: RobotModel, motion: Motion, sample: MotionSample) -> MotionSample:
+    """The first sample of a wheel-driven run with the chassis at its start pose: the start is
+    the ground point P under the CM, p₁ = P + h·R₁·e_z."""
+    x0, y0, yaw0 = (float(c) for c in motion.start)  # type: ignore[union-attr]
+    c = matrix_from_angles(np.array([yaw0, sample.euler[1], sample.euler[2]]), "zyx")[:, 2]
+    h1 = robot.params.cm_height
+    return _with_planar_pose(sample, x0 + h1 * c[0], y0 + h1 * c[1], yaw0)
+
+
+class _Keeper:
+    """``keep(i)``: the table builder keeps configuration i of a block in row slot + i (past the
+    chunk's end for a block that straddles two chunks, :class:`TableBuilder`)."""
+
+    def __init__(self, table: TableBuilder, slot: int) -> None:
+        self.table, self.slot = table, slot
+
+    def __call__(self, i: int) -> None:
+        self.table.keep(self.slot + i)
+
+
+def _solve_loop(form: Formulation, motion: Motion, rec: TrajectoryRecorder, table: TableBuilder,
+                largest: int, progress: Callable[[int, int], None] | None, tol: float) -> None:
+    """The one simulate loop (:func:`simulate_to`), in blocks of up to ``largest``."""
     times = rec.times
-    plan: ChassisPlan = motion.plan
-    form = PinocchioFormulation(robot, motion.terrain, plan, constraints=constraints,
-                                all_points=True)  # the frames of points 1–9, for the table
-    data = form.create_data()
-    stage = form.create_data()  # the integrator's stages: the step's data stays untouched
-    kin = form.kinematics
-    rolling = plan.planar is not None
     N = times.size
-    integrate = form.integrate
-    # The motion sampled vectorised, one chunk of times at a time (rows equal motion.sample(t)
-    # bit for bit); from the first time the grid stops at, the per-time call (and its error).
-    sample_grid = getattr(motion, "sample_grid", None)
-    grid: MotionGrid | None = None
-    mid: MotionGrid | None = None
-    grid_start = grid_end = mid_start = 0
-    for k, t in enumerate(times):
-        if sample_grid is not None and k >= grid_end:
-            grid_start, grid_end = k, min(k + rec.chunk_size, N)
-            grid = sample_grid(times[grid_start:grid_end])
-            mid_start = max(grid_start, 1)  # the RKMK stages' midpoints of this chunk's steps
-            if rolling and mid_start < grid_end:
-                mid = sample_grid(0.5 * (times[mid_start - 1:grid_end - 1]
-                                         + times[mid_start:grid_end]))
-        if grid is not None and k - grid_start < grid.valid:
-            sample = grid.row(k - grid_start)
-        else:
-            sample = motion.sample(float(t))
-        if k == 0:
-            if rolling:
-                # The start pose is the ground point P under the CM: p₁ = P + h·R₁·e_z.
-                x0, y0, yaw0 = (float(c) for c in motion.start)  # type: ignore[union-attr]
-                c = matrix_from_angles(np.array([yaw0, sample.euler[1], sample.euler[2]]),
-                                       "zyx")[:, 2]
-                h1 = robot.params.cm_height
-                sample = _with_planar_pose(sample, x0 + h1 * c[0], y0 + h1 * c[1], yaw0)
-            guess = _initial_guess(robot, sample, plan)
-        elif rolling:
-            h = rec.step(k)
-            q0, v0, _ = rec.previous()
-            half = (mid.row(k - mid_start) if mid is not None and k - mid_start < mid.valid
-                    else motion.sample(0.5 * float(times[k - 1] + t)))
-            guess = rkmk4_step(form, q0, v0, h, _stage_velocity(form, stage, half, sample))
-            kin.update(guess)
-            yaw = float(angles_from_matrix(kin.R1, "zyx")[0])
-            sample = _with_planar_pose(sample, float(kin.p1[0]), float(kin.p1[1]), yaw)
-        else:
-            h = rec.step(k)
-            q0, v0, a0 = rec.previous()
-            guess = integrate(q0, (v0 + (0.5 * h) * a0) * h)
-        pos = newton(form, data, guess, sample, tol=tol, raise_on_failure=True,
-                     max_iterations=40 if k == 0 else 25)
-        q = pos.q
-        form.check_limits(q, float(t))
-        # Φ_q's condition: estimated where Newton stepped far from the solution; here the LU
-        # pivots' spread decides whether to estimate it (Formulation.factor)
-        vel, acc = solve_rates(form, data, sample, check=False)
-        j = rec.slot  # the frames of points 1–9 at (q, v) of the kinematics
-        raw.H[j], raw.J[j], raw.A0[j] = kin.H, kin.J, kin.A0
-        rec.record(k, q, vel.v, acc.a, iterations=pos.iterations, residual=pos.residual_norm,
-                   velocity_residual=vel.residual_norm, acceleration_residual=acc.residual_norm,
-                   sample=sample, history=pos.history)
-        if progress is not None:
-            progress(k + 1, N)
+    rolling = motion.plan.planar is not None
+    predictor = _Predictor(form, largest)
+    blocks = [form.create_block_data(m) for m in range(largest + 1)]
+    stage = form.create_data()  # the integrator's stages: the step's data stays untouched
+    size = 1  # the next block's size (and its predictor's lag)
+    sample_grid: Callable[[np.ndarray], MotionGrid] | None = getattr(motion, "sample_grid", None)
+    for start in range(0, N, GRID_ROWS):
+        stop = min(start + GRID_ROWS, N)
+        # The motion sampled vectorised (row j = motion.sample(times[start + j]) to the bit); the
+        # grid stops before the first time the per-time sample might refuse, which then raises
+        # its own error.
+        grid = sample_grid(times[start:stop]) if sample_grid is not None else None
+        end = start + (grid.valid if grid is not None else 0)
+        lo = max(start, 1)
+        mid = None  # the RKMK stages' midpoints of this part's steps
+        if rolling and sample_grid is not None and lo < end:
+            mid = sample_grid(0.5 * (times[lo - 1:end - 1] + times[lo:end]))
+        k = start
+        while k < stop:
+            labels: Sequence[object]
+            if grid is not None and k < end:
+                m = min(size, max(k, 1), end - k)
+                row = k - start
+                inputs = form.grid_inputs(grid, row, m)
+                tk = grid.t[row:row + m]
+                labels = [_RowLabel(grid, row + i) for i in range(m)]
+            else:
+                m, sample = 1, motion.sample(float(times[k]))
+                inputs, tk, labels = form.inputs_of([sample]), times[k:k + 1], [sample]
+            if k == 0 or rolling:
+                sample = form.block_sample(inputs, 0)
+                if k == 0:
+                    if rolling:
+                        sample = _rolling_start(form.robot, motion, sample)  # type: ignore
+                    guesses = form.initial_guess(sample)[None]
+                else:  # the rolling rows integrated from k − 1 (RKMK4), then x, y, φ held there
+                    t0, q0, v0, _ = predictor.previous(k)
+                    half = (mid.row(k - lo) if mid is not None and k - lo < mid.valid
+                            else motion.sample(0.5 * (t0 + float(tk[0]))))
+                    q1 = rkmk4_step(form, q0, v0, float(tk[0]) - t0,
+                                    _stage_velocity(form, stage, half, sample))
+                    kin = form.kinematics  # type: ignore[attr-defined]
+                    kin.update(q1)
+                    yaw = float(angles_from_matrix(kin.R1, "zyx")[0])
+                    sample = _with_planar_pose(sample, float(kin.p1[0]), float(kin.p1[1]), yaw)
+                    guesses = q1[None]
+                inputs, labels = form.inputs_of([sample]), [sample]
+            else:
+                guesses = predictor.predict(k, tk)
+            res, rates = solve_block(form, blocks[m], guesses, inputs, tol=tol,
+                                     max_iterations=40 if k == 0 else 25,
+                                     keep=_Keeper(table, rec.slot))
+            Q = res.positions[0].q[None] if m == 1 else np.array([p.q for p in res.positions])
+            predictor.store(k, tk, Q, rates.v, rates.a)
+            worst = 0
+            for i, pos in enumerate(res.positions):
+                worst = max(worst, pos.iterations)
+                rec.record(k + i, pos.q, rates.v[i], rates.a[i], iterations=pos.iterations,
+                           residual=pos.residual_norm,
+                           velocity_residual=float(rates.velocity_residual[i]),
+                           acceleration_residual=float(rates.acceleration_residual[i]),
+                           sample=labels[i], history=pos.history)
+                if progress is not None:
+                    progress(k + i + 1, N)
+            if k > 0:
+                size = max(1, m // 2) if worst >= 3 else min(largest, 2 * m) if worst <= 1 else m
+            k += m
 
 
 def run_scenario(

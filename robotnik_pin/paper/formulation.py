@@ -42,7 +42,7 @@ from typing import Any, NoReturn, cast
 import numpy as np
 from scipy.linalg import lapack
 
-from robotnik_pin.core.formulation import BlockData, Formulation, FormulationData
+from robotnik_pin.core.formulation import BlockData, BlockRates, Formulation, FormulationData
 from robotnik_pin.core.points import COORDINATES, NUM_POINTS
 from robotnik_pin.core.solvers import (
     ROUNDOFF,
@@ -53,15 +53,15 @@ from robotnik_pin.core.solvers import (
     ground_reach,
     linear_converged,
     newton,
-    newton_block,
     singular_rows,
+    solve_block,
 )
 from robotnik_pin.core.trajectory import (
     DEFAULT_CHUNK_SIZE,
     Trajectory,
     TrajectoryCollector,
-    TrajectoryRecorder,
     TrajectorySink,
+    simulate_to,
 )
 from robotnik_pin.exceptions import (
     GroundReachError,
@@ -491,8 +491,9 @@ class PaperBlock:
 
 
 @dataclass(frozen=True)
-class PaperRates:
-    """Velocities and accelerations of a block of n configurations (:class:`PaperBlock`).
+class PaperRates(BlockRates):
+    """Velocities and accelerations of a block of n configurations (:class:`PaperBlock`): the
+    :class:`~robotnik_pin.core.formulation.BlockRates` of the paper's formulation.
 
     Attributes:
         v: q̇ (n, 102) of eq. 30 (m/s, rad/s).
@@ -504,10 +505,6 @@ class PaperRates:
             (``solve_block(..., jacobians=True)``), else None.
     """
 
-    v: np.ndarray
-    a: np.ndarray
-    velocity_residual: np.ndarray
-    acceleration_residual: np.ndarray
     rocker_angles: np.ndarray
     jacobian: np.ndarray | None
 
@@ -1237,17 +1234,9 @@ class PaperFormulation:
         if inp.t.size != n or start < 0:
             raise InputError(f"{n} configurations but {inp.t.size} rows of inputs from row "
                              f"{start}", name="inputs")
-        block = self.system.create_block_data(n)
-        res = newton_block(self.system, block, Q, inp, tol=tol, max_iterations=max_iterations,
-                           jacobians=False)
-        bad = res.first_failure()
-        positions = res.positions[:bad]
-        final = self.system.converged_states(block, positions) if bad == n else None
-        rates = self._rates(positions, np.array(res.checked[:bad], dtype=bool),
-                            inp.take(np.arange(bad)) if bad < n else inp, final, jacobians)
-        if bad < n:
-            res.raise_for(bad, float(inp.t[bad]))
-        return PaperBlock(positions, rates)
+        res, rates = solve_block(self.system, self.system.create_block_data(n), Q, inp, tol=tol,
+                                 max_iterations=max_iterations, jacobians=jacobians)
+        return PaperBlock(res.positions, cast(PaperRates, rates))
 
     def _rates(self, positions: Sequence[PositionResult], checked: np.ndarray, inp: _Inputs,
                st: _State | None = None, jacobians: bool = False) -> PaperRates:
@@ -1404,9 +1393,34 @@ class PaperSystem(Formulation):
     nq = NUM_VARIABLES
     nv = NUM_VARIABLES
     row_names = (*ROW_NAMES, "dof_theta_6", "dof_theta_8")
+    max_block = 16  # BLOCK
 
     def __init__(self, paper: PaperFormulation) -> None:
         self.paper = paper
+
+    def initial_guess(self, sample: MotionSample) -> np.ndarray:
+        """:meth:`PaperFormulation.initial_guess` at the sample's time."""
+        return self.paper.initial_guess(sample.t)
+
+    def table_builder(self, times: np.ndarray, rows: int, block: int) -> _PaperTable:
+        """The table is q, q̇, q̈ reshaped (the angles are variables, hence continuous)."""
+        del times, rows, block
+        return _PaperTable()
+
+    def grid_inputs(self, grid: MotionGrid, start: int, m: int) -> _Inputs:
+        """Rows ``start`` … ``start + m − 1`` of the grid as one block of inputs."""
+        return _Inputs.of(grid, start, start + m)
+
+    def rates_block(self, block: BlockData, result: Any, inputs: _Inputs, n: int, *,
+                    jacobians: bool = False) -> PaperRates:
+        """Eqs. 30 and 31 at the block's first n configurations, batched
+        (:meth:`PaperFormulation._rates`: each 52 × 52 matrix factored once for both, the
+        condition checked where Newton did not iterate, the rockers' joint limits)."""
+        positions = result.positions[:n]
+        whole = n == len(result.positions)
+        final = self.converged_states(block, positions) if whole else None
+        return self.paper._rates(positions, np.array(result.checked[:n], dtype=bool),
+                                 inputs if whole else inputs.take(np.arange(n)), final, jacobians)
 
     def update(self, data: FormulationData, q: np.ndarray, sample: MotionSample) -> None:
         """The rotations, images and path state of q (:meth:`PaperFormulation._state`)."""
@@ -1630,8 +1644,9 @@ def simulate_paper(
     """Direct kinematics with the paper's 102-variable formulation at every time of ``times``.
 
     The configurations are solved in blocks of up to :data:`BLOCK` (1, 1, 2, 4, 8, 16, 16, … from the
-    start of the run), each with :meth:`PaperFormulation.solve_block`: Newton–Raphson on the
-    reduced 100 × 100 systems (solved with points 10–17 eliminated, 52 × 52), then the velocity
+    start of the run) by the one simulate loop (:func:`~robotnik_pin.core.trajectory.simulate_to`
+    on :class:`PaperSystem`), each as :meth:`PaperFormulation.solve_block` does: Newton–Raphson on
+    the reduced 100 × 100 systems (solved with points 10–17 eliminated, 52 × 52), then the velocity
     and acceleration problems with one LU per configuration at its converged q. Configuration k
     of a block of m is predicted from configuration k − m, which an earlier block solved:
     q + q̇·τ + ½q̈·τ² + ⅙·j·τ³ (τ = t_k − t_{k−m}, the jerk j the difference of q̈ at k − m and
@@ -1666,41 +1681,18 @@ def simulate_paper(
 
 #: Largest block of configurations :func:`simulate_paper_to` solves at once; also the largest
 #: lag of its predictor (docs/paper-formulation.md, "Speed").
-BLOCK = 16
-_GRID_ROWS = 256 * BLOCK  # times sampled at once by simulate_paper_to (a multiple of BLOCK)
+BLOCK = PaperSystem.max_block
 
 
-def _paper_table(n: int, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-    return np.stack([X.reshape(n, NUM_POINTS, 6) for X in (q, v, a)], axis=1)
+class _PaperTable:
+    """The paper's table: q, q̇, q̈ (n, 102) of a chunk reshaped to (n, 3, 17, 6)."""
 
+    def keep(self, row: int) -> None:
+        """Nothing to keep: the table is the variables themselves."""
+        del row
 
-class _History:
-    """t, q, q̇, q̈ of the last 2·BLOCK configurations (a ring), and the block predictor."""
-
-    def __init__(self) -> None:
-        size = 2 * BLOCK
-        self.t = np.zeros(size)
-        self.q = np.zeros((size, NUM_VARIABLES))
-        self.v = np.zeros((size, NUM_VARIABLES))
-        self.a = np.zeros((size, NUM_VARIABLES))
-
-    def store(self, k: int, t: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
-        """Configurations k, k + 1, … (t (m,), q, v, a (m, 102))."""
-        j = (k + np.arange(t.size)) % self.t.size
-        self.t[j], self.q[j], self.v[j], self.a[j] = t, q, v, a
-
-    def predict(self, k: int, t: np.ndarray) -> np.ndarray:
-        """Guesses (m, 102) for configurations k … k + m − 1 at times ``t`` (m,), each from
-        configuration k − m (and the jerk between k − 2m and k − m where k ≥ 2m)."""
-        m, size = t.size, self.t.size
-        j = (k - m + np.arange(m)) % size
-        tau = (t - self.t[j])[:, None]
-        g = self.q[j] + tau * (self.v[j] + (0.5 * tau) * self.a[j])
-        if k >= 2 * m:
-            i = (j - m) % size
-            jerk = (self.a[j] - self.a[i]) / (self.t[j] - self.t[i])[:, None]
-            g += (tau ** 3 / 6.0) * jerk
-        return g
+    def __call__(self, n: int, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        return np.stack([X.reshape(n, NUM_POINTS, 6) for X in (q, v, a)], axis=1)
 
 
 def simulate_paper_to(
@@ -1714,7 +1706,8 @@ def simulate_paper_to(
     progress: Callable[[int, int], None] | None = None,
     chunk_size: int = DEFAULT_CHUNK_SIZE,
 ) -> None:
-    """:func:`simulate_paper` streamed to ``sinks`` in chunks (memory: one chunk).
+    """:func:`simulate_paper` streamed to ``sinks`` in chunks (memory: one chunk): the one
+    simulate loop (:func:`~robotnik_pin.core.trajectory.simulate_to`) on :class:`PaperSystem`.
 
     Args:
         robot, motion, times, name, tol, progress, chunk_size: As :func:`simulate_paper`.
@@ -1724,66 +1717,5 @@ def simulate_paper_to(
     Raises:
         As :func:`simulate_paper`, for the earliest configuration at fault.
     """
-    rec = TrajectoryRecorder(times, NUM_VARIABLES, NUM_VARIABLES, sinks=sinks, table=_paper_table,
-                             name=name, chunk_size=chunk_size)
-    try:
-        times = rec.times
-        pf = PaperFormulation(robot, motion)
-        N = times.size
-        hist = _History()
-        size = 1  # the next block's size (and lag): doubled up to BLOCK while Newton takes at
-        # most one step, halved when it takes three or more
-        # the motion sampled per chunk of _GRID_ROWS (row j = motion.sample(times[start + j]) to
-        # the bit); the blocks, hence the results, do not depend on the recorder's chunk size
-        for start in range(0, N, _GRID_ROWS):
-            stop = min(start + _GRID_ROWS, N)
-            grid = motion.sample_grid(times[start:stop])
-            end = start + grid.valid
-            k = start
-            while k < stop:
-                inputs: MotionGrid | MotionSample
-                if k < end:
-                    m = min(size, max(k, 1), end - k)
-                    inputs, row = grid, k - start
-                    tk = grid.t[row:row + m]
-                else:  # where the grid stops: the per-time sample, for its error
-                    m, row = 1, 0
-                    inputs = motion.sample(float(times[k]))
-                    tk = times[k:k + 1]
-                guesses = pf.initial_guess(float(tk[0]))[None] if k == 0 else hist.predict(k, tk)
-                block = pf.solve_block(guesses, inputs, row, tol=tol,
-                                       max_iterations=40 if k == 0 else 25)
-                r = block.rates
-                hist.store(k, tk, np.array([p.q for p in block.positions]), r.v, r.a)
-                for i, pos in enumerate(block.positions):
-                    label = inputs if isinstance(inputs, MotionSample) else _RowLabel(grid, row + i)
-                    rec.record(k + i, pos.q, r.v[i], r.a[i], iterations=pos.iterations,
-                               residual=pos.residual_norm,
-                               velocity_residual=float(r.velocity_residual[i]),
-                               acceleration_residual=float(r.acceleration_residual[i]),
-                               sample=label, history=pos.history)
-                    if progress is not None:
-                        progress(k + i + 1, N)
-                worst = max(p.iterations for p in block.positions)
-                if k > 0:
-                    size = max(1, m // 2) if worst >= 3 else min(BLOCK, 2 * m) if worst <= 1 else m
-                k += m
-        rec.finish()
-    finally:
-        rec.close()
-
-
-@dataclass(frozen=True)
-class _RowLabel:
-    """The mode and section of a grid row, what :meth:`TrajectoryRecorder.record` reads."""
-
-    grid: MotionGrid
-    row: int
-
-    @property
-    def mode(self) -> str:
-        return str(self.grid.mode[self.row])
-
-    @property
-    def section(self) -> int:
-        return int(self.grid.section[self.row])
+    simulate_to(robot, motion, times, sinks, formulation=PaperFormulation(robot, motion).system,
+                name=name, tol=tol, progress=progress, chunk_size=chunk_size)
