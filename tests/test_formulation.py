@@ -241,23 +241,33 @@ def test_the_paper_system_jacobian_against_differences(robot):
 
 
 def test_the_one_loop_solves_the_pinocchio_formulation_in_blocks(robot):
-    """The one simulate loop is the same for every formulation: given a Pinocchio formulation
-    with ``max_block`` = 16 it runs the paper's block schedule on the interface's default block
-    methods (each configuration's state reloaded for its rates and its table) and lands on the
-    one-at-a-time run: q to 1e-10, v, a and the table to 1e-9 (both Newton solutions are within
-    tol = 1e-13 of Φ = 0, the rates are linear in them). The blocks grow past one and their
-    predictor, which reaches back m steps, needs more Newton steps."""
+    """The one simulate loop is the same for every formulation and block size. The Pinocchio
+    formulation's default run goes in blocks of up to 16 on its batched block methods
+    (core.block_rows); the same formulation with ``max_block`` = 1 goes one configuration at a
+    time, and with its batched rows switched off (``block_rows`` = None) in blocks of 16 on the
+    interface's default block methods (each configuration's state reloaded for its rates and its
+    table). All three land on the same trajectory: q to 1e-10, v, a and the table to 1e-9 (each
+    Newton solution is within tol = 1e-13 of Φ = 0, the rates are linear in them), with chunks of
+    37 that blocks straddle. The blocks' predictor reaches back m steps: more Newton steps."""
     spec = rp.case_motion("D", robot.params)  # lines, clothoids and an arc
     times = spec.times(0.02)
-    one = rp.simulate(robot, spec.motion, times)
-    form = PinocchioFormulation(robot, spec.motion.terrain, spec.motion.plan, all_points=True)
-    form.max_block = 16
-    blocks = rp.simulate(robot, spec.motion, times, formulation=form, chunk_size=37)
-    np.testing.assert_allclose(blocks.q, one.q, rtol=0, atol=1e-10)
-    for got, want in ((blocks.v, one.v), (blocks.a, one.a), (blocks.table, one.table)):
-        np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
-    print(f"{times.size} configurations: Newton steps {blocks.iterations.sum()} in blocks, "
-          f"{one.iterations.sum()} one at a time")
-    assert blocks.iterations.sum() > one.iterations.sum() + 50, (
-        blocks.iterations.sum(), one.iterations.sum())
-    assert list(blocks.modes) == list(one.modes)
+    motion = spec.motion
+
+    def run(max_block, batched=True):
+        form = PinocchioFormulation(robot, motion.terrain, motion.plan)
+        if not batched:
+            form.block_rows = None
+        form.max_block = max_block
+        return rp.simulate(robot, motion, times, formulation=form, chunk_size=37)
+
+    default = rp.simulate(robot, motion, times)
+    one, unbatched = run(1), run(16, batched=False)
+    for other in (default, unbatched):
+        np.testing.assert_allclose(other.q, one.q, rtol=0, atol=1e-10)
+        for got, want in ((other.v, one.v), (other.a, one.a), (other.table, one.table)):
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
+        assert list(other.modes) == list(one.modes)
+    print(f"{times.size} configurations: Newton steps {default.iterations.sum()} in batched "
+          f"blocks, {unbatched.iterations.sum()} in default blocks, {one.iterations.sum()} one "
+          f"at a time")
+    assert default.iterations.sum() > one.iterations.sum() + 50

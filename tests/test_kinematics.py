@@ -93,3 +93,35 @@ def test_point_frames_out_of_order_are_refused(robot):
 
     with pytest.raises(InputError, match="point_frames"):
         Kinematics(Reordered(), all_points=True)  # type: ignore[arg-type]
+
+
+def test_rocker_points_by_transport_equal_the_frame_getters(robot):
+    """Points 2–5 (rocker CMs) transported from the chassis by rigid-body kinematics
+    (rocker_point_kinematics) equal Pinocchio's frame placements, velocities and classical
+    accelerations (LOCAL_WORLD_ALIGNED, after forwardKinematics(q, v, a)) at random q, v, a:
+    positions and rotations to 1e-14, rates to 1e-13."""
+    from robotnik_pin.core.points import (
+        empty_point_kinematics,
+        point_kinematics,
+        rocker_point_kinematics,
+    )
+    from robotnik_pin.terrain.planes import FlatTerrain
+
+    rng = np.random.default_rng(7)
+    n = 20
+    lo, hi = -np.ones(robot.nq), np.ones(robot.nq)
+    Q = np.array([pin.randomConfiguration(robot.model, lo, hi) for _ in range(n)])
+    Q[:, :3] = rng.normal(scale=5.0, size=(n, 3))
+    V, A = rng.normal(size=(n, robot.nv)), rng.normal(size=(n, robot.nv))
+    refs = [point_kinematics(robot, FlatTerrain(), q, v, a) for q, v, a in zip(Q, V, A,
+                                                                              strict=True)]
+    fields = ("position", "rotation", "velocity", "omega", "acceleration", "alpha")
+    pk = empty_point_kinematics((n,))
+    for f in fields:  # point 1 only, as the loop's table has it
+        getattr(pk, f)[:, 0] = [getattr(r, f)[0] for r in refs]
+    rocker_point_kinematics(robot, pk, Q, V, A)
+    for f in fields:
+        want = np.array([getattr(r, f)[1:5] for r in refs])
+        assert np.abs(want).max() > 0.1, f  # not a comparison of zeros
+        tol = 1e-14 * (1 + np.abs(Q[:, :3]).max()) if f in ("position", "rotation") else 1e-13
+        np.testing.assert_allclose(getattr(pk, f)[:, 1:5], want, rtol=0, atol=tol, err_msg=f)

@@ -191,3 +191,50 @@ class Kinematics:
     def axis_drift_acceleration(self) -> np.ndarray:
         """Part of ä at zero generalised acceleration: α₀ × a + ω₁ × (ω₁ × a) (3,; a copy)."""
         return np.array(self.axis_drift_floats)
+
+
+class BlockKinematics:
+    """The constraints' frames (chassis, wheels 6..9) at a block of up to m configurations.
+
+    The batched counterpart of :class:`Kinematics` for the block methods of the Pinocchio
+    formulation: per configuration the same Pinocchio calls, in the same order (DESIGN §9), written
+    into rows of stacked buffers; everything after them is vectorised over the block
+    (:mod:`robotnik_pin.core.block_rows`).
+
+    Attributes:
+        H: (m, 5, 4, 4) world placements of the chassis frame and the wheel frames 6..9.
+        J: (m, 5, 6, nv) their ``LOCAL_WORLD_ALIGNED`` frame Jacobians (linear, then angular).
+        A0: (m, 5, 6) their classical drift accelerations at (q, v, 0).
+    """
+
+    def __init__(self, robot: RobotModel, m: int) -> None:
+        self.model, self.data = robot.model, robot.data
+        frames = (robot.chassis_frame, *(c.wheel_frame for c in robot.corners))
+        self._frames = [(i, self.data.oMf[f], f) for i, f in enumerate(frames)]
+        self.H = np.zeros((m, len(frames), 4, 4))
+        self.J = np.zeros((m, len(frames), 6, robot.nv))
+        self.A0 = np.zeros((m, len(frames), 6))
+        self._zero_v = np.zeros(robot.nv)
+
+    def update(self, Q: np.ndarray, rows: list[int]) -> None:
+        """Placements and Jacobians of configuration ``Q[j]`` into row ``rows[j]``:
+        ``computeJointJacobians`` + ``updateFramePlacements`` and the getters, per configuration."""
+        m, d, H, J = self.model, self.data, self.H, self.J
+        for q, r in zip(Q, rows, strict=True):
+            _joint_jacobians(m, d, q)
+            _frame_placements(m, d)
+            Hr, Jr = H[r], J[r]
+            for i, oMf, f in self._frames:
+                Hr[i] = oMf.homogeneous
+                Jr[i] = _frame_jacobian(m, d, f, _LWA)
+
+    def update_velocity(self, Q: np.ndarray, V: np.ndarray, rows: list[int]) -> None:
+        """Drift accelerations at (``Q[j]``, ``V[j]``, 0) into row ``rows[j]``:
+        ``forwardKinematics(q, v, 0)`` and the classical-acceleration getters."""
+        m, d, A0 = self.model, self.data, self.A0
+        zero = self._zero_v
+        for q, v, r in zip(Q, V, rows, strict=True):
+            _forward_kinematics(m, d, q, v, zero)
+            Ar = A0[r]
+            for i, _, f in self._frames:
+                Ar[i] = _classical_acceleration(m, d, f, _LWA).vector

@@ -10,22 +10,35 @@ update per configuration serves every row.
 
 from __future__ import annotations
 
+import dataclasses
+import math
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 import pinocchio as pin
+from scipy.linalg import lapack
 
+from robotnik_pin.core.block_rows import StandardBlockRows
 from robotnik_pin.core.constraints import ConstraintSet
-from robotnik_pin.core.formulation import Formulation, FormulationData
-from robotnik_pin.core.kinematics import Kinematics
+from robotnik_pin.core.formulation import (
+    SUSPICIOUS_PIVOTS,
+    BlockData,
+    BlockRates,
+    Formulation,
+    FormulationData,
+)
+from robotnik_pin.core.kinematics import BlockKinematics, Kinematics
 from robotnik_pin.core.points import (
-    NUM_FRAMES,
     contact_point_kinematics,
     points_from_frames,
     points_table,
+    rocker_point_kinematics,
 )
-from robotnik_pin.core.solvers import ground_reach
+from robotnik_pin.core.solvers import ground_reach, singular_rows
 from robotnik_pin.core.wheel_rows import constraint_sets
-from robotnik_pin.exceptions import GroundReachError, InputError
-from robotnik_pin.motion.modes import PATH_PLAN, ChassisPlan, MotionSample
+from robotnik_pin.exceptions import GroundReachError, InputError, SingularJacobianError
+from robotnik_pin.motion.modes import PATH_PLAN, ChassisPlan, MotionGrid, MotionSample
 from robotnik_pin.robot.model import RobotModel
 from robotnik_pin.terrain.planes import Terrain
 from robotnik_pin.util.rotations import AngleUnwrapper
@@ -33,6 +46,10 @@ from robotnik_pin.util.rotations import AngleUnwrapper
 __all__ = ["PinocchioFormulation", "initial_guess"]
 
 _ARG1 = pin.ArgumentPosition.ARG1
+#: Largest block of the batched rows (:attr:`PinocchioFormulation.max_block`).
+BLOCK = 16
+#: Φ_q counts as singular above this condition number (as in the solvers).
+_COND_LIMIT = 1e12
 _integrate = pin.integrate  # a module-level name: a lookup on pinocchio costs ~0.15 µs
 
 
@@ -88,6 +105,11 @@ class PinocchioFormulation(Formulation):
         self.row_names = position.row_names
         self.velocity_row_names = velocity.row_names
         self.kinematics = Kinematics(robot, all_points=all_points)
+        # The standard rows on a plane, one system for positions and rates: the block methods
+        # are batched (core.block_rows) and the simulate loop hands over blocks of up to 16.
+        self.block_rows = (StandardBlockRows(position) if position._fused is not None
+                           and not self.separate_velocity else None)
+        self.max_block = BLOCK if self.block_rows is not None else 1
         lower, upper = robot.joint_limits()
         self._lower, self._upper = lower[7:], upper[7:]
         self._limits = list(zip(self._lower.tolist(), self._upper.tolist(), strict=True))
@@ -97,10 +119,7 @@ class PinocchioFormulation(Formulation):
         return initial_guess(self.robot, sample, self.plan)
 
     def table_builder(self, times: np.ndarray, rows: int, block: int) -> _PinocchioTable:
-        """The table from the frames of points 1–9 kept per configuration (``all_points``)."""
-        if len(self.kinematics.frames) != NUM_FRAMES:
-            raise InputError("the table needs the frames of points 1–9 (all_points=True)",
-                             name="all_points")
+        """The table from the frames of the chassis and the wheels kept per configuration."""
         return _PinocchioTable(self, times, rows, block)
 
     def update(self, data: FormulationData, q: np.ndarray, sample: MotionSample) -> None:
@@ -159,6 +178,134 @@ class PinocchioFormulation(Formulation):
                 f"joint(s) {', '.join(names)} beyond their limits to keep the wheels on the "
                 f"ground: {q[7 + bad]} rad", q=q, rows=names, time=float(t))
 
+    # ------------------------------------------------------------------------------------------
+    # Block methods, batched over the block for the standard rows on a plane (block_rows); the
+    # per-configuration defaults otherwise, and for the blocks of one of ``newton`` (block_of).
+    # ------------------------------------------------------------------------------------------
+    def create_block_data(self, m: int) -> BlockData:
+        """Batched buffers (:class:`_Block`) where the rows are the standard ones, else the
+        default per-configuration ones."""
+        if self.block_rows is None:
+            return super().create_block_data(m)
+        return _Block(BlockKinematics(self.robot, m))
+
+    def grid_inputs(self, grid: MotionGrid, start: int, m: int) -> Any:
+        """Rows ``start`` … ``start + m − 1`` of the grid: a grid of the block (batched), or
+        their samples."""
+        if self.block_rows is None:
+            return super().grid_inputs(grid, start, m)
+        return _grid_rows(grid, slice(start, start + m))
+
+    def block_sample(self, inputs: Any, i: int) -> MotionSample:
+        """Configuration ``i``'s sample (a row of a block's grid, or of a list of samples)."""
+        if isinstance(inputs, MotionGrid):
+            return inputs.row(i)
+        return super().block_sample(inputs, i)
+
+    def update_block(self, block: BlockData, Q: np.ndarray, inputs: Any,
+                     active: np.ndarray) -> None:
+        """The frames of the active configurations (one ``BlockKinematics`` row each, by
+        configuration index, so that a converged configuration's row stays at its solution)."""
+        if not isinstance(block, _Block):
+            super().update_block(block, Q, inputs, active)
+            return
+        grid = inputs if isinstance(inputs, MotionGrid) else _grid_of(inputs)
+        rows = active.tolist()
+        block.kin.update(Q, rows)
+        block.active = active
+        whole = len(rows) == grid.t.size
+        assert self.block_rows is not None
+        H, _ = self._frames(block, rows)
+        block.extra.update(Q=Q, rows=rows, grid=grid, geo=self.block_rows.geometry(H),
+                           sub=grid if whole else _grid_rows(grid, active))
+
+    def _frames(self, block: _Block, rows: list[int]) -> tuple[np.ndarray, np.ndarray]:
+        kin = block.kin
+        if rows == list(range(len(rows))):
+            return kin.H[:len(rows)], kin.J[:len(rows)]
+        return kin.H[rows], kin.J[rows]
+
+    def residual_block(self, block: BlockData, inputs: Any) -> np.ndarray:
+        """Φ (k, 14) of the active configurations."""
+        if not isinstance(block, _Block):
+            return super().residual_block(block, inputs)
+        assert self.block_rows is not None
+        x = block.extra
+        H, _ = self._frames(block, x["rows"])
+        return self.block_rows.residual(H, x["Q"], x["sub"], x["geo"])
+
+    def scale_block(self, block: BlockData, inputs: Any) -> np.ndarray:
+        """Row scales (k, 14) of the active configurations."""
+        if not isinstance(block, _Block):
+            return super().scale_block(block, inputs)
+        assert self.block_rows is not None
+        x = block.extra
+        H, _ = self._frames(block, x["rows"])
+        return self.block_rows.scale(H, x["Q"], x["sub"], x["geo"])
+
+    def factor_block(self, block: BlockData, rows: np.ndarray,
+                     check: Sequence[bool]) -> tuple[Any, Sequence[float] | np.ndarray]:
+        """LU (getrf) of each selected Φ_q (batched), the reciprocal condition where ``check``
+        or where the pivots look suspicious (``Formulation.factor``'s rule)."""
+        if not isinstance(block, _Block):
+            return super().factor_block(block, rows, check)
+        assert self.block_rows is not None
+        x = block.extra
+        sel = [x["rows"][j] for j in rows.tolist()]
+        H, J = self._frames(block, sel)
+        geo = x["geo"] if len(sel) == len(x["rows"]) else None
+        # (LU, pivots) as Formulation.factor's: the default solve_block solves with them
+        return _factor_all(self.block_rows.jacobian(H, J, geo), check)
+
+    def jacobian_block(self, block: BlockData, j: int) -> np.ndarray:
+        """The dense Φ_q (14 × nv) of active configuration ``j``."""
+        if not isinstance(block, _Block):
+            return super().jacobian_block(block, j)
+        assert self.block_rows is not None
+        i = block.extra["rows"][j]
+        return self.block_rows.jacobian(block.kin.H[i:i + 1], block.kin.J[i:i + 1])[0]
+
+    def rates_block(self, block: BlockData, result: Any, inputs: Any, n: int, *,
+                    jacobians: bool = False) -> BlockRates | None:
+        """The rates of the first n configurations, batched: the joint limits, Φ_q (its LU once
+        for both solves, the condition where the pivots look suspicious), v, then the drifts
+        (``BlockKinematics.update_velocity``), γ and a; errors for the earliest configuration at
+        fault, in the order of the one-at-a-time rates (limits, then a singular Φ_q)."""
+        if not isinstance(block, _Block):
+            return None
+        assert self.block_rows is not None
+        del jacobians
+        if n == 0:  # the block's first configuration failed: solve_block raises its error
+            empty = np.zeros((0, self.nv))
+            return BlockRates(empty, empty, np.zeros(0), np.zeros(0))
+        kin, br = block.kin, self.block_rows
+        grid = inputs if isinstance(inputs, MotionGrid) else _grid_of(inputs)
+        g = grid if n == grid.t.size else _grid_rows(grid, slice(0, n))
+        Q = np.array([p.q for p in result.positions[:n]])
+        H, J = kin.H[:n], kin.J[:n]
+        geo = br.geometry(H)
+        jac = br.jacobian(H, J, geo)
+        factors, rcond = _factor_all(jac, [False] * n)
+        out = (Q[:, 7:] < self._lower) | (Q[:, 7:] > self._upper)
+        for i in range(n):
+            if out[i].any():
+                self.check_limits(Q[i], float(g.t[i]))
+            if not rcond[i] >= 1.0 / _COND_LIMIT:
+                cond = math.inf if rcond[i] == 0.0 else 1.0 / rcond[i]
+                raise SingularJacobianError(
+                    f"singular Jacobian of the velocity problem (condition number ≈ {cond:.3e})",
+                    rows=singular_rows(jac[i], self.row_names), q=Q[i], time=float(g.t[i]))
+        phi_t = br.phi_t(g)
+        V = np.array([lapack.dgetrs(*f, -b)[0] for f, b in zip(factors, phi_t, strict=True)])
+        rows = list(range(n))
+        kin.update_velocity(Q, V, rows)
+        Vf = np.einsum("kfin,kn->kfi", J, V)
+        gamma = br.gamma(H, Vf, kin.A0[:n], g, geo)
+        A = np.array([lapack.dgetrs(*f, b)[0] for f, b in zip(factors, gamma, strict=True)])
+        rv = np.abs(np.einsum("kin,kn->ki", jac, V) + phi_t).max(axis=1)
+        ra = np.abs(np.einsum("kin,kn->ki", jac, A) - gamma).max(axis=1)
+        return BlockRates(V, A, rv, ra)
+
     def _joint_of_q(self, iq: int) -> str:
         for jid in range(1, self.model.njoints):
             if self.model.joints[jid].idx_q == iq:
@@ -166,31 +313,90 @@ class PinocchioFormulation(Formulation):
         return f"q[{iq}]"
 
 
+class _Block(BlockData):
+    """Block buffers of the batched Pinocchio formulation: its :class:`BlockKinematics`."""
+
+    def __init__(self, kin: BlockKinematics) -> None:
+        super().__init__()
+        self.kin = kin
+
+
+_GRID_FIELDS = tuple(f.name for f in dataclasses.fields(MotionGrid))
+
+
+def _grid_rows(grid: MotionGrid, rows: slice | np.ndarray) -> MotionGrid:
+    """The rows ``rows`` of a motion grid (views for a slice)."""
+    return MotionGrid(*(getattr(grid, f)[rows] for f in _GRID_FIELDS))
+
+
+def _grid_of(samples: Sequence[MotionSample]) -> MotionGrid:
+    """Samples stacked as a grid (row i = samples[i])."""
+    return MotionGrid(*(np.array([getattr(s, f) for s in samples],
+                                 dtype=object if f == "mode" else None) for f in _GRID_FIELDS))
+
+
+def _factor_all(jac: np.ndarray, check: Sequence[bool]) -> tuple[list[Any], np.ndarray]:
+    """getrf of each matrix of ``jac`` (k, n, n); the reciprocal condition (getcon) where
+    ``check`` or where the pivots spread by more than SUSPICIOUS_PIVOTS, else 1; 0 and None at an
+    exact zero pivot."""
+    factors: list[Any] = []
+    rcond = np.ones(jac.shape[0])
+    for i, (J, c) in enumerate(zip(jac, check, strict=True)):
+        lu, piv, info = lapack.dgetrf(J)
+        if info != 0:
+            factors.append(None)
+            rcond[i] = 0.0
+            continue
+        pivots = list(map(abs, lu.diagonal().tolist()))
+        if c or not min(pivots) * SUSPICIOUS_PIVOTS > max(pivots):
+            rcond[i] = float(lapack.dgecon(lu, float(np.abs(J).sum(axis=0).max()), "1")[0])
+        factors.append((lu, piv))
+    return factors, rcond
+
+
+#: The points (0-based) of the frames the table keeps: the chassis (1) and the wheels (6–9).
+_KEPT_POINTS = [0, 5, 6, 7, 8]
+
+
 class _PinocchioTable:
-    """The table of a Pinocchio run: per configuration, the placements H (9, 4, 4), Jacobians J
-    (9, 6, nv) and drift accelerations A0 (9, 6) of the frames of points 1–9 at (q, v) of the
-    kinematics; per chunk, the points' velocities J·v and accelerations J·a + A0, the contact
-    points 10–17 and the paper's table (angles unwrapped across chunks). The buffers hold
-    ``block − 1`` rows past the chunk (:class:`~robotnik_pin.core.formulation.TableBuilder`)."""
+    """The table of a Pinocchio run: per configuration, the placements H (5, 4, 4), Jacobians J
+    (5, 6, nv) and drift accelerations A0 (5, 6) of the frames of the chassis and the wheels at
+    (q, v) of the kinematics (the constraints' own frames); per chunk, their points' velocities
+    J·v and accelerations J·a + A0, the rocker CMs 2–5 by rigid-body transport from the chassis
+    (:func:`~robotnik_pin.core.points.rocker_point_kinematics`), the contact points 10–17 and the
+    paper's table (angles unwrapped across chunks). The buffers hold ``block − 1`` rows past the
+    chunk (:class:`~robotnik_pin.core.formulation.TableBuilder`)."""
 
     def __init__(self, form: PinocchioFormulation, times: np.ndarray, rows: int,
                  block: int) -> None:
         self.kin = form.kinematics
+        self.frames = [0, *range(self.kin.wheel_rows.start, self.kin.wheel_rows.stop)]
+        self.all = len(self.kin.frames) == len(self.frames)  # no rocker frames in between
         self.robot, self.terrain = form.robot, form.terrain
         self.dt = float(times[1] - times[0]) if times.size > 1 else None
         self.extra = block - 1
         size = rows + self.extra
-        self.H = np.zeros((size, NUM_FRAMES, 4, 4))
-        self.J = np.zeros((size, NUM_FRAMES, 6, form.nv))
-        self.A0 = np.zeros((size, NUM_FRAMES, 6))
+        nf = len(self.frames)
+        self.H = np.zeros((size, nf, 4, 4))
+        self.J = np.zeros((size, nf, 6, form.nv))
+        self.A0 = np.zeros((size, nf, 6))
         self.unwrappers: dict[str, AngleUnwrapper] = {}
 
-    def keep(self, row: int) -> None:
+    def keep(self, row: int, block: BlockData, i: int) -> None:
+        if isinstance(block, _Block):  # the batched block's frames (chassis and wheels)
+            bk = block.kin
+            self.H[row], self.J[row], self.A0[row] = bk.H[i], bk.J[i], bk.A0[i]
+            return
         kin = self.kin
-        self.H[row], self.J[row], self.A0[row] = kin.H, kin.J, kin.A0
+        if self.all:
+            self.H[row], self.J[row], self.A0[row] = kin.H, kin.J, kin.A0
+        else:
+            f = self.frames
+            self.H[row], self.J[row], self.A0[row] = kin.H[f], kin.J[f], kin.A0[f]
 
     def __call__(self, n: int, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-        pk = points_from_frames(self.H[:n], self.J[:n], self.A0[:n], v, a)
+        pk = points_from_frames(self.H[:n], self.J[:n], self.A0[:n], v, a, _KEPT_POINTS)
+        rocker_point_kinematics(self.robot, pk, q, v, a)  # points 2–5 of the chunk
         contact_point_kinematics(self.robot, self.terrain, pk)  # points 10–17 of the chunk
         if self.extra:  # the rows a block kept past the chunk: the next chunk's first
             for X in (self.H, self.J, self.A0):

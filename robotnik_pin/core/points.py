@@ -18,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from robotnik_pin.core.kinematics import Kinematics
+from robotnik_pin.exceptions import InputError
 from robotnik_pin.robot.model import POINT_ANGLE_SEQUENCE, RobotModel
 from robotnik_pin.terrain.planes import Terrain
 from robotnik_pin.util.rotations import AngleUnwrapper, angle_rates, angles_from_matrix, cross, unwrap_angles
@@ -36,6 +37,7 @@ __all__ = [
     "point_placements",
     "points_from_frames",
     "points_table",
+    "rocker_point_kinematics",
     "significant_points",
 ]
 
@@ -156,35 +158,137 @@ def point_frames(kin: Kinematics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def points_from_frames(H: np.ndarray, J: np.ndarray, A0: np.ndarray, v: np.ndarray,
-                       a: np.ndarray) -> PointKinematics:
-    """Points 1–9 of many configurations at once from their frames (:func:`point_frames`).
+                       a: np.ndarray, points: slice | list[int] = slice(0, NUM_FRAMES)
+                       ) -> PointKinematics:
+    """Points of many configurations at once from their frames (:func:`point_frames`).
 
     The velocity of point i is J_i·v and its classical acceleration J_i·a + A0_i (its classical
     acceleration at a = 0), with J_i its ``LOCAL_WORLD_ALIGNED`` frame Jacobian: no second
-    forward-kinematics pass, one batched product for a whole chunk. Points 10–17 are zeros, left
-    to :func:`contact_point_kinematics`.
+    forward-kinematics pass, one batched product for a whole chunk. The other points are zeros,
+    left to :func:`rocker_point_kinematics` and :func:`contact_point_kinematics`.
 
     Args:
-        H: (..., 9, 4, 4) world placements of the frames of points 1–9.
-        J: (..., 9, 6, nv) their frame Jacobians.
-        A0: (..., 9, 6) their drift accelerations.
+        H: (..., F, 4, 4) world placements of the frames.
+        J: (..., F, 6, nv) their frame Jacobians.
+        A0: (..., F, 6) their drift accelerations.
         v: (..., nv) velocities.
         a: (..., nv) accelerations.
+        points: The points' indices (0-based) of the F frames: default points 1–9; e.g.
+            ``[0, 5, 6, 7, 8]`` for the chassis and the wheels.
 
     Returns:
         :class:`PointKinematics` with leading axes (...).
     """
     lead = H.shape[:-3]
+    nf = H.shape[-3]
     pk = empty_point_kinematics(lead)
     nv = J.shape[-1]
-    flat = J.reshape(*lead, NUM_FRAMES * 6, nv)  # one (54 × nv) product per configuration
-    V = (flat @ v[..., :, None]).reshape(*lead, NUM_FRAMES, 6)
-    A = (flat @ a[..., :, None]).reshape(*lead, NUM_FRAMES, 6) + A0
-    pk.position[..., :NUM_FRAMES, :] = H[..., :3, 3]
-    pk.rotation[..., :NUM_FRAMES, :, :] = H[..., :3, :3]
-    pk.velocity[..., :NUM_FRAMES, :], pk.omega[..., :NUM_FRAMES, :] = V[..., :3], V[..., 3:]
-    pk.acceleration[..., :NUM_FRAMES, :], pk.alpha[..., :NUM_FRAMES, :] = A[..., :3], A[..., 3:]
+    flat = J.reshape(*lead, nf * 6, nv)  # one (6F × nv) product per configuration
+    V = (flat @ v[..., :, None]).reshape(*lead, nf, 6)
+    A = (flat @ a[..., :, None]).reshape(*lead, nf, 6) + A0
+    pk.position[..., points, :] = H[..., :3, 3]
+    pk.rotation[..., points, :, :] = H[..., :3, :3]
+    pk.velocity[..., points, :], pk.omega[..., points, :] = V[..., :3], V[..., 3:]
+    pk.acceleration[..., points, :], pk.alpha[..., points, :] = A[..., :3], A[..., 3:]
     return pk
+
+
+class _RockerGeometry:
+    """The constant placements of :func:`rocker_point_kinematics`, from the model, per corner.
+
+    Attributes:
+        chassis: (R, t) of point 1's frame in the root (free-flyer) joint.
+        corners: Per corner: (point index, q index, v index, R_j, t_j of the rocker joint in the
+            root joint, the joint's unit axis u in its own frame, R_c, t_c of the rocker CM frame
+            in the rocker joint).
+    """
+
+    def __init__(self, robot: RobotModel) -> None:
+        m = robot.model
+        frame1 = m.frames[robot.chassis_frame]
+        root = frame1.parentJoint
+        self.chassis = (frame1.placement.rotation.copy(), frame1.placement.translation.copy())
+        self.corners = []
+        for c in robot.corners:
+            fr = m.frames[c.rocker_frame]
+            jid = fr.parentJoint
+            joint = m.joints[jid]
+            if m.parents[jid] != root or joint.idx_q != c.rocker_q:
+                raise InputError(f"the rocker CM frame {fr.name!r} must sit on a rocker joint of "
+                                 f"the chassis", name="robot")
+            kind = joint.shortname()
+            if kind in ("JointModelRX", "JointModelRY", "JointModelRZ"):
+                u = np.eye(3)["XYZ".index(kind[-1])]
+            elif kind == "JointModelRevoluteUnaligned":
+                u = np.asarray(joint.axis, dtype=float)
+            else:
+                raise InputError(f"rocker joint {m.names[jid]!r} is a {kind}, not a revolute "
+                                 f"joint", name="robot")
+            Mj = m.jointPlacements[jid]
+            self.corners.append((robot.point_frames.index(c.rocker_frame), c.rocker_q, c.rocker_v,
+                                 Mj.rotation.copy(), Mj.translation.copy(), u,
+                                 fr.placement.rotation.copy(), fr.placement.translation.copy()))
+
+
+_ROCKER_GEOMETRY: dict[int, tuple[RobotModel, _RockerGeometry]] = {}
+
+
+def _rocker_geometry(robot: RobotModel) -> _RockerGeometry:
+    hit = _ROCKER_GEOMETRY.get(id(robot))
+    if hit is None or hit[0] is not robot:
+        hit = _ROCKER_GEOMETRY[id(robot)] = (robot, _RockerGeometry(robot))
+    return hit[1]
+
+
+def rocker_point_kinematics(robot: RobotModel, pk: PointKinematics, q: np.ndarray,
+                            v: np.ndarray, a: np.ndarray) -> None:
+    """Fill points 2–5 (the rocker CMs) of ``pk`` from its point 1 and the rocker joints' q, v, a.
+
+    Vectorised over the leading axes, with no call to Pinocchio (docs/kinematics.md,
+    "Significant points and their derivatives"). Each rocker r turns about its pivot, fixed on
+    the chassis: with the chassis frame (R₁, p₁), its root-joint placement (R_0, t_0) = (R₁R_1ᵀ,
+    p₁ − R_0 t_1), the rocker joint's placement (R_j, t_j) in the root joint, its axis u and
+    angle q_r, and the CM frame's placement (R_c, t_c) in the rocker joint:
+
+    - pivot p_v = p_0 + R_0 t_j, axis e = R_0 R_j u (world), R_r = R_0 R_j Rot(u, q_r),
+      p = p_v + R_r t_c, R = R_r R_c;
+    - ω_r = ω₁ + q̇_r e, ṗ = ṗ₁ + ω₁ × (p_v − p₁) + ω_r × (p − p_v);
+    - α_r = α₁ + q̈_r e + q̇_r ω₁ × e,
+      p̈ = p̈₁ + α₁ × d₁ + ω₁ × (ω₁ × d₁) + α_r × d_r + ω_r × (ω_r × d_r),
+      d₁ = p_v − p₁, d_r = p − p_v (classical accelerations, as the frames' of points 1 and 6–9).
+
+    Args:
+        robot: The robot (its model's placements and the rocker joints' indices).
+        pk: Point kinematics with leading axes (...); point 1 (index 0) filled.
+        q, v, a: (..., nq), (..., nv), (..., nv) configurations, velocities, accelerations.
+    """
+    geo = _rocker_geometry(robot)
+    R1, p1 = pk.rotation[..., 0, :, :], pk.position[..., 0, :]
+    w1, al1 = pk.omega[..., 0, :], pk.alpha[..., 0, :]
+    v1, a1 = pk.velocity[..., 0, :], pk.acceleration[..., 0, :]
+    Rc1, tc1 = geo.chassis
+    R0 = R1 @ Rc1.T
+    p0 = p1 - R0 @ tc1
+    for idx, iq, iv, Rj, tj, u, Rc, tc in geo.corners:
+        Rb = R0 @ Rj
+        e = Rb @ u
+        pv = p0 + R0 @ tj
+        ang = q[..., iq]
+        s, c = np.sin(ang)[..., None, None], np.cos(ang)[..., None, None]
+        K = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+        Rr = Rb @ (np.eye(3) + s * K + (1.0 - c) * (K @ K))  # Rodrigues: Rot(u, q_r)
+        p = pv + Rr @ tc
+        qd, qdd = v[..., iv, None], a[..., iv, None]
+        wr = w1 + qd * e
+        d1, dr = pv - p1, p - pv
+        alr = al1 + qdd * e + qd * cross(w1, e)
+        pk.position[..., idx, :] = p
+        pk.rotation[..., idx, :, :] = Rr @ Rc
+        pk.omega[..., idx, :] = wr
+        pk.alpha[..., idx, :] = alr
+        pk.velocity[..., idx, :] = v1 + cross(w1, d1) + cross(wr, dr)
+        pk.acceleration[..., idx, :] = (a1 + cross(al1, d1) + cross(w1, cross(w1, d1))
+                                        + cross(alr, dr) + cross(wr, cross(wr, dr)))
 
 
 def fill_point_kinematics_from_jacobians(kin: Kinematics, a: np.ndarray, out: PointKinematics,

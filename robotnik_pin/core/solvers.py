@@ -617,9 +617,9 @@ def solve_block(form: Formulation, block: BlockData, Q0: np.ndarray, inputs: Any
     Args:
         form, block, Q0, inputs, tol, max_iterations: As :func:`newton_block`.
         jacobians: Ask the batched rates for Φ_q at the solutions (``BlockRates.jacobians``).
-        keep: Called as ``keep(i)`` right after configuration i's rates when they are solved one
-            at a time, while the formulation's state is at (q_i, v_i) (the Pinocchio table's
-            frames).
+        keep: Called as ``keep(i)`` for each configuration i with rates: right after them when
+            they are solved one at a time, while the formulation's state is at (q_i, v_i) (the
+            Pinocchio table's frames), or after the batched rates.
 
     Returns:
         (Newton's :class:`BlockResult`, the :class:`BlockRates` of the whole block).
@@ -631,6 +631,9 @@ def solve_block(form: Formulation, block: BlockData, Q0: np.ndarray, inputs: Any
                        jacobians=False)
     n = res.first_failure()
     rates = form.rates_block(block, res, inputs, n, jacobians=jacobians)
+    if rates is not None and keep is not None:
+        for i in range(n):
+            keep(i)
     if rates is None:  # one configuration at a time
         m = len(res.positions)
         V, A = np.empty((n, form.nv)), np.empty((n, form.nv))

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 import numpy as np
 
 from robotnik_pin.core.constraints import ConstraintSet
-from robotnik_pin.core.formulation import Formulation, FormulationData, TableBuilder
+from robotnik_pin.core.formulation import BlockData, Formulation, FormulationData, TableBuilder
 from robotnik_pin.core.pinocchio_formulation import PinocchioFormulation
 from robotnik_pin.core.points import COORDINATES, NUM_POINTS
 from robotnik_pin.core.solvers import solve_block, velocity_at
@@ -606,7 +606,7 @@ def simulate_to(
     times = check_times(times)
     if formulation is None:
         formulation = PinocchioFormulation(robot, motion.terrain, motion.plan,
-                                           constraints=constraints, all_points=True)
+                                           constraints=constraints)
     elif constraints is not None:
         raise InputError("give the constraints to the formulation", name="constraints")
     rolling = motion.plan.planar is not None
@@ -713,11 +713,11 @@ class _Keeper:
     """``keep(i)``: the table builder keeps configuration i of a block in row slot + i (past the
     chunk's end for a block that straddles two chunks, :class:`TableBuilder`)."""
 
-    def __init__(self, table: TableBuilder, slot: int) -> None:
-        self.table, self.slot = table, slot
+    def __init__(self, table: TableBuilder, slot: int, block: BlockData) -> None:
+        self.table, self.slot, self.block = table, slot, block
 
     def __call__(self, i: int) -> None:
-        self.table.keep(self.slot + i)
+        self.table.keep(self.slot + i, self.block, i)
 
 
 def _solve_loop(form: Formulation, motion: Motion, rec: TrajectoryRecorder, table: TableBuilder,
@@ -776,7 +776,7 @@ def _solve_loop(form: Formulation, motion: Motion, rec: TrajectoryRecorder, tabl
                 guesses = predictor.predict(k, tk)
             res, rates = solve_block(form, blocks[m], guesses, inputs, tol=tol,
                                      max_iterations=40 if k == 0 else 25,
-                                     keep=_Keeper(table, rec.slot))
+                                     keep=_Keeper(table, rec.slot, blocks[m]))
             Q = res.positions[0].q[None] if m == 1 else np.array([p.q for p in res.positions])
             predictor.store(k, tk, Q, rates.v, rates.a)
             worst = 0

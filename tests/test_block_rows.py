@@ -1,0 +1,82 @@
+"""The batched standard rows (core.block_rows) against the single-configuration rows, and the
+batched Jacobian against central finite differences of the batched residual.
+
+The single-configuration ``ConstraintSet`` is the reference (its rows are checked against finite
+differences in tests/test_constraints.py); the configurations are a solved case D perturbed off
+the constraints, with velocities off the solution, so every row is non-zero.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import robotnik_pin as rp
+from robotnik_pin.core.block_rows import StandardBlockRows
+from robotnik_pin.core.constraints import standard_constraints
+from robotnik_pin.core.kinematics import BlockKinematics, Kinematics
+
+
+@pytest.fixture(scope="module")
+def block(robot):
+    spec = rp.case_motion("D", robot.params)
+    tr = rp.simulate(robot, spec.motion, spec.times(0.05))
+    idx = np.arange(3, tr.t.size, 7)[:16]
+    rng = np.random.default_rng(0)
+    Q = np.array([pin.integrate(robot.model, q, rng.normal(scale=0.05, size=robot.nv))
+                  for q in tr.q[idx]])
+    V = tr.v[idx] + rng.normal(scale=0.1, size=(idx.size, robot.nv))
+    grid = spec.motion.sample_grid(tr.t[idx])
+    cs = standard_constraints(robot, spec.motion.terrain)
+    bk = BlockKinematics(robot, idx.size)
+    rows = list(range(idx.size))
+    bk.update(Q, rows)
+    bk.update_velocity(Q, V, rows)
+    return cs, StandardBlockRows(cs), bk, Q, V, grid
+
+
+def test_block_rows_equal_the_single_rows(robot, block):
+    """Φ, scales, Φ_q, Φ_t and γ of 16 configurations at once equal the ConstraintSet's, one at a
+    time: to 4e-15 (Φ, the gaps subtract metres), 1e-15 (Φ_q), exactly (Φ_t, scales), 1e-15 (γ)."""
+    cs, br, bk, Q, V, grid = block
+    Vf = np.einsum("kfin,kn->kfi", bk.J, V)
+    geo = br.geometry(bk.H)
+    got = {"phi": br.residual(bk.H, Q, grid, geo), "scale": br.scale(bk.H, Q, grid),
+           "jac": br.jacobian(bk.H, bk.J), "phi_t": br.phi_t(grid),
+           "gamma": br.gamma(bk.H, Vf, bk.A0, grid, geo)}
+    tol = {"phi": 4e-15, "scale": 0.0, "jac": 1e-15, "phi_t": 0.0, "gamma": 1e-15}
+    kin = Kinematics(robot)
+    for j in range(Q.shape[0]):
+        s = grid.row(j)
+        kin.update(Q[j])
+        want = {"phi": cs.calc_residual(kin, s).copy(), "scale": cs.calc_scale(kin, s).copy(),
+                "jac": cs.calc_jacobian(kin, s).copy(), "phi_t": cs.calc_phi_t(kin, s).copy()}
+        kin.update_velocity(V[j])
+        want["gamma"] = cs.calc_gamma(kin, s).copy()
+        for key, w in want.items():
+            np.testing.assert_allclose(got[key][j], w, rtol=0, atol=tol[key], err_msg=key)
+    assert np.abs(got["phi"]).max() > 1e-3 and np.abs(got["gamma"]).max() > 0.1
+
+
+def test_block_jacobian_against_differences(robot, block):
+    """Φ_q of the batched rows against central differences of the batched Φ along each tangent
+    direction (pin.integrate, step 1e-6): to 1e-8 (the O(h²) truncation)."""
+    _, br, _, Q, _, grid = block
+    k, nv, h = Q.shape[0], robot.nv, 1e-6
+    bk = BlockKinematics(robot, k)
+    rows = list(range(k))
+    bk.update(Q, rows)
+    J = br.jacobian(bk.H, bk.J)
+    fd = np.empty_like(J)
+    for i in range(nv):
+        dq = np.zeros(nv)
+        dq[i] = h
+        plus = np.array([pin.integrate(robot.model, q, dq) for q in Q])
+        minus = np.array([pin.integrate(robot.model, q, -dq) for q in Q])
+        bk.update(plus, rows)
+        fp = br.residual(bk.H, plus, grid)
+        bk.update(minus, rows)
+        fm = br.residual(bk.H, minus, grid)
+        fd[:, :, i] = (fp - fm) / (2 * h)
+    np.testing.assert_allclose(J, fd, rtol=0, atol=1e-8)
