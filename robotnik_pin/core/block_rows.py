@@ -19,6 +19,7 @@ import numpy as np
 from robotnik_pin.core.constraints import ConstraintSet
 from robotnik_pin.exceptions import InputError
 from robotnik_pin.motion.modes import MotionGrid
+from robotnik_pin.util.rotations import cross
 
 __all__ = ["BlockGeometry", "StandardBlockRows"]
 
@@ -30,13 +31,6 @@ _DRIVEN = (1, 3)
 def _wrap(x: np.ndarray) -> np.ndarray:
     """Angles wrapped to (−π, π], as ``constraints._wrap`` on each entry."""
     return -np.mod(-x + np.pi, _TWO_PI) + np.pi
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b along the last axis (broadcast)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
 
 
 class BlockGeometry:
@@ -148,7 +142,7 @@ class StandardBlockRows:
         out = np.empty((k, 14, nv))
         a, s, c = geo.a, geo.s, geo.c
         Jw1 = J[:, 0, 3:]  # the chassis' angular rows (k, 3, nv)
-        axis_term = (self.radius * s / c)[:, None] * _cross(a, self.n)  # a × g_a (k, 3)
+        axis_term = (self.radius * s / c)[:, None] * cross(a, self.n)  # a × g_a (k, 3)
         out[:, :4] = (np.einsum("i,kwin->kwn", self.n, J[:, 1:, :3])
                       + np.einsum("ki,kin->kn", axis_term, Jw1)[:, None])
         out[:, 4:6] = self.rolling_C
@@ -182,8 +176,8 @@ class StandardBlockRows:
         n, radius = self.n, self.radius
         a, s, c = geo.a, geo.s, geo.c
         w1, x1 = V[:, 0, 3:], A0[:, 0, 3:]
-        ad = _cross(w1, a)  # ȧ = ω₁ × a
-        add0 = _cross(x1, a) + _cross(w1, ad)  # ä₀ = α₀ × a + ω₁ × ȧ
+        ad = cross(w1, a)  # ȧ = ω₁ × a
+        add0 = cross(x1, a) + cross(w1, ad)  # ä₀ = α₀ × a + ω₁ × ȧ
         nad = ad @ n
         common = (radius * s / c) * (add0 @ n) + (radius / c ** 3) * nad * nad
         out[:, :4] = -common[:, None] - A0[:, 1:, :3] @ n

@@ -122,10 +122,11 @@ class TableBuilder(Protocol):
     n … n + block − 2 to 0 … block − 2, where the next chunk's first configurations are then.
     """
 
-    def keep(self, row: int, block: BlockData, i: int) -> None:
-        """Keep what the table needs of configuration ``i`` of ``block``, just solved, in row
-        ``row`` (< rows + block − 1): from the block's state, or from the formulation's state at
-        the configuration's (q, v) where the rates went one configuration at a time."""
+    def keep(self, row: int, block: BlockData, i: int, count: int) -> None:
+        """Keep what the table needs of configurations i … i + count − 1 of ``block``, just
+        solved, in rows ``row`` … (< rows + block − 1): from the block's state, or (count 1) from
+        the formulation's state at the configuration's (q, v) where the rates went one
+        configuration at a time."""
 
     def __call__(self, n: int, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
         """The (n, 3, 17, 6) table of the chunk's first n configurations (q, v, a: (n, nq),

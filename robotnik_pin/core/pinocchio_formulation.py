@@ -183,16 +183,16 @@ class PinocchioFormulation(Formulation):
     # per-configuration defaults otherwise, and for the blocks of one of ``newton`` (block_of).
     # ------------------------------------------------------------------------------------------
     def create_block_data(self, m: int) -> BlockData:
-        """Batched buffers (:class:`_Block`) where the rows are the standard ones, else the
-        default per-configuration ones."""
-        if self.block_rows is None:
+        """Batched buffers (:class:`_Block`) where the rows are the standard ones and m > 1,
+        else the default per-configuration ones."""
+        if self.block_rows is None or m == 1:  # a block of one: the single rows are faster
             return super().create_block_data(m)
         return _Block(BlockKinematics(self.robot, m))
 
     def grid_inputs(self, grid: MotionGrid, start: int, m: int) -> Any:
         """Rows ``start`` … ``start + m − 1`` of the grid: a grid of the block (batched), or
-        their samples."""
-        if self.block_rows is None:
+        their samples (a block of one, or unbatched rows)."""
+        if self.block_rows is None or m == 1:
             return super().grid_inputs(grid, start, m)
         return _grid_rows(grid, slice(start, start + m))
 
@@ -339,18 +339,25 @@ def _factor_all(jac: np.ndarray, check: Sequence[bool]) -> tuple[list[Any], np.n
     """getrf of each matrix of ``jac`` (k, n, n); the reciprocal condition (getcon) where
     ``check`` or where the pivots spread by more than SUSPICIOUS_PIVOTS, else 1; 0 and None at an
     exact zero pivot."""
-    factors: list[Any] = []
-    rcond = np.ones(jac.shape[0])
-    for i, (J, c) in enumerate(zip(jac, check, strict=True)):
+    k = jac.shape[0]
+    factors: list[Any] = [None] * k
+    rcond = np.ones(k)
+    lus = np.zeros_like(jac)
+    for i, J in enumerate(jac):
         lu, piv, info = lapack.dgetrf(J)
         if info != 0:
-            factors.append(None)
             rcond[i] = 0.0
             continue
-        pivots = list(map(abs, lu.diagonal().tolist()))
-        if c or not min(pivots) * SUSPICIOUS_PIVOTS > max(pivots):
-            rcond[i] = float(lapack.dgecon(lu, float(np.abs(J).sum(axis=0).max()), "1")[0])
-        factors.append((lu, piv))
+        lus[i] = lu
+        factors[i] = (lu, piv)
+    pivots = np.abs(np.diagonal(lus, axis1=1, axis2=2))
+    need = np.asarray(check, dtype=bool) | ~(pivots.min(axis=1) * SUSPICIOUS_PIVOTS
+                                             > pivots.max(axis=1))
+    if need.any():
+        norms = np.abs(jac).sum(axis=1).max(axis=1)  # 1-norms
+        for i in np.flatnonzero(need).tolist():
+            if factors[i] is not None:
+                rcond[i] = float(lapack.dgecon(factors[i][0], float(norms[i]), "1")[0])
     return factors, rcond
 
 
@@ -382,10 +389,10 @@ class _PinocchioTable:
         self.A0 = np.zeros((size, nf, 6))
         self.unwrappers: dict[str, AngleUnwrapper] = {}
 
-    def keep(self, row: int, block: BlockData, i: int) -> None:
+    def keep(self, row: int, block: BlockData, i: int, count: int) -> None:
         if isinstance(block, _Block):  # the batched block's frames (chassis and wheels)
-            bk = block.kin
-            self.H[row], self.J[row], self.A0[row] = bk.H[i], bk.J[i], bk.A0[i]
+            bk, dst, src = block.kin, slice(row, row + count), slice(i, i + count)
+            self.H[dst], self.J[dst], self.A0[dst] = bk.H[src], bk.J[src], bk.A0[src]
             return
         kin = self.kin
         if self.all:

@@ -228,6 +228,15 @@ class _RockerGeometry:
             self.corners.append((robot.point_frames.index(c.rocker_frame), c.rocker_q, c.rocker_v,
                                  Mj.rotation.copy(), Mj.translation.copy(), u,
                                  fr.placement.rotation.copy(), fr.placement.translation.copy()))
+        # the same, stacked over the corners (c = 4): indices and (c, 3[, 3]) arrays
+        cols = list(zip(*self.corners, strict=True))
+        self.index, self.iq, self.iv = (list(x) for x in cols[:3])
+        self.Rj, self.tj, self.u, self.Rc, self.tc = (np.array(x) for x in cols[3:])
+        K = np.zeros((len(self.corners), 3, 3))
+        u0, u1, u2 = self.u[:, 0], self.u[:, 1], self.u[:, 2]
+        K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -u2, u1, -u0
+        K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = u2, -u1, u0
+        self.K, self.KK = K, K @ K  # [u]× and [u]×²: Rot(u, q) = I + sin q·K + (1 − cos q)·K²
 
 
 _ROCKER_GEOMETRY: dict[int, tuple[RobotModel, _RockerGeometry]] = {}
@@ -263,32 +272,35 @@ def rocker_point_kinematics(robot: RobotModel, pk: PointKinematics, q: np.ndarra
         q, v, a: (..., nq), (..., nv), (..., nv) configurations, velocities, accelerations.
     """
     geo = _rocker_geometry(robot)
-    R1, p1 = pk.rotation[..., 0, :, :], pk.position[..., 0, :]
-    w1, al1 = pk.omega[..., 0, :], pk.alpha[..., 0, :]
-    v1, a1 = pk.velocity[..., 0, :], pk.acceleration[..., 0, :]
+    lead = pk.position.shape[:-2]
+    N = int(np.prod(lead))
+    pos, rot = pk.position.reshape(N, NUM_POINTS, 3), pk.rotation.reshape(N, NUM_POINTS, 3, 3)
+    vel, omg = pk.velocity.reshape(N, NUM_POINTS, 3), pk.omega.reshape(N, NUM_POINTS, 3)
+    acc, alp = pk.acceleration.reshape(N, NUM_POINTS, 3), pk.alpha.reshape(N, NUM_POINTS, 3)
+    q, v, a = (np.asarray(x, dtype=float).reshape(N, -1) for x in (q, v, a))
+    p1, w1, al1 = pos[:, None, 0], omg[:, None, 0], alp[:, None, 0]  # (N, 1, 3)
     Rc1, tc1 = geo.chassis
-    R0 = R1 @ Rc1.T
-    p0 = p1 - R0 @ tc1
-    for idx, iq, iv, Rj, tj, u, Rc, tc in geo.corners:
-        Rb = R0 @ Rj
-        e = Rb @ u
-        pv = p0 + R0 @ tj
-        ang = q[..., iq]
-        s, c = np.sin(ang)[..., None, None], np.cos(ang)[..., None, None]
-        K = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
-        Rr = Rb @ (np.eye(3) + s * K + (1.0 - c) * (K @ K))  # Rodrigues: Rot(u, q_r)
-        p = pv + Rr @ tc
-        qd, qdd = v[..., iv, None], a[..., iv, None]
-        wr = w1 + qd * e
-        d1, dr = pv - p1, p - pv
-        alr = al1 + qdd * e + qd * cross(w1, e)
-        pk.position[..., idx, :] = p
-        pk.rotation[..., idx, :, :] = Rr @ Rc
-        pk.omega[..., idx, :] = wr
-        pk.alpha[..., idx, :] = alr
-        pk.velocity[..., idx, :] = v1 + cross(w1, d1) + cross(wr, dr)
-        pk.acceleration[..., idx, :] = (a1 + cross(al1, d1) + cross(w1, cross(w1, d1))
-                                        + cross(alr, dr) + cross(wr, cross(wr, dr)))
+    R0 = rot[:, 0] @ Rc1.T
+    p0 = pos[:, 0] - R0 @ tc1
+    Rb = R0[:, None] @ geo.Rj  # (N, c, 3, 3): the rocker joints' frames at q_r = 0
+    e = (Rb @ geo.u[:, :, None])[..., 0]  # the axes, world
+    pv = p0[:, None] + (R0[:, None] @ geo.tj[:, :, None])[..., 0]  # the pivots
+    ang = q[:, geo.iq]
+    s, c = np.sin(ang)[..., None, None], np.cos(ang)[..., None, None]
+    Rr = Rb @ (np.eye(3) + s * geo.K + (1.0 - c) * geo.KK)
+    p = pv + (Rr @ geo.tc[:, :, None])[..., 0]
+    qd, qdd = v[:, geo.iv, None], a[:, geo.iv, None]
+    wr = w1 + qd * e
+    d1, dr = pv - p1, p - pv
+    alr = al1 + qdd * e + qd * cross(w1, e)
+    idx = geo.index
+    pos[:, idx] = p
+    rot[:, idx] = Rr @ geo.Rc
+    omg[:, idx] = wr
+    alp[:, idx] = alr
+    vel[:, idx] = vel[:, None, 0] + cross(w1, d1) + cross(wr, dr)
+    acc[:, idx] = (acc[:, None, 0] + cross(al1, d1) + cross(w1, cross(w1, d1))
+                   + cross(alr, dr) + cross(wr, cross(wr, dr)))
 
 
 def fill_point_kinematics_from_jacobians(kin: Kinematics, a: np.ndarray, out: PointKinematics,

@@ -604,7 +604,8 @@ def solve_rates(form: Formulation, data: FormulationData, sample: MotionSample, 
 
 def solve_block(form: Formulation, block: BlockData, Q0: np.ndarray, inputs: Any, *,
                 tol: float = 1e-12, max_iterations: int = 25, jacobians: bool = False,
-                keep: Callable[[int], None] | None = None) -> tuple[BlockResult, BlockRates]:
+                keep: Callable[[int, int], None] | None = None
+                ) -> tuple[BlockResult, BlockRates]:
     """Position, velocity and acceleration of a block of m independent configurations.
 
     :func:`newton_block` from the guesses ``Q0`` (m, nq), then the rates of the configurations
@@ -617,9 +618,9 @@ def solve_block(form: Formulation, block: BlockData, Q0: np.ndarray, inputs: Any
     Args:
         form, block, Q0, inputs, tol, max_iterations: As :func:`newton_block`.
         jacobians: Ask the batched rates for Φ_q at the solutions (``BlockRates.jacobians``).
-        keep: Called as ``keep(i)`` for each configuration i with rates: right after them when
-            they are solved one at a time, while the formulation's state is at (q_i, v_i) (the
-            Pinocchio table's frames), or after the batched rates.
+        keep: Called as ``keep(i, 1)`` right after configuration i's rates when they are solved
+            one at a time, while the formulation's state is at (q_i, v_i) (the Pinocchio table's
+            frames), or as ``keep(0, n)`` after the batched rates.
 
     Returns:
         (Newton's :class:`BlockResult`, the :class:`BlockRates` of the whole block).
@@ -632,8 +633,7 @@ def solve_block(form: Formulation, block: BlockData, Q0: np.ndarray, inputs: Any
     n = res.first_failure()
     rates = form.rates_block(block, res, inputs, n, jacobians=jacobians)
     if rates is not None and keep is not None:
-        for i in range(n):
-            keep(i)
+        keep(0, n)
     if rates is None:  # one configuration at a time
         m = len(res.positions)
         V, A = np.empty((n, form.nv)), np.empty((n, form.nv))
@@ -648,7 +648,7 @@ def solve_block(form: Formulation, block: BlockData, Q0: np.ndarray, inputs: Any
             vel, acc = solve_rates(form, data, sample, check=False)
             V[i], A[i], rv[i], ra[i] = vel.x, acc.x, vel.residual_norm, acc.residual_norm
             if keep is not None:
-                keep(i)
+                keep(i, 1)
         rates = BlockRates(V, A, rv, ra)
     if n < len(res.positions):
         res.raise_for(n, form.block_sample(inputs, n).t)

@@ -403,32 +403,43 @@ class TrajectoryRecorder:
         for sink in self.sinks:
             sink.open(self.times, name)
 
-    def step(self, k: int) -> float:
-        """Time from configuration k − 1 to k (s); 0 for k = 0."""
-        return float(self.times[k] - self.times[k - 1]) if k > 0 else 0.0
-
-    def previous(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(q, v, a) of the last recorded configuration (rows of the buffers, not copies)."""
-        j = (self.slot - 1) % self.chunk_size
-        return self.q[j], self.v[j], self.a[j]
-
     def record(self, k: int, q: np.ndarray, v: np.ndarray, a: np.ndarray, *, iterations: int,
                residual: float, velocity_residual: float, acceleration_residual: float,
                sample, history: list[float]) -> None:
-        """Store configuration k and its solver report; hand the chunk on once it is full."""
-        j = self.slot
-        if k != self._start + j:
+        """Store configuration k and its solver report (``sample``: its ``mode`` and ``section``);
+        hand the chunk on once it is full."""
+        self.record_block(k, q[None], v[None], a[None], iterations=[iterations],
+                          residual=[residual], velocity_residual=[velocity_residual],
+                          acceleration_residual=[acceleration_residual], modes=[sample.mode],
+                          sections=[sample.section], histories=[history])
+
+    def record_block(self, k: int, Q: np.ndarray, V: np.ndarray, A: np.ndarray, *,
+                     iterations: Sequence[int], residual: Sequence[float] | np.ndarray,
+                     velocity_residual: Sequence[float] | np.ndarray,
+                     acceleration_residual: Sequence[float] | np.ndarray,
+                     modes: Sequence[str] | np.ndarray, sections: Sequence[int] | np.ndarray,
+                     histories: Sequence[list[float]]) -> None:
+        """Store configurations k … k + m − 1 (rows of Q, V, A and of the reports), handing on
+        every chunk that fills."""
+        m = len(Q)
+        if k != self._start + self.slot:
             raise InputError(f"configuration {k} recorded out of order (expected "
-                             f"{self._start + j})", name="k")
-        self.q[j], self.v[j], self.a[j] = q, v, a
-        self.iterations[j], self.residual[j] = iterations, residual
-        self.velocity_residual[j] = velocity_residual
-        self.acceleration_residual[j] = acceleration_residual
-        self.modes[j], self.sections[j] = sample.mode, sample.section
-        self.history.append(history)
-        self.slot += 1
-        if self.slot == self.chunk_size:
-            self.flush()
+                             f"{self._start + self.slot})", name="k")
+        done = 0
+        while done < m:
+            j = self.slot
+            n = min(m - done, self.chunk_size - j)
+            src, dst = slice(done, done + n), slice(j, j + n)
+            self.q[dst], self.v[dst], self.a[dst] = Q[src], V[src], A[src]
+            self.iterations[dst], self.residual[dst] = iterations[src], residual[src]
+            self.velocity_residual[dst] = velocity_residual[src]
+            self.acceleration_residual[dst] = acceleration_residual[src]
+            self.modes[dst], self.sections[dst] = modes[src], sections[src]
+            self.history.extend(histories[src])
+            self.slot += n
+            done += n
+            if self.slot == self.chunk_size:
+                self.flush()
 
     def flush(self) -> None:
         """Compute the table of the recorded rows and hand them to the sinks."""
@@ -667,37 +678,21 @@ class _Predictor:
     def predict(self, k: int, t: np.ndarray) -> np.ndarray:
         """Guesses (m, nq) of configurations k … k + m − 1 at times ``t`` (m,)."""
         m, size = t.size, self.t.size
+        r = (k - 1) % size
+        tau = t - self.t[r]
         if m == 1:
-            r = (k - 1) % size
-            tau = float(t[0] - self.t[r])
-            dq = (self.v[r] + (0.5 * tau) * self.a[r]) * tau
+            h = float(tau[0])
+            dq = (self.v[r] + (0.5 * h) * self.a[r]) * h
             if k >= 2:
                 p = (r - 1) % size
-                dq += (tau ** 3 / 6.0 / float(self.t[r] - self.t[p])) * (self.a[r] - self.a[p])
+                dq += (h ** 3 / 6.0 / float(self.t[r] - self.t[p])) * (self.a[r] - self.a[p])
             return self.form.integrate(self.q[r], dq)[None]
-        j = (k - m + np.arange(m)) % size
-        taus = (t - self.t[j])[:, None]
-        dq = taus * (self.v[j] + (0.5 * taus) * self.a[j])
-        if k >= 2 * m:
-            i = (j - m) % size
-            dq += (taus ** 3 / 6.0) * ((self.a[j] - self.a[i]) / (self.t[j] - self.t[i])[:, None])
-        return self.form.integrate_block(self.q[j], dq)
-
-
-@dataclass(frozen=True)
-class _RowLabel:
-    """The mode and section of a grid row, what :meth:`TrajectoryRecorder.record` reads."""
-
-    grid: MotionGrid
-    row: int
-
-    @property
-    def mode(self) -> str:
-        return str(self.grid.mode[self.row])
-
-    @property
-    def section(self) -> int:
-        return int(self.grid.section[self.row])
+        taus = tau[:, None]
+        dq = taus * (self.v[r] + (0.5 * taus) * self.a[r])
+        if k >= 2:
+            p = (r - 1) % size
+            dq += (taus ** 3 / 6.0) * ((self.a[r] - self.a[p]) / (self.t[r] - self.t[p]))
+        return self.form.integrate_block(np.broadcast_to(self.q[r], (m, self.q.shape[1])), dq)
 
 
 def _rolling_start(robot: RobotModel, motion: Motion, sample: MotionSample) -> MotionSample:
@@ -710,14 +705,15 @@ def _rolling_start(robot: RobotModel, motion: Motion, sample: MotionSample) -> M
 
 
 class _Keeper:
-    """``keep(i)``: the table builder keeps configuration i of a block in row slot + i (past the
-    chunk's end for a block that straddles two chunks, :class:`TableBuilder`)."""
+    """``keep(i, count)``: the table builder keeps configurations i … i + count − 1 of a block in
+    rows slot + i … (past the chunk's end for a block that straddles two chunks,
+    :class:`TableBuilder`)."""
 
     def __init__(self, table: TableBuilder, slot: int, block: BlockData) -> None:
         self.table, self.slot, self.block = table, slot, block
 
-    def __call__(self, i: int) -> None:
-        self.table.keep(self.slot + i, self.block, i)
+    def __call__(self, i: int, count: int = 1) -> None:
+        self.table.keep(self.slot + i, self.block, i, count)
 
 
 def _solve_loop(form: Formulation, motion: Motion, rec: TrajectoryRecorder, table: TableBuilder,
@@ -727,7 +723,7 @@ def _solve_loop(form: Formulation, motion: Motion, rec: TrajectoryRecorder, tabl
     N = times.size
     rolling = motion.plan.planar is not None
     predictor = _Predictor(form, largest)
-    blocks = [form.create_block_data(m) for m in range(largest + 1)]
+    blocks: dict[int, BlockData] = {}  # the buffers of each block size, made when first needed
     stage = form.create_data()  # the integrator's stages: the step's data stays untouched
     size = 1  # the next block's size (and its predictor's lag)
     sample_grid: Callable[[np.ndarray], MotionGrid] | None = getattr(motion, "sample_grid", None)
@@ -744,13 +740,12 @@ def _solve_loop(form: Formulation, motion: Motion, rec: TrajectoryRecorder, tabl
             mid = sample_grid(0.5 * (times[lo - 1:end - 1] + times[lo:end]))
         k = start
         while k < stop:
-            labels: Sequence[object]
+            labels: list[MotionSample] | None = None  # None: the grid's rows
             if grid is not None and k < end:
                 m = min(size, max(k, 1), end - k)
                 row = k - start
                 inputs = form.grid_inputs(grid, row, m)
                 tk = grid.t[row:row + m]
-                labels = [_RowLabel(grid, row + i) for i in range(m)]
             else:
                 m, sample = 1, motion.sample(float(times[k]))
                 inputs, tk, labels = form.inputs_of([sample]), times[k:k + 1], [sample]
@@ -774,21 +769,29 @@ def _solve_loop(form: Formulation, motion: Motion, rec: TrajectoryRecorder, tabl
                 inputs, labels = form.inputs_of([sample]), [sample]
             else:
                 guesses = predictor.predict(k, tk)
-            res, rates = solve_block(form, blocks[m], guesses, inputs, tol=tol,
+            block = blocks.get(m)
+            if block is None:
+                block = blocks[m] = form.create_block_data(m)
+            res, rates = solve_block(form, block, guesses, inputs, tol=tol,
                                      max_iterations=40 if k == 0 else 25,
-                                     keep=_Keeper(table, rec.slot, blocks[m]))
+                                     keep=_Keeper(table, rec.slot, block))
             Q = res.positions[0].q[None] if m == 1 else np.array([p.q for p in res.positions])
             predictor.store(k, tk, Q, rates.v, rates.a)
-            worst = 0
-            for i, pos in enumerate(res.positions):
-                worst = max(worst, pos.iterations)
-                rec.record(k + i, pos.q, rates.v[i], rates.a[i], iterations=pos.iterations,
-                           residual=pos.residual_norm,
-                           velocity_residual=float(rates.velocity_residual[i]),
-                           acceleration_residual=float(rates.acceleration_residual[i]),
-                           sample=labels[i], history=pos.history)
-                if progress is not None:
+            positions = res.positions
+            its = [p.iterations for p in positions]
+            if labels is None:  # grid rows: their modes and sections from the grid
+                modes, sections = grid.mode[row:row + m], grid.section[row:row + m]  # type: ignore
+            else:
+                modes, sections = [s.mode for s in labels], [s.section for s in labels]
+            rec.record_block(k, Q, rates.v, rates.a, iterations=its,
+                             residual=[p.residual_norm for p in positions],
+                             velocity_residual=rates.velocity_residual,
+                             acceleration_residual=rates.acceleration_residual, modes=modes,
+                             sections=sections, histories=[p.history for p in positions])
+            if progress is not None:
+                for i in range(m):
                     progress(k + i + 1, N)
+            worst = max(its)
             if k > 0:
                 size = max(1, m // 2) if worst >= 3 else min(largest, 2 * m) if worst <= 1 else m
             k += m

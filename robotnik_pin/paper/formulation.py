@@ -1687,9 +1687,9 @@ BLOCK = PaperSystem.max_block
 class _PaperTable:
     """The paper's table: q, q̇, q̈ (n, 102) of a chunk reshaped to (n, 3, 17, 6)."""
 
-    def keep(self, row: int, block: BlockData, i: int) -> None:
+    def keep(self, row: int, block: BlockData, i: int, count: int) -> None:
         """Nothing to keep: the table is the variables themselves."""
-        del row, block, i
+        del row, block, i, count
 
     def __call__(self, n: int, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
         return np.stack([X.reshape(n, NUM_POINTS, 6) for X in (q, v, a)], axis=1)
