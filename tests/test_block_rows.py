@@ -80,3 +80,31 @@ def test_block_jacobian_against_differences(robot, block):
         fm = br.residual(bk.H, minus, grid)
         fd[:, :, i] = (fp - fm) / (2 * h)
     np.testing.assert_allclose(J, fd, rtol=0, atol=1e-8)
+
+
+def test_the_chassis_pose_of_the_guesses(robot):
+    """prepare_block puts the free-flyer at the mode's chassis pose: the quaternion from the
+    Z-Y-X angles (closed form, batched) gives pin.rpy.rpyToMatrix(ψ, θ, φ) to 1e-15, and the
+    chassis rows of the prepared guesses are zero to round-off."""
+    from robotnik_pin.core.pinocchio_formulation import PinocchioFormulation
+
+    rng = np.random.default_rng(3)
+    euler = rng.uniform(-3.0, 3.0, size=(50, 3))
+    euler[:, 1] = rng.uniform(-1.4, 1.4, size=50)
+    position = rng.normal(scale=10.0, size=(50, 3))
+    spec = rp.case_motion("C", robot.params)
+    form = PinocchioFormulation(robot, spec.motion.terrain, spec.motion.plan)
+    root = form._root_of_chassis(position, euler)
+    for r, e, p in zip(root, euler, position, strict=True):
+        R = pin.Quaternion(r[6], *r[3:6]).toRotationMatrix()
+        np.testing.assert_allclose(R, pin.rpy.rpyToMatrix(e[2], e[1], e[0]), atol=1e-15)
+        np.testing.assert_array_equal(r[:3], p)
+        assert abs(np.linalg.norm(r[3:]) - 1.0) < 1e-15
+    grid = spec.motion.sample_grid(spec.times(0.1)[:8])
+    Q = form.prepare_block(np.array([robot.rest_configuration()] * 8), grid)
+    kin = Kinematics(robot)
+    cs = standard_constraints(robot, spec.motion.terrain)
+    for j, q in enumerate(Q):
+        kin.update(q)
+        chassis = cs.calc_residual(kin, grid.row(j))[6:12]
+        assert np.abs(chassis).max() < 1e-13, chassis

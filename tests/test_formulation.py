@@ -63,7 +63,10 @@ def test_newton_and_the_rates_step_reproduce_the_loop(robot):
 
 
 def test_newton_converges_quadratically(robot):
-    """‖Φ‖ after each step ≤ C·‖Φ‖² before it, from a guess 1e-2 away (C from the first step)."""
+    """‖Φ‖ after each step ≤ C·‖Φ‖² before it, from a guess 1e-2 away, with one C ≤ 10 for
+    every step (units of Φ: m and rad, O(1) curvature of the rows) while ‖Φ‖ > 1e-11 (a linearly
+    converging iteration, ‖Φ‖ shrinking by a constant factor, breaks the bound within two
+    steps)."""
     for form, motion, traj in _formulations(robot):
         data = form.create_data()
         k = traj.t.size // 2
@@ -73,8 +76,9 @@ def test_newton_converges_quadratically(robot):
                      tol=1e-14, raise_on_failure=True)
         h = [e for e in res.history if e > 1e-11]
         assert len(h) >= 3, res.history
-        C = h[1] / h[0] ** 2
-        assert all(b <= 10 * C * a * a for a, b in itertools.pairwise(h)), h
+        ratios = [b / (a * a) for a, b in itertools.pairwise(h)]
+        print(form.name, h, ratios)
+        assert max(ratios) <= 10.0, (h, ratios)
         assert res.history[-1] < 1e-12
 
 
@@ -99,8 +103,10 @@ def test_block_newton_equals_the_single_newton_on_each_configuration(robot):
     """newton_block on a block of 6 configurations, from guesses 0 to 3e-2 away (they converge
     after different numbers of steps, so the active set shrinks), gives each configuration what
     newton gives it alone (q 1e-12, the same iterations), lands on the solved trajectory (1e-10)
-    and converges quadratically: ‖Φ‖ after each step ≤ 10·C·‖Φ‖² before it, C of the first step.
-    A NaN guess in the block fails alone, with the single Newton's error."""
+    and converges quadratically: ‖Φ‖ after each step ≤ C·‖Φ‖² before it, C = 10 (as in
+    test_newton_converges_quadratically). A NaN guess in the block (in a joint: the Pinocchio
+    formulation sets the free-flyer of its guesses to the mode's chassis pose) fails alone, with
+    the single Newton's error."""
     rng = np.random.default_rng(11)
     for form, samples, solved in _block_cases(robot):
         m = len(samples)
@@ -122,12 +128,10 @@ def test_block_newton_equals_the_single_newton_on_each_configuration(robot):
             np.testing.assert_allclose(pos.jacobian, one.jacobian, atol=1e-12)
             assert block.checked[i] == (pos.iterations > 0)
             h = [e for e in pos.history if e > 1e-11]
-            if len(h) >= 3:
-                C = h[1] / h[0] ** 2
-                assert all(b <= 10 * C * a * a for a, b in itertools.pairwise(h)), h
+            assert all(b <= 10.0 * a * a for a, b in itertools.pairwise(h)), h
         assert max(iterations) >= 3  # the 3e-2 guess shows at least two quadratic steps
         bad = guesses.copy()
-        bad[2, 5] = np.nan
+        bad[2, 9] = np.nan
         block = newton_block(form, form.create_block_data(m), bad, inputs, tol=1e-13)
         assert block.first_failure() == 2 and block.errors[2] is ConvergenceError
         assert "not finite" in block.positions[2].message

@@ -198,7 +198,7 @@ def test_newton_quadratic_far_from_the_origin(robot):
 def test_nan_configuration_is_a_convergence_error(robot):
     kin, cs, sample = _problem(robot)
     q = _initial_guess(robot, sample)
-    q[0] = np.nan
+    q[9] = np.nan  # a joint: the free-flyer of a guess is set to the mode's chassis pose
     with pytest.raises(ConvergenceError, match="not finite"):
         _newton(kin, cs, sample, q, raise_on_failure=True)
 

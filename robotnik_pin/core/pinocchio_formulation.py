@@ -110,6 +110,9 @@ class PinocchioFormulation(Formulation):
         self.block_rows = (StandardBlockRows(position) if position._fused is not None
                            and not self.separate_velocity else None)
         self.max_block = BLOCK if self.block_rows is not None else 1
+        M1 = robot.model.frames[robot.chassis_frame].placement
+        self._root_offset = (None if M1.isIdentity() else
+                             (M1.rotation.copy(), M1.translation.copy()))
         lower, upper = robot.joint_limits()
         self._lower, self._upper = lower[7:], upper[7:]
         self._limits = list(zip(self._lower.tolist(), self._upper.tolist(), strict=True))
@@ -201,6 +204,39 @@ class PinocchioFormulation(Formulation):
         if isinstance(inputs, MotionGrid):
             return inputs.row(i)
         return super().block_sample(inputs, i)
+
+    def prepare_block(self, Q: np.ndarray, inputs: Any) -> np.ndarray:
+        """With the standard rows the mode prescribes the chassis' whole pose (p*, e*): the
+        guesses' free-flyer is set to it (the chassis rows hold from the start, as the paper's
+        DOF rows do), the predictor's guess is kept for the joints."""
+        if self.block_rows is None:
+            return Q
+        grid = inputs if isinstance(inputs, MotionGrid) else None
+        pos = grid.position if grid is not None else np.array([s.position for s in inputs])
+        eul = grid.euler if grid is not None else np.array([s.euler for s in inputs])
+        Q[:, :7] = self._root_of_chassis(pos, eul)
+        return Q
+
+    def _root_of_chassis(self, position: np.ndarray, euler: np.ndarray) -> np.ndarray:
+        """The free-flyer coordinates (k, 7) that put the chassis frame (point 1) at the poses
+        (position (k, 3), Z-Y-X angles (k, 3)): root = chassis · M₁⁻¹, M₁ the frame's placement."""
+        half = 0.5 * euler
+        cy, sy = np.cos(half[:, 0]), np.sin(half[:, 0])
+        cp, sp = np.cos(half[:, 1]), np.sin(half[:, 1])
+        cr, sr = np.cos(half[:, 2]), np.sin(half[:, 2])
+        quat = np.stack((sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+                         cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy), axis=1)
+        out = np.empty((euler.shape[0], 7))
+        out[:, :3], out[:, 3:] = position, quat
+        if self._root_offset is None:  # point 1 is the root joint's frame
+            return out
+        Rm, tm = self._root_offset  # M₁⁻¹ = (Rmᵀ, −Rmᵀ tm): R_root = R₁Rmᵀ, p_root = p₁ − R_root·tm
+        for i in range(out.shape[0]):
+            R1 = pin.Quaternion(out[i, 6], *out[i, 3:6]).toRotationMatrix()
+            Rr = R1 @ Rm.T
+            out[i, :3] = position[i] - Rr @ tm
+            out[i, 3:] = pin.Quaternion(Rr).coeffs()
+        return out
 
     def update_block(self, block: BlockData, Q: np.ndarray, inputs: Any,
                      active: np.ndarray) -> None:
