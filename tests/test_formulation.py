@@ -275,3 +275,46 @@ def test_the_one_loop_solves_the_pinocchio_formulation_in_blocks(robot):
           f"blocks, {unbatched.iterations.sum()} in default blocks, {one.iterations.sum()} one "
           f"at a time")
     assert default.iterations.sum() > one.iterations.sum() + 50
+
+
+def test_a_failed_block_is_solved_again_one_configuration_at_a_time(robot):
+    """When a block of m > 1 fails (here: its batched rates are made to raise), the loop solves
+    its configurations again one at a time, each predicted from the one before; the run lands on
+    the one-at-a-time run (q 1e-10) and an error would be the configuration's own. A block of one
+    that fails still raises."""
+    from robotnik_pin.exceptions import SingularJacobianError
+
+    spec = rp.case_motion("C", robot.params, duration=1.0)
+    times = rp.time_grid(1.0, 0.01)
+    motion = spec.motion
+
+    class Flaky(PinocchioFormulation):
+        failures = 0
+
+        def rates_block(self, block, result, inputs, n, *, jacobians=False):
+            if n > 1 and Flaky.failures < 5:
+                Flaky.failures += 1
+                raise SingularJacobianError("made to fail", time=0.0)
+            return super().rates_block(block, result, inputs, n, jacobians=jacobians)
+
+    form = Flaky(robot, motion.terrain, motion.plan)
+    got = rp.simulate(robot, motion, times, formulation=form)
+    one = PinocchioFormulation(robot, motion.terrain, motion.plan)
+    one.max_block = 1
+    want = rp.simulate(robot, motion, times, formulation=one)
+    assert Flaky.failures == 5
+    np.testing.assert_allclose(got.q, want.q, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(got.table, want.table, rtol=0, atol=1e-9)
+
+    class Broken(PinocchioFormulation):  # every configuration after 0.5 s fails
+        def rates_block(self, block, result, inputs, n, *, jacobians=False):
+            if n > 1 and float(inputs.t[n - 1]) > 0.5:
+                raise SingularJacobianError("a block made to fail", time=0.5)
+            return super().rates_block(block, result, inputs, n, jacobians=jacobians)
+
+        def check_limits(self, q, t):
+            if t > 0.5:
+                raise SingularJacobianError("made to fail at t > 0.5 s", time=t)
+
+    with pytest.raises(SingularJacobianError, match=r"made to fail at t > 0\.5 s"):
+        rp.simulate(robot, motion, times, formulation=Broken(robot, motion.terrain, motion.plan))

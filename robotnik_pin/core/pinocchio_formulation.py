@@ -47,7 +47,7 @@ __all__ = ["PinocchioFormulation", "initial_guess"]
 
 _ARG1 = pin.ArgumentPosition.ARG1
 #: Largest block of the batched rows (:attr:`PinocchioFormulation.max_block`).
-BLOCK = 16
+BLOCK = 64
 #: Φ_q counts as singular above this condition number (as in the solvers).
 _COND_LIMIT = 1e12
 _integrate = pin.integrate  # a module-level name: a lookup on pinocchio costs ~0.15 µs
@@ -110,6 +110,7 @@ class PinocchioFormulation(Formulation):
         self.block_rows = (StandardBlockRows(position) if position._fused is not None
                            and not self.separate_velocity else None)
         self.max_block = BLOCK if self.block_rows is not None else 1
+        self._block_kinematics: BlockKinematics | None = None
         M1 = robot.model.frames[robot.chassis_frame].placement
         self._root_offset = (None if M1.isIdentity() else
                              (M1.rotation.copy(), M1.translation.copy()))
@@ -190,7 +191,11 @@ class PinocchioFormulation(Formulation):
         else the default per-configuration ones."""
         if self.block_rows is None or m == 1:  # a block of one: the single rows are faster
             return super().create_block_data(m)
-        return _Block(BlockKinematics(self.robot, m))
+        # One BlockKinematics for every block size (rows 0 … m − 1 of it): a block's frames are
+        # read before the next block is solved, and the memory stays that of the largest block.
+        if self._block_kinematics is None or self._block_kinematics.H.shape[0] < m:
+            self._block_kinematics = BlockKinematics(self.robot, max(m, self.max_block))
+        return _Block(self._block_kinematics)
 
     def grid_inputs(self, grid: MotionGrid, start: int, m: int) -> Any:
         """Rows ``start`` … ``start + m − 1`` of the grid: a grid of the block (batched), or
@@ -444,4 +449,4 @@ class _PinocchioTable:
         if self.extra:  # the rows a block kept past the chunk: the next chunk's first
             for X in (self.H, self.J, self.A0):
                 X[:self.extra] = X[n:n + self.extra]
-        return points_table(pk, self.dt, unwrappers=self.unwrappers)
+        return points_table(pk, self.dt, unwrappers=self.unwrappers, contact_orientations=True)

@@ -366,8 +366,14 @@ def contact_point_kinematics(robot: RobotModel, terrain: Terrain, pk: PointKinem
     alp[..., 13:17, :] = 0.0
 
 
+#: With ``contact_orientations``: the points whose angles are computed, per sequence (the
+#: chassis and rockers 1–5, the wheels 6–9), and where they are copied (tyre points 10–13).
+_BODY_INDEX = {"zyx": slice(0, 5), "zxy": slice(5, 9)}
+
+
 def points_table(pk: PointKinematics, dt: float | None = None, *,
-                 unwrappers: dict[str, AngleUnwrapper] | None = None) -> np.ndarray:
+                 unwrappers: dict[str, AngleUnwrapper] | None = None,
+                 contact_orientations: bool = False) -> np.ndarray:
     """The paper's table from point kinematics with a leading time axis.
 
     Args:
@@ -377,6 +383,10 @@ def points_table(pk: PointKinematics, dt: float | None = None, *,
             sequence (``"zyx"``, ``"zxy"``), created here on the first chunk and carried to the
             next call (``dt`` then unused after the first). The result is the same, bit for bit,
             as one call on the whole trajectory.
+        contact_orientations: Points 10–17 have the orientations that
+            :func:`contact_point_kinematics` gives them (10–13 their wheel's rotation, ω and α;
+            14–17 the identity, at rest): their angles are those of points 6–9 and zeros, copied
+            instead of computed again (the same bits).
 
     Returns:
         (N, 3, 17, 6): [:, 0] positions, [:, 1] velocities, [:, 2] accelerations of
@@ -388,7 +398,7 @@ def points_table(pk: PointKinematics, dt: float | None = None, *,
     out[:, 1, :, :3] = pk.velocity
     out[:, 2, :, :3] = pk.acceleration
     for seq in ("zyx", "zxy"):
-        idx = _SEQUENCE_INDEX[seq]
+        idx = _BODY_INDEX[seq] if contact_orientations else _SEQUENCE_INDEX[seq]
         e = angles_from_matrix(pk.rotation[:, idx], seq)
         ed, edd = angle_rates(e, pk.omega[:, idx], pk.alpha[:, idx], seq)
         if unwrappers is not None and dt is not None:
@@ -398,6 +408,8 @@ def points_table(pk: PointKinematics, dt: float | None = None, *,
         out[:, 0, idx, 3:] = e
         out[:, 1, idx, 3:] = ed
         out[:, 2, idx, 3:] = edd
+    if contact_orientations:  # the tyre points turn with their wheels; the ground points stay 0
+        out[:, :, 9:13, 3:] = out[:, :, 5:9, 3:]
     return out
 
 

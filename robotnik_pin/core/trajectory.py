@@ -21,7 +21,7 @@ from robotnik_pin.core.formulation import BlockData, Formulation, FormulationDat
 from robotnik_pin.core.pinocchio_formulation import PinocchioFormulation
 from robotnik_pin.core.points import COORDINATES, NUM_POINTS
 from robotnik_pin.core.solvers import solve_block, velocity_at
-from robotnik_pin.exceptions import InputError
+from robotnik_pin.exceptions import InputError, SolverError
 from robotnik_pin.motion.modes import MotionGrid, MotionSample, PathMotion
 from robotnik_pin.motion.scenario import Scenario, load_scenario
 from robotnik_pin.motion.wheel_driven import WheelDrivenMotion
@@ -636,6 +636,9 @@ def simulate_to(
         rec.close()
 
 
+#: The longest time ahead (s) a block's predictor reaches: blocks span at most this (the largest
+#: block at dt = 0.01 s is 50 configurations, at dt = 0.25 s two).
+MAX_BLOCK_SPAN = 0.5
 #: Times sampled at once by the simulate loop (a multiple of every block size; the memory of a
 #: grid part stays that of a few hundred samples, whatever the chunk size).
 GRID_ROWS = 256
@@ -722,6 +725,8 @@ def _solve_loop(form: Formulation, motion: Motion, rec: TrajectoryRecorder, tabl
     times = rec.times
     N = times.size
     rolling = motion.plan.planar is not None
+    if N > 1:  # blocks span at most MAX_BLOCK_SPAN
+        largest = max(1, min(largest, int(MAX_BLOCK_SPAN / float(times[1] - times[0]) + 1e-9)))
     predictor = _Predictor(form, largest)
     blocks: dict[int, BlockData] = {}  # the buffers of each block size, made when first needed
     stage = form.create_data()  # the integrator's stages: the step's data stays untouched
@@ -772,9 +777,15 @@ def _solve_loop(form: Formulation, motion: Motion, rec: TrajectoryRecorder, tabl
             block = blocks.get(m)
             if block is None:
                 block = blocks[m] = form.create_block_data(m)
-            res, rates = solve_block(form, block, guesses, inputs, tol=tol,
-                                     max_iterations=40 if k == 0 else 25,
-                                     keep=_Keeper(table, rec.slot, block))
+            try:
+                res, rates = solve_block(form, block, guesses, inputs, tol=tol,
+                                         max_iterations=40 if k == 0 else 25,
+                                         keep=_Keeper(table, rec.slot, block))
+            except SolverError:
+                if m == 1:
+                    raise
+                size = 1  # a block failed: its configurations again, one at a time, each from
+                continue  # the one before (an error then is the configuration's own)
             Q = res.positions[0].q[None] if m == 1 else np.array([p.q for p in res.positions])
             predictor.store(k, tk, Q, rates.v, rates.a)
             positions = res.positions
