@@ -19,7 +19,6 @@ from robotnik_pin.motion.modes import PathMotion, PolynomialInputs
 from robotnik_pin.motion.paths import Clothoid, Line
 from robotnik_pin.paper.cases import case_motion
 from robotnik_pin.paper.formulation import (
-    BLOCK,
     DOF_INDICES,
     GROUPS,
     NUM_EQUATIONS,
@@ -483,16 +482,16 @@ def test_solve_block_satisfies_the_three_problems(robot, solved):
 
 @pytest.mark.parametrize("name", ["A", "C"])
 def test_block_predictor(robot, name):
-    """The block predictor (configuration k of a block of m from k − m: q + q̇τ + ½q̈τ² + ⅙jτ³):
-    cases A (every coordinate quadratic in t, so the guess is the solution) needs no Newton step
-    after the first configuration; case C (x₁, y₁ trigonometric in t) exactly one, from a guess
-    within 3e-6 of the solution (‖Φ‖∞, blocks of 16 at dt = 0.01 s; 5e-5 without the jerk term),
+    """The block predictor (every configuration of a block from the latest solved one:
+    q + q̇τ + ½q̈τ² + ⅙jτ³): cases A (every coordinate quadratic in t, so the guess is the solution)
+    needs no Newton step after the first configuration; case C (x₁, y₁ trigonometric in t)
+    exactly one, from a guess within 3e-6 of the solution (‖Φ‖∞, blocks of 16 at dt = 0.01 s),
     which that step brings below 1e-14. Without the ½q̈τ² term case B needs a step at every
     configuration (tests/test_predictor.py)."""
     spec = case_motion(name, robot.params, duration=2.0)
     tr = simulate_paper(robot, spec.motion, time_grid(2.0, DT))
     later = tr.iterations[1:]
-    first = np.array([h[0] for h in tr.newton_history[2 * BLOCK:]])  # with the jerk term
+    first = np.array([h[0] for h in tr.newton_history[2:]])  # with the jerk term (k ≥ 2)
     if name == "A":
         assert later.max() == 0 and first.max() <= 1e-12
     else:

@@ -1647,10 +1647,10 @@ def simulate_paper(
     start of the run) by the one simulate loop (:func:`~robotnik_pin.core.trajectory.simulate_to`
     on :class:`PaperSystem`), each as :meth:`PaperFormulation.solve_block` does: Newton–Raphson on
     the reduced 100 × 100 systems (solved with points 10–17 eliminated, 52 × 52), then the velocity
-    and acceleration problems with one LU per configuration at its converged q. Configuration k
-    of a block of m is predicted from configuration k − m, which an earlier block solved:
-    q + q̇·τ + ½q̈·τ² + ⅙·j·τ³ (τ = t_k − t_{k−m}, the jerk j the difference of q̈ at k − m and
-    k − 2m), the DOF set to the inputs; so the block's configurations are independent. The
+    and acceleration problems with one LU per configuration at its converged q. Every
+    configuration k of a block is predicted from the latest solved one, k₀ − 1:
+    q + q̇·τ + ½q̈·τ² + ⅙·j·τ³ (τ = t_k − t_{k₀−1}, the jerk j from q̈ at k₀ − 1 and k₀ − 2), the
+    DOF set to the inputs; so the block's configurations are independent. The
     motion is sampled per chunk (:meth:`~robotnik_pin.motion.modes.PathMotion.sample_grid`). The
     loop is :func:`simulate_paper_to` with one in-memory collector.
 
