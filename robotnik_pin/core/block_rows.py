@@ -14,6 +14,8 @@ driver_8.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from robotnik_pin.core.constraints import ConstraintSet
@@ -48,6 +50,9 @@ class BlockGeometry:
 
 class StandardBlockRows:
     """Φ, row scales, Φ_q, Φ_t and γ of the standard set on a plane, for k configurations at once.
+
+    The targets ``g`` are the block's grid rows (Φ and the scales read only its ``position``,
+    ``euler`` and ``wheel_angles``).
 
     Args:
         constraints: The standard set (:func:`~robotnik_pin.core.constraints.standard_constraints`
@@ -103,7 +108,7 @@ class StandardBlockRows:
         return BlockGeometry(a, s, c, self._chassis_angles(H), self._wheel_angles(H))
 
     # -- the rows -----------------------------------------------------------------------------
-    def residual(self, H: np.ndarray, Q: np.ndarray, g: MotionGrid,
+    def residual(self, H: np.ndarray, Q: np.ndarray, g: MotionGrid | Any,
                  geo: BlockGeometry | None = None) -> np.ndarray:
         """Φ (k, 14): the gaps (m), the rolling rows and the chassis' angle errors (rad), its
         position errors (m), the drivers' wrapped angle errors (rad)."""
@@ -120,7 +125,7 @@ class StandardBlockRows:
         out[:, 12:] = _wrap(geo.wheels[0] - g.wheel_angles)
         return out
 
-    def scale(self, H: np.ndarray, Q: np.ndarray, g: MotionGrid,
+    def scale(self, H: np.ndarray, Q: np.ndarray, g: MotionGrid | Any,
               geo: BlockGeometry | None = None) -> np.ndarray:
         """Row scales (k, 14): the magnitudes each row subtracts (``Constraint.calc_scale``)."""
         geo = self.geometry(H) if geo is None else geo

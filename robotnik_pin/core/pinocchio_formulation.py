@@ -258,7 +258,7 @@ class PinocchioFormulation(Formulation):
         assert self.block_rows is not None
         H, _ = self._frames(block, rows)
         block.extra.update(Q=Q, rows=rows, grid=grid, geo=self.block_rows.geometry(H),
-                           sub=grid if whole else _grid_rows(grid, active))
+                           sub=grid if whole else _Targets(grid, active))
 
     def _frames(self, block: _Block, rows: list[int]) -> tuple[np.ndarray, np.ndarray]:
         kin = block.kin
@@ -327,9 +327,9 @@ class PinocchioFormulation(Formulation):
         geo = br.geometry(H)
         jac = br.jacobian(H, J, geo)
         factors, rcond = _factor_all(jac, [False] * n)
-        out = (Q[:, 7:] < self._lower) | (Q[:, 7:] > self._upper)
-        for i in range(n):
-            if out[i].any():
+        out = ((Q[:, 7:] < self._lower) | (Q[:, 7:] > self._upper)).any(axis=1)
+        for i in np.flatnonzero(out | ~(rcond >= 1.0 / _COND_LIMIT)).tolist():
+            if out[i]:
                 self.check_limits(Q[i], float(g.t[i]))
             if not rcond[i] >= 1.0 / _COND_LIMIT:
                 cond = math.inf if rcond[i] == 0.0 else 1.0 / rcond[i]
@@ -363,6 +363,18 @@ class _Block(BlockData):
 
 
 _GRID_FIELDS = tuple(f.name for f in dataclasses.fields(MotionGrid))
+
+
+class _Targets:
+    """The rows ``rows`` of a grid's position targets, what Φ and the row scales read (the
+    Newton iterations' active configurations; fewer copies than a whole grid's rows)."""
+
+    __slots__ = ("euler", "position", "wheel_angles")
+
+    def __init__(self, grid: MotionGrid, rows: np.ndarray) -> None:
+        self.position = grid.position[rows]
+        self.euler = grid.euler[rows]
+        self.wheel_angles = grid.wheel_angles[rows]
 
 
 def _grid_rows(grid: MotionGrid, rows: slice | np.ndarray) -> MotionGrid:
