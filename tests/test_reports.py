@@ -211,8 +211,8 @@ def test_benchmark_prints_the_same_definition():
     assert res.returncode == 0, res.stderr
     assert res.stdout.splitlines()[0] == timing.DEFINITION.format(runs=1)
     rows = [ln.split() for ln in res.stdout.splitlines() if ln.startswith("A ")]
-    assert [r[1] for r in rows] == ["pinocchio", "paper"]
-    assert all(float(r[2]) > 0 for r in rows)
+    assert [r[2] for r in rows] == ["pinocchio", "paper"]
+    assert all(int(r[1]) == 6 and float(r[3]) > 0 for r in rows)  # 0.05 s at dt = 0.01 s
 
 
 # --------------------------------------------------------------------------------------------------

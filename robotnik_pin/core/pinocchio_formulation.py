@@ -327,7 +327,7 @@ class PinocchioFormulation(Formulation):
         geo = br.geometry(H)
         jac = br.jacobian(H, J, geo)
         factors, rcond = _factor_all(jac, [False] * n)
-        out = ((Q[:, 7:] < self._lower) | (Q[:, 7:] > self._upper)).any(axis=1)
+        out = np.any((Q[:, 7:] < self._lower) | (Q[:, 7:] > self._upper), axis=1)
         for i in np.flatnonzero(out | ~(rcond >= 1.0 / _COND_LIMIT)).tolist():
             if out[i]:
                 self.check_limits(Q[i], float(g.t[i]))
