@@ -189,6 +189,24 @@ class PathError(InputError):
         self.key = key
 
 
+class TerrainError(InputError):
+    """A terrain is invalid (a malformed heightmap, file or ``[terrain]`` table), or a point is
+    outside it.
+
+    Attributes:
+        key: The offending key of a terrain table, e.g. ``"x_max"``, or ``None``.
+        source: File the terrain came from, if any.
+        detail: The message without its location.
+    """
+
+    def __init__(self, message: str, *, key: str | None = None, source: Any = None) -> None:
+        RobotnikError.__init__(self, _located(message, source, f"'{key}'" if key else ""))
+        self.name = key
+        self.detail = message
+        self.key = key
+        self.source = source
+
+
 class ScenarioError(InputError):
     """A scenario (path sections + speed profile, from a TOML file or built in code) is invalid.
 

@@ -10,19 +10,24 @@ and offset d (points x with n·x = d):
 
 with partial derivatives ∂gap/∂B = n, ∂gap/∂a = (R·s/c)·n and ∂²gap/∂a² = (R/c³)·n·nᵀ.
 
-:class:`Terrain` is the interface: a sloped plane implements it here, a curved surface can implement
-:meth:`Terrain.disc_contact` with the same outputs.
+:class:`Terrain` is the interface: a :class:`~robotnik_pin.terrain.surfaces.Surface` (height,
+gradient, Hessian, normal) with the disc contact. A plane implements it here, in closed form; the
+curved surfaces of :mod:`robotnik_pin.terrain.surfaces` get their iterated contact with issue 10 §2.
 """
 
 from __future__ import annotations
 
-from abc import ABC, abstractmethod
+import math
+from abc import abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from robotnik_pin.exceptions import InputError
+from robotnik_pin.exceptions import InputError, TerrainError
+from robotnik_pin.terrain.surfaces import Surface
 from robotnik_pin.util.validation import REAL_TYPES, check_number
 
 __all__ = ["DiscContact", "FlatTerrain", "PlaneTerrain", "Terrain"]
@@ -72,16 +77,9 @@ class DiscContact:
                 + np.einsum("ki,kij,kj->k", ad, self.g_aa, ad))
 
 
-class Terrain(ABC):
-    """A ground surface z = F(x, y) with its normals and the disc contact on it."""
-
-    @abstractmethod
-    def height(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
-        """Surface height z at (x, y) (m)."""
-
-    @abstractmethod
-    def normal(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
-        """Unit upward normal (..., 3) at (x, y)."""
+class Terrain(Surface):
+    """A ground surface z = F(x, y) (:class:`~robotnik_pin.terrain.surfaces.Surface`: height,
+    gradient, Hessian, normal) with the disc contact on it."""
 
     @abstractmethod
     def disc_contact(self, centers: np.ndarray, axes: np.ndarray, radius: float) -> DiscContact:
@@ -93,6 +91,11 @@ class Terrain(ABC):
         add: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Time derivatives (Ȧ, Ä), each (k, 3), of the contact points on the tyres."""
+
+
+def _terrain_error(key: str) -> Callable[[str], TerrainError]:
+    """The error factory of ``check_number`` for a terrain key."""
+    return lambda m: TerrainError(m, key=key)
 
 
 class PlaneTerrain(Terrain):
@@ -117,11 +120,40 @@ class PlaneTerrain(Terrain):
         self.d = float(self.n @ p0)
         self._nn = np.outer(self.n, self.n)  # n·nᵀ, of every disc's ∂²gap/∂a²
 
-    def height(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
+    @classmethod
+    def sloping(cls, slope: float = 0.0, cross_slope: float = 0.0,
+                height: float = 0.0) -> PlaneTerrain:
+        """The plane z = height + tan(slope)·x + tan(cross_slope)·y: ``slope`` (rad) rises along
+        +x (uphill for a path along +x), ``cross_slope`` (rad) rises along +y (to the left);
+        each below 60° in magnitude (docs/terrain.md, "Planes")."""
+        limit = math.radians(60.0)
+        values = []
+        for key, v in (("slope", slope), ("cross_slope", cross_slope)):
+            x = check_number(v, _terrain_error(key), types=REAL_TYPES)
+            if not abs(x) < limit:
+                raise TerrainError(f"must be below 60° = {limit:.6g} rad in magnitude, got {x:g}",
+                                   key=key)
+            values.append(x)
+        h = check_number(height, lambda m: TerrainError(m, key="height"), types=REAL_TYPES)
+        tx, ty = math.tan(values[0]), math.tan(values[1])
+        return cls((-tx, -ty, 1.0), (0.0, 0.0, h))
+
+    def height(self, x: Any, y: Any) -> np.ndarray:
         """z of the plane at (x, y)."""
         return (self.d - self.n[0] * np.asarray(x) - self.n[1] * np.asarray(y)) / self.n[2]
 
-    def normal(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
+    def gradient(self, x: Any, y: Any) -> np.ndarray:
+        """(−n_x/n_z, −n_y/n_z), constant, broadcast to the shape of (x, y)."""
+        shape = np.broadcast(np.asarray(x), np.asarray(y)).shape
+        g = np.array([-self.n[0] / self.n[2], -self.n[1] / self.n[2]])
+        return np.broadcast_to(g, (*shape, 2)).copy()
+
+    def hessian(self, x: Any, y: Any) -> np.ndarray:
+        """Zero."""
+        shape = np.broadcast(np.asarray(x), np.asarray(y)).shape
+        return np.zeros((*shape, 2, 2))
+
+    def normal(self, x: Any, y: Any) -> np.ndarray:
         """The constant normal, broadcast to the shape of x."""
         shape = np.broadcast(np.asarray(x), np.asarray(y)).shape
         return np.broadcast_to(self.n, (*shape, 3)).copy()

@@ -1,0 +1,355 @@
+"""Ground surfaces z = F(x, y) with their gradients and Hessians (docs/terrain.md).
+
+One surface serves the contacts and every view. Each class gives ``height``, ``gradient``,
+``hessian`` and ``normal``, vectorised over any shape of (x, y), and its ``bounds``; the analytic
+ones are C² in closed form, the heightmaps an interpolating bicubic spline
+(``scipy.interpolate.RectBivariateSpline``, kx = ky = 3). Planes are
+:class:`~robotnik_pin.terrain.planes.PlaneTerrain` (closed-form tyre contact).
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.interpolate import RectBivariateSpline
+
+from robotnik_pin.exceptions import TerrainError
+from robotnik_pin.util.validation import REAL_TYPES, check_number
+
+__all__ = [
+    "CosineBump",
+    "Heightmap",
+    "Ramp",
+    "Step",
+    "Surface",
+    "Waves",
+    "smooth_step",
+]
+
+
+def _xy(x: Any, y: Any) -> tuple[np.ndarray, np.ndarray]:
+    """x, y as float arrays broadcast to one shape."""
+    return tuple(np.broadcast_arrays(np.asarray(x, dtype=float),  # type: ignore[return-value]
+                                     np.asarray(y, dtype=float)))
+
+
+class Surface(ABC):
+    """A ground surface z = F(x, y) (world frame, m).
+
+    Attributes:
+        bounds: (x_min, x_max, y_min, y_max) where the surface is defined, or None (everywhere).
+    """
+
+    bounds: tuple[float, float, float, float] | None = None
+
+    @abstractmethod
+    def height(self, x: Any, y: Any) -> np.ndarray:
+        """F(x, y) (m), the shape of the broadcast (x, y)."""
+
+    @abstractmethod
+    def gradient(self, x: Any, y: Any) -> np.ndarray:
+        """(F_x, F_y), shape (…, 2)."""
+
+    @abstractmethod
+    def hessian(self, x: Any, y: Any) -> np.ndarray:
+        """[[F_xx, F_xy], [F_xy, F_yy]], shape (…, 2, 2) (1/m)."""
+
+    def normal(self, x: Any, y: Any) -> np.ndarray:
+        """Unit upward normal (−F_x, −F_y, 1)/√(1 + F_x² + F_y²), shape (…, 3)."""
+        g = self.gradient(x, y)
+        n = np.concatenate([-g, np.ones((*g.shape[:-1], 1))], axis=-1)
+        return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+    def check_inside(self, x: Any, y: Any, *, what: str = "a point") -> None:
+        """Raise TerrainError when a point (x, y) is outside :attr:`bounds` (naming ``what``)."""
+        if self.bounds is None:
+            return
+        xs, ys = _xy(x, y)
+        x0, x1, y0, y1 = self.bounds
+        out = ~((xs >= x0) & (xs <= x1) & (ys >= y0) & (ys <= y1))
+        if out.any():
+            i = np.unravel_index(int(np.argmax(out)), out.shape)
+            raise TerrainError(f"{what} at (x, y) = ({float(xs[i]):.6g}, {float(ys[i]):.6g}) m is "
+                               f"outside the terrain, x in [{x0:g}, {x1:g}], y in [{y0:g}, {y1:g}] m")
+
+
+def _stack2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.stack([a, b], axis=-1)
+
+
+def _hess(fxx: np.ndarray, fxy: np.ndarray, fyy: np.ndarray) -> np.ndarray:
+    out = np.empty((*fxx.shape, 2, 2))
+    out[..., 0, 0], out[..., 0, 1], out[..., 1, 0], out[..., 1, 1] = fxx, fxy, fxy, fyy
+    return out
+
+
+def smooth_step(t: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """S(t) = 6t⁵ − 15t⁴ + 10t³ on t clipped to [0, 1], with S' and S'' (0 outside)."""
+    t = np.asarray(t, dtype=float)
+    inside = (t > 0.0) & (t < 1.0)
+    c = np.clip(t, 0.0, 1.0)
+    s = c ** 3 * (c * (6.0 * c - 15.0) + 10.0)
+    ds = np.where(inside, 30.0 * c ** 2 * (1.0 - c) ** 2, 0.0)
+    dds = np.where(inside, 60.0 * c * (1.0 - c) * (1.0 - 2.0 * c), 0.0)
+    return s, ds, dds
+
+
+def _number(value: Any, key: str, **checks: Any) -> float:
+    return check_number(value, lambda m: TerrainError(m, key=key), types=REAL_TYPES, **checks)
+
+
+class CosineBump(Surface):
+    """A bump of ``height`` and ``length`` along x from ``x_start``, limited across y to
+    [``y_min``, ``y_max``] by smooth edges of width ``edge`` (docs/terrain.md).
+
+    F = height·P(u)·L(y), P(u) = ((1 − cos 2πu)/2)², u = (x − x_start)/length ∈ [0, 1].
+    """
+
+    def __init__(self, height: float, length: float, x_start: float = 0.0, *,
+                 y_min: float = -math.inf, y_max: float = math.inf, edge: float = 0.1) -> None:
+        self.h = _number(height, "height")
+        self.length = _number(length, "length", positive=True)
+        self.x_start = _number(x_start, "x_start")
+        self.edge = _number(edge, "edge", positive=True)
+        self.y_min = (-math.inf if y_min == -math.inf else _number(y_min, "y_min"))
+        self.y_max = (math.inf if y_max == math.inf else _number(y_max, "y_max"))
+        if not self.y_max > self.y_min:
+            raise TerrainError(f"must exceed y_min = {self.y_min:g}, got {self.y_max:g}",
+                               key="y_max")
+
+    def _along(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        u = (x - self.x_start) / self.length
+        inside = (u > 0.0) & (u < 1.0)
+        w = 2.0 * np.pi * np.clip(u, 0.0, 1.0)
+        c, s = np.cos(w), np.sin(w)
+        one = 1.0 - c
+        p = np.where(inside, 0.25 * one * one, 0.0)
+        dp = np.where(inside, np.pi * s * one, 0.0) / self.length
+        ddp = np.where(inside, 2.0 * np.pi ** 2 * (s * s + c * one), 0.0) / self.length ** 2
+        return p, dp, ddp
+
+    def _across(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        one = np.ones_like(y)
+        lo = (smooth_step((y - self.y_min) / self.edge + 0.5) if math.isfinite(self.y_min)
+              else (one, 0.0 * one, 0.0 * one))
+        hi = (smooth_step((self.y_max - y) / self.edge + 0.5) if math.isfinite(self.y_max)
+              else (one, 0.0 * one, 0.0 * one))
+        e = self.edge
+        a, da, dda = lo[0], lo[1] / e, lo[2] / e ** 2
+        b, db, ddb = hi[0], -hi[1] / e, hi[2] / e ** 2
+        return a * b, da * b + a * db, dda * b + 2.0 * da * db + a * ddb
+
+    def height(self, x: Any, y: Any) -> np.ndarray:
+        xs, ys = _xy(x, y)
+        return self.h * self._along(xs)[0] * self._across(ys)[0]
+
+    def gradient(self, x: Any, y: Any) -> np.ndarray:
+        xs, ys = _xy(x, y)
+        p, dp, _ = self._along(xs)
+        q, dq, _ = self._across(ys)
+        return self.h * _stack2(dp * q, p * dq)
+
+    def hessian(self, x: Any, y: Any) -> np.ndarray:
+        xs, ys = _xy(x, y)
+        p, dp, ddp = self._along(xs)
+        q, dq, ddq = self._across(ys)
+        return self.h * _hess(ddp * q, dp * dq, p * ddq)
+
+
+class Waves(Surface):
+    """F = A_x sin(k_x x + φ_x) + A_y sin(k_y y + φ_y), k = 2π/λ (docs/terrain.md)."""
+
+    def __init__(self, amplitude_x: float, wavelength_x: float, amplitude_y: float = 0.0,
+                 wavelength_y: float = math.inf, phase_x: float = 0.0,
+                 phase_y: float = 0.0) -> None:
+        self.ax = _number(amplitude_x, "amplitude_x")
+        self.kx = 2.0 * np.pi / _number(wavelength_x, "wavelength_x", positive=True)
+        self.ay = _number(amplitude_y, "amplitude_y")
+        self.ky = (0.0 if wavelength_y == math.inf
+                   else 2.0 * np.pi / _number(wavelength_y, "wavelength_y", positive=True))
+        self.px, self.py = _number(phase_x, "phase_x"), _number(phase_y, "phase_y")
+
+    def height(self, x: Any, y: Any) -> np.ndarray:
+        xs, ys = _xy(x, y)
+        return self.ax * np.sin(self.kx * xs + self.px) + self.ay * np.sin(self.ky * ys + self.py)
+
+    def gradient(self, x: Any, y: Any) -> np.ndarray:
+        xs, ys = _xy(x, y)
+        return _stack2(self.ax * self.kx * np.cos(self.kx * xs + self.px),
+                       self.ay * self.ky * np.cos(self.ky * ys + self.py))
+
+    def hessian(self, x: Any, y: Any) -> np.ndarray:
+        xs, ys = _xy(x, y)
+        return _hess(-self.ax * self.kx ** 2 * np.sin(self.kx * xs + self.px), 0.0 * xs,
+                     -self.ay * self.ky ** 2 * np.sin(self.ky * ys + self.py))
+
+
+class _AlongX(Surface):
+    """A surface that varies along x only: F = f(x)."""
+
+    @abstractmethod
+    def _profile(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """f, f', f''."""
+
+    def height(self, x: Any, y: Any) -> np.ndarray:
+        xs, _ = _xy(x, y)
+        return self._profile(xs)[0]
+
+    def gradient(self, x: Any, y: Any) -> np.ndarray:
+        xs, _ = _xy(x, y)
+        return _stack2(self._profile(xs)[1], 0.0 * xs)
+
+    def hessian(self, x: Any, y: Any) -> np.ndarray:
+        xs, _ = _xy(x, y)
+        zero = 0.0 * xs
+        return _hess(self._profile(xs)[2], zero, zero)
+
+
+class Step(_AlongX):
+    """F = height·S((x − x_start)/width): a step whose edge is smoothed over ``width``."""
+
+    def __init__(self, height: float, x_start: float, width: float) -> None:
+        self.h = _number(height, "height")
+        self.x_start = _number(x_start, "x_start")
+        self.width = _number(width, "width", positive=True)
+
+    def _profile(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        s, ds, dds = smooth_step((x - self.x_start) / self.width)
+        return self.h * s, self.h * ds / self.width, self.h * dds / self.width ** 2
+
+
+class Ramp(_AlongX):
+    """The linear rise of ``height`` over ``length`` from ``x_start``, its corners rounded over
+    ``blend``: F = (h/L)·(ρ(x − x_start) − ρ(x − x_start − L)) (docs/terrain.md)."""
+
+    def __init__(self, height: float, x_start: float, length: float, blend: float) -> None:
+        self.h = _number(height, "height")
+        self.x_start = _number(x_start, "x_start")
+        self.length = _number(length, "length", positive=True)
+        self.blend = _number(blend, "blend", positive=True)
+        if self.blend > self.length:
+            raise TerrainError(f"must not exceed the length {self.length:g} m, got "
+                               f"{self.blend:g}", key="blend")
+
+    def _rho(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        b = self.blend
+        t = s / b + 0.5
+        c = np.clip(t, 0.0, 1.0)
+        poly = b * c ** 4 * (c * (c - 3.0) + 2.5)
+        rho = np.where(t >= 1.0, s, np.where(t <= 0.0, 0.0, poly))
+        sm, dsm, _ = smooth_step(t)
+        return rho, sm, dsm / b
+
+    def _profile(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        k = self.h / self.length
+        a, da, dda = self._rho(x - self.x_start)
+        b, db, ddb = self._rho(x - self.x_start - self.length)
+        return k * (a - b), k * (da - db), k * (dda - ddb)
+
+
+class Heightmap(Surface):
+    """Heights Z[j, i] at x_i, y_j on a regular grid over [x_min, x_max] × [y_min, y_max],
+    interpolated by a bicubic spline (C²; docs/terrain.md, "Heightmaps").
+
+    Args:
+        Z: (ny, nx) heights (m), finite, at least 4 × 4.
+        x_min, x_max, y_min, y_max: The grid's extents (m), x_max > x_min, y_max > y_min.
+        source: Where Z came from (named in the errors).
+
+    Raises:
+        TerrainError: Z not a finite float (ny ≥ 4, nx ≥ 4) array, or inverted extents.
+    """
+
+    def __init__(self, Z: Any, x_min: float, x_max: float, y_min: float, y_max: float, *,
+                 source: Any = None) -> None:
+        def err(key: str) -> Callable[[str], TerrainError]:
+            return lambda m: TerrainError(m, key=key, source=source)
+
+        b = [check_number(v, err(k), types=REAL_TYPES)
+             for k, v in (("x_min", x_min), ("x_max", x_max), ("y_min", y_min), ("y_max", y_max))]
+        if not b[1] > b[0]:
+            raise TerrainError(f"must exceed x_min = {b[0]:g}, got {b[1]:g} (inverted or empty "
+                               f"extent)", key="x_max", source=source)
+        if not b[3] > b[2]:
+            raise TerrainError(f"must exceed y_min = {b[2]:g}, got {b[3]:g} (inverted or empty "
+                               f"extent)", key="y_max", source=source)
+        Z = np.asarray(Z)
+        if Z.ndim != 2 or min(Z.shape) < 4:
+            raise TerrainError(f"heights must be a 2-D array of at least 4 × 4 (ny, nx), got shape "
+                               f"{Z.shape}", source=source)
+        if Z.dtype.kind != "f":
+            raise TerrainError(f"heights must be floating point, got dtype {Z.dtype}",
+                               source=source)
+        bad = ~np.isfinite(Z)
+        if bad.any():
+            j, i = np.unravel_index(int(np.argmax(bad)), Z.shape)
+            raise TerrainError(f"height Z[{j}, {i}] is {Z[j, i]} (heights must be finite)",
+                               source=source)
+        self.Z = np.array(Z, dtype=float)
+        self.bounds = (b[0], b[1], b[2], b[3])
+        ny, nx = Z.shape
+        self.x = np.linspace(b[0], b[1], nx)
+        self.y = np.linspace(b[2], b[3], ny)
+        self.source = source
+        self._spline = RectBivariateSpline(self.x, self.y, self.Z.T, kx=3, ky=3, s=0)
+
+    def _ev(self, x: Any, y: Any, dx: int, dy: int) -> np.ndarray:
+        xs, ys = _xy(x, y)
+        self.check_inside(xs, ys)
+        return np.asarray(self._spline.ev(xs.ravel(), ys.ravel(), dx=dx, dy=dy)).reshape(xs.shape)
+
+    def height(self, x: Any, y: Any) -> np.ndarray:
+        return self._ev(x, y, 0, 0)
+
+    def gradient(self, x: Any, y: Any) -> np.ndarray:
+        return _stack2(self._ev(x, y, 1, 0), self._ev(x, y, 0, 1))
+
+    def hessian(self, x: Any, y: Any) -> np.ndarray:
+        return _hess(self._ev(x, y, 2, 0), self._ev(x, y, 1, 1), self._ev(x, y, 0, 2))
+
+    @classmethod
+    def from_npy(cls, path: str | Path, x_min: float, x_max: float, y_min: float,
+                 y_max: float) -> Heightmap:
+        """A float64 (ny, nx) array saved with ``numpy.save``; Z[j, i] at (x_i, y_j)."""
+        path = Path(path)
+        if not path.is_file():
+            raise TerrainError("no such file", source=path)
+        try:
+            Z = np.load(path, allow_pickle=False)
+        except (OSError, ValueError) as exc:
+            raise TerrainError(f"not a NumPy .npy array ({exc})", source=path) from None
+        if Z.dtype != np.float64:
+            raise TerrainError(f"heights must be float64, got dtype {Z.dtype}", source=path)
+        return cls(Z, x_min, x_max, y_min, y_max, source=path)
+
+    @classmethod
+    def from_png(cls, path: str | Path, x_min: float, x_max: float, y_min: float, y_max: float,
+                 z_min: float, z_max: float) -> Heightmap:
+        """A 16-bit greyscale PNG: 0 → z_min, 65535 → z_max; column 0 at x_min, the top row at
+        y_max (the image is Z flipped upside down)."""
+        from PIL import Image, UnidentifiedImageError
+
+        path = Path(path)
+        if not path.is_file():
+            raise TerrainError("no such file", source=path)
+        lo = check_number(z_min, lambda m: TerrainError(m, key="z_min", source=path),
+                          types=REAL_TYPES)
+        hi = check_number(z_max, lambda m: TerrainError(m, key="z_max", source=path),
+                          types=REAL_TYPES)
+        if not hi > lo:
+            raise TerrainError(f"must exceed z_min = {lo:g}, got {hi:g}", key="z_max", source=path)
+        try:
+            with Image.open(path) as img:
+                mode = img.mode
+                pixels = np.array(img)
+        except (OSError, UnidentifiedImageError) as exc:
+            raise TerrainError(f"not a PNG image ({exc})", source=path) from None
+        if mode not in ("I;16", "I;16B", "I;16L") or pixels.dtype.kind != "u":
+            raise TerrainError(f"must be a 16-bit greyscale PNG, got mode {mode!r}", source=path)
+        Z = lo + pixels[::-1].astype(float) * ((hi - lo) / 65535.0)
+        return cls(Z, x_min, x_max, y_min, y_max, source=path)
