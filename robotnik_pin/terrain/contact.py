@@ -1,0 +1,125 @@
+"""The tyre's contact with a curved surface: the rim point lowest with respect to the surface
+(docs/terrain.md, "Next: the tyre's contact on a curved surface").
+
+With ψ(P) = P_z − F(P_x, P_y), a disc of centre B, unit axis a and radius R has the gap
+G(B, a) = min ψ(B + R·u) over its rim (u·a = 0, |u| = 1), found by Newton on the rim angle to
+R·|Δθ| ≤ 1e-12 m. Its derivatives come from the Lagrangian L = ψ(B + R u) − λ u·a − (μ/2)(u·u − 1):
+∂G/∂B = ∇ψ(P*), ∂G/∂a = −λ u* (λ = R ∇ψ·a), and the second derivatives from the sensitivity of
+the KKT point (u, λ, μ) to (B, a). Only the surface's Hessian enters.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from robotnik_pin.exceptions import TerrainError
+from robotnik_pin.terrain.planes import DiscContact
+from robotnik_pin.terrain.surfaces import Surface
+
+__all__ = ["CONTACT_TOL", "SAMPLES", "surface_disc_contact"]
+
+#: The contact point is iterated until R·|Δθ| ≤ this (m).
+CONTACT_TOL = 1e-12
+#: Rim points sampled on the lower half of the rim to start Newton at the lowest (every 5.6°).
+SAMPLES = 33
+
+
+def _psi_derivatives(surface: Surface, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """ψ (k,), ∇ψ (k, 3) and ∇²ψ (k, 3, 3) at the points P (k, 3)."""
+    x, y = P[:, 0], P[:, 1]
+    psi = P[:, 2] - surface.height(x, y)
+    g = surface.gradient(x, y)
+    H = surface.hessian(x, y)
+    grad = np.empty((P.shape[0], 3))
+    grad[:, :2], grad[:, 2] = -g, 1.0
+    hess = np.zeros((P.shape[0], 3, 3))
+    hess[:, :2, :2] = -H
+    return psi, grad, hess
+
+
+def _frame(axes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors e₁, e₂ (k, 3) with (e₁, e₂, a) right-handed and orthonormal; e₁ is the
+    direction of −z projected on the disc's plane (the lowest rim point of a level disc)."""
+    down = np.array([0.0, 0.0, -1.0])
+    e1 = down - (axes @ down)[:, None] * axes
+    norm = np.linalg.norm(e1, axis=1)
+    if not np.all(norm > 1e-9):
+        raise TerrainError("a wheel's axis is vertical: its rim has no lowest point")
+    e1 /= norm[:, None]
+    return e1, np.cross(axes, e1)
+
+
+def surface_disc_contact(surface: Surface, centers: np.ndarray, axes: np.ndarray,
+                         radius: float, *, max_iterations: int = 30) -> DiscContact:
+    """Contact geometry of discs (centres (k, 3), unit axes (k, 3), radius R) on ``surface``.
+
+    Returns a :class:`~robotnik_pin.terrain.planes.DiscContact`: the gap G (the vertical
+    separation ψ of the lowest rim point, m), the contact point A = B + R u* on the tyre, the
+    surface's normal under it, and ∂G/∂B, ∂G/∂a, ∂²G/∂B², ∂²G/∂B∂a, ∂²G/∂a².
+
+    Raises:
+        TerrainError: a rim point left the surface's bounds, an axis is vertical, or the rim
+            angle did not converge (the surface curves more sharply than the tyre).
+    """
+    B = np.asarray(centers, dtype=float)
+    a = np.asarray(axes, dtype=float)
+    a = a / np.linalg.norm(a, axis=1)[:, None]  # G depends on the axis' direction only
+    k, R = B.shape[0], float(radius)
+    e1, e2 = _frame(a)
+    # the start: the lowest of SAMPLES points on the lower half of the rim (a bump under part of
+    # the rim makes several local minima; Newton then refines the lowest one)
+    grid = np.linspace(-0.5 * np.pi, 0.5 * np.pi, SAMPLES)
+    Ps = (B[:, None] + R * (np.cos(grid)[None, :, None] * e1[:, None]
+                            + np.sin(grid)[None, :, None] * e2[:, None])).reshape(-1, 3)
+    surface.check_inside(Ps[:, 0], Ps[:, 1], what="a tyre's rim point")
+    psi0 = (Ps[:, 2] - surface.height(Ps[:, 0], Ps[:, 1])).reshape(k, SAMPLES)
+    theta = grid[np.argmin(psi0, axis=1)]
+    for _ in range(max_iterations):
+        c, s = np.cos(theta), np.sin(theta)
+        u = c[:, None] * e1 + s[:, None] * e2
+        t = -s[:, None] * e1 + c[:, None] * e2  # du/dθ
+        P = B + R * u
+        surface.check_inside(P[:, 0], P[:, 1], what="a tyre's rim point")
+        _, grad, hess = _psi_derivatives(surface, P)
+        d1 = R * np.einsum("ki,ki->k", grad, t)  # f'(θ)
+        d2 = (R * R * np.einsum("ki,kij,kj->k", t, hess, t)
+              - R * np.einsum("ki,ki->k", grad, u))  # f''(θ)
+        if not np.all(d2 > 0.0):
+            raise TerrainError("the rim's lowest point is not a minimum: the surface curves "
+                               "more sharply than the tyre")
+        step = -d1 / d2
+        theta = theta + step
+        if np.all(R * np.abs(step) <= CONTACT_TOL):
+            break
+    else:
+        raise TerrainError(f"the tyre's contact point did not converge in {max_iterations} "
+                           f"iterations")
+    c, s = np.cos(theta), np.sin(theta)
+    u = c[:, None] * e1 + s[:, None] * e2
+    P = B + R * u
+    surface.check_inside(P[:, 0], P[:, 1], what="a tyre's contact point")
+    psi, grad, hess = _psi_derivatives(surface, P)
+    lam = R * np.einsum("ki,ki->k", grad, a)  # multiplier of u·a = 0
+    mu = R * np.einsum("ki,ki->k", grad, u)  # multiplier of (u·u − 1)/2
+    # KKT sensitivity: K·dy/dx = −r_x, y = (u, λ, μ), x = (B, a)
+    eye = np.eye(3)[None]
+    K = np.zeros((k, 5, 5))
+    K[:, :3, :3] = R * R * hess - mu[:, None, None] * eye
+    K[:, :3, 3], K[:, :3, 4] = -a, -u
+    K[:, 3, :3], K[:, 4, :3] = -a, -u
+    rx = np.zeros((k, 5, 6))
+    rx[:, :3, :3] = R * hess
+    rx[:, :3, 3:] = -lam[:, None, None] * eye
+    rx[:, 3, 3:] = -u
+    dy = -np.linalg.solve(K, rx)  # (k, 5, 6)
+    # ∇²G = ∂(∇ₓL)/∂x + ∂(∇ₓL)/∂y · dy/dx, ∇ₓL = (∇ψ(P), −λ u)
+    Lxy = np.zeros((k, 6, 5))
+    Lxy[:, :3, :3] = R * hess
+    Lxy[:, 3:, :3] = -lam[:, None, None] * eye
+    Lxy[:, 3:, 3] = -u
+    G2 = Lxy @ dy
+    G2[:, :3, :3] += hess
+    normal = surface.normal(P[:, 0], P[:, 1])
+    return DiscContact(gap=psi, point=P, normal=normal, g_B=grad,
+                       g_a=-lam[:, None] * u, g_BB=G2[:, :3, :3], g_Ba=G2[:, :3, 3:],
+                       g_aa=G2[:, 3:, 3:], radius=R, axis=a)
