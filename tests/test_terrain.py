@@ -39,7 +39,8 @@ def test_gradient_and_hessian_against_differences(name):
     """(F_x, F_y) against central differences of F (step 1e-5 m) to 1e-7, the O(h²) truncation
     of these surfaces' third derivatives (≤ 1e3 /m²) and the round-off ε·|F|/h; the Hessian
     against central differences of the gradient to 1e-6 + 1e-6·|F''| (the smooth step's fourth
-    derivative reaches 1.4e5 /m³ over its 0.1 m edge)."""
+    derivative reaches 1.4e5 /m³ over its 0.1 m edge); the third derivatives against central
+    differences of the Hessian to 1e-4 + 1e-5·|F‴|."""
     surf = SURFACES[name]
     x, y = _points()
     h = 1e-5
@@ -53,6 +54,12 @@ def test_gradient_and_hessian_against_differences(name):
     np.testing.assert_allclose(H[..., 0, :], fdx, rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(H[..., 1, :], fdy, rtol=1e-6, atol=1e-6)
     np.testing.assert_array_equal(H[..., 0, 1], H[..., 1, 0])
+    T = surf.third(x, y)  # (F_xxx, F_xxy, F_xyy, F_yyy) against differences of the Hessian
+    fhx = (surf.hessian(x + h, y) - surf.hessian(x - h, y)) / (2 * h)
+    fhy = (surf.hessian(x, y + h) - surf.hessian(x, y - h)) / (2 * h)
+    fd3 = np.stack([fhx[..., 0, 0], fhx[..., 0, 1], fhx[..., 1, 1], fhy[..., 1, 1]], axis=-1)
+    np.testing.assert_allclose(T, fd3, rtol=1e-5, atol=1e-4)
+    np.testing.assert_allclose(fhy[..., 0, 0], T[..., 1], rtol=1e-5, atol=1e-4)
     n = surf.normal(x, y)
     np.testing.assert_allclose(np.linalg.norm(n, axis=-1), 1.0, atol=1e-15)
     # the normal is perpendicular to both tangents (1, 0, F_x) and (0, 1, F_y)
@@ -115,7 +122,7 @@ def _grid(step: float, x0=-1.0, x1=3.0, y0=-1.0, y1=1.0):
 
 
 def test_a_heightmap_of_a_plane_is_the_plane():
-    """Sampled from a sloping plane on a 5 cm grid (Z[j, i] at x_i, y_j), the bicubic spline
+    """Sampled from a sloping plane on a 5 cm grid (Z[j, i] at x_i, y_j), the biquintic spline
     gives the plane's height and slope to 1e-9 and no curvature (1e-7 /m)."""
     plane = PlaneTerrain.sloping(0.15, 0.08, 0.3)
     x, y, X, Y = _grid(0.05)
@@ -127,7 +134,7 @@ def test_a_heightmap_of_a_plane_is_the_plane():
 
 
 def test_a_heightmap_of_the_bump_is_the_bump_to_its_interpolation_error():
-    """Sampled from case E's bump (5 cm high, 0.6 m long, its left edge over 0.1 m) the bicubic
+    """Sampled from case E's bump (5 cm high, 0.6 m long, its left edge over 0.1 m) the biquintic
     spline's error falls as h⁴ away from the edge's joints (h³ there: the smooth step's third
     derivative jumps): on a 1 cm grid ≤ 1e-5 m in height and ≤ 5e-3 in slope, and halving the
     step from 2 cm divides the height error by more than 10."""
@@ -208,9 +215,9 @@ BAD_TABLES = [
     ({"kind": "heightmap", "file": "f32.npy", "x_min": 0, "x_max": 1, "y_min": 0, "y_max": 1},
      None, "float64"),
     ({"kind": "heightmap", "file": "flat.npy", "x_min": 0, "x_max": 1, "y_min": 0, "y_max": 1},
-     None, "2-D array of at least 4 × 4"),
+     None, "2-D array of at least 6 × 6"),
     ({"kind": "heightmap", "file": "small.npy", "x_min": 0, "x_max": 1, "y_min": 0, "y_max": 1},
-     None, "at least 4 × 4"),
+     None, "at least 6 × 6"),
     ({"kind": "heightmap", "file": "nan.npy", "x_min": 0, "x_max": 1, "y_min": 0, "y_max": 1},
      None, "Z[2, 3] is nan"),
     ({"kind": "heightmap", "file": "good.npy", "x_min": 0, "x_max": 1, "y_min": 0, "y_max": 1,
@@ -231,16 +238,16 @@ BAD_TABLES = [
 def test_bad_terrain_tables(tmp_path, table, key, words):
     """Every bad table or heightmap is a TerrainError naming the key (where there is one), the
     file and what is wrong."""
-    good = np.zeros((5, 6))
+    good = np.zeros((6, 7))
     np.save(tmp_path / "good.npy", good)
     np.save(tmp_path / "f32.npy", good.astype(np.float32))
     np.save(tmp_path / "flat.npy", np.zeros(10))
-    np.save(tmp_path / "small.npy", np.zeros((3, 8)))
+    np.save(tmp_path / "small.npy", np.zeros((5, 8)))
     nan = good.copy()
     nan[2, 3] = np.nan
     np.save(tmp_path / "nan.npy", nan)
-    Image.fromarray(np.zeros((5, 6), dtype=np.uint16)).save(tmp_path / "g16.png")
-    Image.fromarray(np.zeros((5, 6), dtype=np.uint8)).save(tmp_path / "g8.png")
+    Image.fromarray(np.zeros((6, 7), dtype=np.uint16)).save(tmp_path / "g16.png")
+    Image.fromarray(np.zeros((6, 7), dtype=np.uint8)).save(tmp_path / "g8.png")
     (tmp_path / "junk.png").write_bytes(b"not an image")
     source = tmp_path / "terrain.toml"
     with pytest.raises(TerrainError) as info:

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from robotnik_pin.exceptions import TerrainError
-from robotnik_pin.terrain.contact import surface_disc_contact
+from robotnik_pin.terrain.contact import SurfaceTerrain, surface_disc_contact
 from robotnik_pin.terrain.planes import PlaneTerrain
 from robotnik_pin.terrain.surfaces import CosineBump, Heightmap, Ramp, Waves
 
@@ -118,3 +118,99 @@ def test_contact_errors():
     with pytest.raises(TerrainError, match="axis is vertical"):
         surface_disc_contact(SURFACES["waves"], np.array([[0.0, 0.0, 0.2]]),
                              np.array([[0.0, 0.0, 1.0]]), R)
+
+
+@pytest.mark.parametrize("name", list(SURFACES))
+def test_contact_point_rates_against_finite_differences(name):
+    """Ȧ and Ä of the contact point along B(τ) = B + Ḃτ + ½B̈τ², a(τ) = a + ȧτ + ½äτ²: central
+    differences of the iterated contact points, Richardson-extrapolated from h = 1e-3 s and h/2
+    (truncation O(h⁴): the plain differences' errors, ~h²·A⁽³⁾/6, fall by 4 per halving; with
+    the extrapolation they are ≤ 1e-8 m/s and ≤ 1e-6 m/s² here)."""
+    surf = SURFACES[name]
+    B, axes = _poses(surf, k=12, seed=3)
+    rng = np.random.default_rng(4)
+    Bd, Bdd = rng.normal(0, 0.5, B.shape), rng.normal(0, 0.5, B.shape)
+    w, wd = rng.normal(0, 0.5, B.shape), rng.normal(0, 0.5, B.shape)
+    # a rigid rotation of the axis: ȧ = ω × a, ä = ω̇ × a + ω × ȧ (the gap sees the direction only)
+    ad = np.cross(w, axes)
+    add = np.cross(wd, axes) + np.cross(w, ad)
+
+    def point(tau):
+        a = axes + ad * tau + 0.5 * add * tau * tau
+        return surface_disc_contact(surf, B + Bd * tau + 0.5 * Bdd * tau * tau, a, R).point
+
+    def differences(h):
+        p, m, z = point(h), point(-h), point(0.0)
+        return (p - m) / (2 * h), (p - 2 * z + m) / h**2
+
+    terrain = SurfaceTerrain(surf)
+    got_d, got_dd = terrain.contact_point_rates(terrain.disc_contact(B, axes, R), Bd, Bdd, ad, add)
+    (d1, dd1), (d2, dd2) = differences(1e-3), differences(5e-4)
+    assert np.max(np.abs(got_d - (4 * d2 - d1) / 3)) <= 1e-8
+    assert np.max(np.abs(got_dd - (4 * dd2 - dd1) / 3)) <= 1e-6
+    assert np.max(np.abs(dd1)) > 0.5  # the contact point does accelerate
+    # on a plane, the same call against the plane's closed form
+    plane = PlaneTerrain((0.1, -0.2, 1.0), (0.0, 0.0, 0.05))
+    sp = SurfaceTerrain(plane)  # the iterated contact on the plane
+    Bp = B.copy()
+    Bp[:, 2] = plane.height(B[:, 0], B[:, 1]) + R + 0.01
+    want = plane.contact_point_rates(plane.disc_contact(Bp, axes, R), Bd, Bdd, ad, add)
+    got = sp.contact_point_rates(sp.disc_contact(Bp, axes, R), Bd, Bdd, ad, add)
+    np.testing.assert_allclose(got[0], want[0], atol=1e-12)
+    np.testing.assert_allclose(got[1], want[1], atol=1e-11)
+
+
+def _robot_over(robot, surface, rng):
+    """A configuration of the robot with its chassis over the bump (joints perturbed)."""
+    import pinocchio as pin
+
+    q = robot.rest_configuration()
+    q[:3] = (0.25 + rng.uniform(-0.05, 0.05), 0.0 + rng.uniform(-0.05, 0.05),
+             robot.params.cm_height + 0.02)
+    q[3:7] = pin.Quaternion(pin.rpy.rpyToMatrix(*rng.normal(0, 0.05, 3))).coeffs()
+    for c in robot.corners:
+        q[c.rocker_q] = rng.uniform(-0.3, 0.3)
+        q[c.wheel_q] = rng.uniform(-20, 20)
+    return q
+
+
+def test_contact_rows_on_a_curved_surface_against_finite_differences(robot):
+    """ContactConstraint on the bump: Φ_q against central differences with pin.integrate, and γ
+    against d²Φ/dτ² along q(τ) = q ⊕ (vτ + ½aτ²) (Φ_q·a − γ = d²Φ/dτ²)."""
+    import pinocchio as pin
+
+    from robotnik_pin.core.constraints import ConstraintSet, ContactConstraint
+    from robotnik_pin.core.kinematics import Kinematics
+    from robotnik_pin.paper.cases import case_motion
+
+    rng = np.random.default_rng(11)
+    bump = CosineBump(0.05, 0.6, 0.0, y_min=0.0, edge=0.1)  # under the left wheels
+    cs = ConstraintSet([ContactConstraint(robot, SurfaceTerrain(bump))])
+    sample = case_motion("A", robot.params).motion.sample(0.0)
+    kin = Kinematics(robot)
+    for _ in range(6):
+        q = _robot_over(robot, bump, rng)
+        J = cs.jacobian(kin.update(q), sample)
+        h = 1e-6
+        fd = np.zeros_like(J)
+        for j in range(robot.nv):
+            dq = np.zeros(robot.nv)
+            dq[j] = h
+            fd[:, j] = (cs.residual(kin.update(pin.integrate(robot.model, q, dq)), sample)
+                        - cs.residual(kin.update(pin.integrate(robot.model, q, -dq)), sample)
+                        ) / (2 * h)
+        assert np.max(np.abs(J - fd)) <= 1e-8, np.max(np.abs(J - fd))
+        v, a = rng.normal(0, 0.5, robot.nv), rng.normal(0, 0.5, robot.nv)
+
+        def phi(tau, q=q, v=v, a=a):
+            qt = pin.integrate(robot.model, q, v * tau + 0.5 * a * tau * tau)
+            return cs.residual(kin.update(qt), sample)
+
+        hh = 1e-4
+        second = (phi(hh) - 2 * phi(0.0) + phi(-hh)) / hh**2
+        kin.update(q)
+        J = cs.jacobian(kin, sample)
+        kin.update_velocity(v)
+        gamma = cs.gamma(kin, sample)
+        assert np.max(np.abs(J @ a - gamma - second)) <= 1e-5 * (1 + np.max(np.abs(second)))
+        assert np.max(np.abs(second)) > 1e-3  # the rows do curve

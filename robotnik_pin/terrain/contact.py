@@ -10,13 +10,15 @@ the KKT point (u, λ, μ) to (B, a). Only the surface's Hessian enters.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from robotnik_pin.exceptions import TerrainError
-from robotnik_pin.terrain.planes import DiscContact
+from robotnik_pin.terrain.planes import DiscContact, Terrain
 from robotnik_pin.terrain.surfaces import Surface
 
-__all__ = ["CONTACT_TOL", "SAMPLES", "surface_disc_contact"]
+__all__ = ["CONTACT_TOL", "SAMPLES", "SurfaceTerrain", "surface_contact_rates", "surface_disc_contact"]
 
 #: The contact point is iterated until R·|Δθ| ≤ this (m).
 CONTACT_TOL = 1e-12
@@ -99,18 +101,10 @@ def surface_disc_contact(surface: Surface, centers: np.ndarray, axes: np.ndarray
     P = B + R * u
     surface.check_inside(P[:, 0], P[:, 1], what="a tyre's contact point")
     psi, grad, hess = _psi_derivatives(surface, P)
-    lam = R * np.einsum("ki,ki->k", grad, a)  # multiplier of u·a = 0
-    mu = R * np.einsum("ki,ki->k", grad, u)  # multiplier of (u·u − 1)/2
-    # KKT sensitivity: K·dy/dx = −r_x, y = (u, λ, μ), x = (B, a)
+    # KKT sensitivity: K·dy/dx = −r_x, y = (u, λ, μ), x = (B, a); λ, μ the multipliers of u·a = 0
+    # and (u·u − 1)/2
+    K, rx, lam, _ = _kkt(grad, hess, u, a, R)
     eye = np.eye(3)[None]
-    K = np.zeros((k, 5, 5))
-    K[:, :3, :3] = R * R * hess - mu[:, None, None] * eye
-    K[:, :3, 3], K[:, :3, 4] = -a, -u
-    K[:, 3, :3], K[:, 4, :3] = -a, -u
-    rx = np.zeros((k, 5, 6))
-    rx[:, :3, :3] = R * hess
-    rx[:, :3, 3:] = -lam[:, None, None] * eye
-    rx[:, 3, 3:] = -u
     dy = -np.linalg.solve(K, rx)  # (k, 5, 6)
     # ∇²G = ∂(∇ₓL)/∂x + ∂(∇ₓL)/∂y · dy/dx, ∇ₓL = (∇ψ(P), −λ u)
     Lxy = np.zeros((k, 6, 5))
@@ -122,4 +116,99 @@ def surface_disc_contact(surface: Surface, centers: np.ndarray, axes: np.ndarray
     normal = surface.normal(P[:, 0], P[:, 1])
     return DiscContact(gap=psi, point=P, normal=normal, g_B=grad,
                        g_a=-lam[:, None] * u, g_BB=G2[:, :3, :3], g_Ba=G2[:, :3, 3:],
-                       g_aa=G2[:, 3:, 3:], radius=R, axis=a)
+                       g_aa=G2[:, 3:, 3:], radius=R, axis=a, centre=B.copy())
+
+
+def _kkt(grad: np.ndarray, hess: np.ndarray, u: np.ndarray, a: np.ndarray,
+         R: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The KKT matrix K (k, 5, 5), r_x (k, 5, 6) and the multipliers λ, μ at a contact."""
+    k = u.shape[0]
+    lam = R * np.einsum("ki,ki->k", grad, a)
+    mu = R * np.einsum("ki,ki->k", grad, u)
+    eye = np.eye(3)[None]
+    K = np.zeros((k, 5, 5))
+    K[:, :3, :3] = R * R * hess - mu[:, None, None] * eye
+    K[:, :3, 3], K[:, :3, 4] = -a, -u
+    K[:, 3, :3], K[:, 4, :3] = -a, -u
+    rx = np.zeros((k, 5, 6))
+    rx[:, :3, :3] = R * hess
+    rx[:, :3, 3:] = -lam[:, None, None] * eye
+    rx[:, 3, 3:] = -u
+    return K, rx, lam, mu
+
+
+def surface_contact_rates(surface: Surface, contact: DiscContact, Bd: np.ndarray,
+                          Bdd: np.ndarray, ad: np.ndarray,
+                          add: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Ȧ and Ä (k, 3) of the contact points A = B + R u* of :func:`surface_disc_contact` for the
+    discs' motion (Ḃ, B̈, ȧ, ä).
+
+    The KKT residual r(y, x) = 0 (y = (u, λ, μ), x = (B, a)) holds along the motion, so
+    K ẏ = −r_x ẋ and K ÿ = −(r_x ẍ + Q), with the second-order terms
+    Q = (R ∇³ψ[Ṗ, Ṗ] − 2λ̇ ȧ − 2μ̇ u̇, −2 u̇·ȧ, −u̇·u̇), Ṗ = Ḃ + R u̇; then Ȧ = Ḃ + R u̇ and
+    Ä = B̈ + R ü. ∇³ψ holds the surface's third derivatives (docs/terrain.md).
+    """
+    if contact.centre is None:
+        raise TerrainError("the contact has no disc centres (not from surface_disc_contact)")
+    R, a = contact.radius, contact.axis
+    P = contact.point
+    u = (P - contact.centre) / R
+    _, grad, hess = _psi_derivatives(surface, P)
+    K, rx, _, _ = _kkt(grad, hess, u, a, R)
+    xd = np.concatenate([Bd, ad], axis=1)
+    xdd = np.concatenate([Bdd, add], axis=1)
+    yd = -np.linalg.solve(K, np.einsum("kij,kj->ki", rx, xd)[..., None])[..., 0]
+    ud, lamd, mud = yd[:, :3], yd[:, 3], yd[:, 4]
+    Pd = Bd + R * ud
+    T = surface.third(P[:, 0], P[:, 1])  # F_xxx, F_xxy, F_xyy, F_yyy
+    vx, vy = Pd[:, 0], Pd[:, 1]
+    t3 = np.zeros_like(Pd)  # ∇³ψ[Ṗ, Ṗ] = −∇³F[Ṗ, Ṗ] in x and y
+    t3[:, 0] = -(T[:, 0] * vx * vx + 2.0 * T[:, 1] * vx * vy + T[:, 2] * vy * vy)
+    t3[:, 1] = -(T[:, 1] * vx * vx + 2.0 * T[:, 2] * vx * vy + T[:, 3] * vy * vy)
+    Q = np.zeros((P.shape[0], 5))
+    Q[:, :3] = R * t3 - 2.0 * lamd[:, None] * ad - 2.0 * mud[:, None] * ud
+    Q[:, 3] = -2.0 * np.einsum("ki,ki->k", ud, ad)
+    Q[:, 4] = -np.einsum("ki,ki->k", ud, ud)
+    ydd = -np.linalg.solve(K, (np.einsum("kij,kj->ki", rx, xdd) + Q)[..., None])[..., 0]
+    return Bd + R * ud, Bdd + R * ydd[:, :3]
+
+
+class SurfaceTerrain(Terrain):
+    """A curved :class:`~robotnik_pin.terrain.surfaces.Surface` as a :class:`Terrain`: the same
+    surface for the contact rows and for every view, with the iterated contact
+    (:func:`surface_disc_contact`, :func:`surface_contact_rates`).
+
+    Args:
+        surface: The surface.
+    """
+
+    def __init__(self, surface: Surface) -> None:
+        self.surface = surface
+        self.bounds = surface.bounds
+
+    def height(self, x: Any, y: Any) -> np.ndarray:
+        return self.surface.height(x, y)
+
+    def gradient(self, x: Any, y: Any) -> np.ndarray:
+        return self.surface.gradient(x, y)
+
+    def hessian(self, x: Any, y: Any) -> np.ndarray:
+        return self.surface.hessian(x, y)
+
+    def third(self, x: Any, y: Any) -> np.ndarray:
+        return self.surface.third(x, y)
+
+    def normal(self, x: Any, y: Any) -> np.ndarray:
+        return self.surface.normal(x, y)
+
+    def check_inside(self, x: Any, y: Any, *, what: str = "a point") -> None:
+        self.surface.check_inside(x, y, what=what)
+
+    def disc_contact(self, centers: np.ndarray, axes: np.ndarray, radius: float) -> DiscContact:
+        """:func:`surface_disc_contact` on the surface."""
+        return surface_disc_contact(self.surface, centers, axes, radius)
+
+    def contact_point_rates(self, contact: DiscContact, Bd: np.ndarray, Bdd: np.ndarray,
+                            ad: np.ndarray, add: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`surface_contact_rates` on the surface."""
+        return surface_contact_rates(self.surface, contact, Bd, Bdd, ad, add)

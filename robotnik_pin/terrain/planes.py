@@ -50,6 +50,8 @@ class DiscContact:
         axis: (k, 3) disc axes a.
         linear_in_centre: ``g_BB`` and ``g_Ba`` are zero (a plane: the gap is linear in B), so
             :meth:`second_order` skips their terms.
+        centre: (k, 3) disc centres B, where the contact point's rates need them (curved
+            surfaces), else None.
     """
 
     gap: np.ndarray
@@ -63,6 +65,7 @@ class DiscContact:
     radius: float
     axis: np.ndarray
     linear_in_centre: bool = False
+    centre: np.ndarray | None = None
 
     def second_order(self, Bd: np.ndarray, ad: np.ndarray) -> np.ndarray:
         """Quadratic velocity term of the gap's second derivative, (k,).
@@ -152,6 +155,11 @@ class PlaneTerrain(Terrain):
         """Zero."""
         shape = np.broadcast(np.asarray(x), np.asarray(y)).shape
         return np.zeros((*shape, 2, 2))
+
+    def third(self, x: Any, y: Any) -> np.ndarray:
+        """Zero."""
+        shape = np.broadcast(np.asarray(x), np.asarray(y)).shape
+        return np.zeros((*shape, 4))
 
     def normal(self, x: Any, y: Any) -> np.ndarray:
         """The constant normal, broadcast to the shape of x."""

@@ -2,8 +2,8 @@
 
 One surface serves the contacts and every view. Each class gives ``height``, ``gradient``,
 ``hessian`` and ``normal``, vectorised over any shape of (x, y), and its ``bounds``; the analytic
-ones are C² in closed form, the heightmaps an interpolating bicubic spline
-(``scipy.interpolate.RectBivariateSpline``, kx = ky = 3). Planes are
+ones are C² in closed form (with their third derivatives), the heightmaps an interpolating
+biquintic spline (``scipy.interpolate.RectBivariateSpline``, kx = ky = 5). Planes are
 :class:`~robotnik_pin.terrain.planes.PlaneTerrain` (closed-form tyre contact).
 """
 
@@ -29,6 +29,7 @@ __all__ = [
     "Surface",
     "Waves",
     "smooth_step",
+    "smooth_step_third",
 ]
 
 
@@ -58,6 +59,11 @@ class Surface(ABC):
     @abstractmethod
     def hessian(self, x: Any, y: Any) -> np.ndarray:
         """[[F_xx, F_xy], [F_xy, F_yy]], shape (…, 2, 2) (1/m)."""
+
+    @abstractmethod
+    def third(self, x: Any, y: Any) -> np.ndarray:
+        """(F_xxx, F_xxy, F_xyy, F_yyy), shape (…, 4) (1/m²): the contact point's acceleration
+        needs them."""
 
     def normal(self, x: Any, y: Any) -> np.ndarray:
         """Unit upward normal (−F_x, −F_y, 1)/√(1 + F_x² + F_y²), shape (…, 3)."""
@@ -97,6 +103,12 @@ def smooth_step(t: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     ds = np.where(inside, 30.0 * c ** 2 * (1.0 - c) ** 2, 0.0)
     dds = np.where(inside, 60.0 * c * (1.0 - c) * (1.0 - 2.0 * c), 0.0)
     return s, ds, dds
+
+
+def smooth_step_third(t: Any) -> np.ndarray:
+    """S‴(t) = 60(1 − 6t + 6t²) inside (0, 1), 0 outside (it jumps at 0 and 1: S is C²)."""
+    t = np.asarray(t, dtype=float)
+    return np.where((t > 0.0) & (t < 1.0), 60.0 * (1.0 + 6.0 * t * (t - 1.0)), 0.0)
 
 
 def _number(value: Any, key: str, **checks: Any) -> float:
@@ -160,6 +172,34 @@ class CosineBump(Surface):
         q, dq, ddq = self._across(ys)
         return self.h * _hess(ddp * q, dp * dq, p * ddq)
 
+    def third(self, x: Any, y: Any) -> np.ndarray:
+        xs, ys = _xy(x, y)
+        p, dp, ddp = self._along(xs)
+        q, dq, ddq = self._across(ys)
+        u = (xs - self.x_start) / self.length
+        w = 2.0 * np.pi * np.clip(u, 0.0, 1.0)
+        d3p = np.where((u > 0.0) & (u < 1.0),
+                       4.0 * np.pi ** 3 * np.sin(w) * (4.0 * np.cos(w) - 1.0), 0.0)
+        d3p = d3p / self.length ** 3
+        return self.h * np.stack([d3p * q, ddp * dq, dp * ddq, p * self._across_third(ys)],
+                                 axis=-1)
+
+    def _across_third(self, y: np.ndarray) -> np.ndarray:
+        """L‴ of L = A·B (the two smooth edges)."""
+        e = self.edge
+        one, zero = np.ones_like(y), np.zeros_like(y)
+        a: tuple[np.ndarray, ...] = (one, zero, zero, zero)
+        b: tuple[np.ndarray, ...] = (one, zero, zero, zero)
+        if math.isfinite(self.y_min):
+            t = (y - self.y_min) / e + 0.5
+            s0, s1, s2 = smooth_step(t)
+            a = (s0, s1 / e, s2 / e ** 2, smooth_step_third(t) / e ** 3)
+        if math.isfinite(self.y_max):
+            t = (self.y_max - y) / e + 0.5
+            s0, s1, s2 = smooth_step(t)
+            b = (s0, -s1 / e, s2 / e ** 2, -smooth_step_third(t) / e ** 3)
+        return a[3] * b[0] + 3.0 * a[2] * b[1] + 3.0 * a[1] * b[2] + a[0] * b[3]
+
 
 class Waves(Surface):
     """F = A_x sin(k_x x + φ_x) + A_y sin(k_y y + φ_y), k = 2π/λ (docs/terrain.md)."""
@@ -188,6 +228,12 @@ class Waves(Surface):
         return _hess(-self.ax * self.kx ** 2 * np.sin(self.kx * xs + self.px), 0.0 * xs,
                      -self.ay * self.ky ** 2 * np.sin(self.ky * ys + self.py))
 
+    def third(self, x: Any, y: Any) -> np.ndarray:
+        xs, ys = _xy(x, y)
+        zero = 0.0 * xs
+        return np.stack([-self.ax * self.kx ** 3 * np.cos(self.kx * xs + self.px), zero, zero,
+                         -self.ay * self.ky ** 3 * np.cos(self.ky * ys + self.py)], axis=-1)
+
 
 class _AlongX(Surface):
     """A surface that varies along x only: F = f(x)."""
@@ -195,6 +241,15 @@ class _AlongX(Surface):
     @abstractmethod
     def _profile(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """f, f', f''."""
+
+    @abstractmethod
+    def _profile_third(self, x: np.ndarray) -> np.ndarray:
+        """f‴."""
+
+    def third(self, x: Any, y: Any) -> np.ndarray:
+        xs, _ = _xy(x, y)
+        zero = 0.0 * xs
+        return np.stack([self._profile_third(xs), zero, zero, zero], axis=-1)
 
     def height(self, x: Any, y: Any) -> np.ndarray:
         xs, _ = _xy(x, y)
@@ -221,6 +276,9 @@ class Step(_AlongX):
     def _profile(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         s, ds, dds = smooth_step((x - self.x_start) / self.width)
         return self.h * s, self.h * ds / self.width, self.h * dds / self.width ** 2
+
+    def _profile_third(self, x: np.ndarray) -> np.ndarray:
+        return self.h * smooth_step_third((x - self.x_start) / self.width) / self.width ** 3
 
 
 class Ramp(_AlongX):
@@ -251,13 +309,23 @@ class Ramp(_AlongX):
         b, db, ddb = self._rho(x - self.x_start - self.length)
         return k * (a - b), k * (da - db), k * (dda - ddb)
 
+    def _profile_third(self, x: np.ndarray) -> np.ndarray:
+        b = self.blend  # ρ‴ = S''(t)/b², t = s/b + 1/2
+
+        def rho3(s: np.ndarray) -> np.ndarray:
+            return smooth_step(s / b + 0.5)[2] / b ** 2
+
+        return (self.h / self.length) * (rho3(x - self.x_start)
+                                         - rho3(x - self.x_start - self.length))
+
 
 class Heightmap(Surface):
     """Heights Z[j, i] at x_i, y_j on a regular grid over [x_min, x_max] × [y_min, y_max],
-    interpolated by a bicubic spline (C²; docs/terrain.md, "Heightmaps").
+    interpolated by a biquintic spline (C⁴, so that the contact point's acceleration has the
+    surface's third derivatives; docs/terrain.md, "Heightmaps").
 
     Args:
-        Z: (ny, nx) heights (m), finite, at least 4 × 4.
+        Z: (ny, nx) heights (m), finite, at least 6 × 6.
         x_min, x_max, y_min, y_max: The grid's extents (m), x_max > x_min, y_max > y_min.
         source: Where Z came from (named in the errors).
 
@@ -279,8 +347,8 @@ class Heightmap(Surface):
             raise TerrainError(f"must exceed y_min = {b[2]:g}, got {b[3]:g} (inverted or empty "
                                f"extent)", key="y_max", source=source)
         Z = np.asarray(Z)
-        if Z.ndim != 2 or min(Z.shape) < 4:
-            raise TerrainError(f"heights must be a 2-D array of at least 4 × 4 (ny, nx), got shape "
+        if Z.ndim != 2 or min(Z.shape) < 6:
+            raise TerrainError(f"heights must be a 2-D array of at least 6 × 6 (ny, nx), got shape "
                                f"{Z.shape}", source=source)
         if Z.dtype.kind != "f":
             raise TerrainError(f"heights must be floating point, got dtype {Z.dtype}",
@@ -296,7 +364,7 @@ class Heightmap(Surface):
         self.x = np.linspace(b[0], b[1], nx)
         self.y = np.linspace(b[2], b[3], ny)
         self.source = source
-        self._spline = RectBivariateSpline(self.x, self.y, self.Z.T, kx=3, ky=3, s=0)
+        self._spline = RectBivariateSpline(self.x, self.y, self.Z.T, kx=5, ky=5, s=0)
 
     def _ev(self, x: Any, y: Any, dx: int, dy: int) -> np.ndarray:
         xs, ys = _xy(x, y)
@@ -311,6 +379,10 @@ class Heightmap(Surface):
 
     def hessian(self, x: Any, y: Any) -> np.ndarray:
         return _hess(self._ev(x, y, 2, 0), self._ev(x, y, 1, 1), self._ev(x, y, 0, 2))
+
+    def third(self, x: Any, y: Any) -> np.ndarray:
+        return np.stack([self._ev(x, y, 3, 0), self._ev(x, y, 2, 1), self._ev(x, y, 1, 2),
+                         self._ev(x, y, 0, 3)], axis=-1)
 
     @classmethod
     def from_npy(cls, path: str | Path, x_min: float, x_max: float, y_min: float,
