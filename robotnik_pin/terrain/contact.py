@@ -116,7 +116,8 @@ def surface_disc_contact(surface: Surface, centers: np.ndarray, axes: np.ndarray
     normal = surface.normal(P[:, 0], P[:, 1])
     return DiscContact(gap=psi, point=P, normal=normal, g_B=grad,
                        g_a=-lam[:, None] * u, g_BB=G2[:, :3, :3], g_Ba=G2[:, :3, 3:],
-                       g_aa=G2[:, 3:, 3:], radius=R, axis=a, centre=B.copy())
+                       g_aa=G2[:, 3:, 3:], radius=R, axis=a, centre=B.copy(),
+                       u_x=dy[:, :3, :])
 
 
 def _kkt(grad: np.ndarray, hess: np.ndarray, u: np.ndarray, a: np.ndarray,

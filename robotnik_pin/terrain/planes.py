@@ -52,6 +52,8 @@ class DiscContact:
             :meth:`second_order` skips their terms.
         centre: (k, 3) disc centres B, where the contact point's rates need them (curved
             surfaces), else None.
+        u_x: (k, 3, 6) ∂u*/∂(B, a) of the contact direction u* = (A − B)/R on a curved surface
+            (the KKT sensitivity), else None (a plane: closed form in :meth:`point_derivatives`).
     """
 
     gap: np.ndarray
@@ -66,6 +68,27 @@ class DiscContact:
     axis: np.ndarray
     linear_in_centre: bool = False
     centre: np.ndarray | None = None
+    u_x: np.ndarray | None = None
+
+    def point_derivatives(self) -> tuple[np.ndarray, np.ndarray]:
+        """∂A/∂B and ∂A/∂a (k, 3, 3) of the contact points: how the contact point moves, sliding
+        round the rim, when the disc moves (docs/suspension.md, "Newton, derivatives").
+
+        On a plane A = B − R u, u = (n − s a)/c (s = n·a, c = √(1 − s²)), so ∂A/∂B = I and
+        ∂A/∂a = −R ∂u/∂a = R[(s I + a nᵀ)/c − s u nᵀ/c²]; on a curved surface A = B + R u* and
+        ∂u*/∂(B, a) is the KKT sensitivity of the lowest rim point (``u_x``).
+        """
+        k, R = self.point.shape[0], self.radius
+        eye = np.broadcast_to(np.eye(3), (k, 3, 3))
+        if self.u_x is not None:
+            return eye + R * self.u_x[:, :, :3], R * self.u_x[:, :, 3:]
+        n, a = self.normal, self.axis
+        s = np.einsum("ki,ki->k", n, a)
+        c = np.sqrt(1.0 - s * s)
+        u = (n - s[:, None] * a) / c[:, None]
+        du = (-(s[:, None, None] * eye + a[:, :, None] * n[:, None, :]) / c[:, None, None]
+              + s[:, None, None] * u[:, :, None] * n[:, None, :] / (c * c)[:, None, None])
+        return eye.copy(), -R * du
 
     def second_order(self, Bd: np.ndarray, ad: np.ndarray) -> np.ndarray:
         """Quadratic velocity term of the gap's second derivative, (k,).

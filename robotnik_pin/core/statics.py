@@ -1,0 +1,399 @@
+"""The springs closure: the chassis' height, pitch and roll and the rocker angles from the
+quasi-static equilibrium of the robot on its four contacts and its four torsion springs.
+
+docs/suspension.md derives every row. Unknowns: q (tangent 14) and f̂ = (λ̂₆…λ̂₉, F̂₆, F̂₈, κ), the
+normal forces, the driven wheels' longitudinal forces and the lateral-force ratio, in units of
+the robot's weight W. Rows: the mode's kinematic rows (contact 4, rolling 2, chassis x, y, φ 3,
+drivers 2) and ten equilibrium rows (the robot's force and moment balance, each rocker's moment
+about its pivot axis), 21 × 21, solved by one Newton with an analytic Jacobian.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from robotnik_pin.core.constraints import (
+    ConstraintSet,
+    ContactConstraint,
+    DriverConstraint,
+    RollingConstraint,
+)
+from robotnik_pin.core.kinematics import Kinematics
+from robotnik_pin.core.solvers import ROUNDOFF, row_tolerance
+from robotnik_pin.core.wheel_rows import ChassisRows
+from robotnik_pin.exceptions import ConvergenceError, ParameterError, SolverError
+from robotnik_pin.motion.modes import MotionSample
+from robotnik_pin.robot.model import RobotModel
+from robotnik_pin.terrain.planes import FlatTerrain, Terrain
+
+__all__ = [
+    "EQUILIBRIUM_ROWS",
+    "FORCE_NAMES",
+    "Equilibrium",
+    "LiftOffError",
+    "SpringClosure",
+    "rest_loads",
+    "static_sample",
+]
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+#: The force unknowns, in units of the robot's weight W (κ: a ratio).
+FORCE_NAMES = ("normal_6", "normal_7", "normal_8", "normal_9", "longitudinal_6",
+               "longitudinal_8", "lateral_ratio")
+#: The equilibrium rows: the robot's force and moment balance (world), each rocker's moment.
+EQUILIBRIUM_ROWS = ("force_x", "force_y", "force_z", "moment_x", "moment_y", "moment_z",
+                    "rocker_2", "rocker_3", "rocker_4", "rocker_5")
+_DRIVEN = (0, 2)  # wheels 6 and 8 in the corner order 6, 7, 8, 9
+#: Equilibrium rows (fractions of W and W·ℓ) are solved to this (round-off ~1e-15).
+FORCE_TOL = 1e-12
+
+
+class LiftOffError(SolverError):
+    """The equilibrium needs a negative normal force: a wheel lifts off the ground."""
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    """[v]× of each row of v (k, 3) → (k, 3, 3)."""
+    S = np.zeros((*v.shape[:-1], 3, 3))
+    S[..., 0, 1], S[..., 0, 2] = -v[..., 2], v[..., 1]
+    S[..., 1, 0], S[..., 1, 2] = v[..., 2], -v[..., 0]
+    S[..., 2, 0], S[..., 2, 1] = -v[..., 1], v[..., 0]
+    return S
+
+
+@dataclass(frozen=True)
+class Equilibrium:
+    """A solved quasi-static equilibrium.
+
+    Attributes:
+        q: The configuration (15,).
+        normal: Normal forces λ of wheels 6..9 (N).
+        longitudinal: Longitudinal forces F along t (N; zero on the free wheels 7, 9).
+        lateral: Lateral forces κλ along l (N).
+        lateral_ratio: κ.
+        motor_torque: Driving torques of wheels 6 and 8 about the wheel axis (N·m).
+        spring_torque: Spring torques −k(α − α⁰) on rockers 2..5 (N·m).
+        iterations: Newton iterations.
+        residual: ‖Φ‖∞ of the scaled rows at the solution.
+    """
+
+    q: np.ndarray
+    normal: np.ndarray
+    longitudinal: np.ndarray
+    lateral: np.ndarray
+    lateral_ratio: float
+    motor_torque: np.ndarray
+    spring_torque: np.ndarray
+    iterations: int
+    residual: float
+
+
+class _State:
+    """Everything the rows and their Jacobian read at one (q, f̂)."""
+
+    def __init__(self, closure: SpringClosure, q: np.ndarray, f: np.ndarray,
+                 sample: MotionSample) -> None:
+        c = closure
+        kin = c.kin.update(q)
+        m, d = c.model, c.data
+        self.kin, self.q, self.f = kin, q, f
+        a = kin.axis
+        self.a = a
+        # pivots and their Jacobians: joint origins (computeJointJacobians ran in kin.update)
+        self.C = np.array([d.oMi[j].translation for j in c.rocker_joints])
+        self.JC = np.array([pin.getJointJacobian(m, d, j, _LWA)[:3] for j in c.rocker_joints])
+        self.Ja = -_skew(a) @ kin.J1[3:]  # da = −[a]× J_ω₁ dq
+        geo = c.terrain.disc_contact(kin.B, np.broadcast_to(a, kin.B.shape), c.radius)
+        self.A = geo.point
+        dA_dB, dA_da = geo.point_derivatives()
+        self.JA = dA_dB @ kin.JB + dA_da @ self.Ja
+        # the surface's normal and its derivative at A
+        x, y = self.A[:, 0], self.A[:, 1]
+        g = c.terrain.gradient(x, y)
+        H = c.terrain.hessian(x, y)
+        mvec = np.column_stack([-g[:, 0], -g[:, 1], np.ones(4)])
+        mn = np.linalg.norm(mvec, axis=1)
+        n = mvec / mn[:, None]
+        Dm = np.zeros((4, 3, 3))
+        Dm[:, :2, :2] = -H
+        P = np.eye(3)[None] - n[:, :, None] * n[:, None, :]
+        self.n = n
+        self.Jn = (P @ Dm / mn[:, None, None]) @ self.JA
+        w = np.cross(a[None], n)
+        wn = np.linalg.norm(w, axis=1)
+        t = w / wn[:, None]
+        Pt = np.eye(3)[None] - t[:, :, None] * t[:, None, :]
+        self.t = t
+        self.Jt = (Pt / wn[:, None, None]) @ (-_skew(n) @ self.Ja[None] + _skew(a)[None] @ self.Jn)
+        self.l = np.cross(n, t)
+        self.Jl = -_skew(t) @ self.Jn + _skew(n) @ self.Jt
+        # forces (N): f_i = W(λ̂ n + F̂ t + κλ̂ l)
+        W = c.weight
+        lam = f[:4]
+        F = np.zeros(4)
+        F[list(_DRIVEN)] = f[4:6]
+        kappa = f[6]
+        self.lam, self.F, self.kappa = lam, F, kappa
+        self.forces = W * (lam[:, None] * n + F[:, None] * t + (kappa * lam)[:, None] * self.l)
+        self.Jf_q = W * (lam[:, None, None] * self.Jn + F[:, None, None] * self.Jt
+                         + (kappa * lam)[:, None, None] * self.Jl)
+        Jf_f = np.zeros((4, 3, 7))
+        for i in range(4):
+            Jf_f[i, :, i] = W * (n[i] + kappa * self.l[i])
+            Jf_f[i, :, 6] = W * lam[i] * self.l[i]
+        for j, i in enumerate(_DRIVEN):
+            Jf_f[i, :, 4 + j] = W * t[i]
+        self.Jf_f = Jf_f
+        # masses: the robot's CM and the rockers' subtrees (rocker + wheel)
+        self.Jcom = pin.jacobianCenterOfMass(m, d, q, True)
+        self.G = d.com[0].copy()
+        self.Gs = np.array([d.com[j] for j in c.rocker_joints])
+        self.ms = np.array([d.mass[j] for j in c.rocker_joints])
+        self.JGs = np.array([pin.jacobianSubtreeCenterOfMass(m, d, q, j)
+                             for j in c.rocker_joints])
+        acc = sample.acceleration
+        self.ge = c.gravity - np.array([acc[0], acc[1], 0.0])
+
+
+class SpringClosure:
+    """The quasi-static springs closure of the robot on a terrain.
+
+    Args:
+        robot: The robot (``rocker.spring_stiffness`` must be positive).
+        terrain: The ground (any :class:`~robotnik_pin.terrain.planes.Terrain`).
+        stiffness: Override of the springs' stiffness (N·m/rad), else the parameters'.
+
+    Raises:
+        ParameterError: the stiffness is not positive.
+    """
+
+    def __init__(self, robot: RobotModel, terrain: Terrain, *,
+                 stiffness: float | None = None) -> None:
+        k = robot.params.rocker_spring_stiffness if stiffness is None else float(stiffness)
+        if not (math.isfinite(k) and k > 0.0):
+            raise ParameterError(f"the springs closure needs a positive stiffness, got {k:g} "
+                                 "N*m/rad", key="rocker.spring_stiffness")
+        self.robot, self.terrain, self.stiffness = robot, terrain, k
+        self.model, self.data = robot.model, robot.data
+        self.kin = Kinematics(robot)
+        self.radius = robot.wheel_radius
+        self.rocker_joints = [self.model.frames[c.rocker_frame].parentJoint
+                              for c in robot.corners]
+        self.rocker_v = np.array([c.rocker_v for c in robot.corners])
+        self.rocker_q = np.array([c.rocker_q for c in robot.corners])
+        self.gravity = np.array(self.model.gravity.linear)
+        self.mass = float(sum(i.mass for i in self.model.inertias))
+        self.weight = self.mass * float(np.linalg.norm(self.gravity))
+        self.length = float(robot.params.wheelbase)
+        self.kinematic = ConstraintSet([ContactConstraint(robot, terrain),
+                                        RollingConstraint(robot),
+                                        ChassisRows(robot, ("x", "y", "phi")),
+                                        DriverConstraint(robot)])
+        self.row_names = (*self.kinematic.row_names, *EQUILIBRIUM_ROWS)
+        self.nv = robot.nv + len(FORCE_NAMES)
+        loads, torques = rest_loads(robot)
+        self.rest_forces = np.concatenate([loads / self.weight, np.zeros(3)])
+        #: Neutral angles α⁰ of the springs (rad): the rest geometry is the flat equilibrium.
+        self.neutral = torques / k
+
+    # -- rows ------------------------------------------------------------------------------
+    def _state(self, q: np.ndarray, f: np.ndarray, sample: MotionSample) -> _State:
+        return _State(self, np.asarray(q, dtype=float), np.asarray(f, dtype=float), sample)
+
+    def _equilibrium(self, s: _State) -> np.ndarray:
+        W, L = self.weight, self.length
+        out = np.empty(10)
+        out[:3] = (s.forces.sum(axis=0) + self.mass * s.ge) / W
+        r1 = s.A - s.kin.p1
+        out[3:6] = (np.cross(r1, s.forces).sum(axis=0)
+                    + self.mass * np.cross(s.G - s.kin.p1, s.ge)) / (W * L)
+        Wi = (np.cross(s.A - s.C, s.forces)
+              + s.ms[:, None] * np.cross(s.Gs - s.C, s.ge[None]))
+        alpha = s.q[self.rocker_q]
+        out[6:] = (Wi @ s.a - self.stiffness * (alpha - self.neutral)) / (W * L)
+        return out
+
+    def _equilibrium_jacobian(self, s: _State) -> np.ndarray:
+        W, L = self.weight, self.length
+        nv = self.robot.nv
+        J = np.zeros((10, self.nv))
+        J[:3, :nv] = s.Jf_q.sum(axis=0) / W
+        J[:3, nv:] = s.Jf_f.sum(axis=0) / W
+        Jp1 = s.kin.J1[:3]
+        Sf = _skew(s.forces)
+        r1 = s.A - s.kin.p1
+        S1 = _skew(r1)
+        Jm = (-(Sf @ (s.JA - Jp1[None])).sum(axis=0) + (S1 @ s.Jf_q).sum(axis=0)
+              - self.mass * _skew(s.ge) @ (s.Jcom - Jp1))
+        J[3:6, :nv] = Jm / (W * L)
+        J[3:6, nv:] = (S1 @ s.Jf_f).sum(axis=0) / (W * L)
+        rC = s.A - s.C
+        SC = _skew(rC)
+        Sg = _skew(s.ge)
+        a = s.a
+        for i in range(4):
+            Wi = np.cross(rC[i], s.forces[i]) + s.ms[i] * np.cross(s.Gs[i] - s.C[i], s.ge)
+            dWi = (-Sf[i] @ (s.JA[i] - s.JC[i]) + SC[i] @ s.Jf_q[i]
+                   - s.ms[i] * Sg @ (s.JGs[i] - s.JC[i]))
+            row = Wi @ s.Ja + a @ dWi
+            row[self.rocker_v[i]] -= self.stiffness
+            J[6 + i, :nv] = row / (W * L)
+            J[6 + i, nv:] = a @ (SC[i] @ s.Jf_f[i]) / (W * L)
+        return J
+
+    def residual(self, q: np.ndarray, f: np.ndarray, sample: MotionSample) -> np.ndarray:
+        """Φ (21,): the kinematic rows, then the scaled equilibrium rows."""
+        s = self._state(q, f, sample)
+        return np.concatenate([self.kinematic.residual(s.kin, sample), self._equilibrium(s)])
+
+    def jacobian(self, q: np.ndarray, f: np.ndarray, sample: MotionSample) -> np.ndarray:
+        """∂Φ/∂(dq, df̂) (21, 21), dq in the tangent space (``pin.integrate``)."""
+        s = self._state(q, f, sample)
+        J = np.zeros((len(self.row_names), self.nv))
+        J[:11, :self.robot.nv] = self.kinematic.jacobian(s.kin, sample)
+        J[11:] = self._equilibrium_jacobian(s)
+        return J
+
+    # -- the solve -------------------------------------------------------------------------
+    def initial_guess(self, sample: MotionSample) -> np.ndarray:
+        """The chassis at the sample's x, y, φ, on the plane through the terrain under its four
+        wheels at rest (height and tilt), the rockers at rest, the wheels at the driver angles."""
+        robot = self.robot
+        q = robot.rest_configuration()
+        x, y = float(sample.position[0]), float(sample.position[1])
+        phi = float(sample.euler[0])
+        cf, sf = math.cos(phi), math.sin(phi)
+        feet = np.array([[c.corner.axle[0], c.corner.axle[1]] for c in robot.corners])
+        wx = x + cf * feet[:, 0] - sf * feet[:, 1]
+        wy = y + sf * feet[:, 0] + cf * feet[:, 1]
+        z = self.terrain.height(wx, wy)
+        X = np.column_stack([np.ones(4), feet])
+        c0, cx, cy = np.linalg.lstsq(X, z, rcond=None)[0]  # z ≈ c0 + cx·x_body + cy·y_body
+        theta, psi = -math.atan(cx), math.atan(cy * math.cos(math.atan(cx)))
+        q[:3] = (x, y, c0 + self.robot.params.cm_height / math.cos(math.atan(cx)))
+        q[3:7] = pin.Quaternion(pin.rpy.rpyToMatrix(psi, theta, phi)).coeffs()
+        for c, val in zip(robot.corners, np.repeat(sample.wheel_angles, 2),
+                          strict=True):
+            q[c.wheel_q] = val - theta
+        return q
+
+    def solve(self, sample: MotionSample, guess: tuple[np.ndarray, np.ndarray] | None = None, *,
+              max_iterations: int = 40, tol: float = 1e-10) -> Equilibrium:
+        """Newton on (q, f̂) with a backtracking line search.
+
+        Raises:
+            ConvergenceError: no convergence in ``max_iterations``.
+            LiftOffError: the solution needs a negative normal force (a wheel lifts off).
+        """
+        q, f = ((self.initial_guess(sample), self.rest_forces.copy()) if guess is None
+                else (np.array(guess[0], dtype=float), np.array(guess[1], dtype=float)))
+        nvq = self.robot.nv
+        history: list[float] = []
+        for it in range(max_iterations + 1):
+            s = self._state(q, f, sample)
+            phi_k = self.kinematic.residual(s.kin, sample)
+            phi = np.concatenate([phi_k, self._equilibrium(s)])
+            tol_k = row_tolerance(self.kinematic.scale(s.kin, sample), tol, ROUNDOFF)
+            norm = float(np.max(np.abs(phi)))
+            history.append(norm)
+            if np.all(np.abs(phi_k) <= tol_k) and np.all(np.abs(phi[11:]) <= FORCE_TOL):
+                return self._result(s, it, norm, sample)
+            if it == max_iterations:
+                break
+            J = np.zeros((len(self.row_names), self.nv))
+            J[:11, :nvq] = self.kinematic.jacobian(s.kin, sample)
+            J[11:] = self._equilibrium_jacobian(s)
+            try:
+                dx = -np.linalg.solve(J, phi)
+            except np.linalg.LinAlgError as exc:
+                raise ConvergenceError("the equilibrium's Jacobian is singular", q=q,
+                                       history=history, time=sample.t) from exc
+            step, merit = 1.0, float(phi @ phi)
+            for _ in range(12):
+                q1 = pin.integrate(self.model, q, step * dx[:nvq])
+                f1 = f + step * dx[nvq:]
+                r1 = self.residual(q1, f1, sample)
+                if float(r1 @ r1) <= (1.0 - 1e-4 * step) * merit or merit < 1e-20:
+                    break
+                step *= 0.5
+            q, f = q1, f1
+        raise ConvergenceError(f"the springs' equilibrium did not converge in {max_iterations} "
+                               f"iterations (last ‖Φ‖∞ = {history[-1]:.3g})", q=q,
+                               history=history, time=sample.t)
+
+    def _result(self, s: _State, iterations: int, norm: float,
+                sample: MotionSample) -> Equilibrium:
+        W = self.weight
+        normal = W * s.lam
+        low = np.nonzero(normal < 0.0)[0]
+        if low.size:
+            wheels = " and ".join(f"wheel {self.robot.corners[i].corner.wheel} "
+                                  f"(λ = {normal[i]:.4g} N)" for i in low)
+            verb = "lifts" if low.size == 1 else "lift"
+            raise LiftOffError(f"{wheels} would need a negative normal force: the equilibrium "
+                               f"has no solution on the ground, it {verb} off", q=s.q,
+                               time=sample.t)
+        B = s.kin.B
+        torque = np.array([-s.a @ np.cross(s.A[i] - B[i], s.forces[i]) for i in _DRIVEN])
+        alpha = s.q[self.rocker_q]
+        return Equilibrium(q=s.q.copy(), normal=normal, longitudinal=W * s.F,
+                           lateral=W * s.kappa * s.lam, lateral_ratio=float(s.kappa),
+                           motor_torque=torque,
+                           spring_torque=-self.stiffness * (alpha - self.neutral),
+                           iterations=iterations, residual=norm)
+
+
+def static_sample(x: float = 0.0, y: float = 0.0, yaw: float = 0.0, *,
+                  acceleration: tuple[float, float] = (0.0, 0.0),
+                  wheel_angles: tuple[float, float] = (0.0, 0.0), t: float = 0.0) -> MotionSample:
+    """A :class:`MotionSample` of the robot standing (or moving uniformly, with the horizontal
+    ``acceleration`` of its CM, m/s²) at (x, y) with heading ``yaw``: what the springs closure
+    reads (x, y, φ, the acceleration, the rear wheels' angles)."""
+    z3 = np.zeros(3)
+    return MotionSample(t=t, mode="a.s", section=0, s_derivs=np.zeros(5), curvature=0.0,
+                        wheel_angles=np.array(wheel_angles, dtype=float), wheel_rates=np.zeros(2),
+                        wheel_accelerations=np.zeros(2), position=np.array([x, y, 0.0]),
+                        velocity=z3.copy(),
+                        acceleration=np.array([acceleration[0], acceleration[1], 0.0]),
+                        euler=np.array([yaw, 0.0, 0.0]), euler_rate=z3.copy(),
+                        euler_acceleration=z3.copy())
+
+
+def rest_loads(robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
+    """The normal loads (N, wheels 6..9) and the spring torques on the rockers (N·m, rockers
+    2..5) that hold the robot at rest on flat ground in the rest geometry.
+
+    Σλ = W, the x and y moment balance about p₁, and zero warp λ₆ − λ₇ − λ₈ + λ₉ = 0 give the
+    loads; each rocker's moment balance about its pivot axis gives its torque
+    τ_i = −a·[(A_i − C_i) × λ_i ẑ + m_i (G_i − C_i) × g] (docs/suspension.md, "The preload").
+    """
+    model, data = robot.model, robot.data
+    q = robot.rest_configuration()
+    kin = Kinematics(robot).update(q)
+    g = np.array(model.gravity.linear)
+    pin.jacobianCenterOfMass(model, data, q, True)  # data.com[j]: subtree CMs in the world
+    G = data.com[0].copy()
+    M = float(data.mass[0])
+    geo = FlatTerrain().disc_contact(kin.B, np.broadcast_to(kin.axis, kin.B.shape),
+                                     robot.wheel_radius)
+    A, n = geo.point, geo.normal
+    r = A - kin.p1
+    # rows: Σλ = M|g|; moments about p₁ (x, y) of λ n at A and of M g at G vanish; zero warp
+    mx = np.cross(r, n)  # moment per unit λ
+    mg = M * np.cross(G - kin.p1, g)
+    lhs = np.array([np.ones(4), mx[:, 0], mx[:, 1], [1.0, -1.0, -1.0, 1.0]])
+    rhs = np.array([M * np.linalg.norm(g), -mg[0], -mg[1], 0.0])
+    loads = np.linalg.solve(lhs, rhs)
+    joints = [model.frames[c.rocker_frame].parentJoint for c in robot.corners]
+    a = kin.axis
+    torques = np.empty(4)
+    for i, j in enumerate(joints):
+        C = data.oMi[j].translation
+        Wi = (np.cross(A[i] - C, loads[i] * n[i])
+              + data.mass[j] * np.cross(data.com[j] - C, g))
+        torques[i] = -a @ Wi
+    return loads, torques
