@@ -13,6 +13,8 @@ Quick start::
 """
 
 from robotnik_pin.core.constraints import ConstraintSet, standard_constraints
+from robotnik_pin.core.spring_formulation import SpringFormulation
+from robotnik_pin.core.statics import Equilibrium, LiftOffError, SpringClosure, static_sample
 from robotnik_pin.core.trajectory import Trajectory, simulate, time_grid
 from robotnik_pin.exceptions import (
     ConvergenceError,
@@ -25,6 +27,7 @@ from robotnik_pin.exceptions import (
     ScenarioError,
     SingularJacobianError,
     SolverError,
+    TerrainError,
     URDFError,
     WheelInputError,
 )
@@ -46,7 +49,10 @@ from robotnik_pin.paper.formulation import PaperFormulation, simulate_paper
 from robotnik_pin.robot.model import RobotModel, load_robot, load_robot_wrapper, robot_from_parameters
 from robotnik_pin.robot.parameters import RobotParameters, default_parameters, load_parameters
 from robotnik_pin.robot.urdf_build import build_urdf, shipped_urdf_path
+from robotnik_pin.terrain.contact import SurfaceTerrain, as_terrain
+from robotnik_pin.terrain.loading import load_terrain
 from robotnik_pin.terrain.planes import FlatTerrain, PlaneTerrain, Terrain
+from robotnik_pin.terrain.surfaces import CosineBump, Heightmap, Ramp, Step, Surface, Waves
 
 __version__ = "0.1.0"
 
@@ -58,11 +64,15 @@ __all__ = [
     "CompositePath",
     "ConstraintSet",
     "ConvergenceError",
+    "CosineBump",
     "DrivingMode",
+    "Equilibrium",
     "FlatTerrain",
     "FunctionInputs",
     "GroundReachError",
+    "Heightmap",
     "InputError",
+    "LiftOffError",
     "Line",
     "ModeError",
     "PaperFormulation",
@@ -71,6 +81,7 @@ __all__ = [
     "PathMotion",
     "PlaneTerrain",
     "PolynomialInputs",
+    "Ramp",
     "RobotModel",
     "RobotParameters",
     "RobotnikError",
@@ -81,13 +92,21 @@ __all__ = [
     "SpeedProfile",
     "SpeedSegment",
     "SplineInputs",
+    "SpringClosure",
+    "SpringFormulation",
+    "Step",
+    "Surface",
+    "SurfaceTerrain",
     "Terrain",
+    "TerrainError",
     "Trajectory",
     "URDFError",
+    "Waves",
     "WheelDrivenMotion",
     "WheelInputError",
     "WheelInputs",
     "__version__",
+    "as_terrain",
     "build_urdf",
     "case_motion",
     "default_parameters",
@@ -97,12 +116,14 @@ __all__ = [
     "load_robot",
     "load_robot_wrapper",
     "load_scenario",
+    "load_terrain",
     "load_wheel_log",
     "robot_from_parameters",
     "shipped_urdf_path",
     "simulate",
     "simulate_paper",
     "standard_constraints",
+    "static_sample",
     "time_grid",
     "write_wheel_log",
 ]

@@ -383,10 +383,13 @@ def _cmd_modes(args: argparse.Namespace) -> int:
 
     for m in sorted(MODES, key=lambda m: m.code):
         flag = "implemented" if m.implemented else "not implemented"
-        print(f"{m.code:10s} {flag:16s} {m.description}")
-    print(f"{'a.w':10s} {'implemented':16s} smooth flat horizontal surface; trajectory from the "
-          "rear wheels' angles (direct kinematics, robotnik-pin drive)")
-    print("(the paper's surface a may also slope; sloping planes are not implemented)")
+        closure = "paper|springs" if m.surface == "a" else "springs"
+        print(f"{m.code:10s} {flag:16s} {closure:14s} {m.description}")
+    print(f"{'a.w':10s} {'implemented':16s} {'paper':14s} smooth flat horizontal surface; "
+          "trajectory from the rear wheels' angles (direct kinematics, robotnik-pin drive)")
+    print("(closures: paper = the chassis' height, roll and pitch imposed, flat horizontal "
+          "ground only; springs = from the contacts and the torsion springs, any terrain, "
+          "docs/suspension.md)")
     return 0
 
 

@@ -92,10 +92,11 @@ def test_modes_listing(capsys):
     assert codes == sorted(codes, key=lambda c: [int(x) if x.isdigit() else x
                                                  for x in c.split(".")])
     implemented = [rest for code, rest in rows if rest.startswith("implemented")]
-    assert len(implemented) == 12 and all(code.startswith("a.") for code, rest in rows
-                                          if rest.startswith("implemented"))
-    # The implemented surface a is the horizontal plane: no implemented mode is called sloping.
-    assert all("horizontal" in r and "slop" not in r for r in implemented)
+    assert len(implemented) == 48  # every surface: a with either closure, b, c, d on the springs
+    closures = {code: rest.split()[1] for code, rest in rows}
+    assert all(closures[c] == ("paper|springs" if c.startswith("a.") else "springs")
+               for c in codes)
+    assert all("horizontal or sloping" in rest for code, rest in rows if code.startswith("a."))
 
 
 def test_console_script_is_installed(tmp_path):

@@ -28,10 +28,23 @@ def test_unknown_codes(code):
         DrivingMode.parse(code)
 
 
-def test_unimplemented_surface(robot):
-    with pytest.raises(ModeError, match="not implemented"):
-        PathMotion(robot.params, Line(length=5.0), PolynomialInputs([0, 1], [0, 1]),
-                   mode="b.1.2.2")
+def test_the_declared_surface_is_the_terrains(robot):
+    """Every surface is implemented (b, c, d on the springs); a declared mode names the
+    terrain's surface letter: b on flat ground is refused at the first sample."""
+    from robotnik_pin.motion.modes import DrivingMode
+    from robotnik_pin.terrain.contact import SurfaceTerrain
+    from robotnik_pin.terrain.surfaces import CosineBump
+
+    assert all(DrivingMode.parse(c).implemented for c in ("a.1.2.2", "b.2.1", "c.1.3.3", "d.2.2"))
+    inputs = PolynomialInputs([0, 1], [0, 1])
+    flat = PathMotion(robot.params, Line(length=5.0), inputs, mode="b.1.2.2")
+    with pytest.raises(ModeError, match=r"a\.1\.2\.2"):
+        flat.sample(0.5)
+    bump = SurfaceTerrain(CosineBump(0.05, 0.6, 1.0))
+    on_bump = PathMotion(robot.params, Line(length=5.0), inputs, mode="b.1.2.2", terrain=bump)
+    assert on_bump.sample(0.5).mode == "b.1.2.2" and on_bump.suspension == "springs"
+    with pytest.raises(ModeError, match="flat"):
+        PathMotion(robot.params, Line(length=5.0), inputs, terrain=bump, suspension="paper")
 
 
 def test_mode_code_from_motion():

@@ -2,7 +2,9 @@
 
 ``tests/golden/regression/*.npy.xz`` are the full CSV tables (every row, every one of the 307
 columns) that ``robotnik-pin case A|B|C|D`` and ``robotnik-pin run <scenario>`` wrote at the commit
-named in ``manifest.json``, before the solver was reworked for long drives and streamed outputs.
+named in ``manifest.json``, before the solver was reworked for long drives and streamed outputs;
+the runs added later (the terrain scenarios, with their force columns) are under ``runs`` in
+the manifest, each with its own commit and columns (``scripts/pin_regression.py`` pins them).
 Each run here goes through the same command line, so the solver, the table, the chunked CSV writer
 and the output staging are all under test. Tolerance: 1e-9 absolute on every column (SI units, rad).
 A change that moves any of them must regenerate these files and say why in its commit.
@@ -42,10 +44,11 @@ def test_every_shipped_run_is_pinned():
 def test_csv_matches_the_pinned_run(name, tmp_path):
     assert main([*RUNS[name], "--out", str(tmp_path)]) == 0
     frame = pd.read_csv(tmp_path / f"{name}.csv")
-    assert list(frame.columns) == MANIFEST["columns"]
+    columns = MANIFEST.get("runs", {}).get(name, {}).get("columns", MANIFEST["columns"])
+    assert list(frame.columns) == columns
     new, old = frame.to_numpy(), _golden(name)
     assert new.shape == old.shape, f"{name}: {new.shape} rows × columns, pinned {old.shape}"
     err = np.abs(new - old).max(axis=0)
     worst = int(np.argmax(err))
-    assert err[worst] <= TOL, (f"{name}: column {MANIFEST['columns'][worst]} differs by "
+    assert err[worst] <= TOL, (f"{name}: column {columns[worst]} differs by "
                                f"{err[worst]:.3e} > {TOL:g} from the pinned run")

@@ -46,15 +46,21 @@ kind = "arc"
 length = 1.5
 curvature = 0.5               # 1/m, must equal the running curvature
 '''
-EXAMPLES = ("braking-stop", "case-d", "figure-eight", "s-curve")
+EXAMPLES = ("braking-stop", "case-d", "case-e", "cross-slope-10deg", "figure-eight",
+            "rough-heightmap", "s-curve", "uphill-10deg")
+#: The shipped scenarios on flat ground with the paper's closure (the terrain ones are tested in
+#: tests/test_springs_trajectory.py).
+FLAT = ("braking-stop", "case-d", "figure-eight", "s-curve")
 NEWTON_TOL = 1e-13
 EPS = np.finfo(float).eps
 
 
 @pytest.fixture(scope="module")
 def solved(robot):
-    """Every shipped scenario (case D among them), solved once: name -> (scenario, trajectory)."""
-    return {name: run_scenario(path, robot=robot) for name, path in example_scenarios().items()}
+    """Every shipped flat-ground scenario (case D among them), solved once: name -> (scenario,
+    trajectory)."""
+    return {name: run_scenario(path, robot=robot) for name, path in example_scenarios().items()
+            if name in FLAT}
 
 
 def _base() -> dict:
@@ -353,7 +359,7 @@ def test_plan_view(robot):
 # --------------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name", EXAMPLES)
+@pytest.mark.parametrize("name", FLAT)
 def test_residuals_and_modes(solved, name):
     sc, tr = solved[name]
     assert np.max(tr.residual) <= 1e-10
@@ -379,7 +385,7 @@ def _excluded_times(motion):
     return np.concatenate([b, b + tau])
 
 
-@pytest.mark.parametrize("name", EXAMPLES)
+@pytest.mark.parametrize("name", FLAT)
 def test_csv_derivatives_match_finite_differences(solved, name):
     """Velocities and accelerations in the CSV against central differences of its positions.
 
@@ -419,7 +425,7 @@ def test_csv_derivatives_match_finite_differences(solved, name):
             assert np.all(err2 <= tol2), (name, f"dd{c}_{i}", np.max(err2 - tol2))
 
 
-@pytest.mark.parametrize("name", EXAMPLES)
+@pytest.mark.parametrize("name", FLAT)
 def test_continuity_across_section_boundaries(robot, solved, name):
     """Velocities are continuous at every joint; so are roll and pitch accelerations (C²).
 
@@ -445,7 +451,7 @@ def test_continuity_across_section_boundaries(robot, solved, name):
             assert jump <= 2 * eps * 2 * j3 + 1e-9, (name, sec.index, col, jump)
 
 
-@pytest.mark.parametrize("name", EXAMPLES)
+@pytest.mark.parametrize("name", FLAT)
 def test_rod1_follows_the_path_after_removing_the_shift(robot, solved, name):
     """p₁ − h·R₁(φ₁, θ₁, ψ₁)·e_z lies on the requested path at s(t), to 1e-6 m (here ~1e-12)."""
     sc, tr = solved[name]

@@ -451,3 +451,44 @@ def test_a_slope_too_steep_lifts_the_uphill_wheels(robot):
     closure = SpringClosure(robot, PlaneTerrain.sloping(0.0, math.radians(58.0)))
     with pytest.raises(LiftOffError, match=r"wheel 8 .*wheel 9|lifts off"):
         closure.solve(static_sample(t=2.5))
+
+
+def _motion_state(robot, closure, motion, t, rng):
+    """A perturbed (q, f̂) near the guess at t, and random rates."""
+    sample = motion.sample(t)
+    q, f = _perturbed(robot, closure, rng, sample)
+    return q, f
+
+
+@pytest.mark.parametrize("name", list(TERRAINS))
+def test_phi_t_and_gamma_against_finite_differences(robot, rng, name):
+    """Along x(τ) = x ⊕ (ẋτ + ½ẍτ²) at t + τ on case C (felt accelerations and the heading
+    turning): dΦ/dτ = Φ_x·ẋ + Φ_t and d²Φ/dτ² = Φ_x·ẍ − γ (central differences, h = 1e-4 s:
+    truncation ~h²·Φ⁽⁴⁾/12)."""
+    from robotnik_pin.paper.cases import case_motion
+
+    motion = case_motion("C", robot.params).motion
+    closure = SpringClosure(robot, TERRAINS[name])
+    t = 3.3
+    for _ in range(3):
+        q, f = _motion_state(robot, closure, motion, t, rng)
+        xd, xdd = rng.normal(0, 0.5, closure.nv), rng.normal(0, 0.5, closure.nv)
+        nq = robot.nv
+
+        def phi(tau, q=q, f=f, xd=xd, xdd=xdd, nq=nq):
+            dx = xd * tau + 0.5 * xdd * tau * tau
+            return closure.residual(pin.integrate(robot.model, q, dx[:nq]), f + dx[nq:],
+                                    motion.sample(t + tau))
+
+        h = 1e-4
+        first = (phi(h) - phi(-h)) / (2 * h)
+        second = (phi(h) - 2 * phi(0.0) + phi(-h)) / h**2
+        s = motion.sample(t)
+        J = closure.jacobian(q, f, s)
+        pt = closure.phi_t(q, f, s)
+        gamma = closure.gamma(q, f, xd, s)
+        e1 = np.abs(J @ xd + pt - first)
+        e2 = np.abs(J @ xdd - gamma - second)
+        assert e1.max() <= 1e-6 * (1 + np.abs(first).max()), (name, e1.argmax(), e1.max())
+        assert e2.max() <= 1e-5 * (1 + np.abs(second).max()), (name, e2.argmax(), e2.max())
+        assert np.abs(pt[11:]).max() > 1e-6  # the inertia loads do move in time

@@ -20,6 +20,7 @@ from robotnik_pin.core.wheel_rows import (
     PlanarRollingConstraint,
     constraint_sets,
 )
+from robotnik_pin.motion.modes import PATH_PLAN
 from robotnik_pin.motion.wheel_driven import WheelDrivenMotion
 from robotnik_pin.util.rotations import angles_from_matrix
 
@@ -225,7 +226,7 @@ def test_plan_sets_hold_the_declared_rows(robot):
     """The mode chooses the rows: path-driven, all six chassis rows and the paper's drivers;
     wheel-driven, z, θ, ψ plus three velocity-level rolling rows and the encoder drivers."""
     terrain = rp.FlatTerrain()
-    pos, vel = constraint_sets(robot, terrain, rp.PathMotion.plan)
+    pos, vel = constraint_sets(robot, terrain, PATH_PLAN)
     assert pos is vel and pos.size == 14
     assert "chassis_x" in pos.row_names and "driver_6" in pos.row_names
     pos, vel = constraint_sets(robot, terrain, WheelDrivenMotion.plan_for("chassis"))

@@ -29,6 +29,7 @@ from robotnik_pin.exceptions import ConvergenceError, ParameterError, SolverErro
 from robotnik_pin.motion.modes import MotionSample
 from robotnik_pin.robot.model import RobotModel
 from robotnik_pin.terrain.planes import FlatTerrain, Terrain
+from robotnik_pin.util.rotations import cross
 
 __all__ = [
     "EQUILIBRIUM_ROWS",
@@ -92,6 +93,18 @@ class Equilibrium:
     residual: float
 
 
+def _unit_rates(w: np.ndarray, wd: np.ndarray,
+                wdd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """n = w/|w| and its first two time derivatives (rows): ṅ = (ẇ − ṙ n)/r,
+    n̈ = (ẅ − r̈ n − 2 ṙ ṅ)/r with ṙ = n·ẇ, r̈ = ṅ·ẇ + n·ẅ."""
+    r = np.linalg.norm(w, axis=-1)[..., None]
+    n = w / r
+    rd = np.sum(n * wd, axis=-1)[..., None]
+    nd = (wd - rd * n) / r
+    rdd = np.sum(nd * wd + n * wdd, axis=-1)[..., None]
+    return n, nd, (wdd - rdd * n - 2.0 * rd * nd) / r
+
+
 class _State:
     """Everything the rows and their Jacobian read at one (q, f̂)."""
 
@@ -103,11 +116,16 @@ class _State:
         self.kin, self.q, self.f = kin, q, f
         a = kin.axis
         self.a = a
-        # pivots and their Jacobians: joint origins (computeJointJacobians ran in kin.update)
-        self.C = np.array([d.oMi[j].translation for j in c.rocker_joints])
-        self.JC = np.array([pin.getJointJacobian(m, d, j, _LWA)[:3] for j in c.rocker_joints])
+        # pivots C (the rocker joints' frames) and rocker CMs, their placements and Jacobians
+        # (computeJointJacobians and updateFramePlacements ran in kin.update)
+        self.C = np.array([d.oMf[fid].translation for fid in c.pivot_frames])
+        self.JC = np.array([pin.getFrameJacobian(m, d, fid, _LWA)[:3] for fid in c.pivot_frames])
+        self.Xr = np.array([d.oMf[fid].translation for fid in c.rocker_cm_frames])
+        self.JXr = np.array([pin.getFrameJacobian(m, d, fid, _LWA)[:3]
+                             for fid in c.rocker_cm_frames])
         self.Ja = -_skew(a) @ kin.J1[3:]  # da = −[a]× J_ω₁ dq
-        geo = c.terrain.disc_contact(kin.B, np.broadcast_to(a, kin.B.shape), c.radius)
+        # the contact rows' own geometry (cached per update of the kinematics)
+        self.geo = geo = c.contact._geometry(kin)
         self.A = geo.point
         dA_dB, dA_da = geo.point_derivatives()
         self.JA = dA_dB @ kin.JB + dA_da @ self.Ja
@@ -115,21 +133,22 @@ class _State:
         x, y = self.A[:, 0], self.A[:, 1]
         g = c.terrain.gradient(x, y)
         H = c.terrain.hessian(x, y)
+        self.H = H
         mvec = np.column_stack([-g[:, 0], -g[:, 1], np.ones(4)])
         mn = np.linalg.norm(mvec, axis=1)
         n = mvec / mn[:, None]
         Dm = np.zeros((4, 3, 3))
         Dm[:, :2, :2] = -H
         P = np.eye(3)[None] - n[:, :, None] * n[:, None, :]
-        self.n = n
+        self.m, self.n = mvec, n
         self.Jn = (P @ Dm / mn[:, None, None]) @ self.JA
-        w = np.cross(a[None], n)
+        w = cross(a[None], n)
         wn = np.linalg.norm(w, axis=1)
         t = w / wn[:, None]
         Pt = np.eye(3)[None] - t[:, :, None] * t[:, None, :]
-        self.t = t
+        self.w, self.t = w, t
         self.Jt = (Pt / wn[:, None, None]) @ (-_skew(n) @ self.Ja[None] + _skew(a)[None] @ self.Jn)
-        self.l = np.cross(n, t)
+        self.l = cross(n, t)
         self.Jl = -_skew(t) @ self.Jn + _skew(n) @ self.Jt
         # forces (N): f_i = W(λ̂ n + F̂ t + κλ̂ l)
         W = c.weight
@@ -148,15 +167,15 @@ class _State:
         for j, i in enumerate(_DRIVEN):
             Jf_f[i, :, 4 + j] = W * t[i]
         self.Jf_f = Jf_f
-        # masses: the robot's CM and the rockers' subtrees (rocker + wheel)
-        self.Jcom = pin.jacobianCenterOfMass(m, d, q, True)
-        self.G = d.com[0].copy()
-        self.Gs = np.array([d.com[j] for j in c.rocker_joints])
-        self.ms = np.array([d.mass[j] for j in c.rocker_joints])
-        self.JGs = np.array([pin.jacobianSubtreeCenterOfMass(m, d, q, j)
-                             for j in c.rocker_joints])
-        acc = sample.acceleration
-        self.ge = c.gravity - np.array([acc[0], acc[1], 0.0])
+        # masses: each rocker's subtree (rocker + wheel) and the robot, from the bodies' CMs
+        mr, mw = c.rocker_masses[:, None], c.wheel_masses[:, None]
+        ms = mr + mw
+        self.ms = ms[:, 0]
+        self.Gs = (mr * self.Xr + mw * kin.B) / ms
+        self.JGs = (mr[:, :, None] * self.JXr + mw[:, :, None] * kin.JB) / ms[:, :, None]
+        self.G = (c.chassis_mass * kin.p1 + (ms * self.Gs).sum(axis=0)) / c.mass
+        self.Jcom = (c.chassis_mass * kin.J1[:3] + (ms[:, :, None] * self.JGs).sum(axis=0)) / c.mass
+        self.ge, self.ge_d, self.ge_dd = c.effective_gravity(sample)
 
 
 class SpringClosure:
@@ -179,17 +198,27 @@ class SpringClosure:
                                  "N*m/rad", key="rocker.spring_stiffness")
         self.robot, self.terrain, self.stiffness = robot, terrain, k
         self.model, self.data = robot.model, robot.data
-        self.kin = Kinematics(robot)
+        self.kin = Kinematics(robot, all_points=True)
         self.radius = robot.wheel_radius
         self.rocker_joints = [self.model.frames[c.rocker_frame].parentJoint
                               for c in robot.corners]
+        names = [self.model.names[j] for j in self.rocker_joints]
+        #: The pivots C (the rocker joints' frames) and the rocker CMs (points 2–5).
+        self.pivot_frames = [self.model.getFrameId(n) for n in names]
+        self.rocker_cm_frames = [c.rocker_frame for c in robot.corners]
+        inertias = self.model.inertias
+        self.chassis_mass = float(inertias[1].mass)
+        self.rocker_masses = np.array([inertias[j].mass for j in self.rocker_joints])
+        self.wheel_masses = np.array([inertias[self.model.frames[c.wheel_frame].parentJoint].mass
+                                      for c in robot.corners])
         self.rocker_v = np.array([c.rocker_v for c in robot.corners])
         self.rocker_q = np.array([c.rocker_q for c in robot.corners])
         self.gravity = np.array(self.model.gravity.linear)
         self.mass = float(sum(i.mass for i in self.model.inertias))
         self.weight = self.mass * float(np.linalg.norm(self.gravity))
         self.length = float(robot.params.wheelbase)
-        self.kinematic = ConstraintSet([ContactConstraint(robot, terrain),
+        self.contact = ContactConstraint(robot, terrain)
+        self.kinematic = ConstraintSet([self.contact,
                                         RollingConstraint(robot),
                                         ChassisRows(robot, ("x", "y", "phi")),
                                         DriverConstraint(robot)])
@@ -200,6 +229,29 @@ class SpringClosure:
         #: Neutral angles α⁰ of the springs (rad): the rest geometry is the flat equilibrium.
         self.neutral = torques / k
 
+    def effective_gravity(self, sample: MotionSample
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """g_e = g − a_f and its first two time derivatives (world, m/s², …).
+
+        a_f = ā_lon T + ā_lat N is the felt (lag-filtered) acceleration of the sample in the
+        heading's frame, T = (cos φ, sin φ, 0), N = (−sin φ, cos φ, 0), φ the heading; with
+        Ṫ = φ̇ N, Ṅ = −φ̇ T: ȧ_f = u T + w N, u = ā̇_lon − φ̇ ā_lat, w = ā̇_lat + φ̇ ā_lon, and
+        ä_f = (u̇ − φ̇ w) T + (ẇ + φ̇ u) N (docs/suspension.md, "The inertia loads").
+        """
+        fa = sample.felt_acceleration
+        lat, lon = fa[:, 0], fa[:, 1]
+        phi = float(sample.euler[0])
+        pd, pdd = (float(x) for x in sample.heading_rates)
+        T = np.array([math.cos(phi), math.sin(phi), 0.0])
+        N = np.array([-T[1], T[0], 0.0])
+        u, w = lon[1] - pd * lat[0], lat[1] + pd * lon[0]
+        ud = lon[2] - pdd * lat[0] - pd * lat[1]
+        wd = lat[2] + pdd * lon[0] + pd * lon[1]
+        acc = lon[0] * T + lat[0] * N
+        jerk = u * T + w * N
+        snap = (ud - pd * w) * T + (wd + pd * u) * N
+        return self.gravity - acc, -jerk, -snap
+
     # -- rows ------------------------------------------------------------------------------
     def _state(self, q: np.ndarray, f: np.ndarray, sample: MotionSample) -> _State:
         return _State(self, np.asarray(q, dtype=float), np.asarray(f, dtype=float), sample)
@@ -209,10 +261,10 @@ class SpringClosure:
         out = np.empty(10)
         out[:3] = (s.forces.sum(axis=0) + self.mass * s.ge) / W
         r1 = s.A - s.kin.p1
-        out[3:6] = (np.cross(r1, s.forces).sum(axis=0)
-                    + self.mass * np.cross(s.G - s.kin.p1, s.ge)) / (W * L)
-        Wi = (np.cross(s.A - s.C, s.forces)
-              + s.ms[:, None] * np.cross(s.Gs - s.C, s.ge[None]))
+        out[3:6] = (cross(r1, s.forces).sum(axis=0)
+                    + self.mass * cross(s.G - s.kin.p1, s.ge)) / (W * L)
+        Wi = (cross(s.A - s.C, s.forces)
+              + s.ms[:, None] * cross(s.Gs - s.C, s.ge[None]))
         alpha = s.q[self.rocker_q]
         out[6:] = (Wi @ s.a - self.stiffness * (alpha - self.neutral)) / (W * L)
         return out
@@ -236,7 +288,7 @@ class SpringClosure:
         Sg = _skew(s.ge)
         a = s.a
         for i in range(4):
-            Wi = np.cross(rC[i], s.forces[i]) + s.ms[i] * np.cross(s.Gs[i] - s.C[i], s.ge)
+            Wi = cross(rC[i], s.forces[i]) + s.ms[i] * cross(s.Gs[i] - s.C[i], s.ge)
             dWi = (-Sf[i] @ (s.JA[i] - s.JC[i]) + SC[i] @ s.Jf_q[i]
                    - s.ms[i] * Sg @ (s.JGs[i] - s.JC[i]))
             row = Wi @ s.Ja + a @ dWi
@@ -244,6 +296,103 @@ class SpringClosure:
             J[6 + i, :nv] = row / (W * L)
             J[6 + i, nv:] = a @ (SC[i] @ s.Jf_f[i]) / (W * L)
         return J
+
+    def _equilibrium_phi_t(self, s: _State) -> np.ndarray:
+        """∂E/∂t of the equilibrium rows (the inertia loads' explicit time dependence)."""
+        W, L = self.weight, self.length
+        out = np.empty(10)
+        out[:3] = self.mass * s.ge_d / W
+        out[3:6] = self.mass * cross(s.G - s.kin.p1, s.ge_d) / (W * L)
+        out[6:] = (s.ms[:, None] * cross(s.Gs - s.C, s.ge_d[None])) @ s.a / (W * L)
+        return out
+
+    def _equilibrium_gamma(self, s: _State, v: np.ndarray) -> np.ndarray:
+        """γ = −Ë⁰ of the equilibrium rows at (q, f̂) with rates v = (q̇, f̂̇): every quantity's
+        first derivative and its second at zero acceleration (drift), the products expanded
+        (docs/suspension.md, "Velocities and accelerations"). Needs ``kin.update_velocity``."""
+        c, kin = self, s.kin
+        W, L = c.weight, c.length
+        m, d = c.model, c.data
+        ad = np.array(kin.axis_rate_floats)
+        add = np.array(kin.axis_drift_floats)
+        a = s.a
+        # contact points, pivots, masses: velocities and drift accelerations
+        Ad, Add = c.terrain.contact_point_rates(s.geo, kin.Bd, kin.Bdd0,
+                                                np.broadcast_to(ad, kin.B.shape),
+                                                np.broadcast_to(add, kin.B.shape))
+        vq = v[:self.robot.nv]
+        Cd = s.JC @ vq
+        Cdd = np.array([pin.getFrameClassicalAcceleration(m, d, fid, _LWA).linear
+                        for fid in c.pivot_frames])
+        Xrd, Xrdd = kin.V[1:5, :3], kin.A0[1:5, :3]
+        mr, mw = c.rocker_masses[:, None], c.wheel_masses[:, None]
+        ms = s.ms[:, None]
+        Gsd = (mr * Xrd + mw * kin.Bd) / ms
+        Gsdd = (mr * Xrdd + mw * kin.Bdd0) / ms
+        Gd = (c.chassis_mass * kin.p1d + (ms * Gsd).sum(axis=0)) / c.mass
+        Gdd = (c.chassis_mass * kin.p1dd0 + (ms * Gsdd).sum(axis=0)) / c.mass
+        # normals, forward and lateral directions
+        T3 = c.terrain.third(s.A[:, 0], s.A[:, 1])
+        vx, vy = Ad[:, 0], Ad[:, 1]
+        md = np.zeros((4, 3))
+        mdd = np.zeros((4, 3))
+        md[:, :2] = -np.einsum("kij,kj->ki", s.H, Ad[:, :2])
+        mdd[:, :2] = -np.einsum("kij,kj->ki", s.H, Add[:, :2])
+        mdd[:, 0] -= T3[:, 0] * vx * vx + 2.0 * T3[:, 1] * vx * vy + T3[:, 2] * vy * vy
+        mdd[:, 1] -= T3[:, 1] * vx * vx + 2.0 * T3[:, 2] * vx * vy + T3[:, 3] * vy * vy
+        n, nd, ndd = _unit_rates(s.m, md, mdd)
+        wd = cross(ad[None], n) + cross(a[None], nd)
+        wdd = cross(add[None], n) + 2.0 * cross(ad[None], nd) + cross(a[None], ndd)
+        t, td, tdd = _unit_rates(s.w, wd, wdd)
+        ld = cross(nd, t) + cross(n, td)
+        ldd = cross(ndd, t) + 2.0 * cross(nd, td) + cross(n, tdd)
+        # forces
+        fd = v[self.robot.nv:]
+        lamd = fd[:4]
+        Fd = np.zeros(4)
+        Fd[list(_DRIVEN)] = fd[4:6]
+        kd = fd[6]
+        lam, F, k_ = s.lam[:, None], s.F[:, None], s.kappa
+        kl = k_ * lam
+        kld = (kd * s.lam + k_ * lamd)[:, None]
+        lamd, Fd = lamd[:, None], Fd[:, None]
+        f = s.forces
+        f_d = W * (lamd * n + lam * nd + Fd * t + F * td + kld * s.l + kl * ld)
+        f_dd = W * (2.0 * lamd * nd + lam * ndd + 2.0 * Fd * td + F * tdd
+                    + 2.0 * kd * lamd * s.l + 2.0 * kld * ld + kl * ldd)
+        ge, ge_d, ge_dd = s.ge, s.ge_d, s.ge_dd
+        p1, p1d, p1dd = kin.p1, kin.p1d, kin.p1dd0
+        M = c.mass
+        out = np.empty(10)
+        out[:3] = (f_dd.sum(axis=0) + M * ge_dd) / W
+        r1, r1d, r1dd = s.A - p1, Ad - p1d, Add - p1dd
+        out[3:6] = (cross(r1dd, f) + 2.0 * cross(r1d, f_d) + cross(r1, f_dd)).sum(axis=0)
+        g1, g1d, g1dd = s.G - p1, Gd - p1d, Gdd - p1dd
+        out[3:6] += M * (cross(g1dd, ge) + 2.0 * cross(g1d, ge_d) + cross(g1, ge_dd))
+        out[3:6] /= W * L
+        rc, rcd, rcdd = s.A - s.C, Ad - Cd, Add - Cdd
+        gs, gsd, gsdd = s.Gs - s.C, Gsd - Cd, Gsdd - Cdd
+        Wi = cross(rc, f) + ms * cross(gs, ge[None])
+        Wid = (cross(rcd, f) + cross(rc, f_d)
+               + ms * (cross(gsd, ge[None]) + cross(gs, ge_d[None])))
+        Widd = (cross(rcdd, f) + 2.0 * cross(rcd, f_d) + cross(rc, f_dd)
+                + ms * (cross(gsdd, ge[None]) + 2.0 * cross(gsd, ge_d[None])
+                        + cross(gs, ge_dd[None])))
+        out[6:] = (Wi @ add + 2.0 * Wid @ ad + Widd @ a) / (W * L)
+        return -out
+
+    def phi_t(self, q: np.ndarray, f: np.ndarray, sample: MotionSample) -> np.ndarray:
+        """∂Φ/∂t (21,): the kinematic rows' and the equilibrium rows'."""
+        s = self._state(q, f, sample)
+        return np.concatenate([self.kinematic.phi_t(s.kin, sample), self._equilibrium_phi_t(s)])
+
+    def gamma(self, q: np.ndarray, f: np.ndarray, v: np.ndarray,
+              sample: MotionSample) -> np.ndarray:
+        """γ (21,) at (q, f̂) with rates v = (q̇, f̂̇) (21,): Φ_x·ẍ = γ."""
+        s = self._state(q, f, sample)
+        s.kin.update_velocity(np.asarray(v, dtype=float)[:self.robot.nv])
+        return np.concatenate([self.kinematic.gamma(s.kin, sample),
+                               self._equilibrium_gamma(s, np.asarray(v, dtype=float))])
 
     def residual(self, q: np.ndarray, f: np.ndarray, sample: MotionSample) -> np.ndarray:
         """Φ (21,): the kinematic rows, then the scaled equilibrium rows."""
@@ -338,7 +487,7 @@ class SpringClosure:
                                f"has no solution on the ground, it {verb} off", q=s.q,
                                time=sample.t)
         B = s.kin.B
-        torque = np.array([-s.a @ np.cross(s.A[i] - B[i], s.forces[i]) for i in _DRIVEN])
+        torque = np.array([-s.a @ cross(s.A[i] - B[i], s.forces[i]) for i in _DRIVEN])
         alpha = s.q[self.rocker_q]
         return Equilibrium(q=s.q.copy(), normal=normal, longitudinal=W * s.F,
                            lateral=W * s.kappa * s.lam, lateral_ratio=float(s.kappa),
@@ -354,13 +503,17 @@ def static_sample(x: float = 0.0, y: float = 0.0, yaw: float = 0.0, *,
     ``acceleration`` of its CM, m/s²) at (x, y) with heading ``yaw``: what the springs closure
     reads (x, y, φ, the acceleration, the rear wheels' angles)."""
     z3 = np.zeros(3)
+    c, sn = math.cos(yaw), math.sin(yaw)
+    felt = np.zeros((3, 2))  # (a_lat, a_lon) in the heading's frame
+    felt[0] = (-sn * acceleration[0] + c * acceleration[1], c * acceleration[0] + sn * acceleration[1])
     return MotionSample(t=t, mode="a.s", section=0, s_derivs=np.zeros(5), curvature=0.0,
                         wheel_angles=np.array(wheel_angles, dtype=float), wheel_rates=np.zeros(2),
                         wheel_accelerations=np.zeros(2), position=np.array([x, y, 0.0]),
                         velocity=z3.copy(),
                         acceleration=np.array([acceleration[0], acceleration[1], 0.0]),
                         euler=np.array([yaw, 0.0, 0.0]), euler_rate=z3.copy(),
-                        euler_acceleration=z3.copy())
+                        euler_acceleration=z3.copy(), felt_acceleration=felt,
+                        heading_rates=np.zeros(2))
 
 
 def rest_loads(robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
@@ -383,8 +536,8 @@ def rest_loads(robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
     A, n = geo.point, geo.normal
     r = A - kin.p1
     # rows: Σλ = M|g|; moments about p₁ (x, y) of λ n at A and of M g at G vanish; zero warp
-    mx = np.cross(r, n)  # moment per unit λ
-    mg = M * np.cross(G - kin.p1, g)
+    mx = cross(r, n)  # moment per unit λ
+    mg = M * cross(G - kin.p1, g)
     lhs = np.array([np.ones(4), mx[:, 0], mx[:, 1], [1.0, -1.0, -1.0, 1.0]])
     rhs = np.array([M * np.linalg.norm(g), -mg[0], -mg[1], 0.0])
     loads = np.linalg.solve(lhs, rhs)
@@ -393,7 +546,7 @@ def rest_loads(robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
     torques = np.empty(4)
     for i, j in enumerate(joints):
         C = data.oMi[j].translation
-        Wi = (np.cross(A[i] - C, loads[i] * n[i])
-              + data.mass[j] * np.cross(data.com[j] - C, g))
+        Wi = (cross(A[i] - C, loads[i] * n[i])
+              + data.mass[j] * cross(data.com[j] - C, g))
         torques[i] = -a @ Wi
     return loads, torques

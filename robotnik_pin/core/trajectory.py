@@ -21,6 +21,7 @@ from robotnik_pin.core.formulation import BlockData, Formulation, FormulationDat
 from robotnik_pin.core.pinocchio_formulation import PinocchioFormulation
 from robotnik_pin.core.points import COORDINATES, NUM_POINTS
 from robotnik_pin.core.solvers import solve_block, velocity_at
+from robotnik_pin.core.spring_formulation import SpringFormulation
 from robotnik_pin.exceptions import InputError, SolverError
 from robotnik_pin.motion.modes import MotionGrid, MotionSample, PathMotion
 from robotnik_pin.motion.scenario import Scenario, load_scenario
@@ -58,13 +59,14 @@ _COLUMN_INDEX = {f"{_PREFIX[quantity]}{c}_{i + 1}": (qi, i, ci)
                  for qi, quantity in enumerate(QUANTITIES)}
 
 
-def csv_columns() -> list[str]:
-    """CSV column names: ``t``, then ``c_i``, ``dc_i``, ``ddc_i`` for points i = 1..17."""
+def csv_columns(extra: Sequence[str] = ()) -> list[str]:
+    """CSV column names: ``t``, then ``c_i``, ``dc_i``, ``ddc_i`` for points i = 1..17, then the
+    run's ``extra`` columns (e.g. the springs closure's forces, ``fz_10`` …)."""
     cols = ["t"]
     for i in range(1, NUM_POINTS + 1):
         for c in COORDINATES:
             cols += [f"{c}_{i}", f"d{c}_{i}", f"dd{c}_{i}"]
-    return cols
+    return cols + list(extra)
 
 
 def time_grid(duration: float, dt: float, t0: float = 0.0, *,
@@ -110,6 +112,9 @@ class Trajectory:
         sections: (N,) path-section index at each instant.
         newton_history: residual norms of every Newton iteration, per configuration.
         name: Label (e.g. ``case_A``).
+        extra: (N, k) further columns of the run (the springs closure's forces and torques,
+            docs/suspension.md), or None.
+        extra_names: Their names, in the CSV after the table's.
     """
 
     t: np.ndarray
@@ -125,6 +130,8 @@ class Trajectory:
     sections: np.ndarray
     newton_history: list[list[float]] = field(default_factory=list, repr=False)
     name: str = "trajectory"
+    extra: np.ndarray | None = None
+    extra_names: tuple[str, ...] = ()
 
     @property
     def dt(self) -> float:
@@ -139,6 +146,8 @@ class Trajectory:
         """One CSV column by name, e.g. ``"dx_1"`` or ``"theta_6"``."""
         if name == "t":
             return self.t
+        if name in self.extra_names and self.extra is not None:
+            return self.extra[:, self.extra_names.index(name)]
         qi, i, c = _COLUMN_INDEX[name]
         return self.table[:, qi, i, c]
 
@@ -161,15 +170,25 @@ class Trajectory:
             for ci, c in enumerate(COORDINATES):
                 for qi, quantity in enumerate(QUANTITIES):
                     data[f"{_PREFIX[quantity]}{c}_{i + 1}"] = self.table[:, qi, i, ci]
-        return pd.DataFrame(data, columns=csv_columns())
+        if self.extra is not None:
+            for j, name in enumerate(self.extra_names):
+                data[name] = self.extra[:, j]
+        return pd.DataFrame(data, columns=self.csv_columns())
+
+    def csv_columns(self) -> list[str]:
+        """This run's CSV columns (:func:`csv_columns` with its extra columns)."""
+        return csv_columns(self.extra_names)
 
     def csv_array(self) -> np.ndarray:
-        """(N, 307) the CSV's numbers in the order of :func:`csv_columns` (a new array)."""
+        """(N, 307 + k) the CSV's numbers in the order of :meth:`csv_columns` (a new array)."""
         n = self.t.size
-        out = np.empty((n, 1 + 3 * NUM_POINTS * len(COORDINATES)))
+        width = 1 + 3 * NUM_POINTS * len(COORDINATES)
+        out = np.empty((n, width + len(self.extra_names)))
         out[:, 0] = self.t
         # table[k, quantity, point, coordinate] → columns ordered (point, coordinate, quantity)
-        out[:, 1:] = self.table.transpose(0, 2, 3, 1).reshape(n, -1)
+        out[:, 1:width] = self.table.transpose(0, 2, 3, 1).reshape(n, -1)
+        if self.extra is not None:
+            out[:, width:] = self.extra
         return out
 
     def solver_summary(self) -> dict[str, float]:
@@ -249,6 +268,7 @@ class TrajectoryCollector:
         self._history: list[list[float]] = []
         self._times: np.ndarray = np.zeros(0)
         self._name = "trajectory"
+        self._names: tuple[str, ...] = ()
 
     def open(self, times: np.ndarray, name: str) -> None:
         """Choose the kept configurations of the run.
@@ -274,7 +294,9 @@ class TrajectoryCollector:
         lo, hi = np.searchsorted(self._rows, [start, start + n])
         dest = slice(int(lo), int(hi))
         local = self._rows[dest] - start
-        for key in _ARRAY_FIELDS:
+        keys = _ARRAY_FIELDS + (("extra",) if chunk.extra is not None else ())
+        self._names = chunk.extra_names
+        for key in keys:
             src = getattr(chunk, key)
             if key not in self._arrays:
                 self._arrays[key] = np.zeros((self._rows.size, *src.shape[1:]), dtype=src.dtype)
@@ -297,7 +319,7 @@ class TrajectoryCollector:
         return Trajectory(self._times[self._rows], arr["q"], arr["v"], arr["a"], arr["table"],
                           arr["iterations"], arr["residual"], arr["velocity_residual"],
                           arr["acceleration_residual"], arr["modes"], arr["sections"],
-                          self._history, self._name)
+                          self._history, self._name, arr.get("extra"), self._names)
 
 
 class RunningSummary:
@@ -448,10 +470,15 @@ class TrajectoryRecorder:
             return
         rows = slice(0, n)
         q, v, a = self.q[rows], self.v[rows], self.a[rows]
-        chunk = Trajectory(self.times[self._start:self._start + n], q, v, a,
-                           self._table(n, q, v, a), self.iterations[rows], self.residual[rows],
+        table = self._table(n, q, v, a)
+        columns = getattr(self._table, "columns", None)  # a formulation's extra columns
+        extra = columns(n, q, v, a) if columns is not None else None
+        names = tuple(getattr(self._table, "column_names", ())) if extra is not None else ()
+        chunk = Trajectory(self.times[self._start:self._start + n], q, v, a, table,
+                           self.iterations[rows], self.residual[rows],
                            self.velocity_residual[rows], self.acceleration_residual[rows],
-                           self.modes[rows], self.sections[rows], self.history, self.name)
+                           self.modes[rows], self.sections[rows], self.history, self.name,
+                           extra, names)
         for sink in self.sinks:
             sink.write(self._start, chunk)
         self._start += n
@@ -615,7 +642,11 @@ def simulate_to(
         the earliest configuration at fault.
     """
     times = check_times(times)
-    if formulation is None:
+    if formulation is None and motion.plan.suspension == "springs":
+        if constraints is not None:
+            raise InputError("the springs closure has its own rows", name="constraints")
+        formulation = SpringFormulation(robot, motion.terrain, motion.plan)
+    elif formulation is None:
         formulation = PinocchioFormulation(robot, motion.terrain, motion.plan,
                                            constraints=constraints)
     elif constraints is not None:

@@ -135,7 +135,8 @@ def _zero_sample() -> MotionSample:
     return MotionSample(t=0.0, mode="", section=0, s_derivs=np.zeros(5), curvature=0.0,
                         wheel_angles=z2, wheel_rates=z2, wheel_accelerations=z2, position=z3,
                         velocity=z3, acceleration=z3, euler=z3, euler_rate=z3,
-                        euler_acceleration=z3)
+                        euler_acceleration=z3, felt_acceleration=np.zeros((3, 2)),
+                        heading_rates=z2)
 
 
 class PlanarRollingConstraint(_InPlaceConstraint):

@@ -55,6 +55,8 @@ __all__ = [
     "CHASSIS_COORDINATES",
     "MODES",
     "PATH_PLAN",
+    "SPRING_PLAN",
+    "SUSPENSIONS",
     "ChassisPlan",
     "DrivingMode",
     "MotionGrid",
@@ -67,16 +69,16 @@ __all__ = [
 ]
 
 _SURFACES = {
-    "a": "smooth flat horizontal surface",
+    "a": "smooth flat surface (horizontal or sloping)",
     "b": "smooth curved surface Z = F(X, Y)",
-    "c": "flat rough and/or uneven surface",
+    "c": "flat rough and/or uneven surface (horizontal or sloping)",
     "d": "rough and/or irregular curved surface",
 }
 _LINES = {"1": "straight, X = cte", "2": "straight, Y = cte", "3": "straight, bX + cY = cte"}
 _MOTIONS = {"1": "traction (positive acceleration)", "2": "constant velocity",
             "3": "braking (negative acceleration)"}
 #: Modes this package solves.
-IMPLEMENTED_SURFACES = ("a",)
+IMPLEMENTED_SURFACES = ("a", "b", "c", "d")
 
 
 @dataclass(frozen=True)
@@ -153,6 +155,10 @@ _GL_X, _GL_W = np.polynomial.legendre.leggauss(_GL_NODES)
 
 #: The chassis coordinates a mode may prescribe (Z-Y-X angles φ, θ, ψ).
 CHASSIS_COORDINATES = ("x", "y", "z", "phi", "theta", "psi")
+#: The suspension closures: the paper's imposed height, roll and pitch, or the springs.
+SUSPENSIONS = ("paper", "springs")
+#: What the springs closure decides.
+_SPRUNG = ("z", "theta", "psi")
 
 
 @dataclass(frozen=True)
@@ -168,11 +174,15 @@ class ChassisPlan:
         drivers: ``"ground"``: the rear wheels' Z-X-Y spin angles θ_w (the paper's DOF, rows
             ``driver_6``, ``driver_8``); ``"encoder"``: their rotations relative to the chassis
             (rows ``encoder_6``, ``encoder_8``).
+        suspension: ``"paper"``: what the plan does not prescribe comes from rows of the
+            kinematics; ``"springs"``: z, θ and ψ of the chassis (and the rockers) come from the
+            quasi-static equilibrium on the contacts and the springs (docs/suspension.md).
     """
 
     prescribed: tuple[str, ...]
     planar: str | None
     drivers: str
+    suspension: str = "paper"
 
     def __post_init__(self) -> None:
         unknown = [c for c in self.prescribed if c not in CHASSIS_COORDINATES]
@@ -187,12 +197,25 @@ class ChassisPlan:
         if self.planar == "rolling" and sorted(free) != sorted(("x", "y", "phi")):
             raise ModeError("the rolling rows decide exactly x, y and phi; the plan prescribes "
                             f"{', '.join(self.prescribed) or 'nothing'}")
+        if self.suspension not in SUSPENSIONS:
+            raise ModeError(f"suspension must be one of {', '.join(SUSPENSIONS)}, got "
+                            f"{self.suspension!r}")
+        sprung = [c for c in free if c in _SPRUNG]
+        if self.suspension == "springs" and sorted(sprung) != sorted(_SPRUNG):
+            raise ModeError("the springs decide exactly z, theta and psi; the plan prescribes "
+                            f"{', '.join(self.prescribed)}")
+        if self.suspension == "springs":
+            free = [c for c in free if c not in _SPRUNG]
         if self.planar is None and free:
             raise ModeError(f"nothing decides {', '.join(free)}: prescribe them or use rolling")
 
 
 #: The path-driven modes of the paper: the whole chassis pose from the path, the paper's DOF.
 PATH_PLAN = ChassisPlan(prescribed=CHASSIS_COORDINATES, planar=None, drivers="ground")
+#: The path-driven modes with the springs closure: x, y and φ from the path, z, θ and ψ from the
+#: equilibrium on the contacts and the springs (any terrain).
+SPRING_PLAN = ChassisPlan(prescribed=("x", "y", "phi"), planar=None, drivers="ground",
+                          suspension="springs")
 
 
 def mode_code(straight: bool, heading: float, acceleration: float, surface: str = "a") -> str:
@@ -287,6 +310,12 @@ class MotionSample:
         wheel_angles, wheel_rates, wheel_accelerations: (θ6, θ8) and derivatives.
         position, velocity, acceleration: Chassis CM target p₁* and derivatives (3,), world.
         euler, euler_rate, euler_acceleration: Target (φ*, θ*, ψ*) Z-Y-X and derivatives.
+        felt_acceleration: (3, 2) the accelerations the suspension feels, lag-filtered over the
+            response time (:func:`lag_response_grid`): row j the j-th time derivative of
+            (a_lat, a_lon) in the heading's frame (m/s², …); the paper's roll and pitch law and
+            the springs closure's inertia loads (docs/suspension.md) read them.
+        heading_rates: (2,) (φ̇, φ̈) of the heading (rad/s, rad/s²), also where φ itself is
+            integrated (the wheel-driven mode).
     """
 
     t: float
@@ -303,6 +332,8 @@ class MotionSample:
     euler: np.ndarray
     euler_rate: np.ndarray
     euler_acceleration: np.ndarray
+    felt_acceleration: np.ndarray
+    heading_rates: np.ndarray
 
     @property
     def s(self) -> float:
@@ -333,6 +364,8 @@ class MotionGrid:
         wheel_angles, wheel_rates, wheel_accelerations: (n, 2) (θ6, θ8) and derivatives.
         position, velocity, acceleration: (n, 3) chassis CM target and derivatives, world.
         euler, euler_rate, euler_acceleration: (n, 3) target Z-Y-X angles and derivatives.
+        felt_acceleration: (n, 3, 2) the filtered accelerations and derivatives (MotionSample).
+        heading_rates: (n, 2) (φ̇, φ̈) of the heading.
     """
 
     t: np.ndarray
@@ -349,6 +382,8 @@ class MotionGrid:
     euler: np.ndarray
     euler_rate: np.ndarray
     euler_acceleration: np.ndarray
+    felt_acceleration: np.ndarray
+    heading_rates: np.ndarray
 
     @property
     def valid(self) -> int:
@@ -363,7 +398,8 @@ class MotionGrid:
             wheel_angles=self.wheel_angles[k], wheel_rates=self.wheel_rates[k],
             wheel_accelerations=self.wheel_accelerations[k], position=self.position[k],
             velocity=self.velocity[k], acceleration=self.acceleration[k], euler=self.euler[k],
-            euler_rate=self.euler_rate[k], euler_acceleration=self.euler_acceleration[k])
+            euler_rate=self.euler_rate[k], euler_acceleration=self.euler_acceleration[k],
+            felt_acceleration=self.felt_acceleration[k], heading_rates=self.heading_rates[k])
 
 
 def _math_map(fn, x: np.ndarray) -> np.ndarray:
@@ -453,29 +489,46 @@ class PathMotion:
         path: A path section or a composite path, starting where G is at t = ``t0``.
         inputs: Rear-wheel angles; their :meth:`WheelInputs.breakpoints` split the roll/pitch
             quadrature (path-driven inputs: :class:`robotnik_pin.motion.profiles.PathInputs`).
-        terrain: Horizontal flat ground (the surface of modes a).
+        terrain: The ground (default flat horizontal ground at z = 0).
         mode: Optional declared mode code; every sample must then be in this mode.
         t0: Time at which G is at the start of the path.
+        suspension: ``"paper"`` (the chassis' height, roll and pitch imposed: flat horizontal
+            ground only) or ``"springs"`` (z, θ, ψ from the equilibrium on the contacts and the
+            springs, docs/suspension.md); default ``"paper"`` on flat horizontal ground, else
+            ``"springs"``.
 
     Raises:
-        ModeError: unknown or unimplemented mode, R_c ≤ a/2, inputs contradicting the mode.
+        ModeError: unknown or unimplemented mode, R_c ≤ a/2, inputs contradicting the mode, the
+            paper's closure on a terrain other than flat horizontal ground.
     """
-
-    #: What the path-driven modes prescribe: the whole chassis pose.
-    plan = PATH_PLAN
 
     def __init__(self, params: RobotParameters, path: Section | CompositePath,
                  inputs: WheelInputs,
                  terrain: Terrain | None = None, mode: str | None = None,
-                 t0: float = 0.0) -> None:
+                 t0: float = 0.0, suspension: str | None = None) -> None:
         self.params = params
         self.path = path if isinstance(path, CompositePath) else CompositePath([path])
         path = self.path
         self.inputs = inputs
         ground = terrain if terrain is not None else FlatTerrain()
-        if not isinstance(ground, FlatTerrain):
-            raise ModeError("the flat-ground modes need a FlatTerrain (horizontal plane)")
-        self.terrain: FlatTerrain = ground
+        flat = isinstance(ground, FlatTerrain)
+        closure = suspension if suspension is not None else ("paper" if flat else "springs")
+        if closure not in SUSPENSIONS:
+            raise ModeError(f"suspension must be one of {', '.join(SUSPENSIONS)}, got "
+                            f"{closure!r}")
+        if closure == "paper" and not flat:
+            raise ModeError("the paper's closure (imposed height, roll and pitch) is for flat "
+                            "horizontal ground; use suspension = 'springs' on this terrain")
+        self.terrain: Terrain = ground
+        self.suspension = closure
+        #: What the mode prescribes: the whole chassis pose (the paper's closure), or x, y and φ
+        #: (the springs closure).
+        self.plan = PATH_PLAN if closure == "paper" else SPRING_PLAN
+        #: The ground height of the paper closure's z target (flat ground); the springs closure
+        #: does not read the z target.
+        self._zg = ground.ground_height if isinstance(ground, FlatTerrain) else 0.0
+        #: The surface letter of the mode codes (a: planes; b, c, d: docs/terrain.md).
+        self._surface = getattr(ground, "paper_surface", "a")
         self.declared = DrivingMode.parse(mode) if mode is not None else None
         if self.declared is not None and not self.declared.implemented:
             raise ModeError(f"surface '{self.declared.surface}' "
@@ -600,7 +653,7 @@ class PathMotion:
         heading = float(P.heading)
         T = np.asarray(P.tangent, float)
         N = np.asarray(P.normal, float)
-        code = mode_code(kind == "line", heading, acc)
+        code = mode_code(kind == "line", heading, acc, self._surface)
         if self.declared is not None and code != self.declared.code:
             raise ModeError(self._mismatch(code, D, acc), mode=self.declared.code, time=t)
         # Differential-drive consistency: yaw from the wheels equals the path's heading change.
@@ -622,7 +675,7 @@ class PathMotion:
         e = np.array([heading, -kp * f[0, 1], kb * f[0, 0]])
         ed = np.array([kappa * v, -kp * f[1, 1], kb * f[1, 0]])
         edd = np.array([dk * v * v + kappa * acc, -kp * f[2, 1], kb * f[2, 0]])
-        zg = self.terrain.ground_height
+        zg = self._zg
         G = np.array([P.position[0], P.position[1], zg], dtype=float)
         Gd = np.array([T[0], T[1], 0.0]) * v
         Gdd = np.array([T[0], T[1], 0.0]) * acc + np.array([N[0], N[1], 0.0]) * kappa * v * v
@@ -635,7 +688,8 @@ class PathMotion:
             t=float(t), mode=code, section=sec, s_derivs=np.array(sd), curvature=kappa,
             wheel_angles=D[0].copy(), wheel_rates=D[1].copy(), wheel_accelerations=D[2].copy(),
             position=G + h * c, velocity=Gd + h * cd, acceleration=Gdd + h * cdd,
-            euler=e, euler_rate=ed, euler_acceleration=edd,
+            euler=e, euler_rate=ed, euler_acceleration=edd, felt_acceleration=f,
+            heading_rates=np.array([ed[0], edd[0]]),
         )
 
     def _response_grid(self, times: np.ndarray) -> np.ndarray:
@@ -690,7 +744,7 @@ class PathMotion:
         T = np.asarray(P.tangent, float).reshape(n, 2)
         N = np.asarray(P.normal, float).reshape(n, 2)
         line = [self._kind(i) == "line" for i in sec.tolist()]
-        codes = np.array([mode_code(ln, hd, ac) for ln, hd, ac in
+        codes = np.array([mode_code(ln, hd, ac, self._surface) for ln, hd, ac in
                           zip(line, heading.tolist(), acc.tolist(), strict=True)], dtype=object)
         yaw_w = R * (D[:, 0, 0] - D[:, 0, 1]) / a - self._yaw_offset
         rate_w = R * (D[:, 1, 0] - D[:, 1, 1]) / a
@@ -712,7 +766,7 @@ class PathMotion:
         e = np.stack([heading, -kp * f[:, 0, 1], kb * f[:, 0, 0]], axis=1)
         ed = np.stack([kappa * v, -kp * f[:, 1, 1], kb * f[:, 1, 0]], axis=1)
         edd = np.stack([dk * v * v + kappa * acc, -kp * f[:, 2, 1], kb * f[:, 2, 0]], axis=1)
-        zg = self.terrain.ground_height
+        zg = self._zg
         zero = np.zeros(n)
         G = np.stack([P_pos[:, 0], P_pos[:, 1], np.full(n, float(zg))], axis=1)
         Tz = np.stack([T[:, 0], T[:, 1], zero], axis=1)
@@ -742,7 +796,8 @@ class PathMotion:
             t=times, mode=codes, section=sec, s_derivs=sd, curvature=kappa,
             wheel_angles=D[:, 0], wheel_rates=D[:, 1], wheel_accelerations=D[:, 2],
             position=G + h * c, velocity=Gd + h * cd, acceleration=Gdd + h * cdd,
-            euler=e, euler_rate=ed, euler_acceleration=edd)
+            euler=e, euler_rate=ed, euler_acceleration=edd, felt_acceleration=f,
+            heading_rates=np.stack([ed[:, 0], edd[:, 0]], axis=1))
 
     def _kind(self, sec: int) -> str:
         return self.path.sections[sec].kind

@@ -35,6 +35,7 @@ from robotnik_pin.exceptions import InputError, ScenarioError
 from robotnik_pin.motion.modes import PathMotion, WheelInputs
 from robotnik_pin.motion.paths import CompositePath, Section
 from robotnik_pin.robot.parameters import RobotParameters
+from robotnik_pin.terrain.planes import Terrain
 from robotnik_pin.util.validation import SCALAR_TYPES, check_number
 
 __all__ = ["MOTIONS", "PathInputs", "SpeedProfile", "SpeedSegment", "drive"]
@@ -303,14 +304,18 @@ class PathInputs(WheelInputs):
         return out
 
 def drive(params: RobotParameters, path: Section | CompositePath, profile: SpeedProfile, *,
-          mode: str | None = None) -> PathMotion:
+          mode: str | None = None, terrain: Terrain | None = None,
+          suspension: str | None = None) -> PathMotion:
     """The driving-mode closure of a path driven with a speed profile.
 
     Args:
         params: Robot parameters.
-        path: The path of G.
+        path: The path of G, in the horizontal plane.
         profile: The speed profile; its start time is the motion's t0.
         mode: Optional declared mode code (every sample must then be in it).
+        terrain: The ground (default flat horizontal ground).
+        suspension: ``"paper"`` or ``"springs"`` (default: the paper's on flat ground, else the
+            springs, :class:`~robotnik_pin.motion.modes.PathMotion`).
 
     Returns:
         A :class:`~robotnik_pin.motion.modes.PathMotion` with :class:`PathInputs`.
@@ -318,4 +323,5 @@ def drive(params: RobotParameters, path: Section | CompositePath, profile: Speed
     Raises:
         ScenarioError: profile longer than the path; ModeError: |κ| ≥ 2/a somewhere.
     """
-    return PathMotion(params, path, PathInputs(params, path, profile), mode=mode, t0=profile.t0)
+    return PathMotion(params, path, PathInputs(params, path, profile), mode=mode, t0=profile.t0,
+                      terrain=terrain, suspension=suspension)

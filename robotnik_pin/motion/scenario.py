@@ -40,10 +40,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from robotnik_pin.exceptions import InputError, ParameterError, PathError, ScenarioError
-from robotnik_pin.motion.modes import PathMotion, mode_code
+from robotnik_pin.motion.modes import SUSPENSIONS, PathMotion, mode_code
 from robotnik_pin.motion.paths import CompositePath
 from robotnik_pin.motion.profiles import MOTIONS, PathInputs, SpeedProfile, SpeedSegment, drive
 from robotnik_pin.robot.parameters import RobotParameters, default_parameters
+from robotnik_pin.terrain.contact import as_terrain
+from robotnik_pin.terrain.loading import terrain_from_table
+from robotnik_pin.terrain.planes import FlatTerrain, Terrain
 from robotnik_pin.util.io import read_toml
 from robotnik_pin.util.validation import (
     beyond_curvature_limit,
@@ -92,7 +95,7 @@ MAX_START_HEADING = 1.0e3
 #: Most points of one piece of the plan view (the path seen from above, for figures).
 MAX_PLAN_POINTS = 20_001
 
-_TOP_KEYS = ("name", "description", "dt", "start", "section", "robot")
+_TOP_KEYS = ("name", "description", "dt", "start", "section", "robot", "terrain", "suspension")
 _START_KEYS = ("x", "y", "heading", "curvature")
 _COMMON_KEYS = ("kind", "length", "speed", "motion", "acceleration")
 _KIND_KEYS = {"line": (), "arc": ("curvature",), "clothoid": ("curvature_end", "curvature_start")}
@@ -157,6 +160,10 @@ class Scenario:
         robot_overrides: The ``[robot]`` table (nested like robotnik.toml), possibly empty.
         description: Free text (optional ``description`` key).
         source: File the scenario came from, if any.
+        terrain: The ``[terrain]`` table's ground (docs/terrain.md), or None (flat horizontal
+            ground at z = 0).
+        suspension: ``"paper"``, ``"springs"`` or None (the paper's closure on flat ground, the
+            springs on any other terrain; docs/suspension.md).
     """
 
     name: str
@@ -167,6 +174,8 @@ class Scenario:
     robot_overrides: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
     description: str = ""
     source: str | None = None
+    terrain: Terrain | None = None
+    suspension: str | None = None
 
     @property
     def duration(self) -> float:
@@ -206,7 +215,7 @@ class Scenario:
         """
         p = self.parameters(params)
         _check_curvature(self.path, p, self.source)
-        return drive(p, self.path, self.profile)
+        return drive(p, self.path, self.profile, terrain=self.terrain, suspension=self.suspension)
 
     def times(self, *, max_configurations: int | None = None) -> np.ndarray:
         """Sampling times 0, dt, 2·dt, … up to the last multiple of dt not after the end (s).
@@ -378,6 +387,17 @@ def scenario_from_dict(data: Mapping[str, Any], *, name: str | None = None,
                             key="robot", source=src)
     overrides = {k: dict(v) if isinstance(v, Mapping) else v for k, v in raw_robot.items()}
     params = _apply_overrides(default_parameters(), overrides, src)
+    terrain = None
+    if "terrain" in data:
+        base = Path(src).parent if src is not None else None
+        terrain = as_terrain(terrain_from_table(data["terrain"], base, src))
+    suspension = (_string(data["suspension"], "suspension", None, src, SUSPENSIONS)
+                  if "suspension" in data else None)
+    if suspension == "paper" and terrain is not None and not isinstance(terrain, FlatTerrain):
+        raise ScenarioError("the paper's closure (imposed height, roll and pitch) is for flat "
+                            "horizontal ground; use 'springs' on this terrain", key="suspension",
+                            source=src)
+    surface = terrain.paper_surface if terrain is not None else "a"
     if "section" not in data:
         raise ScenarioError("missing: a scenario needs at least one [[section]]", key="section",
                             source=src)
@@ -501,11 +521,13 @@ def scenario_from_dict(data: Mapping[str, Any], *, name: str | None = None,
             speed_start=float(profile.speeds[i]), speed_end=float(profile.speeds[i + 1]),
             curvature_start=sec.curvature_start, curvature_end=sec.curvature_end,
             heading_start=float(heads[i]),
-            mode=mode_code(sec.kind == "line", float(heads[i]), segments[i].acceleration),
+            mode=mode_code(sec.kind == "line", float(heads[i]), segments[i].acceleration,
+                           surface),
         )
         for i, sec in enumerate(path.sections))
     return Scenario(name=title, dt=dt, path=path, profile=profile, sections=sections,
-                    robot_overrides=overrides, description=description, source=src)
+                    robot_overrides=overrides, description=description, source=src,
+                    terrain=terrain, suspension=suspension)
 
 
 def _running_speeds(segments: list[SpeedSegment], v0: float) -> list[float]:

@@ -191,7 +191,8 @@ class WheelDrivenMotion:
             position=np.stack([nan, nan, z], axis=1), velocity=np.stack([nan, nan, zd], axis=1),
             acceleration=np.stack([nan, nan, zdd], axis=1),
             euler=np.stack([nan, th, ps], axis=1), euler_rate=np.stack([nan, thd, psd], axis=1),
-            euler_acceleration=np.stack([nan, thdd, psdd], axis=1))
+            euler_acceleration=np.stack([nan, thdd, psdd], axis=1), felt_acceleration=f,
+            heading_rates=np.stack([yaw_rate, R * (D[:, 2, 0] - D[:, 2, 1]) / a], axis=1))
 
     def sample(self, t: float) -> MotionSample:
         """The closure at one time (see :meth:`sample_grid`)."""

@@ -71,6 +71,7 @@ from robotnik_pin.exceptions import (
 )
 from robotnik_pin.motion.modes import MotionGrid, MotionSample, PathMotion
 from robotnik_pin.robot.model import RobotModel
+from robotnik_pin.terrain.planes import FlatTerrain
 from robotnik_pin.util.rotations import angles_from_matrix, matrix_from_angles, wrap_to_pi
 
 __all__ = [
@@ -547,12 +548,16 @@ class PaperFormulation:
             if not math.isclose(getattr(mp, key), getattr(robot.params, key), rel_tol=1e-12):
                 raise InputError(f"motion parameters give {key} = {getattr(mp, key)}, the robot "
                                  f"{getattr(robot.params, key)}", name="motion")
+        terrain = motion.terrain
+        if not isinstance(terrain, FlatTerrain) or motion.plan.suspension != "paper":
+            raise InputError("the paper's formulation reproduces the paper: flat horizontal "
+                             "ground with the paper's closure", name="motion")
         self.robot = robot
         self.motion = motion
         self.radius = float(robot.wheel_radius)  # tyre radius R (m), checked against the URDF
         self.cm_height = float(mp.cm_height)  # h (m), the mode's CM height above G
-        self.ground_height = float(motion.terrain.ground_height)  # z0 (m)
-        self.normal = np.array(motion.terrain.n, dtype=float)  # ground normal (= e_z)
+        self.ground_height = float(terrain.ground_height)  # z0 (m)
+        self.normal = np.array(terrain.n, dtype=float)  # ground normal (= e_z)
         self._path_radius = float(mp.wheel_radius)
         self._dcurvature = np.array([float(sec.dcurvature) for sec in motion.path.sections])
         d0 = motion.inputs.derivatives(motion.t0)

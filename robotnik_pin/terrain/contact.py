@@ -18,7 +18,8 @@ from robotnik_pin.exceptions import TerrainError
 from robotnik_pin.terrain.planes import DiscContact, Terrain
 from robotnik_pin.terrain.surfaces import Surface
 
-__all__ = ["CONTACT_TOL", "SAMPLES", "SurfaceTerrain", "surface_contact_rates", "surface_disc_contact"]
+__all__ = ["CONTACT_TOL", "SAMPLES", "SurfaceTerrain", "as_terrain", "surface_contact_rates",
+           "surface_disc_contact"]
 
 #: The contact point is iterated until R·|Δθ| ≤ this (m).
 CONTACT_TOL = 1e-12
@@ -186,6 +187,7 @@ class SurfaceTerrain(Terrain):
     def __init__(self, surface: Surface) -> None:
         self.surface = surface
         self.bounds = surface.bounds
+        self.paper_surface = surface.paper_surface
 
     def height(self, x: Any, y: Any) -> np.ndarray:
         return self.surface.height(x, y)
@@ -213,3 +215,9 @@ class SurfaceTerrain(Terrain):
                             ad: np.ndarray, add: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:func:`surface_contact_rates` on the surface."""
         return surface_contact_rates(self.surface, contact, Bd, Bdd, ad, add)
+
+
+def as_terrain(surface: Surface) -> Terrain:
+    """A surface as a :class:`Terrain`: planes keep their closed-form contact, any other
+    surface gets the iterated one (:class:`SurfaceTerrain`)."""
+    return surface if isinstance(surface, Terrain) else SurfaceTerrain(surface)

@@ -125,7 +125,7 @@ def _terrain_error(key: str) -> Callable[[str], TerrainError]:
 
 
 class PlaneTerrain(Terrain):
-    """A plane, horizontal or sloping: points x with n·x = d.
+    """A plane, horizontal or sloping: points x with n·x = d (the paper's surface a).
 
     Args:
         normal: Upward normal (3,), normalised here; its z component must be positive.
@@ -145,6 +145,7 @@ class PlaneTerrain(Terrain):
         self.n = n / norm
         self.d = float(self.n @ p0)
         self._nn = np.outer(self.n, self.n)  # n·nᵀ, of every disc's ∂²gap/∂a²
+        self.paper_surface = "a"
 
     @classmethod
     def sloping(cls, slope: float = 0.0, cross_slope: float = 0.0,

@@ -47,6 +47,9 @@ class Surface(ABC):
     """
 
     bounds: tuple[float, float, float, float] | None = None
+    #: The paper's surface letter of the driving-mode codes: a (flat, horizontal or sloping),
+    #: b (smooth curved), c (flat but uneven: ramps and steps), d (rough and irregular: maps).
+    paper_surface: str = "b"
 
     @abstractmethod
     def height(self, x: Any, y: Any) -> np.ndarray:
@@ -238,6 +241,8 @@ class Waves(Surface):
 class _AlongX(Surface):
     """A surface that varies along x only: F = f(x)."""
 
+    paper_surface = "c"
+
     @abstractmethod
     def _profile(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """f, f', f''."""
@@ -330,8 +335,10 @@ class Heightmap(Surface):
         source: Where Z came from (named in the errors).
 
     Raises:
-        TerrainError: Z not a finite float (ny ≥ 4, nx ≥ 4) array, or inverted extents.
+        TerrainError: Z not a finite float (ny ≥ 6, nx ≥ 6) array, or inverted extents.
     """
+
+    paper_surface = "d"
 
     def __init__(self, Z: Any, x_min: float, x_max: float, y_min: float, y_max: float, *,
                  source: Any = None) -> None:

@@ -115,17 +115,24 @@ class CsvSink:
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         self._fh: IO[str] | None = None
-        self._row = ",".join([CSV_FLOAT_FORMAT] * len(csv_columns())) + "\n"
+        self._row = ""
 
     def open(self, times: np.ndarray, name: str) -> None:
-        """Create the file and write the header."""
+        """Create the file (the header goes with the first chunk, whose columns it names)."""
         self._fh = open(self.path, "w", newline="", encoding="utf-8")
-        self._fh.write(",".join(csv_columns()) + "\n")
+        self._row = ""
+
+    def _header(self, columns: list[str]) -> None:
+        assert self._fh is not None
+        self._fh.write(",".join(columns) + "\n")
+        self._row = ",".join([CSV_FLOAT_FORMAT] * len(columns)) + "\n"
 
     def write(self, start: int, chunk: Trajectory) -> None:
         """Append the chunk's rows."""
         if self._fh is None:
             raise RobotnikError(f"{self.path}: CSV sink written before it was opened")
+        if not self._row:
+            self._header(chunk.csv_columns())
         data = chunk.csv_array()
         if np.isnan(data).any():
             chunk.to_csv_frame().to_csv(self._fh, index=False, header=False,
@@ -136,8 +143,10 @@ class CsvSink:
             self._fh.write("".join([row % tuple(r) for r in data[b:b + self.BLOCK_ROWS].tolist()]))
 
     def close(self) -> None:
-        """Close the file."""
+        """Close the file (a run of no chunk still gets the table's header)."""
         if self._fh is not None:
+            if not self._row:
+                self._header(csv_columns())
             self._fh.close()
             self._fh = None
 

@@ -1,0 +1,164 @@
+"""The springs closure along a trajectory (issue 10): a 5 cm, 0.6 m cosine bump under the left
+wheels, crossed straight at 0.3 m/s — velocities and accelerations against finite differences of
+the positions, the force unknowns' rates against differences of the forces, every wheel on the
+ground per yourdfpy, and the robot's response (roll to the right side, the loads moving)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+import yourdfpy
+from scipy.optimize import minimize_scalar
+from test_cases import REPO_URDF, _fd_check
+
+from robotnik_pin.core.spring_formulation import FORCE_COLUMNS
+from robotnik_pin.core.trajectory import simulate, time_grid
+from robotnik_pin.motion.paths import Line
+from robotnik_pin.motion.profiles import SpeedProfile, SpeedSegment, drive
+from robotnik_pin.terrain.contact import SurfaceTerrain
+from robotnik_pin.terrain.surfaces import CosineBump
+
+BUMP = CosineBump(0.05, 0.6, 0.5, y_min=0.0, edge=0.1)
+
+
+@pytest.fixture(scope="module")
+def bump_run(robot):
+    motion = drive(robot.params, Line(length=2.4), SpeedProfile([SpeedSegment(2.4)], speed=0.3),
+                   terrain=SurfaceTerrain(BUMP))
+    return motion, simulate(robot, motion, time_grid(7.5, 0.01), name="bump")
+
+
+def test_the_springs_closure_is_chosen_on_terrain(bump_run):
+    motion, tr = bump_run
+    assert motion.suspension == "springs" and motion.plan.prescribed == ("x", "y", "phi")
+    assert set(tr.modes) == {"b.1.2.2"}
+    assert tr.q.shape[1] == 22 and tr.extra_names == FORCE_COLUMNS
+    assert tr.residual.max() <= 1e-12
+    assert tr.velocity_residual.max() <= 1e-12 and tr.acceleration_residual.max() <= 1e-12
+
+
+def test_rates_match_finite_differences_of_the_positions(bump_run):
+    _fd_check(bump_run[1])
+
+
+def test_force_rates_match_finite_differences(bump_run):
+    """The force unknowns' rates (v, a of f̂) against central differences of f̂ (truncation
+    dt²/6·|f⃛| and dt²/12·|f⁗|, estimated from the solved accelerations)."""
+    tr = bump_run[1]
+    dt = tr.dt
+    for j in range(15, 22):
+        x, v, a = tr.q[:, j], tr.v[:, j - 1], tr.a[:, j - 1]
+        fd1 = (x[2:] - x[:-2]) / (2 * dt)
+        fd2 = (x[2:] - 2 * x[1:-1] + x[:-2]) / dt**2
+        jerk = np.abs(np.gradient(a, dt)).max()
+        snap = np.abs(np.gradient(np.gradient(a, dt), dt)).max()
+        assert np.max(np.abs(fd1 - v[1:-1])) <= 4 * dt**2 / 6 * jerk + 1e-10, j
+        assert np.max(np.abs(fd2 - a[1:-1])) <= 4 * dt**2 / 12 * snap + 1e-6, j
+
+
+def test_every_wheel_touches_the_bump_per_yourdfpy(robot, bump_run):
+    """yourdfpy places the wheels; the lowest rim point (bounded search per rim angle) lies on
+    the bump to 1e-10 m."""
+    tr = bump_run[1]
+    urdf = yourdfpy.URDF.load(str(REPO_URDF), load_meshes=False)
+    m = robot.model
+    R = robot.wheel_radius
+    for k in range(0, tr.t.size, 61):
+        q = tr.q[k, :15]
+        urdf.update_cfg({j: q[m.joints[m.getJointId(j)].idx_q] for j in urdf.actuated_joint_names})
+        base = pin.XYZQUATToSE3(q[:7]).homogeneous
+        for wheel in ("wheel_rr", "wheel_fr", "wheel_rl", "wheel_fl"):
+            T = base @ urdf.get_transform(wheel, "base_link")
+
+            def psi(beta, T=T):
+                P = T @ np.array([R * np.cos(beta), 0.0, R * np.sin(beta), 1.0])
+                return P[2] - float(BUMP.height(P[0], P[1]))
+
+            best = min((minimize_scalar(psi, bounds=(b - 0.6, b + 0.6), method="bounded",
+                                        options={"xatol": 1e-12}) for b in
+                        np.linspace(0, 2 * np.pi, 11)[:-1]), key=lambda r: r.fun)
+            assert abs(best.fun) <= 1e-10, (k, wheel, best.fun)
+
+
+def test_the_robot_rides_the_bump(bump_run):
+    """The left wheels climb: the chassis rolls to the right (ψ > 0: left side up, REP-103)
+    while the front-left wheel is on the bump, the loads move, and Σλ stays within the bump's
+    tilt of m·g (the normals lean by up to atan(π h/L) ≈ 15°: 1 − cos ≈ 3.4%)."""
+    tr = bump_run[1]
+    psi = tr.column("psi_1")
+    assert psi.max() > 0.01 and abs(psi[0]) < 1e-9
+    fz = tr.extra[:, :4]
+    assert np.all(fz > 0.0)
+    total = fz.sum(axis=1)
+    assert np.abs(total / total[0] - 1.0).max() < 0.034
+    z9 = tr.column("z_13") - tr.column("z_13")[0]  # the front-left contact point rises
+    assert z9.max() == pytest.approx(0.05, abs=5e-3)
+
+
+TERRAIN_EXAMPLES = ("case-e", "cross-slope-10deg", "rough-heightmap", "uphill-10deg")
+
+
+@pytest.fixture(scope="module")
+def terrain_runs(robot):
+    from robotnik_pin.core.trajectory import run_scenario
+    from robotnik_pin.motion.scenario import example_scenarios
+
+    return {n: run_scenario(example_scenarios()[n], robot=robot) for n in TERRAIN_EXAMPLES}
+
+
+@pytest.mark.parametrize("name", TERRAIN_EXAMPLES)
+def test_shipped_terrain_scenarios(terrain_runs, name):
+    """Each shipped terrain scenario: the springs closure, residuals ≤ 1e-12, the sections'
+    modes (the terrain's surface letter), the contact points 10–17 on the surface to 1e-10 m,
+    the chassis CM over the path, the rates against finite differences, every λ > 0."""
+    sc, tr = terrain_runs[name]
+    assert sc.motion().suspension == "springs"
+    assert tr.residual.max() <= 1e-12
+    assert tr.velocity_residual.max() <= 1e-12 and tr.acceleration_residual.max() <= 1e-12
+    assert set(tr.modes) == set(sc.modes)
+    assert {m[0] for m in sc.modes} == {sc.terrain.paper_surface}
+    for i in range(10, 18):
+        x, y, z = (tr.column(f"{c}_{i}") for c in "xyz")
+        np.testing.assert_allclose(z, sc.terrain.height(x, y), atol=1e-10)
+    s, _, _ = sc.profile.evaluate(tr.t)
+    target = sc.path.evaluate(s).position
+    np.testing.assert_allclose(np.column_stack([tr.column("x_1"), tr.column("y_1")]), target,
+                               atol=1e-9)
+    jumps = [sec.t_start for sec in sc.sections[1:]]
+    bump = getattr(sc.terrain, "surface", None)
+    if isinstance(bump, CosineBump):  # its profile is C³: x⁗ jumps where a tyre meets its ends
+        for i in range(10, 14):
+            x = tr.column(f"x_{i}")
+            for edge in (bump.x_start, bump.x_start + bump.length):
+                jumps += list(tr.t[np.nonzero(np.diff(np.sign(x - edge)))[0]])
+    _fd_check_between(tr, np.array(jumps))
+    assert np.all(tr.extra[:, :4] > 0.0)
+
+
+def _fd_check_between(tr, jumps):
+    """Central differences of every position column against its rate, on the samples whose
+    stencils (±3 steps) stay clear of the times where s̈ jumps (section joints): truncation
+    2·dt²/6·|x⃛| and 2·dt²/12·|x⁗| from the solved accelerations around each sample, plus
+    the positions' noise (round-off and the Newton tolerance) over dt and dt²."""
+    from robotnik_pin.core.points import COORDINATES, NUM_POINTS
+
+    t, dt = tr.t, tr.dt
+    k = np.arange(3, t.size - 3)
+    if jumps.size:
+        k = k[np.min(np.abs(t[k][:, None] - jumps[None, :]), axis=1) > 3.5 * dt]
+    eps = np.finfo(float).eps
+    for i in range(1, NUM_POINTS + 1):
+        for c in COORDINATES:
+            x, v, a = (tr.column(f"{p}{c}_{i}") for p in ("", "d", "dd"))
+            jerk, snap = np.zeros_like(a), np.zeros_like(a)
+            jerk[1:-1] = np.abs(a[2:] - a[:-2]) / (2 * dt)
+            snap[1:-1] = np.abs(a[2:] - 2 * a[1:-1] + a[:-2]) / dt**2
+            m3 = np.max([jerk[k - 1], jerk[k], jerk[k + 1]], axis=0)
+            m4 = np.max([snap[k - 1], snap[k], snap[k + 1]], axis=0)
+            noise = 64 * eps * (np.abs(x[k]) + 1.0) + 1e-12
+            err1 = np.abs((x[k + 1] - x[k - 1]) / (2 * dt) - v[k])
+            err2 = np.abs((x[k + 1] - 2 * x[k] + x[k - 1]) / dt**2 - a[k])
+            assert np.all(err1 <= 2 * dt**2 / 6 * m3 + noise / dt), (tr.name, f"d{c}_{i}")
+            assert np.all(err2 <= 2 * dt**2 / 12 * m4 + 4 * noise / dt**2), (tr.name,
+                                                                              f"dd{c}_{i}")
