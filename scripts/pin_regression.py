@@ -1,6 +1,6 @@
 """Pin shipped runs for tests/test_regression.py: run each through the command line, store its
 CSV table as tests/golden/regression/<name>.npy.xz and record its columns and the commit in
-manifest.json (under "runs"). Only for a new run, or for a change that means to move a pinned
+manifest.json (under "runs": the commit and the columns after the table's). Only for a new run, or for a change that means to move a pinned
 one (say why in the commit).
 
     python scripts/pin_regression.py case-e uphill-10deg
@@ -42,7 +42,11 @@ def pin(names: list[str]) -> None:
         buf = io.BytesIO()
         np.save(buf, frame.to_numpy())
         (HERE / f"{name}.npy.xz").write_bytes(lzma.compress(buf.getvalue()))
-        runs[name] = {"generated_by": commit, "columns": list(frame.columns)}
+        columns = list(frame.columns)
+        base = manifest["columns"]
+        if columns[:len(base)] != base:
+            raise SystemExit(f"{name}: the table's columns changed")
+        runs[name] = {"generated_by": commit, "extra_columns": columns[len(base):]}
         print(f"{name}: {frame.shape[0]} rows × {frame.shape[1]} columns pinned at {commit[:8]}")
     (HERE / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
 

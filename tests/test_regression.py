@@ -44,7 +44,7 @@ def test_every_shipped_run_is_pinned():
 def test_csv_matches_the_pinned_run(name, tmp_path):
     assert main([*RUNS[name], "--out", str(tmp_path)]) == 0
     frame = pd.read_csv(tmp_path / f"{name}.csv")
-    columns = MANIFEST.get("runs", {}).get(name, {}).get("columns", MANIFEST["columns"])
+    columns = MANIFEST["columns"] + MANIFEST.get("runs", {}).get(name, {}).get("extra_columns", [])
     assert list(frame.columns) == columns
     new, old = frame.to_numpy(), _golden(name)
     assert new.shape == old.shape, f"{name}: {new.shape} rows × columns, pinned {old.shape}"
