@@ -1,7 +1,7 @@
 """Pin shipped runs for tests/test_regression.py: run each through the command line, store its
-CSV table as tests/golden/regression/<name>.npy.xz and record its columns and the commit in
-manifest.json (under "runs": the commit and the columns after the table's). Only for a new run, or for a change that means to move a pinned
-one (say why in the commit).
+CSV table as tests/golden/regression/<name>.npy.xz and record the commit and the columns after
+the table's in manifest.json (under "runs"). Only for a new run, or for a change that means to
+move a pinned one (say why in the commit).
 
     python scripts/pin_regression.py case-e uphill-10deg
 """

@@ -162,3 +162,44 @@ def _fd_check_between(tr, jumps):
             assert np.all(err1 <= 2 * dt**2 / 6 * m3 + noise / dt), (tr.name, f"d{c}_{i}")
             assert np.all(err2 <= 2 * dt**2 / 12 * m4 + 4 * noise / dt**2), (tr.name,
                                                                               f"dd{c}_{i}")
+
+
+def test_leaving_the_map_names_the_wheel_the_time_and_the_position(robot, tmp_path):
+    """A heightmap over x ∈ [−1, 1.5] m, a path to x = 2.4 m: the front wheels leave it first,
+    a TerrainError naming the wheel, the time and the position; nothing is written."""
+    from robotnik_pin.cli import main
+    from robotnik_pin.exceptions import TerrainError
+    from robotnik_pin.motion.scenario import load_scenario
+
+    np.save(tmp_path / "map.npy", np.zeros((21, 26)))
+    (tmp_path / "off.toml").write_text(
+        'name = "off"\n[terrain]\nkind = "heightmap"\nfile = "map.npy"\nx_min = -1.0\n'
+        'x_max = 1.5\ny_min = -1.0\ny_max = 1.0\n[[section]]\nkind = "line"\nlength = 2.4\n'
+        'speed = 0.5\n')
+    sc = load_scenario(tmp_path / "off.toml")
+    with pytest.raises(TerrainError, match=r"t = 2\.\d+ s: wheel [79]: a tyre's rim point at "
+                                           r"\(x, y\) = \(1\.5"):
+        simulate(robot, sc.motion(), sc.times())
+    out = tmp_path / "out"
+    assert main(["run", str(tmp_path / "off.toml"), "--out", str(out), "--quiet"]) == 2
+    assert not out.exists() or not any(p.suffix in (".csv", ".png") for p in out.iterdir())
+
+
+@pytest.mark.parametrize("bad", ["nan", "int", "inverted", "missing"])
+def test_a_bad_heightmap_in_a_scenario_writes_nothing(tmp_path, bad):
+    """A scenario with a NaN, integer, inverted or missing heightmap: exit 2 with the file
+    and what is wrong on one line, and no output file."""
+    from robotnik_pin.cli import main
+
+    Z = np.zeros((11, 11))
+    if bad == "nan":
+        Z[3, 4] = np.nan
+    np.save(tmp_path / "map.npy", Z.astype(int) if bad == "int" else Z)
+    extents = "x_min = 1.0\nx_max = -1.0\n" if bad == "inverted" else "x_min = -1.0\nx_max = 3.0\n"
+    file = "nothere.npy" if bad == "missing" else "map.npy"
+    (tmp_path / "s.toml").write_text(
+        f'name = "s"\n[terrain]\nkind = "heightmap"\nfile = "{file}"\n{extents}y_min = -1.0\n'
+        'y_max = 1.0\n[[section]]\nkind = "line"\nlength = 1.0\nspeed = 0.5\n')
+    out = tmp_path / "out"
+    assert main(["run", str(tmp_path / "s.toml"), "--out", str(out), "--quiet"]) == 2
+    assert not out.exists() or not list(out.iterdir())

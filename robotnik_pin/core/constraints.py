@@ -192,6 +192,7 @@ class ContactConstraint(_InPlaceConstraint):
         self.terrain = terrain
         self.radius = robot.wheel_radius
         self.row_names = tuple(f"contact_{c.corner.contact}" for c in robot.corners)
+        self._labels = tuple(f"wheel {c.corner.wheel}" for c in robot.corners)
         self._cache_key: tuple[int, int] | None = None
         self._cache: DiscContact | None = None
         self._plane = isinstance(terrain, PlaneTerrain)
@@ -209,7 +210,7 @@ class ContactConstraint(_InPlaceConstraint):
         key = (id(k), k.version)
         if self._cache_key != key:
             self._cache = self.terrain.disc_contact(k.B, np.broadcast_to(k.axis, k.B.shape),
-                                                    self.radius)
+                                                    self.radius, labels=self._labels)
             self._cache_key = key
         return cast(DiscContact, self._cache)
 

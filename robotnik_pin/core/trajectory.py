@@ -22,7 +22,7 @@ from robotnik_pin.core.pinocchio_formulation import PinocchioFormulation
 from robotnik_pin.core.points import COORDINATES, NUM_POINTS
 from robotnik_pin.core.solvers import solve_block, velocity_at
 from robotnik_pin.core.spring_formulation import SpringFormulation
-from robotnik_pin.exceptions import InputError, SolverError
+from robotnik_pin.exceptions import InputError, SolverError, TerrainError
 from robotnik_pin.motion.modes import MotionGrid, MotionSample, PathMotion
 from robotnik_pin.motion.scenario import Scenario, load_scenario
 from robotnik_pin.motion.wheel_driven import WheelDrivenMotion
@@ -790,7 +790,11 @@ def _solve_loop(form: Formulation, motion: Motion, rec: TrajectoryRecorder, tabl
                 if k == 0:
                     if rolling:
                         sample = _rolling_start(form.robot, motion, sample)  # type: ignore
-                    guesses = form.initial_guess(sample)[None]
+                    try:
+                        guesses = form.initial_guess(sample)[None]
+                    except TerrainError as exc:
+                        raise TerrainError(f"t = {float(tk[0]):.6g} s: {exc.detail}",
+                                           key=exc.key, source=exc.source) from None
                 else:  # the rolling rows integrated from k − 1 (RKMK4), then x, y, φ held there
                     t0, q0, v0, _ = predictor.previous(k)
                     half = (mid.row(k - lo) if mid is not None and k - lo < mid.valid
@@ -812,6 +816,12 @@ def _solve_loop(form: Formulation, motion: Motion, rec: TrajectoryRecorder, tabl
                 res, rates = solve_block(form, block, guesses, inputs, tol=tol,
                                          max_iterations=40 if k == 0 else 25,
                                          keep=_Keeper(table, rec.slot, block))
+            except TerrainError as exc:  # a wheel off a bounded terrain (a heightmap)
+                if m == 1:
+                    raise TerrainError(f"t = {float(tk[0]):.6g} s: {exc.detail}", key=exc.key,
+                                       source=exc.source) from None
+                size = 1
+                continue
             except SolverError:
                 if m == 1:
                     raise

@@ -52,17 +52,38 @@ def _frame(axes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return e1, np.cross(axes, e1)
 
 
+def _check_rims(surface: Surface, P: np.ndarray, k: int, what: str,
+                labels: tuple[str, ...] | None) -> None:
+    """TerrainError naming the disc (``labels[i]``, e.g. "wheel 9") whose point of P (k·n, 3)
+    left the surface's bounds."""
+    try:
+        surface.check_inside(P[:, 0], P[:, 1], what=what)
+    except TerrainError as exc:
+        if labels is None:
+            raise
+        x0, x1, y0, y1 = surface.bounds or (-np.inf, np.inf, -np.inf, np.inf)
+        out = ~((P[:, 0] >= x0) & (P[:, 0] <= x1) & (P[:, 1] >= y0) & (P[:, 1] <= y1))
+        disc = int(np.argmax(out)) // (P.shape[0] // k)
+        raise TerrainError(f"{labels[disc]}: {exc.detail}", key=exc.key,
+                           source=exc.source) from None
+
+
 def surface_disc_contact(surface: Surface, centers: np.ndarray, axes: np.ndarray,
-                         radius: float, *, max_iterations: int = 30) -> DiscContact:
+                         radius: float, *, max_iterations: int = 30,
+                         labels: tuple[str, ...] | None = None) -> DiscContact:
     """Contact geometry of discs (centres (k, 3), unit axes (k, 3), radius R) on ``surface``.
 
     Returns a :class:`~robotnik_pin.terrain.planes.DiscContact`: the gap G (the vertical
     separation ψ of the lowest rim point, m), the contact point A = B + R u* on the tyre, the
     surface's normal under it, and ∂G/∂B, ∂G/∂a, ∂²G/∂B², ∂²G/∂B∂a, ∂²G/∂a².
 
+    Args:
+        labels: The discs' names for the errors (e.g. "wheel 6").
+
     Raises:
-        TerrainError: a rim point left the surface's bounds, an axis is vertical, or the rim
-            angle did not converge (the surface curves more sharply than the tyre).
+        TerrainError: a rim point left the surface's bounds (naming the disc), an axis is
+            vertical, or the rim angle did not converge (the surface curves more sharply than
+            the tyre).
     """
     B = np.asarray(centers, dtype=float)
     a = np.asarray(axes, dtype=float)
@@ -74,7 +95,7 @@ def surface_disc_contact(surface: Surface, centers: np.ndarray, axes: np.ndarray
     grid = np.linspace(-0.5 * np.pi, 0.5 * np.pi, SAMPLES)
     Ps = (B[:, None] + R * (np.cos(grid)[None, :, None] * e1[:, None]
                             + np.sin(grid)[None, :, None] * e2[:, None])).reshape(-1, 3)
-    surface.check_inside(Ps[:, 0], Ps[:, 1], what="a tyre's rim point")
+    _check_rims(surface, Ps, k, "a tyre's rim point", labels)
     psi0 = (Ps[:, 2] - surface.height(Ps[:, 0], Ps[:, 1])).reshape(k, SAMPLES)
     theta = grid[np.argmin(psi0, axis=1)]
     for _ in range(max_iterations):
@@ -82,7 +103,7 @@ def surface_disc_contact(surface: Surface, centers: np.ndarray, axes: np.ndarray
         u = c[:, None] * e1 + s[:, None] * e2
         t = -s[:, None] * e1 + c[:, None] * e2  # du/dθ
         P = B + R * u
-        surface.check_inside(P[:, 0], P[:, 1], what="a tyre's rim point")
+        _check_rims(surface, P, k, "a tyre's rim point", labels)
         _, grad, hess = _psi_derivatives(surface, P)
         d1 = R * np.einsum("ki,ki->k", grad, t)  # f'(θ)
         d2 = (R * R * np.einsum("ki,kij,kj->k", t, hess, t)
@@ -100,7 +121,7 @@ def surface_disc_contact(surface: Surface, centers: np.ndarray, axes: np.ndarray
     c, s = np.cos(theta), np.sin(theta)
     u = c[:, None] * e1 + s[:, None] * e2
     P = B + R * u
-    surface.check_inside(P[:, 0], P[:, 1], what="a tyre's contact point")
+    _check_rims(surface, P, k, "a tyre's contact point", labels)
     psi, grad, hess = _psi_derivatives(surface, P)
     # KKT sensitivity: K·dy/dx = −r_x, y = (u, λ, μ), x = (B, a); λ, μ the multipliers of u·a = 0
     # and (u·u − 1)/2
@@ -207,9 +228,10 @@ class SurfaceTerrain(Terrain):
     def check_inside(self, x: Any, y: Any, *, what: str = "a point") -> None:
         self.surface.check_inside(x, y, what=what)
 
-    def disc_contact(self, centers: np.ndarray, axes: np.ndarray, radius: float) -> DiscContact:
-        """:func:`surface_disc_contact` on the surface."""
-        return surface_disc_contact(self.surface, centers, axes, radius)
+    def disc_contact(self, centers: np.ndarray, axes: np.ndarray, radius: float, *,
+                     labels: tuple[str, ...] | None = None) -> DiscContact:
+        """:func:`surface_disc_contact` on the surface (``labels`` name the discs in errors)."""
+        return surface_disc_contact(self.surface, centers, axes, radius, labels=labels)
 
     def contact_point_rates(self, contact: DiscContact, Bd: np.ndarray, Bdd: np.ndarray,
                             ad: np.ndarray, add: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -108,8 +108,10 @@ class Terrain(Surface):
     gradient, Hessian, normal) with the disc contact on it."""
 
     @abstractmethod
-    def disc_contact(self, centers: np.ndarray, axes: np.ndarray, radius: float) -> DiscContact:
-        """Contact geometry of discs with centres (k, 3), unit axes (k, 3) and a common radius."""
+    def disc_contact(self, centers: np.ndarray, axes: np.ndarray, radius: float, *,
+                     labels: tuple[str, ...] | None = None) -> DiscContact:
+        """Contact geometry of discs with centres (k, 3), unit axes (k, 3) and a common radius
+        (``labels``: the discs' names in errors, e.g. a wheel off a bounded terrain)."""
 
     @abstractmethod
     def contact_point_rates(
@@ -190,8 +192,11 @@ class PlaneTerrain(Terrain):
         shape = np.broadcast(np.asarray(x), np.asarray(y)).shape
         return np.broadcast_to(self.n, (*shape, 3)).copy()
 
-    def disc_contact(self, centers: np.ndarray, axes: np.ndarray, radius: float) -> DiscContact:
-        """Thin-disc contact on the plane (formulas in the module docstring)."""
+    def disc_contact(self, centers: np.ndarray, axes: np.ndarray, radius: float, *,
+                     labels: tuple[str, ...] | None = None) -> DiscContact:
+        """Thin-disc contact on the plane (formulas in the module docstring; a plane has no
+        bounds, so ``labels`` is not needed)."""
+        del labels
         n = self.n
         k = centers.shape[0]
         s = axes @ n
