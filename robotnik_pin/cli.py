@@ -300,6 +300,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 def _cmd_equations(args: argparse.Namespace) -> int:
     import json
 
+    from robotnik_pin.core.statics import springs_row_table
     from robotnik_pin.core.wheel_rows import row_table
     from robotnik_pin.motion.wheel_driven import WHEEL_DRIVEN_MODE, plan_for_mode
     from robotnik_pin.paper.analysis import equation_breakdown
@@ -308,27 +309,49 @@ def _cmd_equations(args: argparse.Namespace) -> int:
     from robotnik_pin.terrain.planes import FlatTerrain
 
     robot = _robot(args)
-    plan = plan_for_mode(args.mode)
-    rows = row_table(robot, FlatTerrain(), plan)
+    plan = plan_for_mode(args.mode, args.suspension)
+    springs = plan.suspension == "springs"
+    unknowns: list[dict[str, str]] = []
+    if springs:
+        rows, unknowns = springs_row_table(robot)
+    else:
+        rows = row_table(robot, FlatTerrain(), plan)
     wheel_driven = args.mode.strip() == WHEEL_DRIVEN_MODE
-    info: dict = {"mode": args.mode.strip()} if wheel_driven else equation_breakdown(
-        robot, mode_example(args.mode, robot.params), t=args.time)
+    paper = not wheel_driven and not springs  # the paper's formulation: its own modes
+    info: dict = equation_breakdown(robot, mode_example(args.mode, robot.params),
+                                    t=args.time) if paper else {"mode": args.mode.strip()}
     info["plan"] = {"prescribed": list(plan.prescribed), "planar": plan.planar,
-                    "drivers": plan.drivers}
+                    "drivers": plan.drivers, "suspension": plan.suspension}
     info["rows"] = rows
-    if not wheel_driven:
+    if springs:
+        info["unknowns"] = unknowns
+    if paper:
         info["variable_names"] = list(info.get("variable_names") or VARIABLE_NAMES)
     if args.json:
         print(json.dumps(info, indent=2, ensure_ascii=False))
         return 0
     free = [c for c in ("x", "y", "z", "phi", "theta", "psi") if c not in plan.prescribed]
-    print(f"driving mode {info['mode']}: the Pinocchio formulation's rows, {robot.nv} per "
-          f"problem (nv = {robot.nv}); the mode prescribes {', '.join(plan.prescribed)}"
-          + (f"; {', '.join(free)} come from the rolling rows, integrated on the manifold"
-             if free else ""))
+    if springs:
+        forces = [u["unknown"] for u in unknowns[robot.nv:]]
+        print(f"driving mode {info['mode']} on the springs closure: {len(rows)} rows, "
+              f"{len(unknowns)} unknowns = {robot.nv} (q, tangent space) + {len(forces)} forces "
+              f"({', '.join(forces)}); the mode prescribes {', '.join(plan.prescribed)}; "
+              f"{', '.join(free)} and the rockers come from the equilibrium (docs/suspension.md)")
+    else:
+        print(f"driving mode {info['mode']}: the Pinocchio formulation's rows, {robot.nv} per "
+              f"problem (nv = {robot.nv}); the mode prescribes {', '.join(plan.prescribed)}"
+              + (f"; {', '.join(free)} come from the rolling rows, integrated on the manifold"
+                 if free else ""))
     print(f"  {'row':18s} {'group':15s} {'problems':18s} says")
     for r in rows:
         print(f"  {r['row']:18s} {r['group']:15s} {r['problems']:18s} {r['says']}")
+    if springs:
+        print("  force unknowns:")
+        for u in unknowns[robot.nv:]:
+            print(f"  {u['unknown']:18s} {u['says']}")
+        print("the paper's 102-variable formulation reproduces the paper's closure on flat "
+              "ground; it has no springs")
+        return 0
     if wheel_driven:
         print("the paper's 102-variable formulation here drives the path-driven modes only; "
               "its breakdown is shown for the paper's codes (robotnik-pin modes)")
@@ -437,6 +460,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="driving-mode code: a paper code (robotnik-pin modes) or a.w, the "
                          "wheel-driven mode (default a.1.2.2)")
     pe.add_argument("--time", type=float, default=0.5, help="sample time of the mode's motion, s")
+    pe.add_argument("--suspension", choices=("paper", "springs"), default=None,
+                    help="the closure: paper (imposed height, roll, pitch; surface a) or springs "
+                         "(the equilibrium on the contacts and springs); default paper on "
+                         "surface a, springs on b, c, d")
     pe.add_argument("--json", action="store_true", help="machine-readable output")
     pe.add_argument("--parameters", type=Path, default=None, help="robot parameter file")
     pe.set_defaults(func=_cmd_equations)

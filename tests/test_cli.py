@@ -173,7 +173,7 @@ def test_equations_show_the_rows_a_mode_chooses(capsys):
     info = json.loads(capsys.readouterr().out)
     rows = {r["row"]: r["problems"] for r in info["rows"]}
     assert info["plan"] == {"prescribed": ["z", "theta", "psi"], "planar": "rolling",
-                            "drivers": "encoder"}
+                            "drivers": "encoder", "suspension": "paper"}
     assert [rows[c] for c in ("chassis_x", "chassis_y", "chassis_phi")] == ["position"] * 3
     assert [rows[c] for c in ("rolling_speed", "rolling_lateral", "rolling_yaw")] == (
         ["velocity"] * 3)
@@ -289,3 +289,24 @@ def test_progress_bar_only_on_a_terminal_and_not_with_quiet(tmp_path):
                          timeout=120)
     assert res.returncode == 0 and res.stderr == ""  # not a terminal: no bar
 
+
+
+def test_equations_of_the_springs_closure(capsys):
+    """Surfaces b–d (and a with --suspension springs): 21 rows for 14 + 7 unknowns, the chassis
+    rows x, y, φ only, ten equilibrium rows; the paper's closure off surface a is refused."""
+    import json
+
+    for argv in (["--mode", "d.2.2"], ["--mode", "a.1.2.1", "--suspension", "springs"]):
+        assert main(["equations", *argv, "--json"]) == 0
+        info = json.loads(capsys.readouterr().out)
+        groups = [r["group"] for r in info["rows"]]
+        assert len(info["rows"]) == len(info["unknowns"]) == 21
+        assert groups.count("equilibrium") == 10 and groups.count("chassis") == 3
+        assert info["plan"]["suspension"] == "springs"
+        assert [u["unknown"] for u in info["unknowns"][14:]] == [
+            "normal_6", "normal_7", "normal_8", "normal_9", "longitudinal_6", "longitudinal_8",
+            "lateral_ratio"]
+    assert main(["equations", "--mode", "b.2.1"]) == 0
+    assert "21 unknowns = 14 (q, tangent space) + 7 forces" in capsys.readouterr().out
+    assert main(["equations", "--mode", "b.2.1", "--suspension", "paper"]) == 2
+    assert "flat ground (surface a)" in capsys.readouterr().err

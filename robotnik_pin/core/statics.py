@@ -496,6 +496,40 @@ class SpringClosure:
                            iterations=iterations, residual=norm)
 
 
+#: What each equilibrium row and force unknown says (``robotnik-pin equations``).
+EQUILIBRIUM_TEXT = {
+    "force": "the robot's force balance: Σ f_i + M·g_e = 0 (world, / W)",
+    "moment": "the robot's moment balance about p₁: Σ (A_i − p₁) × f_i + M (G − p₁) × g_e = 0 "
+              "(/ W·ℓ)",
+    "rocker": "rocker + wheel about the pivot axis: a·[(A − C) × f + m (G_i − C) × g_e] "
+              "− k(α − α⁰) = 0 (/ W·ℓ)",
+}
+FORCE_TEXT = {
+    "normal": "normal force λ of the wheel (/ W)",
+    "longitudinal": "longitudinal force F of the driven wheel, what its motor gives (/ W)",
+    "lateral_ratio": "κ: every lateral force is κ·λ (Coulomb, all wheels sliding sideways)",
+}
+
+
+def springs_row_table(robot: RobotModel) -> tuple[list[dict[str, str]], list[dict[str, str]]]:
+    """The springs closure's rows (name, group, problems, what it says) and its unknowns (name,
+    what it is), for ``robotnik-pin equations``: 21 rows, 14 + 7 unknowns."""
+    from robotnik_pin.core.wheel_rows import group_text
+
+    closure = SpringClosure(robot, FlatTerrain())
+    rows = [{"row": name, "group": c.name, "problems": "position+velocity",
+             "says": group_text(c.name)}
+            for c in closure.kinematic.constraints for name in c.row_names]
+    rows += [{"row": name, "group": "equilibrium", "problems": "position+velocity",
+              "says": EQUILIBRIUM_TEXT[name.split("_")[0]]} for name in EQUILIBRIUM_ROWS]
+    unknowns = [{"unknown": f"dq[{i}]", "says": "configuration, tangent space (pin.integrate)"}
+                for i in range(robot.nv)]
+    unknowns += [{"unknown": name, "says": FORCE_TEXT[name.rsplit("_", 1)[0]
+                                                      if name != "lateral_ratio" else name]}
+                 for name in FORCE_NAMES]
+    return rows, unknowns
+
+
 def static_sample(x: float = 0.0, y: float = 0.0, yaw: float = 0.0, *,
                   acceleration: tuple[float, float] = (0.0, 0.0),
                   wheel_angles: tuple[float, float] = (0.0, 0.0), t: float = 0.0) -> MotionSample:

@@ -269,6 +269,11 @@ _GROUP_TEXT = {
 }
 
 
+def group_text(group: str) -> str:
+    """What a group of rows says (``robotnik-pin equations``)."""
+    return _GROUP_TEXT.get(group, group)
+
+
 def row_table(robot: RobotModel, terrain: Terrain, plan: ChassisPlan) -> list[dict[str, str]]:
     """The rows of a plan's sets: name, group, the problems that use it, and what it says.
 

@@ -30,6 +30,8 @@ import numpy as np
 from robotnik_pin.exceptions import InputError, ModeError
 from robotnik_pin.motion.modes import (
     PATH_PLAN,
+    SPRING_PLAN,
+    SUSPENSIONS,
     ChassisPlan,
     DrivingMode,
     MotionGrid,
@@ -202,16 +204,34 @@ class WheelDrivenMotion:
 
 
 
-def plan_for_mode(code: str) -> ChassisPlan:
-    """The rows' plan of a mode code: a paper code (path-driven, :data:`PATH_PLAN`) or
-    :data:`WHEEL_DRIVEN_MODE` (``a.w``, encoder drivers).
+def plan_for_mode(code: str, suspension: str | None = None) -> ChassisPlan:
+    """The rows' plan of a mode code: a paper code (path-driven: :data:`PATH_PLAN` with the
+    paper's closure, :data:`SPRING_PLAN` with the springs) or :data:`WHEEL_DRIVEN_MODE` (``a.w``,
+    encoder drivers, the paper's closure).
+
+    Args:
+        code: The mode code.
+        suspension: ``"paper"`` or ``"springs"``; default the paper's closure on surface a (and
+            for ``a.w``), the springs on b, c and d.
 
     Raises:
-        ModeError: unknown or unimplemented code.
+        ModeError: unknown or unimplemented code, the paper's closure off surface a, or the
+            springs with the wheel-driven mode (not built yet).
     """
+    if suspension is not None and suspension not in SUSPENSIONS:
+        raise ModeError(f"suspension must be one of {', '.join(SUSPENSIONS)}, got "
+                        f"{suspension!r}")
     if str(code).strip() == WHEEL_DRIVEN_MODE:
+        if suspension == "springs":
+            raise ModeError("the wheel-driven mode keeps the paper's closure (the springs drive "
+                            "the path-driven modes)", mode=WHEEL_DRIVEN_MODE)
         return WHEEL_PLAN
     mode = DrivingMode.parse(code)
     if not mode.implemented:
         raise ModeError(f"surface '{mode.surface}' is not implemented", mode=mode.code)
-    return PATH_PLAN
+    closure = suspension if suspension is not None else (
+        "paper" if mode.surface == "a" else "springs")
+    if closure == "paper" and mode.surface != "a":
+        raise ModeError(f"the paper's closure is for flat ground (surface a); surface "
+                        f"'{mode.surface}' rides on the springs", mode=mode.code)
+    return PATH_PLAN if closure == "paper" else SPRING_PLAN
