@@ -364,8 +364,9 @@ def test_index_summarises_each_case_from_its_files(quick_report):
 def test_index_shows_human_labels(quick_report):
     _, index = quick_report
     text = index.read_text()
-    for key in ("path_png", "summary", ">csv<", ">png<", ">animation<", "phi", "final_pose"):
+    for key in ("path_png", "summary", ">csv<", ">png<", ">animation<", "final_pose"):
         assert key not in text, key
+    assert not re.search(r"\bphi(_\d+)?\b", text)  # no raw column names ("uphill" is fine)
     anchors = [html.unescape(a) for a in re.findall(r'<a href="[^"]*">([^<]*)</a>', text)]
     labels = set(FILE_LABELS.values())
     assert {"table (CSV)", "the paper's graphs (PNG)", "path seen from above (PNG)",

@@ -130,9 +130,7 @@ class _State:
         dA_dB, dA_da = geo.point_derivatives()
         self.JA = dA_dB @ kin.JB + dA_da @ self.Ja
         # the surface's normal and its derivative at A
-        x, y = self.A[:, 0], self.A[:, 1]
-        g = c.terrain.gradient(x, y)
-        H = c.terrain.hessian(x, y)
+        _, g, H = c.terrain.derivatives(self.A[:, 0], self.A[:, 1])
         self.H = H
         mvec = np.column_stack([-g[:, 0], -g[:, 1], np.ones(4)])
         mn = np.linalg.norm(mvec, axis=1)

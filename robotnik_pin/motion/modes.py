@@ -529,6 +529,7 @@ class PathMotion:
         self._zg = ground.ground_height if isinstance(ground, FlatTerrain) else 0.0
         #: The surface letter of the mode codes (a: planes; b, c, d: docs/terrain.md).
         self._surface = getattr(ground, "paper_surface", "a")
+        self._mode = mode
         self.declared = DrivingMode.parse(mode) if mode is not None else None
         if self.declared is not None and not self.declared.implemented:
             raise ModeError(f"surface '{self.declared.surface}' "
@@ -798,6 +799,12 @@ class PathMotion:
             position=G + h * c, velocity=Gd + h * cd, acceleration=Gdd + h * cdd,
             euler=e, euler_rate=ed, euler_acceleration=edd, felt_acceleration=f,
             heading_rates=np.stack([ed[:, 0], edd[:, 0]], axis=1))
+
+    def with_suspension(self, suspension: str) -> PathMotion:
+        """The same path, inputs and terrain with another closure (``"paper"`` or
+        ``"springs"``), e.g. to compare what the springs predict in the paper's cases."""
+        return PathMotion(self.params, self.path, self.inputs, terrain=self.terrain,
+                          mode=self._mode, t0=self.t0, suspension=suspension)
 
     def _kind(self, sec: int) -> str:
         return self.path.sections[sec].kind

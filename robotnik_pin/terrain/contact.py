@@ -29,10 +29,8 @@ SAMPLES = 33
 
 def _psi_derivatives(surface: Surface, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """ψ (k,), ∇ψ (k, 3) and ∇²ψ (k, 3, 3) at the points P (k, 3)."""
-    x, y = P[:, 0], P[:, 1]
-    psi = P[:, 2] - surface.height(x, y)
-    g = surface.gradient(x, y)
-    H = surface.hessian(x, y)
+    F, g, H = surface.derivatives(P[:, 0], P[:, 1])
+    psi = P[:, 2] - F
     grad = np.empty((P.shape[0], 3))
     grad[:, :2], grad[:, 2] = -g, 1.0
     hess = np.zeros((P.shape[0], 3, 3))
@@ -221,6 +219,9 @@ class SurfaceTerrain(Terrain):
 
     def third(self, x: Any, y: Any) -> np.ndarray:
         return self.surface.third(x, y)
+
+    def derivatives(self, x: Any, y: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.surface.derivatives(x, y)
 
     def normal(self, x: Any, y: Any) -> np.ndarray:
         return self.surface.normal(x, y)

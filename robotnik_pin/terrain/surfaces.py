@@ -68,6 +68,11 @@ class Surface(ABC):
         """(F_xxx, F_xxy, F_xyy, F_yyy), shape (…, 4) (1/m²): the contact point's acceleration
         needs them."""
 
+    def derivatives(self, x: Any, y: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(F, ∇F, ∇²F) at once, the shapes of :meth:`height`, :meth:`gradient` and
+        :meth:`hessian` (the contact's inner loop; surfaces override it to share their work)."""
+        return self.height(x, y), self.gradient(x, y), self.hessian(x, y)
+
     def normal(self, x: Any, y: Any) -> np.ndarray:
         """Unit upward normal (−F_x, −F_y, 1)/√(1 + F_x² + F_y²), shape (…, 3)."""
         g = self.gradient(x, y)
@@ -175,6 +180,13 @@ class CosineBump(Surface):
         q, dq, ddq = self._across(ys)
         return self.h * _hess(ddp * q, dp * dq, p * ddq)
 
+    def derivatives(self, x: Any, y: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        xs, ys = _xy(x, y)
+        p, dp, ddp = self._along(xs)
+        q, dq, ddq = self._across(ys)
+        h = self.h
+        return (h * p * q, h * _stack2(dp * q, p * dq), h * _hess(ddp * q, dp * dq, p * ddq))
+
     def third(self, x: Any, y: Any) -> np.ndarray:
         xs, ys = _xy(x, y)
         p, dp, ddp = self._along(xs)
@@ -268,6 +280,12 @@ class _AlongX(Surface):
         xs, _ = _xy(x, y)
         zero = 0.0 * xs
         return _hess(self._profile(xs)[2], zero, zero)
+
+    def derivatives(self, x: Any, y: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        xs, _ = _xy(x, y)
+        f, df, ddf = self._profile(xs)
+        zero = 0.0 * xs
+        return f, _stack2(df, zero), _hess(ddf, zero, zero)
 
 
 class Step(_AlongX):
@@ -377,6 +395,16 @@ class Heightmap(Surface):
         xs, ys = _xy(x, y)
         self.check_inside(xs, ys)
         return np.asarray(self._spline.ev(xs.ravel(), ys.ravel(), dx=dx, dy=dy)).reshape(xs.shape)
+
+    def derivatives(self, x: Any, y: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(F, ∇F, ∇²F): one bounds check, six spline evaluations."""
+        xs, ys = _xy(x, y)
+        self.check_inside(xs, ys)
+        u, v, shape = xs.ravel(), ys.ravel(), xs.shape
+        ev = self._spline.ev
+        d = [np.asarray(ev(u, v, dx=i, dy=j)).reshape(shape)
+             for i, j in ((0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2))]
+        return d[0], _stack2(d[1], d[2]), _hess(d[3], d[4], d[5])
 
     def height(self, x: Any, y: Any) -> np.ndarray:
         return self._ev(x, y, 0, 0)

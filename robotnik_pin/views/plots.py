@@ -21,7 +21,8 @@ from robotnik_pin.core.trajectory import Trajectory
 from robotnik_pin.motion.scenario import PlanView
 from robotnik_pin.util.io import atomic_path
 
-__all__ = ["case_figure", "path_figure", "save_figure", "section_labels"]
+__all__ = ["case_figure", "closure_figure", "path_figure", "save_figure", "section_labels",
+           "suspension_figure"]
 
 _WHEELS = ((6, "wheel 6 (rear-right)"), (8, "wheel 8 (rear-left)"))
 _ROD = (("x", "X"), ("y", "Y"), ("z", "Z"))
@@ -77,6 +78,73 @@ def case_figure(traj: Trajectory, title: str | None = None, panel: str = "") -> 
             ax.text(0.01, 0.98, f"{panel}{k + 1})", transform=ax.transAxes, va="top",
                     fontsize="small", color="0.4")
     fig.suptitle(title or traj.name)
+    return fig
+
+
+_CORNERS = ((2, 6, 10, "rear-right"), (3, 7, 11, "front-right"), (4, 8, 12, "rear-left"),
+            (5, 9, 13, "front-left"))  # rocker, wheel, contact point
+
+
+def suspension_figure(traj: Trajectory, rocker_angles: np.ndarray,
+                      title: str | None = None) -> Figure:
+    """The sprung suspension along a run: the chassis' roll and pitch, the rocker joint angles,
+    the normal forces and the longitudinal and lateral forces of the four contacts.
+
+    Args:
+        traj: A solved trajectory of the springs closure (its force columns ``fz_10`` …).
+        rocker_angles: (N, 4) the rocker joint angles α of rockers 2–5 (rad), e.g.
+            ``traj.q[:, [c.rocker_q for c in robot.corners]]``.
+        title: Figure title; defaults to the trajectory's name.
+    """
+    fig, axes = plt.subplots(2, 2, figsize=(13, 8), constrained_layout=True)
+    t = traj.t
+    ax = axes[0, 0]
+    ax.plot(t, np.degrees(traj.column("psi_1")), label="roll ψ₁ (left side up > 0)")
+    ax.plot(t, np.degrees(traj.column("theta_1")), label="pitch θ₁ (nose up < 0)")
+    ax.set_title("Chassis: roll and pitch")
+    ax.set_ylabel("angle (°)")
+    ax = axes[0, 1]
+    for k, (r, _, _, name) in enumerate(_CORNERS):
+        ax.plot(t, np.degrees(rocker_angles[:, k]), label=f"rocker {r} ({name})")
+    ax.set_title("Rocker joint angles α (0 at the rest geometry)")
+    ax.set_ylabel("angle (°)")
+    ax = axes[1, 0]
+    for _, w, c, name in _CORNERS:
+        ax.plot(t, traj.column(f"fz_{c}"), label=f"wheel {w} ({name})")
+    ax.set_title("Normal forces λ")
+    ax.set_ylabel("force (N)")
+    ax = axes[1, 1]
+    for _, w, c, _ in _CORNERS:
+        ax.plot(t, traj.column(f"fx_{c}"), label=f"longitudinal, wheel {w}")
+    for _, w, c, _ in _CORNERS:
+        ax.plot(t, traj.column(f"fy_{c}"), linestyle="--", label=f"lateral, wheel {w}")
+    ax.set_title("Tangential forces (longitudinal: driven wheels 6, 8 only)")
+    ax.set_ylabel("force (N)")
+    for ax in axes.flat:
+        ax.set_xlabel("t (s)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize="x-small")
+        _readable_limits(ax)
+    fig.suptitle(title or traj.name)
+    return fig
+
+
+def closure_figure(runs: dict[str, Trajectory], title: str) -> Figure:
+    """The chassis' roll, pitch and height of the same motion under different closures (e.g. the
+    paper's gains and the springs), overlaid."""
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.5), constrained_layout=True)
+    for label, traj in runs.items():
+        axes[0].plot(traj.t, np.degrees(traj.column("psi_1")), label=label)
+        axes[1].plot(traj.t, np.degrees(traj.column("theta_1")), label=label)
+        axes[2].plot(traj.t, 1e3 * traj.column("z_1"), label=label)
+    for ax, name in zip(axes, ("roll ψ₁ (°)", "pitch θ₁ (°)", "CM height z₁ (mm)"),
+                        strict=True):
+        ax.set_title(name)
+        ax.set_xlabel("t (s)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize="small")
+        _readable_limits(ax)
+    fig.suptitle(title)
     return fig
 
 

@@ -44,7 +44,8 @@ _SOCKETS = "robotnik-kernel-"  # prefix of the kernels' socket folders in the te
 KEPT = frozenset({"README.md"})
 
 #: The report's notebooks, in the order of the index.
-NOTEBOOKS = ("robot", "case_A", "case_B", "case_C", "case_D", "wheel_driven", "paper_formulation")
+NOTEBOOKS = ("robot", "case_A", "case_B", "case_C", "case_D", "wheel_driven", "terrain",
+             "paper_formulation")
 
 
 class ReportError(RobotnikError):
@@ -137,6 +138,7 @@ def _to_html(nb, title: str) -> str:
 
 _PAGE_TITLES = {"robot": "The robot", "case_A": "Case A", "case_B": "Case B", "case_C": "Case C",
                 "case_D": "Case D", "wheel_driven": "The wheel-driven mode",
+                "terrain": "The terrain and the sprung rockers",
                 "paper_formulation": "The paper's formulation"}
 
 

@@ -100,6 +100,8 @@ GROUND_OFFSET = 0.002  # m, ground surface drawn this much below the true ground
 TRACK_OFFSET = 0.003  # m, tyre tracks drawn this much above the true ground
 GROUND_MARGIN = 1.5  # m, ground drawn beyond the region the robot covers
 GRID_HALF_SIZE = 10.0  # m, half the side of the grid drawn on level ground
+TERRAIN_STEP = 0.02  # m, the finest sampling of a terrain's surface in the drawing
+TERRAIN_SAMPLES = 121  # at most this many samples along each side of a drawn terrain
 GRID_CELL = 0.5  # m
 MAX_LINE_POINTS = 5000  # vertices per path line at most
 
@@ -151,6 +153,8 @@ def _visual_model(robot: RobotModel) -> pin.GeometryModel:
 def _configurations(trajectory_or_q: Trajectory | np.ndarray, nq: int) -> np.ndarray:
     q = trajectory_or_q.q if isinstance(trajectory_or_q, Trajectory) else trajectory_or_q
     q = np.asarray(q, dtype=float)
+    if isinstance(trajectory_or_q, Trajectory) and q.ndim == 2 and q.shape[1] > nq:
+        q = q[:, :nq]  # a springs run: the configuration, then the force unknowns
     if q.ndim == 1:
         q = q[None, :]
     if q.ndim != 2 or q.shape[1] != nq or q.shape[0] < 1:
@@ -298,9 +302,9 @@ def _ground_surface(trajectory: Trajectory, terrain: Terrain | None
     lo = xy.min(axis=0) - GROUND_MARGIN
     hi = xy.max(axis=0) + GROUND_MARGIN
     centre = np.round((lo + hi) / 2 / GRID_CELL) * GRID_CELL  # the grid's centre
-    lo = np.minimum(lo, centre - GRID_HALF_SIZE)  # the ground carries the whole grid
-    hi = np.maximum(hi, centre + GRID_HALF_SIZE)
     if terrain is None:
+        lo = np.minimum(lo, centre - GRID_HALF_SIZE)  # the ground carries the whole grid
+        hi = np.maximum(hi, centre + GRID_HALF_SIZE)
         A = np.column_stack([ground[:, 0], ground[:, 1], np.ones(len(ground))])
         coef, _, rank, _ = np.linalg.lstsq(A, ground[:, 2], rcond=None)
         if rank < 3:
@@ -311,10 +315,16 @@ def _ground_surface(trajectory: Trajectory, terrain: Terrain | None
 
         nx = ny = 2
     else:
+        # The contacts' own surface, sampled over the region the robot covers (within the
+        # terrain's bounds) every TERRAIN_STEP or finer, at most TERRAIN_SAMPLES a side.
         height = terrain.height
-        step = max(0.05, float(np.max(hi - lo)) / 150.0)
-        nx = int(min(151, math.ceil((hi[0] - lo[0]) / step) + 1))
-        ny = int(min(151, math.ceil((hi[1] - lo[1]) / step) + 1))
+        if terrain.bounds is not None:
+            x0, x1, y0, y1 = terrain.bounds
+            lo = np.maximum(lo, (x0, y0))
+            hi = np.minimum(hi, (x1, y1))
+        step = max(TERRAIN_STEP, float(np.max(hi - lo)) / (TERRAIN_SAMPLES - 1))
+        nx = int(min(TERRAIN_SAMPLES, math.ceil((hi[0] - lo[0]) / step) + 1))
+        ny = int(min(TERRAIN_SAMPLES, math.ceil((hi[1] - lo[1]) / step) + 1))
     X, Y = np.meshgrid(np.linspace(lo[0], hi[0], nx), np.linspace(lo[1], hi[1], ny),
                        indexing="ij")
     Z = np.asarray(height(X, Y), dtype=float) * np.ones_like(X)
@@ -518,7 +528,7 @@ def scene_commands(
     if include_robot:
         # One animated node per body; its shapes are children at their fixed placements in it.
         bodies = _bodies(robot, visual)
-        body_poses = _joint_placements(robot, list(bodies), trajectory.q[idx])
+        body_poses = _joint_placements(robot, list(bodies), _configurations(trajectory, robot.nq)[idx])
         for k, link in enumerate(bodies.values()):
             node = _path(f"{root}/bodies/{link}")
             cmds.append(SetTransform(body_poses[0, k], node).lower())
@@ -531,7 +541,7 @@ def scene_commands(
             cmds.append(SetTransform(geom.placement.homogeneous, node).lower())
     else:
         # The nodes Pinocchio's MeshcatVisualizer loaded: one per shape.
-        placements = _placements(robot, visual, trajectory.q[idx])
+        placements = _placements(robot, visual, _configurations(trajectory, robot.nq)[idx])
         for g, geom in enumerate(visual.geometryObjects):
             node = _path(_node_name(root, geom.name))
             cmds.append(SetTransform(placements[0, g], node).lower())
