@@ -260,6 +260,16 @@ def _cmd_drive(args: argparse.Namespace) -> int:
     return 0
 
 
+def _case_or_scenario(text: str) -> str:
+    """A case letter (any case) or a scenario file name (.toml)."""
+    if text.upper() in ("A", "B", "C", "D"):
+        return text.upper()
+    if text.lower().endswith(".toml"):
+        return text
+    raise argparse.ArgumentTypeError(f"expected A, B, C, D or a scenario file (.toml), got "
+                                     f"{text!r}")
+
+
 def _cmd_view(args: argparse.Namespace) -> int:
     from robotnik_pin.core.trajectory import simulate
     from robotnik_pin.paper.cases import case_motion
@@ -270,11 +280,21 @@ def _cmd_view(args: argparse.Namespace) -> int:
         print(f"robotnik-pin: error: {exc}", file=sys.stderr)
         return 2
     robot = _robot(args, with_geometry=True)
-    spec = case_motion(args.case, robot.params, duration=args.duration)
-    with progress_bar(f"case {spec.name}") as progress:
-        traj = simulate(robot, spec.motion, _case_times(spec, args), name=f"case_{spec.name}",
-                        progress=progress)
-    url = view_trajectory(robot, traj, open_url=args.open)
+    terrain = None
+    if args.case.upper() in ("A", "B", "C", "D"):
+        spec = case_motion(args.case, robot.params, duration=args.duration)
+        with progress_bar(f"case {spec.name}") as progress:
+            traj = simulate(robot, spec.motion, _case_times(spec, args),
+                            name=f"case_{spec.name}", progress=progress)
+    else:  # a scenario file, on its terrain
+        from robotnik_pin.motion.scenario import load_scenario
+
+        sc = load_scenario(Path(args.case))
+        terrain = sc.terrain
+        with progress_bar(f"scenario {sc.name}") as progress:
+            traj = simulate(robot, sc.motion(robot.params), sc.times(),
+                            name=f"scenario_{sc.name}", progress=progress)
+    url = view_trajectory(robot, traj, open_url=args.open, terrain=terrain)
     print(f"meshcat viewer: {url}", flush=True)
     if args.no_wait:
         return 0
@@ -498,9 +518,11 @@ def build_parser() -> argparse.ArgumentParser:
     _run_options(pd_)
     pd_.set_defaults(func=_cmd_drive)
 
-    pv = sub.add_parser("view", help="solve a case and play it in a live meshcat viewer")
-    pv.add_argument("case", type=str.upper, choices=["A", "B", "C", "D"],
-                    help="the paper's case")
+    pv = sub.add_parser("view", help="solve a case or a scenario and play it in a live meshcat "
+                                     "viewer")
+    pv.add_argument("case", type=_case_or_scenario, metavar="CASE|SCENARIO.toml",
+                    help="the paper's case (A, B, C, D) or a scenario file (drawn on its "
+                         "terrain)")
     pv.add_argument("--duration", type=_positive, default=None,
                     help="simulated time, s (default 10; case D: its whole path)")
     pv.add_argument("--dt", type=_positive, default=0.01, help="time step, s")

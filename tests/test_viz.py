@@ -273,6 +273,32 @@ def test_terrain_is_drawn_where_it_is(viz, robot_geom, case_c):
 
 
 @needs_meshcat
+def test_a_curved_terrain_is_the_contacts_surface(viz, robot_geom):
+    """Case E's bump (a springs run, q with its force unknowns): the drawn ground is the
+    contacts' own surface, sampled every 2 cm or finer over the robot's region, and the robot's
+    configurations are the first 15 entries of the run's q."""
+    from robotnik_pin.core.trajectory import simulate, time_grid
+    from robotnik_pin.motion.paths import Line
+    from robotnik_pin.motion.profiles import SpeedProfile, SpeedSegment, drive
+    from robotnik_pin.terrain.contact import SurfaceTerrain
+    from robotnik_pin.terrain.surfaces import CosineBump
+
+    bump = SurfaceTerrain(CosineBump(0.05, 0.6, 0.3, y_min=0.0, edge=0.1))
+    motion = drive(robot_geom.params, Line(length=1.2), SpeedProfile([SpeedSegment(1.2)], 0.6),
+                   terrain=bump)
+    traj = simulate(robot_geom, motion, time_grid(2.0, 0.05))
+    assert traj.q.shape[1] == robot_geom.nq + 7
+    cmds = viz.scene_commands(robot_geom, traj, terrain=bump, fps=5, loop=False)
+    attrs = _by_type(cmds, "set_object")["/ground"]["object"]["geometries"][0]["data"]
+    xyz = np.frombuffer(attrs["attributes"]["position"]["array"].data, np.float32).reshape(-1, 3)
+    np.testing.assert_allclose(xyz[:, 2] + viz.GROUND_OFFSET, bump.height(xyz[:, 0], xyz[:, 1]),
+                               atol=1e-6)
+    assert xyz[:, 2].max() == pytest.approx(0.05 - viz.GROUND_OFFSET, abs=2e-3)
+    steps = np.diff(np.unique(np.round(xyz[:, 0], 6)))
+    assert steps.max() <= 0.05
+
+
+@needs_meshcat
 def test_camera_views(viz, robot_geom, case_c):
     chassis = case_c.table[:, 0, 0, :3]
     overview = viz.camera_view(case_c, "overview")
@@ -820,3 +846,20 @@ def test_live_viewer(viz, robot_geom, case_c):
     finally:
         viewer.close()
     assert viewer.visualizer.viewer.window.server_proc.poll() is not None
+
+
+@needs_meshcat
+def test_view_a_scenario_on_its_terrain(tmp_path, capsys):
+    """`robotnik-pin view SCENARIO.toml --no-wait` solves the scenario on its terrain and serves
+    it (the ground drawn from the scenario's surface)."""
+    from robotnik_pin.cli import main
+
+    (tmp_path / "bump.toml").write_text(
+        'name = "bump"\ndt = 0.05\n[terrain]\nkind = "bump"\nheight = 0.03\nlength = 0.5\n'
+        'x_start = 0.3\n[[section]]\nkind = "line"\nlength = 0.8\nspeed = 0.5\n')
+    assert main(["view", str(tmp_path / "bump.toml"), "--no-wait"]) == 0
+    assert re.search(r"meshcat viewer: http://127\.0\.0\.1:\d+/static/", capsys.readouterr().out)
+    with pytest.raises(SystemExit) as info:  # neither a case nor a scenario file
+        main(["view", "E"])
+    assert info.value.code == 2 and "expected A, B, C, D or a scenario file" in (
+        capsys.readouterr().err)

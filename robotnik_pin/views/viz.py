@@ -869,7 +869,7 @@ def start_viewer(
 
 
 def view_trajectory(robot: RobotModel, trajectory: Trajectory, open_url: bool = False, *,
-                    zmq_url: str | None = None) -> str:
+                    zmq_url: str | None = None, terrain: Terrain | None = None) -> str:
     """Start a meshcat server, load the robot, play ``trajectory`` and return the viewer's URL.
 
     The trajectory is stored in the server as a looping meshcat animation (with the ground,
@@ -881,9 +881,11 @@ def view_trajectory(robot: RobotModel, trajectory: Trajectory, open_url: bool = 
         trajectory: The solved trajectory.
         open_url: Also open the URL in the default web browser.
         zmq_url: Use a running meshcat server instead of starting one.
+        terrain: The ground the run drove on (drawn from the contacts' own surface); None fits a
+            plane through the ground points.
     """
     viewer, url = start_viewer(robot, zmq_url=zmq_url)
-    viewer.set_animation(trajectory)
+    viewer.set_animation(trajectory, terrain=terrain)
     if open_url:
         webbrowser.open(url, new=2)
     return url
