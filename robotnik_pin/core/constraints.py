@@ -193,6 +193,7 @@ class ContactConstraint(_InPlaceConstraint):
         self.radius = robot.wheel_radius
         self.row_names = tuple(f"contact_{c.corner.contact}" for c in robot.corners)
         self._labels = tuple(f"wheel {c.corner.wheel}" for c in robot.corners)
+        self._start: np.ndarray | None = None
         self._cache_key: tuple[int, int] | None = None
         self._cache: DiscContact | None = None
         self._plane = isinstance(terrain, PlaneTerrain)
@@ -209,8 +210,10 @@ class ContactConstraint(_InPlaceConstraint):
     def _geometry(self, k: Kinematics) -> DiscContact:
         key = (id(k), k.version)
         if self._cache_key != key:
-            self._cache = self.terrain.disc_contact(k.B, np.broadcast_to(k.axis, k.B.shape),
-                                                    self.radius, labels=self._labels)
+            self._cache = geo = self.terrain.disc_contact(
+                k.B, np.broadcast_to(k.axis, k.B.shape), self.radius, labels=self._labels,
+                start=self._start)
+            self._start = geo.angles  # a warm start for the next configuration (curved ground)
             self._cache_key = key
         return cast(DiscContact, self._cache)
 

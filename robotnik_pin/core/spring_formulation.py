@@ -94,11 +94,19 @@ class SpringFormulation(Formulation):
         self.nv = robot.nv + len(FORCE_NAMES)
         self.row_names = self.closure.row_names
         self.max_block = 1
+        self._cached_targets: tuple[MotionSample, MotionSample] | None = None
         lower, upper = robot.joint_limits()
         self._lower, self._upper = lower[7:], upper[7:]
 
     def _targets(self, sample: MotionSample) -> MotionSample:
-        return ground_targets(sample, self.robot.params.cm_height)
+        """:func:`ground_targets` of the sample, once per sample (the position, velocity and
+        acceleration calls of one configuration share it)."""
+        cached = self._cached_targets
+        if cached is not None and cached[0] is sample:
+            return cached[1]
+        targets = ground_targets(sample, self.robot.params.cm_height)
+        self._cached_targets = (sample, targets)
+        return targets
 
     def initial_guess(self, sample: MotionSample) -> np.ndarray:
         """The equilibrium at the first sample, solved by the closure's Newton with its line

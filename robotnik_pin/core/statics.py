@@ -339,11 +339,18 @@ class SpringClosure:
         mdd[:, 0] -= T3[:, 0] * vx * vx + 2.0 * T3[:, 1] * vx * vy + T3[:, 2] * vy * vy
         mdd[:, 1] -= T3[:, 1] * vx * vx + 2.0 * T3[:, 2] * vx * vy + T3[:, 3] * vy * vy
         n, nd, ndd = _unit_rates(s.m, md, mdd)
-        wd = cross(ad[None], n) + cross(a[None], nd)
-        wdd = cross(add[None], n) + 2.0 * cross(ad[None], nd) + cross(a[None], ndd)
+        # the crosses in stacks: one call for each group of products (small arrays: the calls,
+        # not the flops, cost)
+        A3 = np.broadcast_to
+        wdd_parts = cross(np.stack([A3(ad, n.shape), A3(a, n.shape), A3(add, n.shape),
+                                    A3(ad, n.shape), A3(a, n.shape)]),
+                          np.stack([n, nd, n, nd, ndd]))
+        wd = wdd_parts[0] + wdd_parts[1]
+        wdd = wdd_parts[2] + 2.0 * wdd_parts[3] + wdd_parts[4]
         t, td, tdd = _unit_rates(s.w, wd, wdd)
-        ld = cross(nd, t) + cross(n, td)
-        ldd = cross(ndd, t) + 2.0 * cross(nd, td) + cross(n, tdd)
+        lp = cross(np.stack([nd, n, ndd, nd, n]), np.stack([t, td, t, td, tdd]))
+        ld = lp[0] + lp[1]
+        ldd = lp[2] + 2.0 * lp[3] + lp[4]
         # forces
         fd = v[self.robot.nv:]
         lamd = fd[:4]
@@ -364,18 +371,22 @@ class SpringClosure:
         out = np.empty(10)
         out[:3] = (f_dd.sum(axis=0) + M * ge_dd) / W
         r1, r1d, r1dd = s.A - p1, Ad - p1d, Add - p1dd
-        out[3:6] = (cross(r1dd, f) + 2.0 * cross(r1d, f_d) + cross(r1, f_dd)).sum(axis=0)
         g1, g1d, g1dd = s.G - p1, Gd - p1d, Gdd - p1dd
-        out[3:6] += M * (cross(g1dd, ge) + 2.0 * cross(g1d, ge_d) + cross(g1, ge_dd))
-        out[3:6] /= W * L
         rc, rcd, rcdd = s.A - s.C, Ad - Cd, Add - Cdd
         gs, gsd, gsdd = s.Gs - s.C, Gsd - Cd, Gsdd - Cdd
-        Wi = cross(rc, f) + ms * cross(gs, ge[None])
-        Wid = (cross(rcd, f) + cross(rc, f_d)
-               + ms * (cross(gsd, ge[None]) + cross(gs, ge_d[None])))
-        Widd = (cross(rcdd, f) + 2.0 * cross(rcd, f_d) + cross(rc, f_dd)
-                + ms * (cross(gsdd, ge[None]) + 2.0 * cross(gsd, ge_d[None])
-                        + cross(gs, ge_dd[None])))
+        G4 = (4, 3)
+        left = np.stack([r1dd, r1d, r1, A3(g1dd, G4), A3(g1d, G4), A3(g1, G4),
+                         rc, rcd, rcd, rc, rcdd, rc, gs, gsd, gs, gsdd, gsd, gs])
+        right = np.stack([f, f_d, f_dd, A3(ge, G4), A3(ge_d, G4), A3(ge_dd, G4),
+                          f, f, f_d, f_d, f, f_dd, A3(ge, G4), A3(ge, G4), A3(ge_d, G4),
+                          A3(ge, G4), A3(ge_d, G4), A3(ge_dd, G4)])
+        X = cross(left, right)
+        out[3:6] = (X[0] + 2.0 * X[1] + X[2]).sum(axis=0)
+        out[3:6] += M * (X[3, 0] + 2.0 * X[4, 0] + X[5, 0])
+        out[3:6] /= W * L
+        Wi = X[6] + ms * X[12]
+        Wid = X[7] + X[9] + ms * (X[13] + X[14])
+        Widd = X[10] + 2.0 * X[8] + X[11] + ms * (X[15] + 2.0 * X[16] + X[17])
         out[6:] = (Wi @ add + 2.0 * Wid @ ad + Widd @ a) / (W * L)
         return -out
 

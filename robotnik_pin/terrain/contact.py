@@ -68,7 +68,8 @@ def _check_rims(surface: Surface, P: np.ndarray, k: int, what: str,
 
 def surface_disc_contact(surface: Surface, centers: np.ndarray, axes: np.ndarray,
                          radius: float, *, max_iterations: int = 30,
-                         labels: tuple[str, ...] | None = None) -> DiscContact:
+                         labels: tuple[str, ...] | None = None,
+                         start: np.ndarray | None = None) -> DiscContact:
     """Contact geometry of discs (centres (k, 3), unit axes (k, 3), radius R) on ``surface``.
 
     Returns a :class:`~robotnik_pin.terrain.planes.DiscContact`: the gap G (the vertical
@@ -77,6 +78,10 @@ def surface_disc_contact(surface: Surface, centers: np.ndarray, axes: np.ndarray
 
     Args:
         labels: The discs' names for the errors (e.g. "wheel 6").
+        start: (k,) rim angles of a nearby solution (the previous configuration's
+            ``DiscContact.angles``): Newton starts there where it lies within one sample
+            spacing of the lowest sample, else from the lowest sample (the scan still guards
+            against a jump to another local minimum).
 
     Raises:
         TerrainError: a rim point left the surface's bounds (naming the disc), an axis is
@@ -96,6 +101,9 @@ def surface_disc_contact(surface: Surface, centers: np.ndarray, axes: np.ndarray
     _check_rims(surface, Ps, k, "a tyre's rim point", labels)
     psi0 = (Ps[:, 2] - surface.height(Ps[:, 0], Ps[:, 1])).reshape(k, SAMPLES)
     theta = grid[np.argmin(psi0, axis=1)]
+    if start is not None and start.shape == theta.shape:
+        near = np.abs(start - theta) <= grid[1] - grid[0]
+        theta = np.where(near, start, theta)
     for _ in range(max_iterations):
         c, s = np.cos(theta), np.sin(theta)
         u = c[:, None] * e1 + s[:, None] * e2
@@ -137,7 +145,7 @@ def surface_disc_contact(surface: Surface, centers: np.ndarray, axes: np.ndarray
     return DiscContact(gap=psi, point=P, normal=normal, g_B=grad,
                        g_a=-lam[:, None] * u, g_BB=G2[:, :3, :3], g_Ba=G2[:, :3, 3:],
                        g_aa=G2[:, 3:, 3:], radius=R, axis=a, centre=B.copy(),
-                       u_x=dy[:, :3, :])
+                       u_x=dy[:, :3, :], angles=theta)
 
 
 def _kkt(grad: np.ndarray, hess: np.ndarray, u: np.ndarray, a: np.ndarray,
@@ -230,9 +238,12 @@ class SurfaceTerrain(Terrain):
         self.surface.check_inside(x, y, what=what)
 
     def disc_contact(self, centers: np.ndarray, axes: np.ndarray, radius: float, *,
-                     labels: tuple[str, ...] | None = None) -> DiscContact:
-        """:func:`surface_disc_contact` on the surface (``labels`` name the discs in errors)."""
-        return surface_disc_contact(self.surface, centers, axes, radius, labels=labels)
+                     labels: tuple[str, ...] | None = None,
+                     start: np.ndarray | None = None) -> DiscContact:
+        """:func:`surface_disc_contact` on the surface (``labels`` name the discs in errors;
+        ``start``: the rim angles of a nearby solution)."""
+        return surface_disc_contact(self.surface, centers, axes, radius, labels=labels,
+                                    start=start)
 
     def contact_point_rates(self, contact: DiscContact, Bd: np.ndarray, Bdd: np.ndarray,
                             ad: np.ndarray, add: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -54,6 +54,8 @@ class DiscContact:
             surfaces), else None.
         u_x: (k, 3, 6) ∂u*/∂(B, a) of the contact direction u* = (A − B)/R on a curved surface
             (the KKT sensitivity), else None (a plane: closed form in :meth:`point_derivatives`).
+        angles: (k,) the contact's rim angles on a curved surface (a warm start for a nearby
+            configuration), else None.
     """
 
     gap: np.ndarray
@@ -69,6 +71,7 @@ class DiscContact:
     linear_in_centre: bool = False
     centre: np.ndarray | None = None
     u_x: np.ndarray | None = None
+    angles: np.ndarray | None = None
 
     def point_derivatives(self) -> tuple[np.ndarray, np.ndarray]:
         """∂A/∂B and ∂A/∂a (k, 3, 3) of the contact points: how the contact point moves, sliding
@@ -109,9 +112,11 @@ class Terrain(Surface):
 
     @abstractmethod
     def disc_contact(self, centers: np.ndarray, axes: np.ndarray, radius: float, *,
-                     labels: tuple[str, ...] | None = None) -> DiscContact:
+                     labels: tuple[str, ...] | None = None,
+                     start: np.ndarray | None = None) -> DiscContact:
         """Contact geometry of discs with centres (k, 3), unit axes (k, 3) and a common radius
-        (``labels``: the discs' names in errors, e.g. a wheel off a bounded terrain)."""
+        (``labels``: the discs' names in errors, e.g. a wheel off a bounded terrain; ``start``:
+        a nearby solution's ``angles``, for an iterated contact)."""
 
     @abstractmethod
     def contact_point_rates(
@@ -193,10 +198,11 @@ class PlaneTerrain(Terrain):
         return np.broadcast_to(self.n, (*shape, 3)).copy()
 
     def disc_contact(self, centers: np.ndarray, axes: np.ndarray, radius: float, *,
-                     labels: tuple[str, ...] | None = None) -> DiscContact:
+                     labels: tuple[str, ...] | None = None,
+                     start: np.ndarray | None = None) -> DiscContact:
         """Thin-disc contact on the plane (formulas in the module docstring; a plane has no
-        bounds, so ``labels`` is not needed)."""
-        del labels
+        bounds and needs no iteration, so ``labels`` and ``start`` are not needed)."""
+        del labels, start
         n = self.n
         k = centers.shape[0]
         s = axes @ n
