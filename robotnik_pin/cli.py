@@ -188,6 +188,14 @@ def _cmd_case(args: argparse.Namespace) -> int:
                        radius=args.radius)
     times = _case_times(spec, args)
     stem = f"case_{spec.name}"
+    motion = spec.motion
+    label = args.formulation
+    if args.suspension == "springs":
+        if args.formulation == "paper":
+            raise InputError("the paper's formulation has no springs: --suspension springs goes "
+                             "with the Pinocchio formulation", name="--suspension")
+        motion = motion.with_suspension("springs")
+        stem, label = f"{stem}_springs", "springs closure"
     solver: StreamSolver = simulate_to
     if args.formulation == "paper":
         from robotnik_pin.paper.formulation import simulate_paper_to
@@ -196,11 +204,12 @@ def _cmd_case(args: argparse.Namespace) -> int:
     plan = _plan(spec.motion) if spec.name == "D" else None
     names = _output_names(stem, path_png=plan is not None, parquet=args.parquet)
     with (_output_folder(args.out, names),
-          progress_bar(f"case {spec.name} ({args.formulation})", args.quiet) as progress):
-        result = run_to_files(solver, robot, spec.motion, times, args.out, stem,
+          progress_bar(f"case {spec.name} ({label})", args.quiet) as progress):
+        result = run_to_files(solver, robot, motion, times, args.out, stem,
                               title=spec.title, panel=spec.name.lower(), path=plan,
                               parquet=args.parquet, progress=progress)
-    _print_result(f"{spec.title} [{args.formulation} formulation]", spec.mode, result.summary,
+    _print_result(f"{spec.title} [{label}]" if args.suspension == "springs" else
+                  f"{spec.title} [{args.formulation} formulation]", spec.mode, result.summary,
                   result.paths)
     return 0
 
@@ -468,6 +477,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="robot parameter file (TOML); default: the shipped one")
     pc.add_argument("--formulation", choices=["pinocchio", "paper"], default="pinocchio",
                     help="Pinocchio model + constraints (default) or the paper's 102 variables")
+    pc.add_argument("--suspension", choices=["paper", "springs"], default="paper",
+                    help="the paper's closure (default: imposed height, roll and pitch) or the "
+                         "springs (the equilibrium on the contacts and the torsion springs; "
+                         "writes case_<X>_springs.* with the force columns)")
     pc.add_argument("--parquet", action="store_true",
                     help="also write DIR/case_<X>.parquet (needs the 'parquet' extra)")
     _run_options(pc)

@@ -203,3 +203,35 @@ def test_a_bad_heightmap_in_a_scenario_writes_nothing(tmp_path, bad):
     out = tmp_path / "out"
     assert main(["run", str(tmp_path / "s.toml"), "--out", str(out), "--quiet"]) == 2
     assert not out.exists() or not list(out.iterdir())
+
+
+def test_case_on_the_springs_from_the_command_line(tmp_path, capsys):
+    """`robotnik-pin case C --suspension springs` writes case_C_springs.csv with the force
+    columns (nothing of the paper's case_C files); with the paper's formulation it is refused."""
+    import pandas as pd
+
+    from robotnik_pin.cli import main
+
+    assert main(["case", "C", "--suspension", "springs", "--duration", "1", "--out",
+                 str(tmp_path), "--quiet"]) == 0
+    assert "springs closure" in capsys.readouterr().out
+    frame = pd.read_csv(tmp_path / "case_C_springs.csv")
+    assert list(frame.columns[-18:]) == list(FORCE_COLUMNS) and len(frame) == 101
+    assert not (tmp_path / "case_C.csv").exists()
+    total = frame[[f"fz_{c}" for c in (10, 11, 12, 13)]].sum(axis=1)
+    assert np.allclose(total, 55.8 * 9.81, rtol=1e-3)  # flat ground: Σλ ≈ m·g (the turn's
+    # lateral forces tilt nothing: the normals are vertical)
+    assert main(["case", "C", "--suspension", "springs", "--formulation", "paper", "--out",
+                 str(tmp_path / "x")]) == 2
+    assert "no springs" in capsys.readouterr().err
+
+
+def test_a_wheel_lifting_off_stops_the_run_with_its_time(robot):
+    """A cross slope past the tipping angle: LiftOffError naming the uphill wheels and t."""
+    from robotnik_pin.core.statics import LiftOffError
+    from robotnik_pin.terrain.planes import PlaneTerrain
+
+    motion = drive(robot.params, Line(length=1.0), SpeedProfile([SpeedSegment(1.0)], 0.5),
+                   terrain=PlaneTerrain.sloping(0.0, np.radians(58.0)))
+    with pytest.raises(LiftOffError, match=r"t = 0 s: wheel 8 .* and wheel 9 .*lift off"):
+        simulate(robot, motion, time_grid(1.0, 0.01))
