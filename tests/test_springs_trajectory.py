@@ -235,3 +235,55 @@ def test_a_wheel_lifting_off_stops_the_run_with_its_time(robot):
                    terrain=PlaneTerrain.sloping(0.0, np.radians(58.0)))
     with pytest.raises(LiftOffError, match=r"t = 0 s: wheel 8 .* and wheel 9 .*lift off"):
         simulate(robot, motion, time_grid(1.0, 0.01))
+
+
+@pytest.mark.parametrize("where", ["bump", "slope"])
+def test_terrain_rolling_rows_against_finite_differences(robot, where):
+    """The rear tyres' no-slip rows on terrain: A(q)·v against the velocity of the wheel's
+    material point at the contact (central differences of its placement, point fixed in the
+    wheel) dotted with the heading t = unit(a × n), and γ against −d/dτ[A(q ⊕ τv)·v]."""
+    from robotnik_pin.core.constraints import ContactConstraint
+    from robotnik_pin.core.kinematics import Kinematics
+    from robotnik_pin.core.wheel_rows import TerrainRollingConstraint
+    from robotnik_pin.terrain.planes import PlaneTerrain
+
+    terrain = (SurfaceTerrain(BUMP) if where == "bump" else PlaneTerrain.sloping(0.2, -0.1))
+    rows = TerrainRollingConstraint(robot, ContactConstraint(robot, terrain))
+    rng = np.random.default_rng(7)
+    m, d = robot.model, robot.data
+    for _ in range(3):
+        q = robot.rest_configuration()
+        q[:3] = (0.6 + rng.uniform(-0.1, 0.1), 0.1 * rng.normal(), 0.26)
+        q[3:7] = pin.Quaternion(pin.rpy.rpyToMatrix(*rng.normal(0, 0.05, 3))).coeffs()
+        for c in robot.corners:
+            q[c.rocker_q] = rng.uniform(-0.3, 0.3)
+            q[c.wheel_q] = rng.uniform(-5, 5)
+        v = rng.normal(0, 0.5, robot.nv)
+        kin = Kinematics(robot).update(q)
+        J = rows.jacobian(kin, None)
+        geo = rows.contact._geometry(kin)
+        h = 1e-6
+        for j, corner in enumerate((robot.corners[0], robot.corners[2])):
+            A = geo.point[2 * j]
+            pin.framesForwardKinematics(m, d, q)
+            local = d.oMf[corner.wheel_frame].actInv(A)
+            moved = []
+            for e in (1, -1):
+                pin.framesForwardKinematics(m, d, pin.integrate(m, q, e * h * v))
+                moved.append(d.oMf[corner.wheel_frame].act(local))
+            vmat = (moved[0] - moved[1]) / (2 * h)
+            n = terrain.normal(A[0], A[1])
+            t = np.cross(kin.axis, n)
+            t /= np.linalg.norm(t)
+            assert J[j] @ v == pytest.approx(vmat @ t, abs=1e-8)
+        hh = 1e-5
+
+        def Av(tau, q=q, v=v):
+            k2 = Kinematics(robot).update(pin.integrate(m, q, tau * v))
+            return rows.jacobian(k2, None) @ v
+
+        drift = (Av(hh) - Av(-hh)) / (2 * hh)
+        kin = Kinematics(robot).update(q)
+        kin.update_velocity(v)
+        np.testing.assert_allclose(rows.gamma(kin, None), -drift, atol=1e-6)
+        assert np.abs(drift[:2]).max() > 1e-3

@@ -25,6 +25,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -47,6 +48,7 @@ __all__ = [
     "ChassisRows",
     "EncoderDriverConstraint",
     "PlanarRollingConstraint",
+    "TerrainRollingConstraint",
     "constraint_sets",
     "row_table",
 ]
@@ -235,6 +237,87 @@ class PlanarRollingConstraint(_InPlaceConstraint):
         out[0] = -(phid * float(n @ vP) + float(u @ aP0) - 0.5 * R * (th6 + th8))
         out[1] = -(-phid * float(u @ vP) + float(n @ aP0))
         out[2] = -(-g6[3] - (R / a) * (th6 - th8))
+
+
+class TerrainRollingConstraint(_InPlaceConstraint):
+    """The rear wheels roll on the terrain: three velocity-level rows A(q)·v = 0 for the
+    wheel-driven mode on any ground (docs/suspension.md, "the wheel-driven mode on terrain").
+
+    Rows 'rolling_6', 'rolling_8': the material point of the tyre at the contact A does not slip
+    along the tyre's heading, v_mat·t = 0 with v_mat = v_B + ω_w × (A − B) and
+    t = (a × n)/|a × n| in the surface's tangent plane: Jacobian row t·J_B + ((A − B) × t)·J_ω,w,
+    γ = −[t·(B̈⁰ + α_w⁰ × r + ω_w × ṙ) + v_mat·ṫ] (r = A − B, ṙ = Ȧ − Ḃ with Ȧ the contact
+    point's rate, ṫ from ṅ and ȧ). Row 'rolling_lateral': the planar model's n·v_P = 0
+    (:class:`PlanarRollingConstraint`).
+    """
+
+    name = "rolling_terrain"
+    row_names = ("rolling_6", "rolling_8", "rolling_lateral")
+    _WHEELS = (0, 2)  # wheels 6 and 8 in the corner order 6, 7, 8, 9
+
+    def __init__(self, robot: RobotModel, contact: ContactConstraint) -> None:
+        self.contact = contact
+        self.terrain = contact.terrain
+        self.planar = PlanarRollingConstraint(robot)
+        self._p3 = np.empty(3)
+        self._J3 = np.empty((3, robot.nv))
+
+    def _tangents(self, k: Kinematics) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any]:
+        """The rear contacts' r = A − B, the heading t, |a × n| and the contact geometry."""
+        geo = self.contact._geometry(k)
+        w = list(self._WHEELS)
+        A = geo.point[w]
+        n = self.terrain.normal(A[:, 0], A[:, 1])
+        c = cross(np.broadcast_to(k.axis, n.shape), n)
+        cn = np.linalg.norm(c, axis=1)
+        return A - k.B[w], c / cn[:, None], cn, geo
+
+    def calc_residual(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """Zero: velocity-level rows."""
+        out[:] = 0.0
+
+    def calc_scale(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """Zero (no position residual)."""
+        out[:] = 0.0
+
+    def calc_phi_t(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """Zero: b(t) = 0 (the wheels' rates enter through the encoder rows)."""
+        out[:] = 0.0
+
+    def calc_jacobian(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """t·J_B + ((A − B) × t)·J_ω,w for wheels 6, 8; the planar lateral row."""
+        r, t, _, _ = self._tangents(k)
+        for j, i in enumerate(self._WHEELS):
+            out[j] = t[j] @ k.JB[i] + cross(r[j], t[j]) @ k.Jw_ang[i]
+        self.planar.calc_jacobian(k, s, self._J3)
+        out[2] = self._J3[1]
+
+    def calc_gamma(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """−(d/dt of the rows' A(q)·v at a = 0); needs :meth:`Kinematics.update_velocity`."""
+        r, t, cn, geo = self._tangents(k)
+        w = list(self._WHEELS)
+        ad = np.array(k.axis_rate_floats)
+        add = np.array(k.axis_drift_floats)
+        Ad, _ = self.terrain.contact_point_rates(geo, k.Bd, k.Bdd0,
+                                                 np.broadcast_to(ad, k.B.shape),
+                                                 np.broadcast_to(add, k.B.shape))
+        A = geo.point[w]
+        g = self.terrain.gradient(A[:, 0], A[:, 1])
+        H = self.terrain.hessian(A[:, 0], A[:, 1])
+        m = np.column_stack([-g[:, 0], -g[:, 1], np.ones(2)])
+        mn = np.linalg.norm(m, axis=1)[:, None]
+        n = m / mn
+        md = np.zeros((2, 3))
+        md[:, :2] = -np.einsum("kij,kj->ki", H, Ad[w, :2])
+        nd = (md - np.sum(n * md, axis=1)[:, None] * n) / mn
+        cd = cross(np.broadcast_to(ad, n.shape), n) + cross(np.broadcast_to(k.axis, n.shape), nd)
+        td = (cd - np.sum(t * cd, axis=1)[:, None] * t) / cn[:, None]
+        om = k.omega_w[w]
+        vmat = k.Bd[w] + cross(om, r)
+        amat = k.Bdd0[w] + cross(k.alpha_w0[w], r) + cross(om, Ad[w] - k.Bd[w])
+        out[:2] = -(np.sum(t * amat, axis=1) + np.sum(vmat * td, axis=1))
+        self.planar.calc_gamma(k, s, self._p3)
+        out[2] = self._p3[1]
 
 
 def constraint_sets(robot: RobotModel, terrain: Terrain,
