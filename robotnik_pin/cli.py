@@ -247,8 +247,14 @@ def _cmd_drive(args: argparse.Namespace) -> int:
 
     _check_parquet(args)
     robot = _robot(args)
+    terrain = None
+    if args.terrain is not None:
+        from robotnik_pin.terrain.contact import as_terrain
+        from robotnik_pin.terrain.loading import load_terrain
+
+        terrain = as_terrain(load_terrain(args.terrain))
     inputs = load_wheel_log(args.input)
-    motion = WheelDrivenMotion(robot.params, inputs, start=tuple(args.start),
+    motion = WheelDrivenMotion(robot.params, inputs, terrain, start=tuple(args.start),
                                reference=args.reference)
     duration = inputs.t_end - inputs.t_start
     if args.dt > duration:
@@ -264,8 +270,9 @@ def _cmd_drive(args: argparse.Namespace) -> int:
         result = run_to_files(simulate_to, robot, motion, times, args.out, stem,
                               title=f"Wheel-driven: {args.input.name}", path_png=True,
                               parquet=args.parquet, name=f"drive_{stem}", progress=progress)
-    _print_result(f"drive {args.input.name} ({args.reference}-referenced wheel angles)",
-                  motion.mode, result.summary, result.paths)
+    closure = "" if motion.suspension == "paper" else f", on the springs over {args.terrain}"
+    _print_result(f"drive {args.input.name} ({args.reference}-referenced wheel angles"
+                  f"{closure})", motion.mode, result.summary, result.paths)
     return 0
 
 
@@ -342,7 +349,8 @@ def _cmd_equations(args: argparse.Namespace) -> int:
     springs = plan.suspension == "springs"
     unknowns: list[dict[str, str]] = []
     if springs:
-        rows, unknowns = springs_row_table(robot)
+        rows, unknowns = springs_row_table(robot, drivers=plan.drivers,
+                                           rolling=plan.planar is not None)
     else:
         rows = row_table(robot, FlatTerrain(), plan)
     wheel_driven = args.mode.strip() == WHEEL_DRIVEN_MODE
@@ -362,10 +370,18 @@ def _cmd_equations(args: argparse.Namespace) -> int:
     free = [c for c in ("x", "y", "z", "phi", "theta", "psi") if c not in plan.prescribed]
     if springs:
         forces = [u["unknown"] for u in unknowns[robot.nv:]]
-        print(f"driving mode {info['mode']} on the springs closure: {len(rows)} rows, "
+        per = sum(r["problems"] != "velocity" for r in rows)
+        where = (f"{per} rows per problem ({len(rows)} listed: x, y, φ held in the position "
+                 "problem, the tyres' rolling rows in the velocity problem)"
+                 if plan.planar is not None else f"{len(rows)} rows")
+        decided = ("x, y, phi come from the rear tyres rolling on the surface, z, theta, psi "
+                   "and the rockers from the equilibrium" if plan.planar is not None else
+                   f"{', '.join(free)} and the rockers come from the equilibrium")
+        print(f"driving mode {info['mode']} on the springs closure: {where}, "
               f"{len(unknowns)} unknowns = {robot.nv} (q, tangent space) + {len(forces)} forces "
-              f"({', '.join(forces)}); the mode prescribes {', '.join(plan.prescribed)}; "
-              f"{', '.join(free)} and the rockers come from the equilibrium (docs/suspension.md)")
+              f"({', '.join(forces)}); the mode prescribes "
+              f"{', '.join(plan.prescribed) or 'nothing of the chassis'}; {decided} "
+              "(docs/suspension.md)")
     else:
         print(f"driving mode {info['mode']}: the Pinocchio formulation's rows, {robot.nv} per "
               f"problem (nv = {robot.nv}); the mode prescribes {', '.join(plan.prescribed)}"
@@ -528,6 +544,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="start pose of the ground point under the CM: m, m, rad")
     pd_.add_argument("--parquet", action="store_true",
                      help="also write DIR/<name>.parquet (needs the 'parquet' extra)")
+    pd_.add_argument("--terrain", type=Path, default=None, metavar="TERRAIN.toml",
+                     help="a file holding just a [terrain] table (docs/terrain.md): the robot "
+                          "rides on its springs, the rear tyres rolling on the surface")
     _run_options(pd_)
     pd_.set_defaults(func=_cmd_drive)
 

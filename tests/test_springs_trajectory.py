@@ -287,3 +287,75 @@ def test_terrain_rolling_rows_against_finite_differences(robot, where):
         kin.update_velocity(v)
         np.testing.assert_allclose(rows.gamma(kin, None), -drift, atol=1e-6)
         assert np.abs(drift[:2]).max() > 1e-3
+
+
+def test_wheel_driven_up_a_slope_rolls_along_the_surface(robot):
+    """Constant encoder rates ω on a 10° uphill plane, on the springs: the rear tyres roll on
+    the surface, so the chassis climbs at R·ω along the slope — ẋ = R·ω·cos β, ż = R·ω·sin β —
+    straight (y = 0, yaw 0), residuals at the tolerance."""
+    import math
+
+    import robotnik_pin as rp
+    from robotnik_pin.terrain.planes import PlaneTerrain
+
+    beta, w = math.radians(10.0), 3.0
+    motion = rp.WheelDrivenMotion(robot.params, rp.PolynomialInputs([0, w], [0, w]),
+                                  terrain=PlaneTerrain.sloping(beta))
+    assert motion.suspension == "springs" and motion.plan.prescribed == ()
+    tr = simulate(robot, motion, time_grid(1.0, 0.01))
+    R = robot.wheel_radius
+    np.testing.assert_allclose(tr.column("dx_1"), R * w * math.cos(beta), rtol=1e-10)
+    np.testing.assert_allclose(tr.column("dz_1"), R * w * math.sin(beta), rtol=1e-9)
+    np.testing.assert_allclose(tr.column("x_1") - tr.column("x_1")[0],
+                               R * w * math.cos(beta) * tr.t, atol=1e-9)
+    assert np.abs(tr.column("y_1")).max() < 1e-12 and np.abs(tr.column("phi_1")).max() < 1e-12
+    assert tr.residual.max() <= 1e-12 and tr.extra[:, [4, 6]].sum(axis=1) == pytest.approx(
+        55.8 * 9.81 * math.sin(beta), rel=1e-9)  # the driven wheels hold the robot on the slope
+
+
+def test_wheel_driven_over_the_bump_rates_are_derivatives(robot):
+    """A turning wheel-driven run over the bump on the springs: v and a against central
+    differences of the configurations (pin.difference) and of the force unknowns."""
+    import robotnik_pin as rp
+
+    inputs = rp.PolynomialInputs([0.0, 3.0, 0.2], [0.0, 2.6, 0.1])
+    motion = rp.WheelDrivenMotion(robot.params, inputs, terrain=SurfaceTerrain(BUMP),
+                                  start=(0.2, 0.0, 0.0))
+    dt = 2e-3
+    tr = simulate(robot, motion, time_grid(1.6, dt))
+    m = robot.model
+    assert tr.residual.max() <= 1e-12
+    for k in (150, 400, 700):
+        vd = pin.difference(m, tr.q[k - 1, :15], tr.q[k + 1, :15]) / (2 * dt)
+        np.testing.assert_allclose(vd, tr.v[k, :14], atol=2e-5)
+        fd = (tr.q[k + 1, 15:] - tr.q[k - 1, 15:]) / (2 * dt)
+        np.testing.assert_allclose(fd, tr.v[k, 14:], atol=2e-5)
+        ad = (tr.v[k + 1] - tr.v[k - 1]) / (2 * dt)
+        np.testing.assert_allclose(ad, tr.a[k], atol=5e-4)
+    psi = tr.column("psi_1")
+    assert psi.max() > 0.01  # the left wheels climbed the bump
+
+
+def test_drive_a_wheel_log_over_a_terrain_file(tmp_path, capsys):
+    """`robotnik-pin drive LOG.csv --terrain TERRAIN.toml`: the wheel-driven mode on the springs
+    over the file's terrain, the force columns in the CSV; a bad terrain file writes nothing."""
+    import math
+
+    import pandas as pd
+
+    from robotnik_pin.cli import main
+
+    t = np.linspace(0.0, 1.0, 11)
+    pd.DataFrame({"t": t, "omega_6": 3.0, "omega_8": 3.0}).to_csv(tmp_path / "log.csv",
+                                                                  index=False)
+    (tmp_path / "slope.toml").write_text('[terrain]\nkind = "plane"\nslope = 0.1\n')
+    assert main(["drive", str(tmp_path / "log.csv"), "--terrain", str(tmp_path / "slope.toml"),
+                 "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    assert "on the springs" in capsys.readouterr().out
+    frame = pd.read_csv(tmp_path / "out" / "log.csv")
+    assert list(frame.columns[-18:]) == list(FORCE_COLUMNS)
+    np.testing.assert_allclose(frame["dx_1"], 0.11 * 3.0 * math.cos(0.1), rtol=1e-9)
+    (tmp_path / "bad.toml").write_text('[terrain]\nkind = "plane"\nslope = 2.0\n')
+    assert main(["drive", str(tmp_path / "log.csv"), "--terrain", str(tmp_path / "bad.toml"),
+                 "--out", str(tmp_path / "out2"), "--quiet"]) == 2
+    assert "slope" in capsys.readouterr().err and not (tmp_path / "out2").exists()

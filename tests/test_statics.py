@@ -20,7 +20,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import yourdfpy
-from scipy.optimize import fsolve
+from scipy.optimize import fsolve, least_squares
 
 from robotnik_pin.core.statics import (
     EQUILIBRIUM_ROWS,
@@ -364,21 +364,37 @@ def _hand_equilibrium(robot, heights, k, x=0.0, y=0.0):
     M = sum(i.mass for _, i in links)
     W = M * G0
 
+    parent = {j.child: j for j in urdf.joint_map.values()}
+
+    def link_transform(link, cfg):
+        # composed here from the URDF's joint origins and axes (yourdfpy's update_cfg skips
+        # joint changes below ~1e-10 rad, which stalls fsolve's difference quotients)
+        T = np.eye(4)
+        while link in parent:
+            j = parent[link]
+            Tj = j.origin @ np.eye(4)
+            if j.type in ("revolute", "continuous"):
+                R = np.eye(4)
+                R[:3, :3] = pin.exp3(np.asarray(j.axis, dtype=float) * cfg.get(j.name, 0.0))
+                Tj = Tj @ R
+            T = Tj @ T
+            link = j.parent
+        return T
+
     def geometry(z, theta, psi, alpha):
-        urdf.update_cfg({f"rocker_{c}_joint": a for c, a in zip(corners, alpha, strict=True)}
-                        | {f"wheel_{c}_joint": 0.0 for c in corners})
+        cfg = {f"rocker_{c}_joint": a for c, a in zip(corners, alpha, strict=True)}
         T0 = np.eye(4)
         T0[:3, :3] = pin.rpy.rpyToMatrix(psi, theta, 0.0)
         T0[:3, 3] = (x, y, z)
-        cms = {n: (T0 @ urdf.get_transform(n, "base_link") @ i.origin)[:3, 3] for n, i in links}
+        cms = {n: (T0 @ link_transform(n, cfg) @ i.origin)[:3, 3] for n, i in links}
         G = sum(i.mass * cms[n] for n, i in links) / M
         out = []
         for c in corners:
-            Tw = T0 @ urdf.get_transform(f"wheel_{c}", "base_link")
+            Tw = T0 @ link_transform(f"wheel_{c}", cfg)
             B, a = Tw[:3, 3], Tw[:3, 1]
             d = np.array([0.0, 0.0, -1.0]) + a[2] * a
             A = B + R * d / np.linalg.norm(d)
-            C = (T0 @ urdf.get_transform(f"rocker_{c}", "base_link"))[:3, 3]
+            C = (T0 @ link_transform(f"rocker_{c}", cfg))[:3, 3]
             names = (f"rocker_{c}", f"wheel_{c}")
             mi = sum(i.mass for n, i in links if n in names)
             Gi = sum(i.mass * cms[n] for n, i in links if n in names) / mi
@@ -421,8 +437,10 @@ def _hand_equilibrium(robot, heights, k, x=0.0, y=0.0):
     u0 = np.concatenate([[robot.params.cm_height + np.mean(heights), 0.0, 0.0], np.zeros(4),
                          lam0 / W, [0.0, 0.0, 0.0]])
     u, _, ier, msg = fsolve(rows, u0, xtol=1e-12, full_output=True)
-    u, _, ier, msg = fsolve(rows, u, xtol=1e-13, epsfcn=1e-12, full_output=True)  # restart
-    assert np.max(np.abs(rows(u))) <= 1e-10, (ier, msg, np.abs(rows(u)).max())
+    # polished by Levenberg–Marquardt (fsolve's hybrid method can stall near 1e-10)
+    fit = least_squares(rows, u, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    u = fit.x
+    assert np.max(np.abs(rows(u))) <= 1e-10, (ier, msg, fit.message, np.abs(rows(u)).max())
     u[7:13] *= W
     return u
 

@@ -247,8 +247,14 @@ def test_bad_wheel_driven_inputs_are_refused(robot):
     motion = WheelDrivenMotion(robot.params, inputs, t0=1.0)
     with pytest.raises(rp.InputError, match="before the start"):
         motion.sample(0.5)
-    with pytest.raises(rp.ModeError):
-        WheelDrivenMotion(robot.params, inputs, terrain=rp.PlaneTerrain(normal=(0.1, 0.0, 1.0)))
+    slope = rp.PlaneTerrain(normal=(0.1, 0.0, 1.0))
+    with pytest.raises(rp.ModeError, match="flat horizontal ground"):  # the paper's closure
+        WheelDrivenMotion(robot.params, inputs, terrain=slope, suspension="paper")
+    with pytest.raises(rp.ModeError, match="encoder angles"):  # the springs read encoders
+        WheelDrivenMotion(robot.params, inputs, terrain=slope, reference="ground")
+    with pytest.raises(rp.ModeError, match="suspension must be one of"):
+        WheelDrivenMotion(robot.params, inputs, suspension="rigid")
+    assert WheelDrivenMotion(robot.params, inputs, terrain=slope).suspension == "springs"
     sample = motion.sample(1.0)
     assert dataclasses.is_dataclass(sample) and np.isnan(sample.position[0])
 

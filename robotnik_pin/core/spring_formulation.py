@@ -27,7 +27,7 @@ from robotnik_pin.core.points import (
     points_table,
 )
 from robotnik_pin.core.statics import FORCE_NAMES, LiftOffError, SpringClosure, static_sample
-from robotnik_pin.exceptions import GroundReachError, InputError
+from robotnik_pin.exceptions import GroundReachError
 from robotnik_pin.motion.modes import PATH_PLAN, ChassisPlan, MotionSample
 from robotnik_pin.robot.model import RobotModel
 from robotnik_pin.terrain.planes import Terrain
@@ -75,8 +75,9 @@ class SpringFormulation(Formulation):
     Args:
         robot: The robot model (``rocker.spring_stiffness`` > 0).
         terrain: The ground.
-        plan: The mode's plan; path-driven only here (the wheel-driven mode on terrain is not
-            built yet: an InputError).
+        plan: The mode's plan: path-driven (x, y, φ from the path's ground point), or the
+            wheel-driven mode's (x, y, φ held at the integrated values in the position system,
+            the rear tyres' rolling rows in the velocity system).
         stiffness: Override of the springs' stiffness (N·m/rad).
     """
 
@@ -84,12 +85,15 @@ class SpringFormulation(Formulation):
 
     def __init__(self, robot: RobotModel, terrain: Terrain, plan: ChassisPlan = PATH_PLAN, *,
                  stiffness: float | None = None) -> None:
-        if plan.planar is not None:
-            raise InputError("the springs closure drives path-driven motions; the wheel-driven "
-                             "mode keeps the paper's closure for now", name="suspension")
         self.robot, self.terrain, self.plan = robot, terrain, plan
         self.model = robot.model
-        self.closure = SpringClosure(robot, terrain, stiffness=stiffness)
+        self.rolling = plan.planar is not None
+        self.closure = SpringClosure(robot, terrain, stiffness=stiffness, drivers=plan.drivers,
+                                     rolling=self.rolling)
+        self.separate_velocity = self.rolling
+        self.velocity_row_names = self.closure.velocity_row_names
+        #: The closure's kinematics (the loop reads the integrated pose from it).
+        self.kinematics = self.closure.kin
         self.nq = robot.nq + len(FORCE_NAMES)
         self.nv = robot.nv + len(FORCE_NAMES)
         self.row_names = self.closure.row_names
@@ -101,6 +105,8 @@ class SpringFormulation(Formulation):
     def _targets(self, sample: MotionSample) -> MotionSample:
         """:func:`ground_targets` of the sample, once per sample (the position, velocity and
         acceleration calls of one configuration share it)."""
+        if self.rolling:  # x, y, φ of the chassis CM: the integrated pose itself
+            return sample
         cached = self._cached_targets
         if cached is not None and cached[0] is sample:
             return cached[1]
@@ -156,14 +162,19 @@ class SpringFormulation(Formulation):
     def calc_velocity(self, data: FormulationData, sample: MotionSample) -> None:
         s = self._state(data, sample)
         t = self._targets(sample)
-        data.phi_t[:11] = self.closure.kinematic.phi_t(s.kin, t)
+        kv = self.closure.kinematic_velocity
+        if self.rolling:
+            data.velocity_jacobian[:] = 0.0
+            data.velocity_jacobian[:11, :self.robot.nv] = kv.jacobian(s.kin, t)
+            data.velocity_jacobian[11:] = self.closure._equilibrium_jacobian(s)
+        data.phi_t[:11] = kv.phi_t(s.kin, t)
         data.phi_t[11:] = self.closure._equilibrium_phi_t(s)
 
     def calc_gamma(self, data: FormulationData, v: np.ndarray, sample: MotionSample) -> None:
         s = self._state(data, sample)
         t = self._targets(sample)
         s.kin.update_velocity(np.asarray(v, dtype=float)[:self.robot.nv])
-        data.gamma[:11] = self.closure.kinematic.gamma(s.kin, t)
+        data.gamma[:11] = self.closure.kinematic_velocity.gamma(s.kin, t)
         data.gamma[11:] = self.closure._equilibrium_gamma(s, np.asarray(v, dtype=float))
 
     def integrate(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:

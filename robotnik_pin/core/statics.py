@@ -17,6 +17,7 @@ import numpy as np
 import pinocchio as pin
 
 from robotnik_pin.core.constraints import (
+    Constraint,
     ConstraintSet,
     ContactConstraint,
     DriverConstraint,
@@ -24,7 +25,11 @@ from robotnik_pin.core.constraints import (
 )
 from robotnik_pin.core.kinematics import Kinematics
 from robotnik_pin.core.solvers import ROUNDOFF, row_tolerance
-from robotnik_pin.core.wheel_rows import ChassisRows
+from robotnik_pin.core.wheel_rows import (
+    ChassisRows,
+    EncoderDriverConstraint,
+    TerrainRollingConstraint,
+)
 from robotnik_pin.exceptions import ConvergenceError, ParameterError, SolverError
 from robotnik_pin.motion.modes import MotionSample
 from robotnik_pin.robot.model import RobotModel
@@ -183,13 +188,17 @@ class SpringClosure:
         robot: The robot (``rocker.spring_stiffness`` must be positive).
         terrain: The ground (any :class:`~robotnik_pin.terrain.planes.Terrain`).
         stiffness: Override of the springs' stiffness (N·m/rad), else the parameters'.
+        drivers: ``"ground"`` (the paper's θ_w rows) or ``"encoder"`` (ρ_w = θ_w(t)).
+        rolling: The wheel-driven mode: the velocity system replaces the held x, y, φ by the
+            rear tyres' rolling rows (:class:`~robotnik_pin.core.wheel_rows.TerrainRollingConstraint`).
 
     Raises:
         ParameterError: the stiffness is not positive.
     """
 
     def __init__(self, robot: RobotModel, terrain: Terrain, *,
-                 stiffness: float | None = None) -> None:
+                 stiffness: float | None = None, drivers: str = "ground",
+                 rolling: bool = False) -> None:
         k = robot.params.rocker_spring_stiffness if stiffness is None else float(stiffness)
         if not (math.isfinite(k) and k > 0.0):
             raise ParameterError(f"the springs closure needs a positive stiffness, got {k:g} "
@@ -216,11 +225,18 @@ class SpringClosure:
         self.weight = self.mass * float(np.linalg.norm(self.gravity))
         self.length = float(robot.params.wheelbase)
         self.contact = ContactConstraint(robot, terrain)
-        self.kinematic = ConstraintSet([self.contact,
-                                        RollingConstraint(robot),
-                                        ChassisRows(robot, ("x", "y", "phi")),
-                                        DriverConstraint(robot)])
+        self.drivers = drivers
+        driver: Constraint = (DriverConstraint(robot) if drivers == "ground"
+                              else EncoderDriverConstraint(robot))
+        rolling_rows = RollingConstraint(robot)
+        self.kinematic = ConstraintSet([self.contact, rolling_rows,
+                                        ChassisRows(robot, ("x", "y", "phi")), driver])
+        #: The velocity system's kinematic rows (the wheel-driven mode: the tyres' rolling).
+        self.kinematic_velocity = (ConstraintSet([self.contact, rolling_rows,
+                                                  TerrainRollingConstraint(robot, self.contact),
+                                                  driver]) if rolling else self.kinematic)
         self.row_names = (*self.kinematic.row_names, *EQUILIBRIUM_ROWS)
+        self.velocity_row_names = (*self.kinematic_velocity.row_names, *EQUILIBRIUM_ROWS)
         self.nv = robot.nv + len(FORCE_NAMES)
         loads, torques = rest_loads(robot)
         self.rest_forces = np.concatenate([loads / self.weight, np.zeros(3)])
@@ -238,8 +254,7 @@ class SpringClosure:
         """
         fa = sample.felt_acceleration
         lat, lon = fa[:, 0], fa[:, 1]
-        phi = float(sample.euler[0])
-        pd, pdd = (float(x) for x in sample.heading_rates)
+        phi, pd, pdd = (float(x) for x in sample.heading)
         T = np.array([math.cos(phi), math.sin(phi), 0.0])
         N = np.array([-T[1], T[0], 0.0])
         u, w = lon[1] - pd * lat[0], lat[1] + pd * lon[0]
@@ -434,9 +449,10 @@ class SpringClosure:
         theta, psi = -math.atan(cx), math.atan(cy * math.cos(math.atan(cx)))
         q[:3] = (x, y, c0 + self.robot.params.cm_height / math.cos(math.atan(cx)))
         q[3:7] = pin.Quaternion(pin.rpy.rpyToMatrix(psi, theta, phi)).coeffs()
+        pitch = theta if self.drivers == "ground" else 0.0  # encoders: ρ_w, rockers at rest
         for c, val in zip(robot.corners, np.repeat(sample.wheel_angles, 2),
                           strict=True):
-            q[c.wheel_q] = val - theta
+            q[c.wheel_q] = val - pitch
         return q
 
     def solve(self, sample: MotionSample, guess: tuple[np.ndarray, np.ndarray] | None = None, *,
@@ -520,15 +536,32 @@ FORCE_TEXT = {
 }
 
 
-def springs_row_table(robot: RobotModel) -> tuple[list[dict[str, str]], list[dict[str, str]]]:
+def springs_row_table(robot: RobotModel, *, drivers: str = "ground", rolling: bool = False
+                      ) -> tuple[list[dict[str, str]], list[dict[str, str]]]:
     """The springs closure's rows (name, group, problems, what it says) and its unknowns (name,
-    what it is), for ``robotnik-pin equations``: 21 rows, 14 + 7 unknowns."""
+    what it is), for ``robotnik-pin equations``: 21 rows per problem, 14 + 7 unknowns; with
+    ``rolling`` (the wheel-driven mode) the held x, y, φ serve the position problem and the
+    tyres' rolling rows the velocity problem."""
     from robotnik_pin.core.wheel_rows import group_text
 
-    closure = SpringClosure(robot, FlatTerrain())
-    rows = [{"row": name, "group": c.name, "problems": "position+velocity",
-             "says": group_text(c.name)}
-            for c in closure.kinematic.constraints for name in c.row_names]
+    closure = SpringClosure(robot, FlatTerrain(), drivers=drivers, rolling=rolling)
+    pos, vel = closure.kinematic, closure.kinematic_velocity
+    rows: list[dict[str, str]] = []
+    for cs in (pos, vel):
+        for c in cs.constraints:
+            for name in c.row_names:
+                if any(r["row"] == name for r in rows):
+                    continue
+                both = name in pos.row_names and name in vel.row_names
+                problems = "position+velocity" if both else (
+                    "position" if name in pos.row_names else "velocity")
+                text = group_text(c.name)
+                if c.name == "rolling_terrain":
+                    text = ("rear tyre does not slip along its heading on the surface, "
+                            "v_mat(A)·t = 0; lateral: n·v_P = 0 (velocity level)")
+                elif problems == "position" and c.name == "chassis":
+                    text = "chassis coordinate held at the integrated value (position problem)"
+                rows.append({"row": name, "group": c.name, "problems": problems, "says": text})
     rows += [{"row": name, "group": "equilibrium", "problems": "position+velocity",
               "says": EQUILIBRIUM_TEXT[name.split("_")[0]]} for name in EQUILIBRIUM_ROWS]
     unknowns = [{"unknown": f"dq[{i}]", "says": "configuration, tangent space (pin.integrate)"}
@@ -556,7 +589,7 @@ def static_sample(x: float = 0.0, y: float = 0.0, yaw: float = 0.0, *,
                         acceleration=np.array([acceleration[0], acceleration[1], 0.0]),
                         euler=np.array([yaw, 0.0, 0.0]), euler_rate=z3.copy(),
                         euler_acceleration=z3.copy(), felt_acceleration=felt,
-                        heading_rates=np.zeros(2))
+                        heading=np.array([yaw, 0.0, 0.0]))
 
 
 def rest_loads(robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:

@@ -652,9 +652,9 @@ def simulate_to(
     elif constraints is not None:
         raise InputError("give the constraints to the formulation", name="constraints")
     rolling = motion.plan.planar is not None
-    if rolling and not isinstance(formulation, PinocchioFormulation):
-        raise InputError("a wheel-driven motion needs the Pinocchio formulation",
-                         name="formulation")
+    if rolling and not isinstance(formulation, PinocchioFormulation | SpringFormulation):
+        raise InputError("a wheel-driven motion needs the Pinocchio formulation or the "
+                         "springs'", name="formulation")
     # the largest block: one configuration at a time where the rolling rows are integrated
     block = 1 if rolling else max(1, int(formulation.max_block))
     table = formulation.table_builder(times, chunk_rows(chunk_size, times.size), block)
@@ -802,7 +802,7 @@ def _solve_loop(form: Formulation, motion: Motion, rec: TrajectoryRecorder, tabl
                     q1 = rkmk4_step(form, q0, v0, float(tk[0]) - t0,
                                     _stage_velocity(form, stage, half, sample))
                     kin = form.kinematics  # type: ignore[attr-defined]
-                    kin.update(q1)
+                    kin.update(q1[:form.robot.nq])  # type: ignore[attr-defined]
                     yaw = float(angles_from_matrix(kin.R1, "zyx")[0])
                     sample = _with_planar_pose(sample, float(kin.p1[0]), float(kin.p1[1]), yaw)
                     guesses = q1[None]

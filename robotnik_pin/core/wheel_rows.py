@@ -138,7 +138,7 @@ def _zero_sample() -> MotionSample:
                         wheel_angles=z2, wheel_rates=z2, wheel_accelerations=z2, position=z3,
                         velocity=z3, acceleration=z3, euler=z3, euler_rate=z3,
                         euler_acceleration=z3, felt_acceleration=np.zeros((3, 2)),
-                        heading_rates=z2)
+                        heading=z3)
 
 
 class PlanarRollingConstraint(_InPlaceConstraint):

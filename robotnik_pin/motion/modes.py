@@ -194,9 +194,6 @@ class ChassisPlan:
         if self.drivers not in ("ground", "encoder"):
             raise ModeError(f"drivers must be 'ground' or 'encoder', got {self.drivers!r}")
         free = [c for c in CHASSIS_COORDINATES if c not in self.prescribed]
-        if self.planar == "rolling" and sorted(free) != sorted(("x", "y", "phi")):
-            raise ModeError("the rolling rows decide exactly x, y and phi; the plan prescribes "
-                            f"{', '.join(self.prescribed) or 'nothing'}")
         if self.suspension not in SUSPENSIONS:
             raise ModeError(f"suspension must be one of {', '.join(SUSPENSIONS)}, got "
                             f"{self.suspension!r}")
@@ -206,6 +203,9 @@ class ChassisPlan:
                             f"{', '.join(self.prescribed)}")
         if self.suspension == "springs":
             free = [c for c in free if c not in _SPRUNG]
+        if self.planar == "rolling" and sorted(free) != sorted(("x", "y", "phi")):
+            raise ModeError("the rolling rows decide exactly x, y and phi; the plan prescribes "
+                            f"{', '.join(self.prescribed) or 'nothing'}")
         if self.planar is None and free:
             raise ModeError(f"nothing decides {', '.join(free)}: prescribe them or use rolling")
 
@@ -314,8 +314,10 @@ class MotionSample:
             response time (:func:`lag_response_grid`): row j the j-th time derivative of
             (a_lat, a_lon) in the heading's frame (m/s², …); the paper's roll and pitch law and
             the springs closure's inertia loads (docs/suspension.md) read them.
-        heading_rates: (2,) (φ̇, φ̈) of the heading (rad/s, rad/s²), also where φ itself is
-            integrated (the wheel-driven mode).
+        heading: (3,) (φ, φ̇, φ̈) of the heading the felt accelerations are expressed in (rad,
+            rad/s, rad/s²): the path's heading, or the wheel-driven mode's yaw of the rear
+            wheels' differential drive (a function of time, where the chassis' own yaw is
+            integrated).
     """
 
     t: float
@@ -333,7 +335,7 @@ class MotionSample:
     euler_rate: np.ndarray
     euler_acceleration: np.ndarray
     felt_acceleration: np.ndarray
-    heading_rates: np.ndarray
+    heading: np.ndarray
 
     @property
     def s(self) -> float:
@@ -365,7 +367,7 @@ class MotionGrid:
         position, velocity, acceleration: (n, 3) chassis CM target and derivatives, world.
         euler, euler_rate, euler_acceleration: (n, 3) target Z-Y-X angles and derivatives.
         felt_acceleration: (n, 3, 2) the filtered accelerations and derivatives (MotionSample).
-        heading_rates: (n, 2) (φ̇, φ̈) of the heading.
+        heading: (n, 3) (φ, φ̇, φ̈) of the felt accelerations' heading.
     """
 
     t: np.ndarray
@@ -383,7 +385,7 @@ class MotionGrid:
     euler_rate: np.ndarray
     euler_acceleration: np.ndarray
     felt_acceleration: np.ndarray
-    heading_rates: np.ndarray
+    heading: np.ndarray
 
     @property
     def valid(self) -> int:
@@ -399,7 +401,7 @@ class MotionGrid:
             wheel_accelerations=self.wheel_accelerations[k], position=self.position[k],
             velocity=self.velocity[k], acceleration=self.acceleration[k], euler=self.euler[k],
             euler_rate=self.euler_rate[k], euler_acceleration=self.euler_acceleration[k],
-            felt_acceleration=self.felt_acceleration[k], heading_rates=self.heading_rates[k])
+            felt_acceleration=self.felt_acceleration[k], heading=self.heading[k])
 
 
 def _math_map(fn, x: np.ndarray) -> np.ndarray:
@@ -690,7 +692,7 @@ class PathMotion:
             wheel_angles=D[0].copy(), wheel_rates=D[1].copy(), wheel_accelerations=D[2].copy(),
             position=G + h * c, velocity=Gd + h * cd, acceleration=Gdd + h * cdd,
             euler=e, euler_rate=ed, euler_acceleration=edd, felt_acceleration=f,
-            heading_rates=np.array([ed[0], edd[0]]),
+            heading=np.array([e[0], ed[0], edd[0]]),
         )
 
     def _response_grid(self, times: np.ndarray) -> np.ndarray:
@@ -798,7 +800,7 @@ class PathMotion:
             wheel_angles=D[:, 0], wheel_rates=D[:, 1], wheel_accelerations=D[:, 2],
             position=G + h * c, velocity=Gd + h * cd, acceleration=Gdd + h * cdd,
             euler=e, euler_rate=ed, euler_acceleration=edd, felt_acceleration=f,
-            heading_rates=np.stack([ed[:, 0], edd[:, 0]], axis=1))
+            heading=np.stack([e[:, 0], ed[:, 0], edd[:, 0]], axis=1))
 
     def with_suspension(self, suspension: str) -> PathMotion:
         """The same path, inputs and terrain with another closure (``"paper"`` or

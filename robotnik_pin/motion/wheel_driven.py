@@ -52,6 +52,10 @@ WHEEL_DRIVEN_MODE = "a.w"
 #: What the wheel-driven mode prescribes: z, θ, ψ of the chassis; x, y, φ from rolling; the
 #: drivers are the encoder angles (relative to the chassis).
 WHEEL_PLAN = ChassisPlan(prescribed=("z", "theta", "psi"), planar="rolling", drivers="encoder")
+#: The wheel-driven mode on the springs (any terrain): nothing prescribed; x, y, φ from the rear
+#: tyres rolling on the surface, z, θ, ψ from the equilibrium; encoder drivers.
+WHEEL_SPRING_PLAN = ChassisPlan(prescribed=(), planar="rolling", drivers="encoder",
+                                suspension="springs")
 #: The same with ground-referenced driver angles (the paper's θ_w, Z-X-Y).
 WHEEL_PLAN_GROUND = ChassisPlan(prescribed=("z", "theta", "psi"), planar="rolling",
                                 drivers="ground")
@@ -71,33 +75,48 @@ class WheelDrivenMotion:
     Args:
         params: Robot parameters (R, a, h, K_bal, K_pitch, τ).
         inputs: The rear wheels' angles θ6(t), θ8(t) (rad) and their derivatives.
-        terrain: Horizontal flat ground (default z = 0).
+        terrain: The ground (default flat horizontal ground at z = 0).
         start: Initial pose (x, y, φ) of the ground point P under the CM and of the chassis
             yaw (m, m, rad); P = p₁ − h·R₁·e_z, as the path point G of the path-driven modes.
         t0: Start time (s); default the inputs' ``t_start`` if they have one, else 0.
         reference: ``"chassis"`` (encoder angles) or ``"ground"`` (the paper's θ_w).
+        suspension: ``"paper"`` (flat horizontal ground; z, θ, ψ from the gain closure) or
+            ``"springs"`` (any terrain; encoder angles; the rear tyres roll on the surface,
+            docs/suspension.md); default the paper's on flat horizontal ground, else the springs.
 
     Raises:
-        InputError: bad start pose, time or reference; ModeError: not flat horizontal ground.
+        InputError: bad start pose, time or reference; ModeError: the paper's closure off flat
+            horizontal ground, or the springs with ground-referenced angles.
     """
 
     mode = WHEEL_DRIVEN_MODE
 
     def __init__(self, params: RobotParameters, inputs: WheelInputs,
                  terrain: Terrain | None = None, *, start: Sequence[float] = (0.0, 0.0, 0.0),
-                 t0: float | None = None, reference: str = "chassis") -> None:
+                 t0: float | None = None, reference: str = "chassis",
+                 suspension: str | None = None) -> None:
         self.params = params
         self.inputs = inputs
         ground = terrain if terrain is not None else FlatTerrain()
-        if not isinstance(ground, FlatTerrain):
-            raise ModeError("the wheel-driven mode on surface a needs a FlatTerrain "
-                            "(horizontal plane)", mode=WHEEL_DRIVEN_MODE)
-        self.terrain: FlatTerrain = ground
+        flat = isinstance(ground, FlatTerrain)
+        closure = suspension if suspension is not None else ("paper" if flat else "springs")
+        if closure not in SUSPENSIONS:
+            raise ModeError(f"suspension must be one of {', '.join(SUSPENSIONS)}, got "
+                            f"{closure!r}", mode=WHEEL_DRIVEN_MODE)
+        if closure == "paper" and not flat:
+            raise ModeError("the paper's closure is for flat horizontal ground; the wheel-driven "
+                            "mode rides on the springs on this terrain", mode=WHEEL_DRIVEN_MODE)
+        self.terrain: Terrain = ground
+        self.suspension = closure
+        self._zg = ground.ground_height if isinstance(ground, FlatTerrain) else 0.0
         if reference not in ("chassis", "ground"):
             raise InputError(f"must be 'chassis' (encoder angles) or 'ground' (the paper's "
                              f"θ_w), got {reference!r}", name="reference")
+        if closure == "springs" and reference != "chassis":
+            raise ModeError("the springs closure of the wheel-driven mode reads encoder angles "
+                            "(reference = 'chassis')", mode=WHEEL_DRIVEN_MODE)
         self.reference = reference
-        self.plan = self.plan_for(reference)
+        self.plan = WHEEL_SPRING_PLAN if closure == "springs" else self.plan_for(reference)
         start = tuple(start)
         if len(start) != 3:
             raise InputError(f"must be (x, y, yaw), got {start!r}", name="start")
@@ -116,6 +135,7 @@ class WheelDrivenMotion:
         self._history = self._accelerations(d0[None, None])[0, 0]
         R = params.wheel_radius
         self._s_offset = R * (d0[0, 0] + d0[0, 1]) / 2
+        self._dtheta0 = float(d0[0, 0] - d0[0, 1])  # the heading of the felt accelerations
 
     @staticmethod
     def plan_for(reference: str) -> ChassisPlan:
@@ -182,7 +202,7 @@ class WheelDrivenMotion:
         # z* = z_g + h·cos θ·cos ψ, and its first two time derivatives.
         ct, st = np.cos(th), np.sin(th)
         cp, sp = np.cos(ps), np.sin(ps)
-        z = self.terrain.ground_height + h * ct * cp
+        z = self._zg + h * ct * cp
         zd = -h * (st * cp * thd + ct * sp * psd)
         zdd = -h * (ct * cp * (thd * thd + psd * psd) - 2.0 * st * sp * thd * psd
                     + st * cp * thdd + ct * sp * psdd)
@@ -194,7 +214,8 @@ class WheelDrivenMotion:
             acceleration=np.stack([nan, nan, zdd], axis=1),
             euler=np.stack([nan, th, ps], axis=1), euler_rate=np.stack([nan, thd, psd], axis=1),
             euler_acceleration=np.stack([nan, thdd, psdd], axis=1), felt_acceleration=f,
-            heading_rates=np.stack([yaw_rate, R * (D[:, 2, 0] - D[:, 2, 1]) / a], axis=1))
+            heading=np.stack([self.start[2] + R * (D[:, 0, 0] - D[:, 0, 1] - self._dtheta0) / a,
+                              yaw_rate, R * (D[:, 2, 0] - D[:, 2, 1]) / a], axis=1))
 
     def sample(self, t: float) -> MotionSample:
         """The closure at one time (see :meth:`sample_grid`)."""
@@ -215,17 +236,13 @@ def plan_for_mode(code: str, suspension: str | None = None) -> ChassisPlan:
             for ``a.w``), the springs on b, c and d.
 
     Raises:
-        ModeError: unknown or unimplemented code, the paper's closure off surface a, or the
-            springs with the wheel-driven mode (not built yet).
+        ModeError: unknown or unimplemented code, or the paper's closure off surface a.
     """
     if suspension is not None and suspension not in SUSPENSIONS:
         raise ModeError(f"suspension must be one of {', '.join(SUSPENSIONS)}, got "
                         f"{suspension!r}")
     if str(code).strip() == WHEEL_DRIVEN_MODE:
-        if suspension == "springs":
-            raise ModeError("the wheel-driven mode keeps the paper's closure (the springs drive "
-                            "the path-driven modes)", mode=WHEEL_DRIVEN_MODE)
-        return WHEEL_PLAN
+        return WHEEL_SPRING_PLAN if suspension == "springs" else WHEEL_PLAN
     mode = DrivingMode.parse(code)
     if not mode.implemented:
         raise ModeError(f"surface '{mode.surface}' is not implemented", mode=mode.code)
