@@ -152,6 +152,47 @@ def test_a_heightmap_of_the_bump_is_the_bump_to_its_interpolation_error():
     assert h2 / h1 > 10.0
 
 
+def test_heightmap_patches_are_the_spline(monkeypatch):
+    """The heightmap evaluates its spline as polynomial patches: every derivative up to the third
+    agrees with scipy's own evaluation of the same spline (``RectBivariateSpline.ev``) at random
+    points, on the knots, at the corners and edges, to rounding (1e-11 of each derivative's
+    scale); with the store of patch columns capped at three (it starts again) the values do not
+    change."""
+    from robotnik_pin.terrain import surfaces
+
+    rng = np.random.default_rng(5)
+    x = np.linspace(-0.4, 1.1, 23)
+    y = np.linspace(-0.3, 0.5, 17)
+    Z = rng.normal(0.0, 0.01, (y.size, x.size))
+    hm = Heightmap(Z, x[0], x[-1], y[0], y[-1])
+    tx, ty = hm._spline.get_knots()
+    px = np.concatenate([rng.uniform(x[0], x[-1], 3000), tx, np.full(ty.size, x[0]),
+                         [x[0], x[-1], x[-1], x[0]]])
+    py = np.concatenate([rng.uniform(y[0], y[-1], 3000), rng.uniform(y[0], y[-1], tx.size), ty,
+                         [y[0], y[0], y[-1], y[-1]]])
+    order = ((0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2), (3, 0), (2, 1), (1, 2), (0, 3))
+    want = {d: hm._spline.ev(px, py, dx=d[0], dy=d[1]) for d in order}
+    F, g, H = hm.derivatives(px, py)
+    T = hm.third(px, py)
+    got = {(0, 0): F, (1, 0): g[:, 0], (0, 1): g[:, 1], (2, 0): H[:, 0, 0], (1, 1): H[:, 0, 1],
+           (0, 2): H[:, 1, 1], (3, 0): T[:, 0], (2, 1): T[:, 1], (1, 2): T[:, 2], (0, 3): T[:, 3]}
+    for d in order:
+        scale = np.abs(want[d]).max()
+        assert np.abs(got[d] - want[d]).max() <= 1e-11 * scale, (d, np.abs(got[d] - want[d]).max() / scale)
+    np.testing.assert_array_equal(H[:, 0, 1], H[:, 1, 0])
+    np.testing.assert_array_equal(hm.height(px, py), F)
+    np.testing.assert_array_equal(hm.gradient(px, py), g)
+    np.testing.assert_array_equal(hm.hessian(px, py), H)
+    grid = hm.height(px[:3000].reshape(60, 50), py[:3000].reshape(60, 50))
+    assert grid.shape == (60, 50)
+    monkeypatch.setattr(surfaces, "_MAX_COLUMNS", 3)
+    capped = Heightmap(Z, x[0], x[-1], y[0], y[-1])
+    for i in range(0, px.size, 2):  # a few points at a time: the store fills and starts again
+        np.testing.assert_allclose(capped.height(px[i:i + 2], py[i:i + 2]), F[i:i + 2],
+                                   rtol=0, atol=1e-15)
+    assert capped._patches._used <= 3
+
+
 def test_npy_and_png_heightmaps(tmp_path):
     """An NPY file holds Z[j, i] at (x_i, y_j); a 16-bit PNG holds it flipped upside down (its top
     row is y_max), 0 → z_min, 65535 → z_max: both give the heights they were made from (the PNG

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.interpolate import RectBivariateSpline
+from scipy.interpolate import BSpline, RectBivariateSpline
 
 from robotnik_pin.exceptions import TerrainError
 from robotnik_pin.util.validation import REAL_TYPES, check_number
@@ -390,34 +390,35 @@ class Heightmap(Surface):
         self.y = np.linspace(b[2], b[3], ny)
         self.source = source
         self._spline = RectBivariateSpline(self.x, self.y, self.Z.T, kx=5, ky=5, s=0)
+        self._patches = _Patches(self._spline)
 
-    def _ev(self, x: Any, y: Any, dx: int, dy: int) -> np.ndarray:
+    def _jet(self, x: Any, y: Any, order: int) -> tuple[np.ndarray, tuple[int, ...]]:
         xs, ys = _xy(x, y)
         self.check_inside(xs, ys)
-        return np.asarray(self._spline.ev(xs.ravel(), ys.ravel(), dx=dx, dy=dy)).reshape(xs.shape)
+        return self._patches.jet(xs.ravel(), ys.ravel(), order), xs.shape
 
     def derivatives(self, x: Any, y: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(F, ∇F, ∇²F): one bounds check, six spline evaluations."""
-        xs, ys = _xy(x, y)
-        self.check_inside(xs, ys)
-        u, v, shape = xs.ravel(), ys.ravel(), xs.shape
-        ev = self._spline.ev
-        d = [np.asarray(ev(u, v, dx=i, dy=j)).reshape(shape)
-             for i, j in ((0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2))]
-        return d[0], _stack2(d[1], d[2]), _hess(d[3], d[4], d[5])
+        """(F, ∇F, ∇²F): one bounds check, one pass over the spline's polynomial patches."""
+        D, shape = self._jet(x, y, 2)
+        return (D[:, 0, 0].reshape(shape), _stack2(D[:, 1, 0], D[:, 0, 1]).reshape(*shape, 2),
+                _hess(D[:, 2, 0], D[:, 1, 1], D[:, 0, 2]).reshape(*shape, 2, 2))
 
     def height(self, x: Any, y: Any) -> np.ndarray:
-        return self._ev(x, y, 0, 0)
+        D, shape = self._jet(x, y, 0)
+        return D[:, 0, 0].reshape(shape)
 
     def gradient(self, x: Any, y: Any) -> np.ndarray:
-        return _stack2(self._ev(x, y, 1, 0), self._ev(x, y, 0, 1))
+        D, shape = self._jet(x, y, 1)
+        return _stack2(D[:, 1, 0], D[:, 0, 1]).reshape(*shape, 2)
 
     def hessian(self, x: Any, y: Any) -> np.ndarray:
-        return _hess(self._ev(x, y, 2, 0), self._ev(x, y, 1, 1), self._ev(x, y, 0, 2))
+        D, shape = self._jet(x, y, 2)
+        return _hess(D[:, 2, 0], D[:, 1, 1], D[:, 0, 2]).reshape(*shape, 2, 2)
 
     def third(self, x: Any, y: Any) -> np.ndarray:
-        return np.stack([self._ev(x, y, 3, 0), self._ev(x, y, 2, 1), self._ev(x, y, 1, 2),
-                         self._ev(x, y, 0, 3)], axis=-1)
+        D, shape = self._jet(x, y, 3)
+        return np.stack([D[:, 3, 0], D[:, 2, 1], D[:, 1, 2], D[:, 0, 3]],
+                        axis=-1).reshape(*shape, 4)
 
     @classmethod
     def from_npy(cls, path: str | Path, x_min: float, x_max: float, y_min: float,
@@ -460,3 +461,83 @@ class Heightmap(Surface):
             raise TerrainError(f"must be a 16-bit greyscale PNG, got mode {mode!r}", source=path)
         Z = lo + pixels[::-1].astype(float) * ((hi - lo) / 65535.0)
         return cls(Z, x_min, x_max, y_min, y_max, source=path)
+
+
+class _Patches:
+    """A tensor-product spline as its polynomial patches (docs/terrain.md, "Heightmaps").
+
+    Between consecutive distinct knots x_I ≤ x < x_{I+1}, y_J ≤ y < y_{J+1} the biquintic is one
+    polynomial, F = Σ_ab C_IJ[a, b] (x − x_I)^a (y − y_J)^b, C_IJ[a, b] = ∂ᵃ_x ∂ᵇ_y F(x_I, y_J)/(a! b!)
+    (the right-sided derivatives at the patch's corner). Every derivative of any order at any
+    point is then one small contraction, for all points at once, where ``ev`` takes one call per
+    derivative. C is found with scipy's ``BSpline`` in two passes (the x derivatives of the
+    coefficient rows at x_I, then the y derivatives of those at every y_J), one column of patches
+    (one I) at a time when first needed: the memory is 36 floats per patch of the columns the
+    robot has visited, at most :data:`_MAX_COLUMNS` columns (then the store starts again).
+    """
+
+    def __init__(self, spline: RectBivariateSpline) -> None:
+        tx, ty = spline.get_knots()
+        kx, ky = spline.degrees
+        self.k = (kx, ky)
+        coeffs = np.asarray(spline.get_coeffs()).reshape(len(tx) - kx - 1, len(ty) - ky - 1)
+        self._x = BSpline(tx, coeffs, kx)
+        self._ty = ty
+        self.ux, self.uy = np.unique(tx), np.unique(ty)
+        self.x0, self.y0 = self.ux[:-1], self.uy[:-1]
+        self._fx = np.array([math.factorial(a) for a in range(kx + 1)], dtype=float)
+        self._fy = np.array([math.factorial(b) for b in range(ky + 1)], dtype=float)
+        self._slot = np.full(self.x0.size, -1, dtype=np.intp)  # column I → its slot in the store
+        self._store = np.empty((0, self.y0.size, kx + 1, ky + 1))
+        self._used = 0
+        # d^p/du^p u^a = a!/(a−p)! u^(a−p): the falling factorials and the exponents, p ≤ 3
+        self._perm = [(np.array([[math.perm(a, p) for a in range(k + 1)] for p in range(4)],
+                                dtype=float),
+                       np.array([[max(a - p, 0) for a in range(k + 1)] for p in range(4)]))
+                      for k in (kx, ky)]
+
+    def _column(self, i: int) -> np.ndarray:
+        kx, ky = self.k
+        rows = np.stack([self._x(self.x0[i], nu=a) for a in range(kx + 1)], axis=-1) / self._fx
+        by = BSpline(self._ty, rows, ky)  # (ny_c, kx + 1) coefficients: a spline in y per a
+        return np.stack([by(self.y0, nu=b) for b in range(ky + 1)], axis=-1) / self._fy
+
+    def _slots(self, ix: np.ndarray) -> np.ndarray:
+        slots = self._slot[ix]
+        missing = np.unique(ix[slots < 0])
+        if missing.size:
+            if self._used + missing.size > _MAX_COLUMNS:  # start the store again
+                self._slot[:] = -1
+                self._used = 0
+                missing = np.unique(ix)
+            need = self._used + missing.size
+            if need > self._store.shape[0]:
+                grown = np.empty((max(need, 2 * self._store.shape[0], 8), *self._store.shape[1:]))
+                grown[:self._used] = self._store[:self._used]
+                self._store = grown
+            for i in missing.tolist():
+                self._store[self._used] = self._column(i)
+                self._slot[i] = self._used
+                self._used += 1
+            slots = self._slot[ix]
+        return slots
+
+    def _powers(self, d: np.ndarray, axis: int, order: int) -> np.ndarray:
+        """T[n, p, a] = d^p/du^p u^a = a!/(a−p)! u^(a−p) at u = d[n], p ≤ order (0 for a < p)."""
+        perm, expo = self._perm[axis]
+        return perm[:order + 1] * d[:, None, None] ** expo[:order + 1]
+
+    def jet(self, x: np.ndarray, y: np.ndarray, order: int) -> np.ndarray:
+        """D[n, p, q] = ∂ᵖ_x ∂^q_y F at (x[n], y[n]) for p, q ≤ ``order`` (≤ 3; points inside the
+        knots' span, the last knot belonging to the last patch)."""
+        ix = np.searchsorted(self.x0[1:], x, side="right")  # the patch I with x_I ≤ x < x_{I+1}
+        iy = np.searchsorted(self.y0[1:], y, side="right")
+        slots = self._slots(ix)  # before reading the store: it may grow
+        C = self._store[slots, iy]
+        Px = self._powers(x - self.x0[ix], 0, order)
+        Py = self._powers(y - self.y0[iy], 1, order)
+        return np.einsum("npa,nab,nqb->npq", Px, C, Py)
+
+
+#: The most columns of patches a heightmap keeps (a column: 36 floats per patch along y).
+_MAX_COLUMNS = 4096
