@@ -180,16 +180,15 @@ def test_heightmap_patches_are_the_spline(monkeypatch):
         scale = np.abs(want[d]).max()
         assert np.abs(got[d] - want[d]).max() <= 1e-11 * scale, (d, np.abs(got[d] - want[d]).max() / scale)
     np.testing.assert_array_equal(H[:, 0, 1], H[:, 1, 0])
-    np.testing.assert_array_equal(hm.height(px, py), F)
-    np.testing.assert_array_equal(hm.gradient(px, py), g)
-    np.testing.assert_array_equal(hm.hessian(px, py), H)
+    for one, all_ in ((hm.height(px, py), F), (hm.gradient(px, py), g), (hm.hessian(px, py), H)):
+        np.testing.assert_allclose(one, all_, rtol=0, atol=1e-11 * np.abs(all_).max())
     grid = hm.height(px[:3000].reshape(60, 50), py[:3000].reshape(60, 50))
     assert grid.shape == (60, 50)
     monkeypatch.setattr(surfaces, "_MAX_COLUMNS", 3)
     capped = Heightmap(Z, x[0], x[-1], y[0], y[-1])
     for i in range(0, px.size, 2):  # a few points at a time: the store fills and starts again
         np.testing.assert_allclose(capped.height(px[i:i + 2], py[i:i + 2]), F[i:i + 2],
-                                   rtol=0, atol=1e-15)
+                                   rtol=0, atol=1e-11 * np.abs(F).max())
     assert capped._patches._used <= 3
 
 

@@ -194,7 +194,8 @@ class Kinematics:
 
 
 class BlockKinematics:
-    """The constraints' frames (chassis, wheels 6..9) at a block of up to m configurations.
+    """The constraints' frames (chassis, wheels 6..9, or any others) at a block of up to m
+    configurations.
 
     The batched counterpart of :class:`Kinematics` for the block methods of the Pinocchio
     formulation: per configuration the same Pinocchio calls, in the same order (DESIGN §9), written
@@ -202,14 +203,17 @@ class BlockKinematics:
     (:mod:`robotnik_pin.core.block_rows`).
 
     Attributes:
-        H: (m, 5, 4, 4) world placements of the chassis frame and the wheel frames 6..9.
-        J: (m, 5, 6, nv) their ``LOCAL_WORLD_ALIGNED`` frame Jacobians (linear, then angular).
-        A0: (m, 5, 6) their classical drift accelerations at (q, v, 0).
+        H: (m, F, 4, 4) world placements of the frames (by default F = 5: the chassis frame and
+            the wheel frames 6..9).
+        J: (m, F, 6, nv) their ``LOCAL_WORLD_ALIGNED`` frame Jacobians (linear, then angular).
+        A0: (m, F, 6) their classical drift accelerations at (q, v, 0).
     """
 
-    def __init__(self, robot: RobotModel, m: int) -> None:
+    def __init__(self, robot: RobotModel, m: int, frames: tuple[int, ...] | None = None) -> None:
+        """``frames``: the frame ids of the rows (default: the chassis and the wheels 6..9)."""
         self.model, self.data = robot.model, robot.data
-        frames = (robot.chassis_frame, *(c.wheel_frame for c in robot.corners))
+        if frames is None:
+            frames = (robot.chassis_frame, *(c.wheel_frame for c in robot.corners))
         self._frames = [(i, self.data.oMf[f], f) for i, f in enumerate(frames)]
         self.H = np.zeros((m, len(frames), 4, 4))
         self.J = np.zeros((m, len(frames), 6, robot.nv))

@@ -14,21 +14,33 @@ columns (:data:`FORCE_COLUMNS`).
 from __future__ import annotations
 
 import dataclasses
+import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg import lapack
 
-from robotnik_pin.core.formulation import BlockData, Formulation, FormulationData
+from robotnik_pin.core.formulation import BlockData, BlockRates, Formulation, FormulationData
+from robotnik_pin.core.kinematics import BlockKinematics
+from robotnik_pin.core.pinocchio_formulation import BLOCK, _factor_all, _grid_rows
 from robotnik_pin.core.points import (
     contact_point_kinematics,
     empty_point_kinematics,
     fill_point_kinematics,
     points_table,
 )
-from robotnik_pin.core.statics import FORCE_NAMES, LiftOffError, SpringClosure, static_sample
-from robotnik_pin.exceptions import GroundReachError
-from robotnik_pin.motion.modes import PATH_PLAN, ChassisPlan, MotionSample
+from robotnik_pin.core.solvers import singular_rows
+from robotnik_pin.core.statics import (
+    FORCE_NAMES,
+    LiftOffError,
+    SpringClosure,
+    spring_frames,
+    static_sample,
+)
+from robotnik_pin.exceptions import GroundReachError, SingularJacobianError
+from robotnik_pin.motion.modes import PATH_PLAN, ChassisPlan, MotionGrid, MotionSample
 from robotnik_pin.robot.model import RobotModel
 from robotnik_pin.terrain.planes import Terrain
 from robotnik_pin.util.rotations import AngleUnwrapper, cross, matrix_from_angles, omega_from_rates
@@ -69,6 +81,23 @@ def ground_targets(sample: MotionSample, cm_height: float) -> MotionSample:
                                acceleration=sample.acceleration - h * cdd)
 
 
+def ground_targets_grid(grid: MotionGrid, cm_height: float) -> MotionGrid:
+    """:func:`ground_targets` of every row of a grid (rows whose angles are not finite keep
+    their targets, as there)."""
+    e = grid.euler
+    c = matrix_from_angles(e, "zyx")[..., 2]
+    w, al = omega_from_rates(e, grid.euler_rate, grid.euler_acceleration, "zyx")
+    assert al is not None
+    cd = cross(w, c)
+    cdd = cross(al, c) + cross(w, cd)
+    keep = ~np.all(np.isfinite(e), axis=1)[:, None]
+    h = cm_height
+    return dataclasses.replace(
+        grid, position=np.where(keep, grid.position, grid.position - h * c),
+        velocity=np.where(keep, grid.velocity, grid.velocity - h * cd),
+        acceleration=np.where(keep, grid.acceleration, grid.acceleration - h * cdd))
+
+
 class SpringFormulation(Formulation):
     """The springs closure (:class:`~robotnik_pin.core.statics.SpringClosure`) as a formulation.
 
@@ -97,8 +126,13 @@ class SpringFormulation(Formulation):
         self.nq = robot.nq + len(FORCE_NAMES)
         self.nv = robot.nv + len(FORCE_NAMES)
         self.row_names = self.closure.row_names
-        self.max_block = 1
+        #: Path-driven plans go in blocks of up to BLOCK configurations (batched: the closure's
+        #: block rows); the wheel-driven mode integrates one configuration at a time.
+        self.max_block = BLOCK if self.closure.block_rows is not None else 1
+        self._frames = spring_frames(robot)
+        self._block_kinematics: BlockKinematics | None = None
         self._cached_targets: tuple[MotionSample, MotionSample] | None = None
+        self._cached_grid: tuple[MotionGrid, MotionGrid] | None = None
         lower, upper = robot.joint_limits()
         self._lower, self._upper = lower[7:], upper[7:]
 
@@ -124,8 +158,7 @@ class SpringFormulation(Formulation):
 
     def table_builder(self, times: np.ndarray, rows: int, block: int) -> _SpringTable:
         """The 17 points of q per chunk, and the forces."""
-        del block  # one configuration at a time
-        return _SpringTable(self, times, rows)
+        return _SpringTable(self, times, rows, block)
 
     def _state(self, data: FormulationData, sample: MotionSample) -> Any:
         state = data.extra.get("state")
@@ -147,10 +180,10 @@ class SpringFormulation(Formulation):
         t = self._targets(sample)
         c = self.closure
         data.phi[:11] = c.kinematic.residual(s.kin, t)
-        data.phi[11:] = c._equilibrium(s)
+        data.phi[11:] = c._equilibrium(s)[0]
         data.jacobian[:] = 0.0
         data.jacobian[:11, :self.robot.nv] = c.kinematic.jacobian(s.kin, t)
-        data.jacobian[11:] = c._equilibrium_jacobian(s)
+        data.jacobian[11:] = c._equilibrium_jacobian(s)[0]
 
     def calc_scale(self, data: FormulationData, sample: MotionSample) -> None:
         """The kinematic rows' scales; the equilibrium rows' terms are O(1) (fractions of W and
@@ -166,16 +199,17 @@ class SpringFormulation(Formulation):
         if self.rolling:
             data.velocity_jacobian[:] = 0.0
             data.velocity_jacobian[:11, :self.robot.nv] = kv.jacobian(s.kin, t)
-            data.velocity_jacobian[11:] = self.closure._equilibrium_jacobian(s)
+            data.velocity_jacobian[11:] = self.closure._equilibrium_jacobian(s)[0]
         data.phi_t[:11] = kv.phi_t(s.kin, t)
-        data.phi_t[11:] = self.closure._equilibrium_phi_t(s)
+        data.phi_t[11:] = self.closure._equilibrium_phi_t(s)[0]
 
     def calc_gamma(self, data: FormulationData, v: np.ndarray, sample: MotionSample) -> None:
         s = self._state(data, sample)
         t = self._targets(sample)
-        s.kin.update_velocity(np.asarray(v, dtype=float)[:self.robot.nv])
+        v = np.asarray(v, dtype=float)
+        rt = self.closure._single_rates(s, v[:self.robot.nv])
         data.gamma[:11] = self.closure.kinematic_velocity.gamma(s.kin, t)
-        data.gamma[11:] = self.closure._equilibrium_gamma(s, np.asarray(v, dtype=float))
+        data.gamma[11:] = self.closure._equilibrium_gamma(s, rt, v[None])[0]
 
     def integrate(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """``pin.integrate`` on q, + on the forces."""
@@ -209,35 +243,186 @@ class SpringFormulation(Formulation):
                                f"{'it lifts' if low.size == 1 else 'they lift'} off the ground",
                                q=q, time=float(t))
 
+    # ------------------------------------------------------------------------------------------
+    # Block methods (path-driven plans): the Pinocchio calls per configuration into a
+    # BlockKinematics of the closure's 13 frames, every row batched over the block
+    # (SpringClosure.block_*); a block of one takes the single-configuration methods.
+    # ------------------------------------------------------------------------------------------
+    def create_block_data(self, m: int) -> BlockData:
+        """Batched buffers (:class:`_SpringBlock`) for m > 1 on a path-driven plan."""
+        if self.max_block == 1 or m == 1:
+            return super().create_block_data(m)
+        if self._block_kinematics is None or self._block_kinematics.H.shape[0] < m:
+            self._block_kinematics = BlockKinematics(self.robot, max(m, self.max_block),
+                                                     self._frames)
+        return _SpringBlock(self._block_kinematics)
+
+    def grid_inputs(self, grid: MotionGrid, start: int, m: int) -> Any:
+        """The grid's rows of the block (batched), or their samples (a block of one)."""
+        if self.max_block == 1 or m == 1:
+            return super().grid_inputs(grid, start, m)
+        return _grid_rows(grid, slice(start, start + m))
+
+    def block_sample(self, inputs: Any, i: int) -> MotionSample:
+        """Configuration ``i``'s sample (a row of a block's grid, or of a list of samples)."""
+        if isinstance(inputs, MotionGrid):
+            return inputs.row(i)
+        return super().block_sample(inputs, i)
+
+    def _grid_targets(self, grid: MotionGrid) -> MotionGrid:
+        """:func:`ground_targets_grid` of a block's grid, once per grid."""
+        cached = self._cached_grid
+        if cached is not None and cached[0] is grid:
+            return cached[1]
+        targets = ground_targets_grid(grid, self.robot.params.cm_height)
+        self._cached_grid = (grid, targets)
+        return targets
+
+    def _block_state(self, block: _SpringBlock, Q: np.ndarray, rows: list[int],
+                     targets: MotionGrid) -> Any:
+        """The closure's batched state of configurations ``rows`` at Q (their frames read from
+        the block's kinematics), the rim angles kept per row as the next warm start."""
+        kin = block.kin
+        H, J = kin.H[rows], kin.J[rows]
+        st = self.closure.block_state(Q, H, J, targets, start=block.start[rows])
+        if st.geo.angles is not None:
+            block.start[rows] = st.geo.angles.reshape(len(rows), 4)
+        return st, H, J
+
+    def update_block(self, block: BlockData, Q: np.ndarray, inputs: Any,
+                     active: np.ndarray) -> None:
+        """The frames of the active configurations (Pinocchio, one kinematics row each, by
+        configuration index), then their batched state and Φ."""
+        if not isinstance(block, _SpringBlock):
+            super().update_block(block, Q, inputs, active)
+            return
+        rows = active.tolist()
+        block.kin.update(Q[:, :self.robot.nq], rows)
+        block.active = active
+        targets = self._grid_targets(inputs)
+        sub = targets if len(rows) == targets.t.size else _grid_rows(targets, active)
+        st, H, J = self._block_state(block, Q, rows, sub)
+        block.extra.update(st=st, H5=H[:, :5], J5=J[:, :5], sub=sub, jac=None,
+                           phi=self.closure.block_residual(st, H[:, :5], sub))
+
+    def _block_jacobian(self, block: _SpringBlock) -> np.ndarray:
+        x = block.extra
+        if x["jac"] is None:
+            x["jac"] = self.closure.block_jacobian(x["st"], x["H5"], x["J5"])
+        return np.asarray(x["jac"])
+
+    def residual_block(self, block: BlockData, inputs: Any) -> np.ndarray:
+        """Φ (k, 21) of the active configurations."""
+        if not isinstance(block, _SpringBlock):
+            return super().residual_block(block, inputs)
+        return np.asarray(block.extra["phi"])
+
+    def scale_block(self, block: BlockData, inputs: Any) -> np.ndarray:
+        """Row scales (k, 21) of the active configurations."""
+        if not isinstance(block, _SpringBlock):
+            return super().scale_block(block, inputs)
+        x = block.extra
+        return self.closure.block_scale(x["st"], x["H5"], x["sub"])
+
+    def factor_block(self, block: BlockData, rows: np.ndarray,
+                     check: Sequence[bool]) -> tuple[Any, Sequence[float] | np.ndarray]:
+        """LU of each selected Φ_x (batched rows), the condition where asked or suspicious."""
+        if not isinstance(block, _SpringBlock):
+            return super().factor_block(block, rows, check)
+        return _factor_all(self._block_jacobian(block)[rows], check)
+
+    def jacobian_block(self, block: BlockData, j: int) -> np.ndarray:
+        """The dense Φ_x (21 × 21) of active configuration ``j``."""
+        if not isinstance(block, _SpringBlock):
+            return super().jacobian_block(block, j)
+        return self._block_jacobian(block)[j]
+
+    def rates_block(self, block: BlockData, result: Any, inputs: Any, n: int, *,
+                    jacobians: bool = False) -> BlockRates | None:
+        """The rates of the first n configurations, batched: their state at the solutions (the
+        kinematics rows hold them), the limits and lift-off, Φ_x (one LU for both solves), v,
+        the drifts (``BlockKinematics.update_velocity``), γ and a; the forces kept for the
+        table. Errors for the earliest configuration at fault, as one at a time."""
+        if not isinstance(block, _SpringBlock):
+            return None
+        del jacobians
+        if n == 0:  # the block's first configuration failed: solve_block raises its error
+            empty = np.zeros((0, self.nv))
+            return BlockRates(empty, empty, np.zeros(0), np.zeros(0))
+        c, kin = self.closure, block.kin
+        targets = self._grid_targets(inputs)
+        g = targets if n == targets.t.size else _grid_rows(targets, slice(0, n))
+        Q = np.array([p.q for p in result.positions[:n]])
+        rows = list(range(n))
+        st, H, J = self._block_state(block, Q, rows, g)
+        H5, J5 = H[:, :5], J[:, :5]
+        jac = c.block_jacobian(st, H5, J5)
+        factors, rcond = _factor_all(jac, [False] * n)
+        nq = self.robot.nq
+        joints = Q[:, 7:nq]
+        out = (np.any((joints < self._lower) | (joints > self._upper), axis=1)
+               | np.any(Q[:, nq:nq + 4] < 0.0, axis=1))
+        for i in np.flatnonzero(out | ~(rcond >= 1e-12)).tolist():
+            if out[i]:
+                self.check_limits(Q[i], float(g.t[i]))
+            cond = math.inf if rcond[i] == 0.0 else 1.0 / rcond[i]
+            raise SingularJacobianError(
+                f"singular Jacobian of the velocity problem (condition number ≈ {cond:.3e})",
+                rows=singular_rows(jac[i], self.row_names), q=Q[i], time=float(g.t[i]))
+        phi_t = c.block_phi_t(st, g)
+        V = np.array([lapack.dgetrs(*f, -b)[0] for f, b in zip(factors, phi_t, strict=True)])
+        nv = self.robot.nv
+        kin.update_velocity(Q[:, :nq], V[:, :nv], rows)
+        Vf = np.einsum("kfin,kn->kfi", J, V[:, :nv])
+        gamma = c.block_gamma(st, H5, Vf, kin.A0[:n], V, g)
+        A = np.array([lapack.dgetrs(*f, b)[0] for f, b in zip(factors, gamma, strict=True)])
+        rv = np.abs(np.einsum("kin,kn->ki", jac, V) + phi_t).max(axis=1)
+        ra = np.abs(np.einsum("kin,kn->ki", jac, A) - gamma).max(axis=1)
+        block.forces = c.force_columns(st)
+        return BlockRates(V, A, rv, ra)
+
     def forces(self, q: np.ndarray) -> np.ndarray:
         """The :data:`FORCE_COLUMNS` at x = (q, f̂) (N, N·m): geometry and f̂ only."""
         n = self.robot.nq
         return self.forces_of(self.closure._state(q[:n], q[n:], static_sample()))
 
     def forces_of(self, s: Any) -> np.ndarray:
-        """The :data:`FORCE_COLUMNS` of a closure state (the one a solve left)."""
-        W = self.closure.weight
-        torque = [-s.a @ cross(s.A[i] - s.kin.B[i], s.forces[i]) for i in (0, 2)]
-        alpha = s.q[[c.rocker_q for c in self.robot.corners]]
-        springs = -self.closure.stiffness * (alpha - self.closure.neutral)
-        return np.concatenate([W * s.lam, W * s.F, W * s.kappa * s.lam, torque, springs])
+        """The :data:`FORCE_COLUMNS` of a single closure state (the one a solve left)."""
+        return self.closure.force_columns(s)[0]
+
+
+class _SpringBlock(BlockData):
+    """Block buffers of the batched springs closure: its :class:`BlockKinematics` (the 13
+    frames of :func:`~robotnik_pin.core.statics.spring_frames`), the rim angles of each row's
+    last contact (warm starts), the forces of the last rates."""
+
+    def __init__(self, kin: BlockKinematics) -> None:
+        super().__init__()
+        self.kin = kin
+        self.start = np.full((kin.H.shape[0], 4), np.nan)
+        self.forces = np.zeros((0, len(FORCE_COLUMNS)))
 
 
 class _SpringTable:
     """The table of a springs run: the 17 points of q (``fill_point_kinematics`` per
     configuration, the contacts vectorised per chunk), the angles unwrapped across chunks; the
-    forces (:meth:`columns`)."""
+    forces (:meth:`columns`; the buffer holds ``block − 1`` rows past the chunk)."""
 
     column_names = FORCE_COLUMNS
 
-    def __init__(self, form: SpringFormulation, times: np.ndarray, rows: int) -> None:
+    def __init__(self, form: SpringFormulation, times: np.ndarray, rows: int,
+                 block: int = 1) -> None:
         self.form = form
         self.dt = float(times[1] - times[0]) if times.size > 1 else None
         self.unwrappers: dict[str, AngleUnwrapper] = {}
-        self.F = np.zeros((rows, len(FORCE_COLUMNS)))
+        self.extra = block - 1  # rows a block keeps past the chunk: the next chunk's first
+        self.F = np.zeros((rows + self.extra, len(FORCE_COLUMNS)))
 
     def keep(self, row: int, block: BlockData, i: int, count: int) -> None:
         """The forces of the solved configurations, from the state their solve left."""
+        if isinstance(block, _SpringBlock):
+            self.F[row:row + count] = block.forces[i:i + count]
+            return
         for j in range(count):
             self.F[row + j] = self.form.forces_of(block.datas[i + j].extra["state"])
 
@@ -254,4 +439,7 @@ class _SpringTable:
     def columns(self, n: int, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
         """(n, len(FORCE_COLUMNS)) the forces and torques of the chunk's configurations."""
         del q, v, a
-        return self.F[:n].copy()
+        out = self.F[:n].copy()
+        if self.extra:
+            self.F[:self.extra] = self.F[n:n + self.extra]
+        return out

@@ -12,11 +12,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
+from robotnik_pin.core.block_rows import StandardBlockRows
 from robotnik_pin.core.constraints import (
+    ChassisConstraint,
     Constraint,
     ConstraintSet,
     ContactConstraint,
@@ -33,16 +36,19 @@ from robotnik_pin.core.wheel_rows import (
 from robotnik_pin.exceptions import ConvergenceError, ParameterError, SolverError
 from robotnik_pin.motion.modes import MotionSample
 from robotnik_pin.robot.model import RobotModel
-from robotnik_pin.terrain.planes import FlatTerrain, Terrain
+from robotnik_pin.terrain.planes import DiscContact, FlatTerrain, Terrain
 from robotnik_pin.util.rotations import cross
 
 __all__ = [
     "EQUILIBRIUM_ROWS",
     "FORCE_NAMES",
     "Equilibrium",
+    "FrameRates",
+    "Frames",
     "LiftOffError",
     "SpringClosure",
     "rest_loads",
+    "spring_frames",
     "static_sample",
 ]
 
@@ -54,6 +60,9 @@ FORCE_NAMES = ("normal_6", "normal_7", "normal_8", "normal_9", "longitudinal_6",
 EQUILIBRIUM_ROWS = ("force_x", "force_y", "force_z", "moment_x", "moment_y", "moment_z",
                     "rocker_2", "rocker_3", "rocker_4", "rocker_5")
 _DRIVEN = (0, 2)  # wheels 6 and 8 in the corner order 6, 7, 8, 9
+#: The springs' kinematic rows 4–10 among the standard block rows: rolling_7, rolling_9,
+#: chassis_x, chassis_y, chassis_phi, driver_6, driver_8.
+_PICKED = [4, 5, 6, 7, 9, 12, 13]
 #: Equilibrium rows (fractions of W and W·ℓ) are solved to this (round-off ~1e-15).
 FORCE_TOL = 1e-12
 
@@ -110,75 +119,148 @@ def _unit_rates(w: np.ndarray, wd: np.ndarray,
     return n, nd, (wdd - rdd * n - 2.0 * rd * nd) / r
 
 
-class _State:
-    """Everything the rows and their Jacobian read at one (q, f̂)."""
+class Frames:
+    """What the springs closure reads of k configurations' frames (leading axis k; world,
+    ``LOCAL_WORLD_ALIGNED`` Jacobians of the tangent v (nv,)).
 
-    def __init__(self, closure: SpringClosure, q: np.ndarray, f: np.ndarray,
-                 sample: MotionSample) -> None:
+    Attributes:
+        q: (k, nq) the configurations.
+        p1, a: (k, 3) the chassis frame's origin (point 1) and the wheel axis (its y axis).
+        J1: (k, 6, nv) the chassis frame's Jacobian (linear, then angular).
+        B, JB: (k, 4, 3) and (k, 4, 3, nv) the axle points of wheels 6..9 (points 6–9).
+        C, JC: the pivots (the rocker joints' origins), as B and JB.
+        Xr, JXr: the rocker CMs (points 2–5), as B and JB.
+    """
+
+    __slots__ = ("B", "C", "J1", "JB", "JC", "JXr", "Xr", "a", "p1", "q")
+
+    def __init__(self, q: np.ndarray, H: np.ndarray, J: np.ndarray) -> None:
+        """From the placements H (k, 13, 4, 4) and Jacobians J (k, 13, 6, nv) of the frames
+        :data:`SPRING_FRAMES` orders: the chassis, the wheels 6..9, the pivots, the rocker CMs."""
+        self.q = q
+        self.p1, self.a, self.J1 = H[:, 0, :3, 3], H[:, 0, :3, 1], J[:, 0]
+        self.B, self.JB = H[:, 1:5, :3, 3], J[:, 1:5, :3]
+        self.C, self.JC = H[:, 5:9, :3, 3], J[:, 5:9, :3]
+        self.Xr, self.JXr = H[:, 9:13, :3, 3], J[:, 9:13, :3]
+
+
+class FrameRates:
+    """The frames' velocities and drift accelerations (classical, at zero generalised
+    acceleration) of k configurations at (q, v), as :class:`Frames` (leading axis k).
+
+    Attributes:
+        p1d, p1dd: (k, 3) of the chassis frame's origin; ad, add: (k, 3) ȧ = ω₁ × a and
+            ä₀ = α₀ × a + ω₁ × ȧ of the wheel axis.
+        Bd, Bdd, Cd, Cdd, Xrd, Xrdd: (k, 4, 3) of the axle points, the pivots, the rocker CMs.
+    """
+
+    __slots__ = ("Bd", "Bdd", "Cd", "Cdd", "Xrd", "Xrdd", "ad", "add", "p1d", "p1dd")
+
+    def __init__(self, a: np.ndarray, V: np.ndarray, A0: np.ndarray) -> None:
+        """From the axis a (k, 3) and the frames' velocities V = J·v and drift accelerations
+        A0, each (k, 13, 6) in the order of :class:`Frames`."""
+        self.p1d, self.p1dd = V[:, 0, :3], A0[:, 0, :3]
+        w1 = V[:, 0, 3:]
+        self.ad = cross(w1, a)
+        self.add = cross(A0[:, 0, 3:], a) + cross(w1, self.ad)
+        self.Bd, self.Bdd = V[:, 1:5, :3], A0[:, 1:5, :3]
+        self.Cd, self.Cdd = V[:, 5:9, :3], A0[:, 5:9, :3]
+        self.Xrd, self.Xrdd = V[:, 9:13, :3], A0[:, 9:13, :3]
+
+
+def spring_frames(robot: RobotModel) -> tuple[int, ...]:
+    """The 13 frames the springs closure reads, in the order of :class:`Frames`: the chassis,
+    the wheels 6..9, the pivots C (the rocker joints' frames), the rocker CMs (points 2–5)."""
+    model = robot.model
+    pivots = [model.getFrameId(model.names[model.frames[c.rocker_frame].parentJoint])
+              for c in robot.corners]
+    return (robot.chassis_frame, *(c.wheel_frame for c in robot.corners), *pivots,
+            *(c.rocker_frame for c in robot.corners))
+
+
+def _mv(M: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """M·x over leading axes: (…, 3, n) · (…, n) → (…, 3)."""
+    return (M @ x[..., None])[..., 0]
+
+
+def _dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """x·y along the last axis."""
+    return np.einsum("...i,...i->...", x, y)
+
+
+class _State:
+    """Everything the equilibrium rows and their Jacobian read at k configurations (q, f̂):
+    :class:`Frames` fr, the contact geometry ``geo`` of the 4k tyres (wheels 6..9 of each
+    configuration in turn), the force unknowns f (k, 7) and the effective gravity (k, 3) with its
+    two time derivatives. Every attribute has the leading axis k (docs/suspension.md)."""
+
+    #: The closure's kinematics at a single state's configuration (the kinematic rows read it);
+    #: None for a block's state.
+    kin: Any = None
+
+    def __init__(self, closure: SpringClosure, fr: Frames, geo: DiscContact, f: np.ndarray,
+                 ge: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
         c = closure
-        kin = c.kin.update(q)
-        m, d = c.model, c.data
-        self.kin, self.q, self.f = kin, q, f
-        a = kin.axis
+        k = f.shape[0]
+        self.fr, self.geo, self.f = fr, geo, f
+        self.q = fr.q
+        a = fr.a
         self.a = a
-        # pivots C (the rocker joints' frames) and rocker CMs, their placements and Jacobians
-        # (computeJointJacobians and updateFramePlacements ran in kin.update)
-        self.C = np.array([d.oMf[fid].translation for fid in c.pivot_frames])
-        self.JC = np.array([pin.getFrameJacobian(m, d, fid, _LWA)[:3] for fid in c.pivot_frames])
-        self.Xr = np.array([d.oMf[fid].translation for fid in c.rocker_cm_frames])
-        self.JXr = np.array([pin.getFrameJacobian(m, d, fid, _LWA)[:3]
-                             for fid in c.rocker_cm_frames])
-        self.Ja = -_skew(a) @ kin.J1[3:]  # da = −[a]× J_ω₁ dq
-        # the contact rows' own geometry (cached per update of the kinematics)
-        self.geo = geo = c.contact._geometry(kin)
-        self.A = geo.point
+        self.Ja = -_skew(a) @ fr.J1[:, 3:]  # da = −[a]× J_ω₁ dq
+        self.A = A = geo.point.reshape(k, 4, 3)
         dA_dB, dA_da = geo.point_derivatives()
-        self.JA = dA_dB @ kin.JB + dA_da @ self.Ja
+        self.JA = (dA_dB.reshape(k, 4, 3, 3) @ fr.JB
+                   + dA_da.reshape(k, 4, 3, 3) @ self.Ja[:, None])
         # the surface's normal and its derivative at A
-        _, g, H = c.terrain.derivatives(self.A[:, 0], self.A[:, 1])
-        self.H = H
-        mvec = np.column_stack([-g[:, 0], -g[:, 1], np.ones(4)])
-        mn = np.linalg.norm(mvec, axis=1)
-        n = mvec / mn[:, None]
-        Dm = np.zeros((4, 3, 3))
-        Dm[:, :2, :2] = -H
-        P = np.eye(3)[None] - n[:, :, None] * n[:, None, :]
+        _, g, Hs = c.terrain.derivatives(A[..., 0], A[..., 1])
+        self.H = Hs
+        mvec = np.empty((k, 4, 3))
+        mvec[..., :2], mvec[..., 2] = -g, 1.0
+        mn = np.linalg.norm(mvec, axis=-1)
+        n = mvec / mn[..., None]
+        Dm = np.zeros((k, 4, 3, 3))
+        Dm[..., :2, :2] = -Hs
+        eye = np.eye(3)
+        P = eye - n[..., :, None] * n[..., None, :]
         self.m, self.n = mvec, n
-        self.Jn = (P @ Dm / mn[:, None, None]) @ self.JA
-        w = cross(a[None], n)
-        wn = np.linalg.norm(w, axis=1)
-        t = w / wn[:, None]
-        Pt = np.eye(3)[None] - t[:, :, None] * t[:, None, :]
+        self.Jn = (P @ Dm / mn[..., None, None]) @ self.JA
+        w = cross(a[:, None], n)
+        wn = np.linalg.norm(w, axis=-1)
+        t = w / wn[..., None]
+        Pt = eye - t[..., :, None] * t[..., None, :]
         self.w, self.t = w, t
-        self.Jt = (Pt / wn[:, None, None]) @ (-_skew(n) @ self.Ja[None] + _skew(a)[None] @ self.Jn)
+        self.Jt = (Pt / wn[..., None, None]) @ (-_skew(n) @ self.Ja[:, None]
+                                                + _skew(a)[:, None] @ self.Jn)
         self.l = cross(n, t)
         self.Jl = -_skew(t) @ self.Jn + _skew(n) @ self.Jt
         # forces (N): f_i = W(λ̂ n + F̂ t + κλ̂ l)
         W = c.weight
-        lam = f[:4]
-        F = np.zeros(4)
-        F[list(_DRIVEN)] = f[4:6]
-        kappa = f[6]
+        lam = f[:, :4]
+        F = np.zeros((k, 4))
+        F[:, _DRIVEN] = f[:, 4:6]
+        kappa = f[:, 6]
+        kl = kappa[:, None] * lam
         self.lam, self.F, self.kappa = lam, F, kappa
-        self.forces = W * (lam[:, None] * n + F[:, None] * t + (kappa * lam)[:, None] * self.l)
-        self.Jf_q = W * (lam[:, None, None] * self.Jn + F[:, None, None] * self.Jt
-                         + (kappa * lam)[:, None, None] * self.Jl)
-        Jf_f = np.zeros((4, 3, 7))
+        self.forces = W * (lam[..., None] * n + F[..., None] * t + kl[..., None] * self.l)
+        self.Jf_q = W * (lam[..., None, None] * self.Jn + F[..., None, None] * self.Jt
+                         + kl[..., None, None] * self.Jl)
+        Jf_f = np.zeros((k, 4, 3, 7))
         for i in range(4):
-            Jf_f[i, :, i] = W * (n[i] + kappa * self.l[i])
-            Jf_f[i, :, 6] = W * lam[i] * self.l[i]
+            Jf_f[:, i, :, i] = W * (n[:, i] + kappa[:, None] * self.l[:, i])
+            Jf_f[:, i, :, 6] = W * lam[:, i, None] * self.l[:, i]
         for j, i in enumerate(_DRIVEN):
-            Jf_f[i, :, 4 + j] = W * t[i]
+            Jf_f[:, i, :, 4 + j] = W * t[:, i]
         self.Jf_f = Jf_f
         # masses: each rocker's subtree (rocker + wheel) and the robot, from the bodies' CMs
         mr, mw = c.rocker_masses[:, None], c.wheel_masses[:, None]
         ms = mr + mw
         self.ms = ms[:, 0]
-        self.Gs = (mr * self.Xr + mw * kin.B) / ms
-        self.JGs = (mr[:, :, None] * self.JXr + mw[:, :, None] * kin.JB) / ms[:, :, None]
-        self.G = (c.chassis_mass * kin.p1 + (ms * self.Gs).sum(axis=0)) / c.mass
-        self.Jcom = (c.chassis_mass * kin.J1[:3] + (ms[:, :, None] * self.JGs).sum(axis=0)) / c.mass
-        self.ge, self.ge_d, self.ge_dd = c.effective_gravity(sample)
+        self.Gs = (mr * fr.Xr + mw * fr.B) / ms
+        self.JGs = (mr[:, :, None] * fr.JXr + mw[:, :, None] * fr.JB) / ms[:, :, None]
+        self.G = (c.chassis_mass * fr.p1 + (ms * self.Gs).sum(axis=1)) / c.mass
+        self.Jcom = (c.chassis_mass * fr.J1[:, :3]
+                     + (ms[:, :, None] * self.JGs).sum(axis=1)) / c.mass
+        self.ge, self.ge_d, self.ge_dd = ge
 
 
 class SpringClosure:
@@ -213,6 +295,7 @@ class SpringClosure:
         #: The pivots C (the rocker joints' frames) and the rocker CMs (points 2–5).
         self.pivot_frames = [self.model.getFrameId(n) for n in names]
         self.rocker_cm_frames = [c.rocker_frame for c in robot.corners]
+        self._extra_frames = (*self.pivot_frames, *self.rocker_cm_frames)
         inertias = self.model.inertias
         self.chassis_mass = float(inertias[1].mass)
         self.rocker_masses = np.array([inertias[j].mass for j in self.rocker_joints])
@@ -236,6 +319,13 @@ class SpringClosure:
                                                   TerrainRollingConstraint(robot, self.contact),
                                                   driver]) if rolling else self.kinematic)
         self.row_names = (*self.kinematic.row_names, *EQUILIBRIUM_ROWS)
+        # The block rows (path-driven plans): the batched rolling, chassis x, y, φ and driver rows
+        # of the standard set (core.block_rows, on the frames 0–4 of :class:`Frames`' order), the
+        # contact rows from the 4k tyres' geometry.
+        self.block_rows = (StandardBlockRows(ConstraintSet([
+            ContactConstraint(robot, FlatTerrain()), rolling_rows, ChassisConstraint(robot),
+            DriverConstraint(robot)])) if drivers == "ground" and not rolling else None)
+        self._labels = tuple(f"wheel {c.corner.wheel}" for c in robot.corners)
         self.velocity_row_names = (*self.kinematic_velocity.row_names, *EQUILIBRIUM_ROWS)
         self.nv = robot.nv + len(FORCE_NAMES)
         loads, torques = rest_loads(robot)
@@ -265,101 +355,164 @@ class SpringClosure:
         snap = (ud - pd * w) * T + (wd + pd * u) * N
         return self.gravity - acc, -jerk, -snap
 
+    def effective_gravity_grid(self, grid: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`effective_gravity` of every row of a grid (``felt_acceleration`` (k, 3, 2),
+        ``heading`` (k, 3)): three (k, 3) arrays."""
+        fa, hd = grid.felt_acceleration, grid.heading
+        lat, lon = fa[:, :, 0], fa[:, :, 1]
+        phi, pd, pdd = hd[:, 0], hd[:, 1], hd[:, 2]
+        k = phi.shape[0]
+        T = np.zeros((k, 3))
+        T[:, 0], T[:, 1] = np.cos(phi), np.sin(phi)
+        N = np.zeros((k, 3))
+        N[:, 0], N[:, 1] = -T[:, 1], T[:, 0]
+        u, w = lon[:, 1] - pd * lat[:, 0], lat[:, 1] + pd * lon[:, 0]
+        ud = lon[:, 2] - pdd * lat[:, 0] - pd * lat[:, 1]
+        wd = lat[:, 2] + pdd * lon[:, 0] + pd * lon[:, 1]
+        col = np.column_stack
+        acc = col([lon[:, 0]]) * T + col([lat[:, 0]]) * N
+        jerk = col([u]) * T + col([w]) * N
+        snap = col([ud - pd * w]) * T + col([wd + pd * u]) * N
+        return self.gravity - acc, -jerk, -snap
+
     # -- rows ------------------------------------------------------------------------------
+    def _single_frames(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
+        """H (1, 13, 4, 4), J (1, 13, 6, nv) of :func:`spring_frames` at the configuration of
+        ``kin`` (just updated: the pivots' and rocker CMs' getters read the same data)."""
+        m, d = self.model, self.data
+        H = np.empty((1, 13, 4, 4))
+        J = np.empty((1, 13, 6, self.robot.nv))
+        w = kin.wheel_rows
+        H[0, 0], J[0, 0] = kin.H[0], kin.J[0]
+        H[0, 1:5], J[0, 1:5] = kin.H[w], kin.J[w]
+        for i, fid in enumerate(self._extra_frames):
+            H[0, 5 + i] = d.oMf[fid].homogeneous
+            J[0, 5 + i] = pin.getFrameJacobian(m, d, fid, _LWA)
+        return H, J
+
     def _state(self, q: np.ndarray, f: np.ndarray, sample: MotionSample) -> _State:
-        return _State(self, np.asarray(q, dtype=float), np.asarray(f, dtype=float), sample)
+        """The state (k = 1) of one configuration; ``state.kin`` is the closure's kinematics at q,
+        which the kinematic rows read (the contact geometry is theirs)."""
+        q = np.asarray(q, dtype=float)
+        kin = self.kin.update(q)
+        H, J = self._single_frames(kin)
+        g0, g1, g2 = self.effective_gravity(sample)
+        st = _State(self, Frames(q[None], H, J), self.contact._geometry(kin),
+                    np.asarray(f, dtype=float)[None], (g0[None], g1[None], g2[None]))
+        st.kin = kin
+        return st
+
+    def _single_rates(self, s: _State, v: np.ndarray) -> FrameRates:
+        """The :class:`FrameRates` (k = 1) of a single state at the tangent v (nv,): the
+        kinematics' velocity update, the pivots' velocities and classical drifts."""
+        kin = s.kin
+        kin.update_velocity(v)
+        m, d = self.model, self.data
+        V = np.empty((1, 13, 6))
+        A0 = np.empty((1, 13, 6))
+        w = kin.wheel_rows
+        V[0, 0], A0[0, 0] = kin.V[0], kin.A0[0]
+        V[0, 1:5], A0[0, 1:5] = kin.V[w], kin.A0[w]
+        JC = s.fr.JC[0]
+        V[0, 5:9, :3] = JC @ v
+        V[0, 5:9, 3:] = 0.0  # not read
+        for i, fid in enumerate(self.pivot_frames):
+            A0[0, 5 + i] = pin.getFrameClassicalAcceleration(m, d, fid, _LWA).vector
+        V[0, 9:13], A0[0, 9:13] = kin.V[1:5], kin.A0[1:5]
+        return FrameRates(s.a, V, A0)
 
     def _equilibrium(self, s: _State) -> np.ndarray:
+        """The ten scaled equilibrium rows (k, 10)."""
         W, L = self.weight, self.length
-        out = np.empty(10)
-        out[:3] = (s.forces.sum(axis=0) + self.mass * s.ge) / W
-        r1 = s.A - s.kin.p1
-        out[3:6] = (cross(r1, s.forces).sum(axis=0)
-                    + self.mass * cross(s.G - s.kin.p1, s.ge)) / (W * L)
-        Wi = (cross(s.A - s.C, s.forces)
-              + s.ms[:, None] * cross(s.Gs - s.C, s.ge[None]))
-        alpha = s.q[self.rocker_q]
-        out[6:] = (Wi @ s.a - self.stiffness * (alpha - self.neutral)) / (W * L)
+        k = s.f.shape[0]
+        p1 = s.fr.p1
+        out = np.empty((k, 10))
+        out[:, :3] = (s.forces.sum(axis=1) + self.mass * s.ge) / W
+        out[:, 3:6] = (cross(s.A - p1[:, None], s.forces).sum(axis=1)
+                       + self.mass * cross(s.G - p1, s.ge)) / (W * L)
+        Wi = (cross(s.A - s.fr.C, s.forces)
+              + s.ms[:, None] * cross(s.Gs - s.fr.C, s.ge[:, None]))
+        alpha = s.q[:, self.rocker_q]
+        out[:, 6:] = (_dot(Wi, s.a[:, None]) - self.stiffness * (alpha - self.neutral)) / (W * L)
         return out
 
     def _equilibrium_jacobian(self, s: _State) -> np.ndarray:
+        """∂E/∂(dq, df̂) (k, 10, 21)."""
         W, L = self.weight, self.length
         nv = self.robot.nv
-        J = np.zeros((10, self.nv))
-        J[:3, :nv] = s.Jf_q.sum(axis=0) / W
-        J[:3, nv:] = s.Jf_f.sum(axis=0) / W
-        Jp1 = s.kin.J1[:3]
+        k = s.f.shape[0]
+        fr = s.fr
+        J = np.zeros((k, 10, self.nv))
+        J[:, :3, :nv] = s.Jf_q.sum(axis=1) / W
+        J[:, :3, nv:] = s.Jf_f.sum(axis=1) / W
+        Jp1 = fr.J1[:, :3]
         Sf = _skew(s.forces)
-        r1 = s.A - s.kin.p1
-        S1 = _skew(r1)
-        Jm = (-(Sf @ (s.JA - Jp1[None])).sum(axis=0) + (S1 @ s.Jf_q).sum(axis=0)
+        S1 = _skew(s.A - fr.p1[:, None])
+        Jm = (-(Sf @ (s.JA - Jp1[:, None])).sum(axis=1) + (S1 @ s.Jf_q).sum(axis=1)
               - self.mass * _skew(s.ge) @ (s.Jcom - Jp1))
-        J[3:6, :nv] = Jm / (W * L)
-        J[3:6, nv:] = (S1 @ s.Jf_f).sum(axis=0) / (W * L)
-        rC = s.A - s.C
+        J[:, 3:6, :nv] = Jm / (W * L)
+        J[:, 3:6, nv:] = (S1 @ s.Jf_f).sum(axis=1) / (W * L)
+        rC = s.A - fr.C
         SC = _skew(rC)
-        Sg = _skew(s.ge)
-        a = s.a
-        for i in range(4):
-            Wi = cross(rC[i], s.forces[i]) + s.ms[i] * cross(s.Gs[i] - s.C[i], s.ge)
-            dWi = (-Sf[i] @ (s.JA[i] - s.JC[i]) + SC[i] @ s.Jf_q[i]
-                   - s.ms[i] * Sg @ (s.JGs[i] - s.JC[i]))
-            row = Wi @ s.Ja + a @ dWi
-            row[self.rocker_v[i]] -= self.stiffness
-            J[6 + i, :nv] = row / (W * L)
-            J[6 + i, nv:] = a @ (SC[i] @ s.Jf_f[i]) / (W * L)
+        ms = s.ms[:, None]
+        Wi = cross(rC, s.forces) + ms * cross(s.Gs - fr.C, s.ge[:, None])
+        dWi = (-Sf @ (s.JA - fr.JC) + SC @ s.Jf_q
+               - s.ms[:, None, None] * (_skew(s.ge)[:, None] @ (s.JGs - fr.JC)))
+        rows = (np.einsum("kwi,kin->kwn", Wi, s.Ja) + np.einsum("ki,kwin->kwn", s.a, dWi))
+        rows[:, np.arange(4), self.rocker_v] -= self.stiffness
+        J[:, 6:, :nv] = rows / (W * L)
+        J[:, 6:, nv:] = np.einsum("ki,kwij->kwj", s.a, SC @ s.Jf_f) / (W * L)
         return J
 
     def _equilibrium_phi_t(self, s: _State) -> np.ndarray:
-        """∂E/∂t of the equilibrium rows (the inertia loads' explicit time dependence)."""
+        """∂E/∂t of the equilibrium rows (k, 10): the inertia loads' explicit time dependence."""
         W, L = self.weight, self.length
-        out = np.empty(10)
-        out[:3] = self.mass * s.ge_d / W
-        out[3:6] = self.mass * cross(s.G - s.kin.p1, s.ge_d) / (W * L)
-        out[6:] = (s.ms[:, None] * cross(s.Gs - s.C, s.ge_d[None])) @ s.a / (W * L)
+        k = s.f.shape[0]
+        out = np.empty((k, 10))
+        out[:, :3] = self.mass * s.ge_d / W
+        out[:, 3:6] = self.mass * cross(s.G - s.fr.p1, s.ge_d) / (W * L)
+        out[:, 6:] = _dot(s.ms[:, None] * cross(s.Gs - s.fr.C, s.ge_d[:, None]),
+                          s.a[:, None]) / (W * L)
         return out
 
-    def _equilibrium_gamma(self, s: _State, v: np.ndarray) -> np.ndarray:
-        """γ = −Ë⁰ of the equilibrium rows at (q, f̂) with rates v = (q̇, f̂̇): every quantity's
-        first derivative and its second at zero acceleration (drift), the products expanded
-        (docs/suspension.md, "Velocities and accelerations"). Needs ``kin.update_velocity``."""
-        c, kin = self, s.kin
+    def _equilibrium_gamma(self, s: _State, rt: FrameRates, v: np.ndarray) -> np.ndarray:
+        """γ = −Ë⁰ of the equilibrium rows (k, 10) at (q, f̂) with rates v = (q̇, f̂̇) (k, 21)
+        and the frames' rates ``rt``: every quantity's first derivative and its second at zero
+        acceleration (drift), the products expanded (docs/suspension.md, "Velocities and
+        accelerations")."""
+        c = self
         W, L = c.weight, c.length
-        m, d = c.model, c.data
-        ad = np.array(kin.axis_rate_floats)
-        add = np.array(kin.axis_drift_floats)
-        a = s.a
+        k = v.shape[0]
+        nv = self.robot.nv
+        a, ad, add = s.a, rt.ad, rt.add
+        shape4 = (k, 4, 3)
+        A3 = np.broadcast_to
+        ad4, add4, a4 = A3(ad[:, None], shape4), A3(add[:, None], shape4), A3(a[:, None], shape4)
         # contact points, pivots, masses: velocities and drift accelerations
-        Ad, Add = c.terrain.contact_point_rates(s.geo, kin.Bd, kin.Bdd0,
-                                                np.broadcast_to(ad, kin.B.shape),
-                                                np.broadcast_to(add, kin.B.shape))
-        vq = v[:self.robot.nv]
-        Cd = s.JC @ vq
-        Cdd = np.array([pin.getFrameClassicalAcceleration(m, d, fid, _LWA).linear
-                        for fid in c.pivot_frames])
-        Xrd, Xrdd = kin.V[1:5, :3], kin.A0[1:5, :3]
+        Ad, Add = c.terrain.contact_point_rates(s.geo, rt.Bd.reshape(-1, 3),
+                                                rt.Bdd.reshape(-1, 3), ad4.reshape(-1, 3),
+                                                add4.reshape(-1, 3))
+        Ad, Add = Ad.reshape(shape4), Add.reshape(shape4)
+        Cd, Cdd = rt.Cd, rt.Cdd
         mr, mw = c.rocker_masses[:, None], c.wheel_masses[:, None]
         ms = s.ms[:, None]
-        Gsd = (mr * Xrd + mw * kin.Bd) / ms
-        Gsdd = (mr * Xrdd + mw * kin.Bdd0) / ms
-        Gd = (c.chassis_mass * kin.p1d + (ms * Gsd).sum(axis=0)) / c.mass
-        Gdd = (c.chassis_mass * kin.p1dd0 + (ms * Gsdd).sum(axis=0)) / c.mass
+        Gsd = (mr * rt.Xrd + mw * rt.Bd) / ms
+        Gsdd = (mr * rt.Xrdd + mw * rt.Bdd) / ms
+        Gd = (c.chassis_mass * rt.p1d + (ms * Gsd).sum(axis=1)) / c.mass
+        Gdd = (c.chassis_mass * rt.p1dd + (ms * Gsdd).sum(axis=1)) / c.mass
         # normals, forward and lateral directions
-        T3 = c.terrain.third(s.A[:, 0], s.A[:, 1])
-        vx, vy = Ad[:, 0], Ad[:, 1]
-        md = np.zeros((4, 3))
-        mdd = np.zeros((4, 3))
-        md[:, :2] = -np.einsum("kij,kj->ki", s.H, Ad[:, :2])
-        mdd[:, :2] = -np.einsum("kij,kj->ki", s.H, Add[:, :2])
-        mdd[:, 0] -= T3[:, 0] * vx * vx + 2.0 * T3[:, 1] * vx * vy + T3[:, 2] * vy * vy
-        mdd[:, 1] -= T3[:, 1] * vx * vx + 2.0 * T3[:, 2] * vx * vy + T3[:, 3] * vy * vy
+        T3 = c.terrain.third(s.A[..., 0], s.A[..., 1])
+        vx, vy = Ad[..., 0], Ad[..., 1]
+        md = np.zeros(shape4)
+        mdd = np.zeros(shape4)
+        md[..., :2] = -_mv(s.H, Ad[..., :2])
+        mdd[..., :2] = -_mv(s.H, Add[..., :2])
+        mdd[..., 0] -= T3[..., 0] * vx * vx + 2.0 * T3[..., 1] * vx * vy + T3[..., 2] * vy * vy
+        mdd[..., 1] -= T3[..., 1] * vx * vx + 2.0 * T3[..., 2] * vx * vy + T3[..., 3] * vy * vy
         n, nd, ndd = _unit_rates(s.m, md, mdd)
         # the crosses in stacks: one call for each group of products (small arrays: the calls,
         # not the flops, cost)
-        A3 = np.broadcast_to
-        wdd_parts = cross(np.stack([A3(ad, n.shape), A3(a, n.shape), A3(add, n.shape),
-                                    A3(ad, n.shape), A3(a, n.shape)]),
-                          np.stack([n, nd, n, nd, ndd]))
+        wdd_parts = cross(np.stack([ad4, a4, add4, ad4, a4]), np.stack([n, nd, n, nd, ndd]))
         wd = wdd_parts[0] + wdd_parts[1]
         wdd = wdd_parts[2] + 2.0 * wdd_parts[3] + wdd_parts[4]
         t, td, tdd = _unit_rates(s.w, wd, wdd)
@@ -367,69 +520,149 @@ class SpringClosure:
         ld = lp[0] + lp[1]
         ldd = lp[2] + 2.0 * lp[3] + lp[4]
         # forces
-        fd = v[self.robot.nv:]
-        lamd = fd[:4]
-        Fd = np.zeros(4)
-        Fd[list(_DRIVEN)] = fd[4:6]
-        kd = fd[6]
-        lam, F, k_ = s.lam[:, None], s.F[:, None], s.kappa
-        kl = k_ * lam
-        kld = (kd * s.lam + k_ * lamd)[:, None]
-        lamd, Fd = lamd[:, None], Fd[:, None]
+        fd = v[:, nv:]
+        lamd = fd[:, :4]
+        Fd = np.zeros((k, 4))
+        Fd[:, _DRIVEN] = fd[:, 4:6]
+        kd = fd[:, 6][:, None]
+        lam, F, k_ = s.lam[..., None], s.F[..., None], s.kappa[:, None]
+        kl = (k_ * s.lam)[..., None]
+        kld = (kd * s.lam + k_ * lamd)[..., None]
+        lamd3, Fd3 = lamd[..., None], Fd[..., None]
         f = s.forces
-        f_d = W * (lamd * n + lam * nd + Fd * t + F * td + kld * s.l + kl * ld)
-        f_dd = W * (2.0 * lamd * nd + lam * ndd + 2.0 * Fd * td + F * tdd
-                    + 2.0 * kd * lamd * s.l + 2.0 * kld * ld + kl * ldd)
-        ge, ge_d, ge_dd = s.ge, s.ge_d, s.ge_dd
-        p1, p1d, p1dd = kin.p1, kin.p1d, kin.p1dd0
+        f_d = W * (lamd3 * n + lam * nd + Fd3 * t + F * td + kld * s.l + kl * ld)
+        f_dd = W * (2.0 * lamd3 * nd + lam * ndd + 2.0 * Fd3 * td + F * tdd
+                    + 2.0 * (kd * lamd)[..., None] * s.l + 2.0 * kld * ld + kl * ldd)
+        ge, ge_d, ge_dd = (A3(x[:, None], shape4) for x in (s.ge, s.ge_d, s.ge_dd))
+        p1, p1d, p1dd = (x[:, None] for x in (s.fr.p1, rt.p1d, rt.p1dd))
         M = c.mass
-        out = np.empty(10)
-        out[:3] = (f_dd.sum(axis=0) + M * ge_dd) / W
+        out = np.empty((k, 10))
+        out[:, :3] = (f_dd.sum(axis=1) + M * s.ge_dd) / W
         r1, r1d, r1dd = s.A - p1, Ad - p1d, Add - p1dd
-        g1, g1d, g1dd = s.G - p1, Gd - p1d, Gdd - p1dd
-        rc, rcd, rcdd = s.A - s.C, Ad - Cd, Add - Cdd
-        gs, gsd, gsdd = s.Gs - s.C, Gsd - Cd, Gsdd - Cdd
-        G4 = (4, 3)
-        left = np.stack([r1dd, r1d, r1, A3(g1dd, G4), A3(g1d, G4), A3(g1, G4),
+        g1, g1d, g1dd = (A3(x, shape4) for x in (s.G[:, None] - p1, Gd[:, None] - p1d,
+                                                  Gdd[:, None] - p1dd))
+        rc, rcd, rcdd = s.A - s.fr.C, Ad - Cd, Add - Cdd
+        gs, gsd, gsdd = s.Gs - s.fr.C, Gsd - Cd, Gsdd - Cdd
+        left = np.stack([r1dd, r1d, r1, g1dd, g1d, g1,
                          rc, rcd, rcd, rc, rcdd, rc, gs, gsd, gs, gsdd, gsd, gs])
-        right = np.stack([f, f_d, f_dd, A3(ge, G4), A3(ge_d, G4), A3(ge_dd, G4),
-                          f, f, f_d, f_d, f, f_dd, A3(ge, G4), A3(ge, G4), A3(ge_d, G4),
-                          A3(ge, G4), A3(ge_d, G4), A3(ge_dd, G4)])
+        right = np.stack([f, f_d, f_dd, ge, ge_d, ge_dd,
+                          f, f, f_d, f_d, f, f_dd, ge, ge, ge_d, ge, ge_d, ge_dd])
         X = cross(left, right)
-        out[3:6] = (X[0] + 2.0 * X[1] + X[2]).sum(axis=0)
-        out[3:6] += M * (X[3, 0] + 2.0 * X[4, 0] + X[5, 0])
-        out[3:6] /= W * L
+        out[:, 3:6] = (X[0] + 2.0 * X[1] + X[2]).sum(axis=1)
+        out[:, 3:6] += M * (X[3, :, 0] + 2.0 * X[4, :, 0] + X[5, :, 0])
+        out[:, 3:6] /= W * L
         Wi = X[6] + ms * X[12]
         Wid = X[7] + X[9] + ms * (X[13] + X[14])
         Widd = X[10] + 2.0 * X[8] + X[11] + ms * (X[15] + 2.0 * X[16] + X[17])
-        out[6:] = (Wi @ add + 2.0 * Wid @ ad + Widd @ a) / (W * L)
+        out[:, 6:] = (_dot(Wi, add4) + 2.0 * _dot(Wid, ad4) + _dot(Widd, a4)) / (W * L)
         return -out
 
     def phi_t(self, q: np.ndarray, f: np.ndarray, sample: MotionSample) -> np.ndarray:
         """∂Φ/∂t (21,): the kinematic rows' and the equilibrium rows'."""
         s = self._state(q, f, sample)
-        return np.concatenate([self.kinematic.phi_t(s.kin, sample), self._equilibrium_phi_t(s)])
+        return np.concatenate([self.kinematic.phi_t(s.kin, sample),
+                               self._equilibrium_phi_t(s)[0]])
 
     def gamma(self, q: np.ndarray, f: np.ndarray, v: np.ndarray,
               sample: MotionSample) -> np.ndarray:
         """γ (21,) at (q, f̂) with rates v = (q̇, f̂̇) (21,): Φ_x·ẍ = γ."""
         s = self._state(q, f, sample)
-        s.kin.update_velocity(np.asarray(v, dtype=float)[:self.robot.nv])
+        v = np.asarray(v, dtype=float)
+        rt = self._single_rates(s, v[:self.robot.nv])
         return np.concatenate([self.kinematic.gamma(s.kin, sample),
-                               self._equilibrium_gamma(s, np.asarray(v, dtype=float))])
+                               self._equilibrium_gamma(s, rt, v[None])[0]])
 
     def residual(self, q: np.ndarray, f: np.ndarray, sample: MotionSample) -> np.ndarray:
         """Φ (21,): the kinematic rows, then the scaled equilibrium rows."""
         s = self._state(q, f, sample)
-        return np.concatenate([self.kinematic.residual(s.kin, sample), self._equilibrium(s)])
+        return np.concatenate([self.kinematic.residual(s.kin, sample),
+                               self._equilibrium(s)[0]])
 
     def jacobian(self, q: np.ndarray, f: np.ndarray, sample: MotionSample) -> np.ndarray:
         """∂Φ/∂(dq, df̂) (21, 21), dq in the tangent space (``pin.integrate``)."""
         s = self._state(q, f, sample)
         J = np.zeros((len(self.row_names), self.nv))
         J[:11, :self.robot.nv] = self.kinematic.jacobian(s.kin, sample)
-        J[11:] = self._equilibrium_jacobian(s)
+        J[11:] = self._equilibrium_jacobian(s)[0]
         return J
+
+    # -- blocks of configurations (path-driven plans) ---------------------------------------
+    def block_state(self, Q: np.ndarray, H: np.ndarray, J: np.ndarray, targets: Any,
+                    start: np.ndarray | None = None) -> _State:
+        """The state of k configurations x = (q, f̂) (Q: (k, nq + 7)) from their frames H, J of
+        :func:`spring_frames` (k, 13, …) and the targets' rows (a grid: the felt accelerations
+        and headings); ``start``: (k, 4) rim angles of nearby contacts (curved surfaces)."""
+        nq = self.robot.nq
+        fr = Frames(Q[:, :nq], H, J)
+        k = Q.shape[0]
+        geo = self.terrain.disc_contact(fr.B.reshape(-1, 3), np.repeat(fr.a, 4, axis=0),
+                                        self.radius, labels=self._labels * k,
+                                        start=None if start is None else start.reshape(-1))
+        return _State(self, fr, geo, Q[:, nq:], self.effective_gravity_grid(targets))
+
+    def _picked(self) -> StandardBlockRows:
+        if self.block_rows is None:
+            raise SolverError("the block rows are those of a path-driven plan (ground drivers)")
+        return self.block_rows
+
+    def block_residual(self, s: _State, H5: np.ndarray, targets: Any) -> np.ndarray:
+        """Φ (k, 21) of a block's state; H5 the frames 0–4 (chassis, wheels) of its H."""
+        k = s.f.shape[0]
+        out = np.empty((k, 21))
+        out[:, :4] = s.geo.gap.reshape(k, 4)
+        out[:, 4:11] = self._picked().residual(H5, s.q, targets)[:, _PICKED]
+        out[:, 11:] = self._equilibrium(s)
+        return out
+
+    def block_scale(self, s: _State, H5: np.ndarray, targets: Any) -> np.ndarray:
+        """Row scales (k, 21): the contact rows' |B|·|n| + |n·B − gap| (``ContactConstraint``),
+        the picked standard rows', 1 for the equilibrium rows."""
+        k = s.f.shape[0]
+        out = np.ones((k, 21))
+        B, n = s.fr.B, s.geo.normal.reshape(k, 4, 3)
+        out[:, :4] = (_dot(np.abs(B), np.abs(n))
+                      + np.abs(_dot(B, n) - s.geo.gap.reshape(k, 4)))
+        out[:, 4:11] = self._picked().scale(H5, s.q, targets)[:, _PICKED]
+        return out
+
+    def block_jacobian(self, s: _State, H5: np.ndarray, J5: np.ndarray) -> np.ndarray:
+        """Φ_x (k, 21, 21): the contact rows g_B·J_B + (a × g_a)·J_ω₁, the picked standard rows,
+        the equilibrium rows."""
+        k = s.f.shape[0]
+        nv = self.robot.nv
+        out = np.zeros((k, 21, self.nv))
+        geo, fr = s.geo, s.fr
+        axis_term = cross(np.repeat(fr.a, 4, axis=0), geo.g_a).reshape(k, 4, 3)
+        out[:, :4, :nv] = (np.einsum("kwi,kwin->kwn", geo.g_B.reshape(k, 4, 3), fr.JB)
+                           + np.einsum("kwi,kin->kwn", axis_term, fr.J1[:, 3:]))
+        out[:, 4:11, :nv] = self._picked().jacobian(H5, J5)[:, _PICKED]
+        out[:, 11:] = self._equilibrium_jacobian(s)
+        return out
+
+    def block_phi_t(self, s: _State, targets: Any) -> np.ndarray:
+        """Φ_t (k, 21)."""
+        k = s.f.shape[0]
+        out = np.zeros((k, 21))
+        out[:, 4:11] = StandardBlockRows.phi_t(targets)[:, _PICKED]
+        out[:, 11:] = self._equilibrium_phi_t(s)
+        return out
+
+    def block_gamma(self, s: _State, H5: np.ndarray, V: np.ndarray, A0: np.ndarray,
+                    v: np.ndarray, targets: Any) -> np.ndarray:
+        """γ (k, 21) at rates v (k, 21), V = J·q̇ and A0 the frames' velocities and drifts
+        (k, 13, 6): the contact rows −(g_B·B̈₀ + g_a·ä₀ + the quadratic terms), the picked
+        standard rows, the equilibrium rows."""
+        k = s.f.shape[0]
+        rt = FrameRates(s.a, V, A0)
+        geo = s.geo
+        Bd, ad = rt.Bd.reshape(-1, 3), np.repeat(rt.ad, 4, axis=0)
+        out = np.empty((k, 21))
+        out[:, :4] = -(_dot(geo.g_B, rt.Bdd.reshape(-1, 3))
+                       + _dot(geo.g_a, np.repeat(rt.add, 4, axis=0))
+                       + geo.second_order(Bd, ad)).reshape(k, 4)
+        out[:, 4:11] = self._picked().gamma(H5, V[:, :5], A0[:, :5], targets)[:, _PICKED]
+        out[:, 11:] = self._equilibrium_gamma(s, rt, v)
+        return out
 
     # -- the solve -------------------------------------------------------------------------
     def initial_guess(self, sample: MotionSample) -> np.ndarray:
@@ -469,9 +702,10 @@ class SpringClosure:
         history: list[float] = []
         for it in range(max_iterations + 1):
             s = self._state(q, f, sample)
-            phi_k = self.kinematic.residual(s.kin, sample)
-            phi = np.concatenate([phi_k, self._equilibrium(s)])
-            tol_k = row_tolerance(self.kinematic.scale(s.kin, sample), tol, ROUNDOFF)
+            kin = s.kin
+            phi_k = self.kinematic.residual(kin, sample)
+            phi = np.concatenate([phi_k, self._equilibrium(s)[0]])
+            tol_k = row_tolerance(self.kinematic.scale(kin, sample), tol, ROUNDOFF)
             norm = float(np.max(np.abs(phi)))
             history.append(norm)
             if np.all(np.abs(phi_k) <= tol_k) and np.all(np.abs(phi[11:]) <= FORCE_TOL):
@@ -479,8 +713,8 @@ class SpringClosure:
             if it == max_iterations:
                 break
             J = np.zeros((len(self.row_names), self.nv))
-            J[:11, :nvq] = self.kinematic.jacobian(s.kin, sample)
-            J[11:] = self._equilibrium_jacobian(s)
+            J[:11, :nvq] = self.kinematic.jacobian(kin, sample)
+            J[11:] = self._equilibrium_jacobian(s)[0]
             try:
                 dx = -np.linalg.solve(J, phi)
             except np.linalg.LinAlgError as exc:
@@ -499,25 +733,36 @@ class SpringClosure:
                                f"iterations (last ‖Φ‖∞ = {history[-1]:.3g})", q=q,
                                history=history, time=sample.t)
 
+    def force_columns(self, s: _State) -> np.ndarray:
+        """(k, 18) the forces of a state (N, N·m): the normal forces λ, the longitudinal forces F
+        and the lateral forces κλ of wheels 6..9, the driving torques of wheels 6 and 8 about
+        their axis, τ = −a·((A − B) × f), and the spring torques −k(α − α⁰) on rockers 2..5."""
+        W = self.weight
+        k = s.f.shape[0]
+        out = np.empty((k, 18))
+        out[:, :4] = W * s.lam
+        out[:, 4:8] = W * s.F
+        out[:, 8:12] = W * s.kappa[:, None] * s.lam
+        arm = cross(s.A[:, _DRIVEN] - s.fr.B[:, _DRIVEN], s.forces[:, _DRIVEN])
+        out[:, 12:14] = -_dot(arm, s.a[:, None])
+        out[:, 14:] = -self.stiffness * (s.q[:, self.rocker_q] - self.neutral)
+        return out
+
     def _result(self, s: _State, iterations: int, norm: float,
                 sample: MotionSample) -> Equilibrium:
-        W = self.weight
-        normal = W * s.lam
+        cols = self.force_columns(s)[0]
+        normal = cols[:4]
         low = np.nonzero(normal < 0.0)[0]
         if low.size:
             wheels = " and ".join(f"wheel {self.robot.corners[i].corner.wheel} "
                                   f"(λ = {normal[i]:.4g} N)" for i in low)
             verb = "lifts" if low.size == 1 else "lift"
             raise LiftOffError(f"{wheels} would need a negative normal force: the equilibrium "
-                               f"has no solution on the ground, it {verb} off", q=s.q,
+                               f"has no solution on the ground, it {verb} off", q=s.q[0],
                                time=sample.t)
-        B = s.kin.B
-        torque = np.array([-s.a @ cross(s.A[i] - B[i], s.forces[i]) for i in _DRIVEN])
-        alpha = s.q[self.rocker_q]
-        return Equilibrium(q=s.q.copy(), normal=normal, longitudinal=W * s.F,
-                           lateral=W * s.kappa * s.lam, lateral_ratio=float(s.kappa),
-                           motor_torque=torque,
-                           spring_torque=-self.stiffness * (alpha - self.neutral),
+        return Equilibrium(q=s.q[0].copy(), normal=normal, longitudinal=cols[4:8],
+                           lateral=cols[8:12], lateral_ratio=float(s.kappa[0]),
+                           motor_torque=cols[12:14], spring_torque=cols[14:],
                            iterations=iterations, residual=norm)
 
 

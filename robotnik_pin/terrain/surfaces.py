@@ -525,7 +525,12 @@ class _Patches:
     def _powers(self, d: np.ndarray, axis: int, order: int) -> np.ndarray:
         """T[n, p, a] = d^p/du^p u^a = a!/(a−p)! u^(a−p) at u = d[n], p ≤ order (0 for a < p)."""
         perm, expo = self._perm[axis]
-        return perm[:order + 1] * d[:, None, None] ** expo[:order + 1]
+        k = self.k[axis]
+        u = np.empty((d.size, k + 1))
+        u[:, 0] = 1.0
+        u[:, 1:] = d[:, None]
+        np.cumprod(u, axis=1, out=u)  # 1, d, d², …
+        return perm[:order + 1] * u[:, expo[:order + 1]]
 
     def jet(self, x: np.ndarray, y: np.ndarray, order: int) -> np.ndarray:
         """D[n, p, q] = ∂ᵖ_x ∂^q_y F at (x[n], y[n]) for p, q ≤ ``order`` (≤ 3; points inside the
@@ -536,7 +541,7 @@ class _Patches:
         C = self._store[slots, iy]
         Px = self._powers(x - self.x0[ix], 0, order)
         Py = self._powers(y - self.y0[iy], 1, order)
-        return np.einsum("npa,nab,nqb->npq", Px, C, Py)
+        return (Px @ C) @ Py.transpose(0, 2, 1)
 
 
 #: The most columns of patches a heightmap keeps (a column: 36 floats per patch along y).
