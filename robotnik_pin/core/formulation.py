@@ -158,6 +158,9 @@ class Formulation(ABC):
     #: Largest block of configurations the simulate loop solves at once (1: one at a time, each
     #: predicted from the one before).
     max_block: int = 1
+    #: The simulate loop doubles its blocks while Newton's worst configuration takes at most
+    #: this many iterations, and halves them where it takes two more.
+    block_growth_iterations: int = 1
 
     @abstractmethod
     def initial_guess(self, sample: MotionSample) -> np.ndarray:

@@ -129,6 +129,9 @@ class SpringFormulation(Formulation):
         #: Path-driven plans go in blocks of up to BLOCK configurations (batched: the closure's
         #: block rows); the wheel-driven mode integrates one configuration at a time.
         self.max_block = BLOCK if self.closure.block_rows is not None else 1
+        self.block_growth_iterations = 3
+
+
         self._frames = spring_frames(robot)
         self._block_kinematics: BlockKinematics | None = None
         self._cached_targets: tuple[MotionSample, MotionSample] | None = None
@@ -302,7 +305,10 @@ class SpringFormulation(Formulation):
         targets = self._grid_targets(inputs)
         sub = targets if len(rows) == targets.t.size else _grid_rows(targets, active)
         st, H, J = self._block_state(block, Q, rows, sub)
-        block.extra.update(st=st, H5=H[:, :5], J5=J[:, :5], sub=sub, jac=None,
+        if block.extra.get("inputs") is not inputs:  # a new solve: its states from here on
+            block.history = []
+        block.history.append((active.copy(), st))
+        block.extra.update(st=st, H5=H[:, :5], J5=J[:, :5], sub=sub, jac=None, inputs=inputs,
                            phi=self.closure.block_residual(st, H[:, :5], sub))
 
     def _block_jacobian(self, block: _SpringBlock) -> np.ndarray:
@@ -354,7 +360,8 @@ class SpringFormulation(Formulation):
         g = targets if n == targets.t.size else _grid_rows(targets, slice(0, n))
         Q = np.array([p.q for p in result.positions[:n]])
         rows = list(range(n))
-        st, H, J = self._block_state(block, Q, rows, g)
+        st = _converged_state(block.history, n)  # each configuration's last Newton state
+        H, J = kin.H[:n], kin.J[:n]  # (the kinematics rows hold the same iterates)
         H5, J5 = H[:, :5], J[:, :5]
         jac = c.block_jacobian(st, H5, J5)
         factors, rcond = _factor_all(jac, [False] * n)
@@ -391,6 +398,32 @@ class SpringFormulation(Formulation):
         return self.closure.force_columns(s)[0]
 
 
+def _converged_state(history: list[tuple[np.ndarray, Any]], n: int) -> Any:
+    """The state of configurations 0 … n − 1 of a block at their last Newton update (the
+    iterate that converged): from the (active, state) pairs of the solve, the latest holding
+    each configuration."""
+    owner = np.full(n, -1)
+    pos = np.zeros(n, dtype=np.intp)
+    for e in range(len(history) - 1, -1, -1):
+        active = history[e][0]
+        free = (active < n) & (owner[np.minimum(active, n - 1)] < 0)
+        owner[active[free]], pos[active[free]] = e, np.flatnonzero(free)
+        if owner.min() >= 0:
+            break
+    assert owner.min() >= 0, "a configuration without a Newton state"
+    entries = np.unique(owner)
+    if entries.size == 1 and np.array_equal(pos, np.arange(n)):
+        st = history[int(entries[0])][1]
+        return st if st.f.shape[0] == n else st.take(np.arange(n))
+    parts, order = [], []
+    for e in entries.tolist():
+        mine = np.flatnonzero(owner == e)
+        parts.append(history[e][1].take(pos[mine]))
+        order.append(mine)
+    joined = parts[0].join(parts)
+    return joined.take(np.argsort(np.concatenate(order)))
+
+
 class _SpringBlock(BlockData):
     """Block buffers of the batched springs closure: its :class:`BlockKinematics` (the 13
     frames of :func:`~robotnik_pin.core.statics.spring_frames`), the rim angles of each row's
@@ -401,6 +434,8 @@ class _SpringBlock(BlockData):
         self.kin = kin
         self.start = np.full((kin.H.shape[0], 4), np.nan)
         self.forces = np.zeros((0, len(FORCE_COLUMNS)))
+        #: (active configurations, their state) of each update of the current solve
+        self.history: list[tuple[np.ndarray, Any]] = []
 
 
 class _SpringTable:

@@ -143,6 +143,21 @@ class Frames:
         self.C, self.JC = H[:, 5:9, :3, 3], J[:, 5:9, :3]
         self.Xr, self.JXr = H[:, 9:13, :3, 3], J[:, 9:13, :3]
 
+    def take(self, rows: np.ndarray) -> Frames:
+        """The frames of the configurations ``rows``."""
+        out = Frames.__new__(Frames)
+        for name in Frames.__slots__:
+            setattr(out, name, getattr(self, name)[rows])
+        return out
+
+    @staticmethod
+    def join(parts: list[Frames]) -> Frames:
+        """The frames of several blocks of configurations, one after the other."""
+        out = Frames.__new__(Frames)
+        for name in Frames.__slots__:
+            setattr(out, name, np.concatenate([getattr(p, name) for p in parts]))
+        return out
+
 
 class FrameRates:
     """The frames' velocities and drift accelerations (classical, at zero generalised
@@ -212,7 +227,11 @@ class _State:
         self.JA = (dA_dB.reshape(k, 4, 3, 3) @ fr.JB
                    + dA_da.reshape(k, 4, 3, 3) @ self.Ja[:, None])
         # the surface's normal and its derivative at A
-        _, g, Hs = c.terrain.derivatives(A[..., 0], A[..., 1])
+        if geo.surface_hessian is not None and geo.surface_gradient is not None:
+            g = geo.surface_gradient.reshape(k, 4, 2)  # what the contact found A with
+            Hs = geo.surface_hessian.reshape(k, 4, 2, 2)
+        else:
+            _, g, Hs = c.terrain.derivatives(A[..., 0], A[..., 1])
         self.H = Hs
         mvec = np.empty((k, 4, 3))
         mvec[..., :2], mvec[..., 2] = -g, 1.0
@@ -261,6 +280,40 @@ class _State:
         self.Jcom = (c.chassis_mass * fr.J1[:, :3]
                      + (ms[:, :, None] * self.JGs).sum(axis=1)) / c.mass
         self.ge, self.ge_d, self.ge_dd = ge
+
+    def take(self, rows: np.ndarray) -> _State:
+        """The state of the configurations ``rows`` (an index array), in that order."""
+        out = _State.__new__(_State)
+        tyres = (4 * rows[:, None] + np.arange(4)).ravel()
+        for name, value in vars(self).items():
+            if name == "fr":
+                value = value.take(rows)
+            elif name == "geo":
+                value = value.take(tyres)
+            elif name not in _SHARED and isinstance(value, np.ndarray):
+                value = value[rows]
+            setattr(out, name, value)
+        return out
+
+    @staticmethod
+    def join(parts: list[_State]) -> _State:
+        """The states of several blocks of configurations, one after the other."""
+        if len(parts) == 1:
+            return parts[0]
+        out = _State.__new__(_State)
+        for name, value in vars(parts[0]).items():
+            if name == "fr":
+                value = Frames.join([p.fr for p in parts])
+            elif name == "geo":
+                value = DiscContact.join([p.geo for p in parts])
+            elif name not in _SHARED and isinstance(value, np.ndarray):
+                value = np.concatenate([getattr(p, name) for p in parts])
+            setattr(out, name, value)
+        return out
+
+
+#: The state's attributes that are not per configuration (the rockers' subtree masses).
+_SHARED = frozenset({"ms"})
 
 
 class SpringClosure:

@@ -759,6 +759,9 @@ def _solve_loop(form: Formulation, motion: Motion, rec: TrajectoryRecorder, tabl
     if N > 1:  # blocks span at most MAX_BLOCK_SPAN
         largest = max(1, min(largest, int(MAX_BLOCK_SPAN / float(times[1] - times[0]) + 1e-9)))
     predictor = _Predictor(form, largest)
+    # blocks double while Newton's worst configuration takes at most `grow` iterations, halve
+    # where it takes two more
+    grow = int(getattr(form, "block_growth_iterations", 1))
     blocks: dict[int, BlockData] = {}  # the buffers of each block size, made when first needed
     stage = form.create_data()  # the integrator's stages: the step's data stays untouched
     size = 1  # the next block's size (and its predictor's lag)
@@ -845,7 +848,8 @@ def _solve_loop(form: Formulation, motion: Motion, rec: TrajectoryRecorder, tabl
                     progress(k + i + 1, N)
             worst = max(its)
             if k > 0:
-                size = max(1, m // 2) if worst >= 3 else min(largest, 2 * m) if worst <= 1 else m
+                size = (max(1, m // 2) if worst > grow + 1 else min(largest, 2 * m)
+                        if worst <= grow else m)
             k += m
 
 

@@ -30,12 +30,16 @@ SAMPLES = 33
 def _psi_derivatives(surface: Surface, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """ψ (k,), ∇ψ (k, 3) and ∇²ψ (k, 3, 3) at the points P (k, 3)."""
     F, g, H = surface.derivatives(P[:, 0], P[:, 1])
-    psi = P[:, 2] - F
-    grad = np.empty((P.shape[0], 3))
+    return (P[:, 2] - F, *_psi_gradient_hessian(g, H))
+
+
+def _psi_gradient_hessian(g: np.ndarray, H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """∇ψ (k, 3) and ∇²ψ (k, 3, 3) from the surface's ∇F (k, 2) and ∇²F (k, 2, 2)."""
+    grad = np.empty((g.shape[0], 3))
     grad[:, :2], grad[:, 2] = -g, 1.0
-    hess = np.zeros((P.shape[0], 3, 3))
+    hess = np.zeros((g.shape[0], 3, 3))
     hess[:, :2, :2] = -H
-    return psi, grad, hess
+    return grad, hess
 
 
 def _frame(axes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -128,7 +132,9 @@ def surface_disc_contact(surface: Surface, centers: np.ndarray, axes: np.ndarray
     u = c[:, None] * e1 + s[:, None] * e2
     P = B + R * u
     _check_rims(surface, P, k, "a tyre's contact point", labels)
-    psi, grad, hess = _psi_derivatives(surface, P)
+    F, gF, HF = surface.derivatives(P[:, 0], P[:, 1])
+    psi = P[:, 2] - F
+    grad, hess = _psi_gradient_hessian(gF, HF)
     # KKT sensitivity: K·dy/dx = −r_x, y = (u, λ, μ), x = (B, a); λ, μ the multipliers of u·a = 0
     # and (u·u − 1)/2
     K, rx, lam, _ = _kkt(grad, hess, u, a, R)
@@ -141,11 +147,12 @@ def surface_disc_contact(surface: Surface, centers: np.ndarray, axes: np.ndarray
     Lxy[:, 3:, 3] = -u
     G2 = Lxy @ dy
     G2[:, :3, :3] += hess
-    normal = surface.normal(P[:, 0], P[:, 1])
+    normal = grad / np.linalg.norm(grad, axis=1)[:, None]  # (−F_x, −F_y, 1)/|…|
     return DiscContact(gap=psi, point=P, normal=normal, g_B=grad,
                        g_a=-lam[:, None] * u, g_BB=G2[:, :3, :3], g_Ba=G2[:, :3, 3:],
                        g_aa=G2[:, 3:, 3:], radius=R, axis=a, centre=B.copy(),
-                       u_x=dy[:, :3, :], angles=theta)
+                       u_x=dy[:, :3, :], angles=theta, surface_gradient=gF,
+                       surface_hessian=HF)
 
 
 def _kkt(grad: np.ndarray, hess: np.ndarray, u: np.ndarray, a: np.ndarray,
@@ -182,7 +189,10 @@ def surface_contact_rates(surface: Surface, contact: DiscContact, Bd: np.ndarray
     R, a = contact.radius, contact.axis
     P = contact.point
     u = (P - contact.centre) / R
-    _, grad, hess = _psi_derivatives(surface, P)
+    if contact.surface_hessian is not None and contact.surface_gradient is not None:
+        grad, hess = _psi_gradient_hessian(contact.surface_gradient, contact.surface_hessian)
+    else:
+        _, grad, hess = _psi_derivatives(surface, P)
     K, rx, _, _ = _kkt(grad, hess, u, a, R)
     xd = np.concatenate([Bd, ad], axis=1)
     xdd = np.concatenate([Bdd, add], axis=1)

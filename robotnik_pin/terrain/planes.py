@@ -17,6 +17,7 @@ curved surfaces of :mod:`robotnik_pin.terrain.surfaces` get their iterated conta
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from abc import abstractmethod
 from collections.abc import Callable
@@ -56,6 +57,9 @@ class DiscContact:
             (the KKT sensitivity), else None (a plane: closed form in :meth:`point_derivatives`).
         angles: (k,) the contact's rim angles on a curved surface (a warm start for a nearby
             configuration), else None.
+        surface_gradient, surface_hessian: (k, 2) and (k, 2, 2) ∇F and ∇²F of the surface
+            under the contact points on a curved surface (what the contact found them with),
+            else None.
     """
 
     gap: np.ndarray
@@ -72,6 +76,27 @@ class DiscContact:
     centre: np.ndarray | None = None
     u_x: np.ndarray | None = None
     angles: np.ndarray | None = None
+    surface_gradient: np.ndarray | None = None
+    surface_hessian: np.ndarray | None = None
+
+    def take(self, rows: np.ndarray) -> DiscContact:
+        """The contacts of the discs ``rows`` (an index array), in that order."""
+        fields: dict[str, Any] = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        return DiscContact(**{name: value[rows] if isinstance(value, np.ndarray) else value
+                              for name, value in fields.items()})
+
+    @staticmethod
+    def join(parts: list[DiscContact]) -> DiscContact:
+        """The contacts of several sets of discs (sharing a radius and a kind), one after the
+        other."""
+        first = parts[0]
+        if len(parts) == 1:
+            return first
+        fields: dict[str, Any] = {
+            f.name: (np.concatenate([getattr(p, f.name) for p in parts])
+                     if isinstance(getattr(first, f.name), np.ndarray) else getattr(first, f.name))
+            for f in dataclasses.fields(first)}
+        return DiscContact(**fields)
 
     def point_derivatives(self) -> tuple[np.ndarray, np.ndarray]:
         """∂A/∂B and ∂A/∂a (k, 3, 3) of the contact points: how the contact point moves, sliding

@@ -85,6 +85,8 @@ class Surface(ABC):
             return
         xs, ys = _xy(x, y)
         x0, x1, y0, y1 = self.bounds
+        if xs.size and x0 <= xs.min() and xs.max() <= x1 and y0 <= ys.min() and ys.max() <= y1:
+            return  # (NaN fails these comparisons and is reported below)
         out = ~((xs >= x0) & (xs <= x1) & (ys >= y0) & (ys <= y1))
         if out.any():
             i = np.unravel_index(int(np.argmax(out)), out.shape)
@@ -504,6 +506,8 @@ class _Patches:
 
     def _slots(self, ix: np.ndarray) -> np.ndarray:
         slots = self._slot[ix]
+        if slots.size == 0 or slots.min() >= 0:
+            return slots
         missing = np.unique(ix[slots < 0])
         if missing.size:
             if self._used + missing.size > _MAX_COLUMNS:  # start the store again
@@ -528,8 +532,9 @@ class _Patches:
         k = self.k[axis]
         u = np.empty((d.size, k + 1))
         u[:, 0] = 1.0
-        u[:, 1:] = d[:, None]
-        np.cumprod(u, axis=1, out=u)  # 1, d, d², …
+        u[:, 1] = d
+        for a in range(2, k + 1):  # 1, d, d², … (a few products beat cumprod on short rows)
+            np.multiply(u[:, a - 1], d, out=u[:, a])
         return perm[:order + 1] * u[:, expo[:order + 1]]
 
     def jet(self, x: np.ndarray, y: np.ndarray, order: int) -> np.ndarray:
