@@ -36,16 +36,50 @@ def block(robot):
     return cs, StandardBlockRows(cs), bk, Q, V, grid
 
 
+def test_block_kinematics_equal_pinocchio_getters(robot):
+    """The transported frame Jacobians and drift accelerations of BlockKinematics (data.J and
+    data.dJ; docs/kinematics.md, "Block kinematics") equal Pinocchio's own getters,
+    getFrameJacobian and getFrameClassicalAcceleration (LOCAL_WORLD_ALIGNED), at random
+    configurations and velocities of every joint, for the springs closure's 13 frames and the
+    default five, written into rows in a scrambled order (1e-13)."""
+    from robotnik_pin.core.statics import spring_frames
+
+    m, d = robot.model, robot.data
+    rng = np.random.default_rng(11)
+    Q = np.array([pin.randomConfiguration(m, -0.6 * np.ones(m.nq), 0.6 * np.ones(m.nq))
+                  for _ in range(5)])
+    V = rng.normal(scale=0.8, size=(5, robot.nv))
+    rows = [4, 0, 6, 2, 1]
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    for frames in (None, spring_frames(robot)):
+        bk = BlockKinematics(robot, 7, frames)
+        bk.update(Q, rows)
+        bk.update_velocity(Q, V, rows)
+        ids = frames or (robot.chassis_frame, *(c.wheel_frame for c in robot.corners))
+        for q, v, r in zip(Q, V, rows, strict=True):
+            pin.forwardKinematics(m, d, q, v, np.zeros(robot.nv))
+            pin.computeJointJacobians(m, d, q)
+            pin.updateFramePlacements(m, d)
+            for i, f in enumerate(ids):
+                np.testing.assert_allclose(bk.H[r, i], d.oMf[f].homogeneous, rtol=0, atol=1e-15)
+                np.testing.assert_allclose(bk.J[r, i], pin.getFrameJacobian(m, d, f, lwa),
+                                           rtol=0, atol=1e-13)
+                np.testing.assert_allclose(
+                    bk.A0[r, i], pin.getFrameClassicalAcceleration(m, d, f, lwa).vector,
+                    rtol=0, atol=1e-13)
+
+
 def test_block_rows_equal_the_single_rows(robot, block):
     """Φ, scales, Φ_q, Φ_t and γ of 16 configurations at once equal the ConstraintSet's, one at a
-    time: to 4e-15 (Φ, the gaps subtract metres), 1e-15 (Φ_q), exactly (Φ_t, scales), 1e-15 (γ)."""
+    time: to 4e-15 (Φ, the gaps subtract metres), 1e-15 (Φ_q), exactly (Φ_t, scales), 1e-14 (γ:
+    the block's drifts come from data.dJ, the single ones from Pinocchio's getters)."""
     cs, br, bk, Q, V, grid = block
     Vf = np.einsum("kfin,kn->kfi", bk.J, V)
     geo = br.geometry(bk.H)
     got = {"phi": br.residual(bk.H, Q, grid, geo), "scale": br.scale(bk.H, Q, grid),
            "jac": br.jacobian(bk.H, bk.J), "phi_t": br.phi_t(grid),
            "gamma": br.gamma(bk.H, Vf, bk.A0, grid, geo)}
-    tol = {"phi": 4e-15, "scale": 0.0, "jac": 1e-15, "phi_t": 0.0, "gamma": 1e-15}
+    tol = {"phi": 4e-15, "scale": 0.0, "jac": 1e-15, "phi_t": 0.0, "gamma": 1e-14}
     kin = Kinematics(robot)
     for j in range(Q.shape[0]):
         s = grid.row(j)

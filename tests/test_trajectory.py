@@ -81,15 +81,19 @@ def _per_configuration(robot, terrain, tr, *, jacobians: bool) -> PointKinematic
 
 def test_table_matches_the_unchunked_construction(robot, case_c):
     """The chunked table equals the per-configuration construction (frames' Jacobians and
-    drifts): exactly for the points read from frames (1, 6–17; the loop copies the tyre points'
-    angles from their wheels' and leaves the ground points' at +0, where the construction
-    computes them and may give −0), to 1e-12 for the rocker CMs 2–5, which the loop transports
-    from the chassis (rocker_point_kinematics) instead of reading their frames."""
+    drifts from Pinocchio's getters): the positions and angles exactly for the points read from
+    frames (1, 6–17; the loop copies the tyre points' angles from their wheels' and leaves the
+    ground points' at +0, where the construction computes them and may give −0), their rates to
+    1e-12 (the loop's block frames are transported from data.J and data.dJ, docs/kinematics.md,
+    "Block kinematics"); to 1e-12 for the rocker CMs 2–5, which the loop transports from the
+    chassis (rocker_point_kinematics) instead of reading their frames."""
     spec, times, tr = case_c
     stacked = _per_configuration(robot, spec.motion.terrain, tr, jacobians=True)
     reference = points_table(stacked, float(times[1] - times[0]))
     others = [0, *range(5, 17)]
-    assert np.array_equal(reference[:, :, others], tr.table[:, :, others])
+    assert np.array_equal(reference[:, 0, others] + 0.0, tr.table[:, 0, others] + 0.0)
+    np.testing.assert_allclose(tr.table[:, 1:, others], reference[:, 1:, others], rtol=0,
+                               atol=1e-12)
     np.testing.assert_allclose(tr.table[:, :, 1:5], reference[:, :, 1:5], rtol=0, atol=1e-12)
     # The run crosses the ±π wrap of the wheel spin several times and stays continuous.
     theta6 = tr.column("theta_6")

@@ -19,6 +19,7 @@ import pinocchio as pin
 
 from robotnik_pin.exceptions import InputError
 from robotnik_pin.robot.model import RobotModel
+from robotnik_pin.util.rotations import cross
 
 __all__ = ["Kinematics"]
 
@@ -30,6 +31,7 @@ _frame_placements = pin.updateFramePlacements
 _frame_jacobian = pin.getFrameJacobian
 _forward_kinematics = pin.forwardKinematics
 _classical_acceleration = pin.getFrameClassicalAcceleration
+_jacobians_time_variation = pin.computeJointJacobiansTimeVariation
 #: Versions of every Kinematics object come from one counter: (id, version) names an update even
 #: after a Kinematics object is freed and another one gets its id.
 _VERSIONS = itertools.count(1)
@@ -211,34 +213,79 @@ class BlockKinematics:
 
     def __init__(self, robot: RobotModel, m: int, frames: tuple[int, ...] | None = None) -> None:
         """``frames``: the frame ids of the rows (default: the chassis and the wheels 6..9)."""
-        self.model, self.data = robot.model, robot.data
+        model = robot.model
+        self.model, self.data = model, robot.data
         if frames is None:
             frames = (robot.chassis_frame, *(c.wheel_frame for c in robot.corners))
         self._frames = [(i, self.data.oMf[f], f) for i, f in enumerate(frames)]
-        self.H = np.zeros((m, len(frames), 4, 4))
-        self.J = np.zeros((m, len(frames), 6, robot.nv))
-        self.A0 = np.zeros((m, len(frames), 6))
-        self._zero_v = np.zeros(robot.nv)
+        nf, nv = len(frames), robot.nv
+        self.H = np.zeros((m, nf, 4, 4))
+        self.J = np.zeros((m, nf, 6, nv))
+        self.A0 = np.zeros((m, nf, 6))
+        self._Jw = np.zeros((m, 6, nv))  # data.J: the joints' WORLD Jacobian (at the origin)
+        self._dJw = np.zeros((m, 6, nv))  # data.dJ: its time derivative
+        # the columns that move each frame: the velocity indices of its parent joint's supports
+        self._mask = np.zeros((nf, 1, nv))
+        for i, f in enumerate(frames):
+            for j in model.supports[model.frames[f].parentJoint]:
+                if j > 0:
+                    joint = model.joints[j]
+                    self._mask[i, 0, joint.idx_v:joint.idx_v + joint.nv] = 1.0
 
     def update(self, Q: np.ndarray, rows: list[int]) -> None:
-        """Placements and Jacobians of configuration ``Q[j]`` into row ``rows[j]``:
-        ``computeJointJacobians`` + ``updateFramePlacements`` and the getters, per configuration."""
-        m, d, H, J = self.model, self.data, self.H, self.J
+        """Placements and Jacobians of configuration ``Q[j]`` into row ``rows[j]``.
+
+        Per configuration ``computeJointJacobians`` + ``updateFramePlacements``, the frames'
+        placements and the model's WORLD Jacobian ``data.J`` (the spatial velocity of each
+        joint's motion at the world origin); then, for the whole block, each frame's
+        ``LOCAL_WORLD_ALIGNED`` Jacobian by transport to its origin p:
+        J_lin = (J_w,lin − [p]× J_w,ang)·S, J_ang = J_w,ang·S (S: the columns of the joints
+        that support the frame; docs/kinematics.md, "Block kinematics"), which equals
+        ``getFrameJacobian(…, LOCAL_WORLD_ALIGNED)`` (tests/test_block_rows.py).
+        """
+        m, d, H, Jw = self.model, self.data, self.H, self._Jw
         for q, r in zip(Q, rows, strict=True):
             _joint_jacobians(m, d, q)
             _frame_placements(m, d)
-            Hr, Jr = H[r], J[r]
-            for i, oMf, f in self._frames:
+            Hr = H[r]
+            for i, oMf, _ in self._frames:
                 Hr[i] = oMf.homogeneous
-                Jr[i] = _frame_jacobian(m, d, f, _LWA)
+            Jw[r] = d.J
+        idx = _rows_index(rows)
+        W = Jw[idx][:, None]  # (k, 1, 6, nv)
+        P = H[idx][:, :, :3, 3]  # (k, F, 3)
+        J = np.empty((P.shape[0], P.shape[1], 6, W.shape[-1]))
+        J[:, :, :3] = (W[:, :, :3] - cross(P[..., None, :], np.swapaxes(W[:, :, 3:], -1, -2)
+                                           ).swapaxes(-1, -2)) * self._mask
+        J[:, :, 3:] = W[:, :, 3:] * self._mask
+        self.J[idx] = J
 
     def update_velocity(self, Q: np.ndarray, V: np.ndarray, rows: list[int]) -> None:
-        """Drift accelerations at (``Q[j]``, ``V[j]``, 0) into row ``rows[j]``:
-        ``forwardKinematics(q, v, 0)`` and the classical-acceleration getters."""
-        m, d, A0 = self.model, self.data, self.A0
-        zero = self._zero_v
+        """Drift accelerations at (``Q[j]``, ``V[j]``, 0) into row ``rows[j]`` (after
+        :meth:`update` at the same ``Q[j]``).
+
+        Per configuration ``computeJointJacobiansTimeVariation`` (``data.dJ``, the WORLD
+        Jacobian's time derivative); then for the block, with the frame's velocity
+        (v_p, ω) = J·v: α₀ = J̇_w,ang·S·v and a₀ = (J̇_w,lin − [p]× J̇_w,ang)·S·v + ω × v_p, the
+        classical acceleration of the frame's origin at zero joint acceleration (the
+        derivative of v_p = v_O + ω × p), which equals ``getFrameClassicalAcceleration``.
+        """
+        m, d, dJw = self.model, self.data, self._dJw
         for q, v, r in zip(Q, V, rows, strict=True):
-            _forward_kinematics(m, d, q, v, zero)
-            Ar = A0[r]
-            for i, _, f in self._frames:
-                Ar[i] = _classical_acceleration(m, d, f, _LWA).vector
+            _jacobians_time_variation(m, d, q, v)
+            dJw[r] = d.dJ
+        idx = _rows_index(rows)
+        Vk = np.asarray(V, dtype=float)
+        W = dJw[idx][:, None] * self._mask  # (k, F, 6, nv)
+        wv = (W @ Vk[:, None, :, None])[..., 0]  # (k, F, 6): J̇_w·S·v
+        P = self.H[idx][:, :, :3, 3]
+        Vf = (self.J[idx] @ Vk[:, None, :, None])[..., 0]  # (v_p, ω) of each frame
+        A = np.empty_like(wv)
+        A[..., :3] = wv[..., :3] - cross(P, wv[..., 3:]) + cross(Vf[..., 3:], Vf[..., :3])
+        A[..., 3:] = wv[..., 3:]
+        self.A0[idx] = A
+
+
+def _rows_index(rows: list[int]) -> slice | list[int]:
+    """The rows as a slice where they are 0 … k − 1 (views, not copies), else the list."""
+    return slice(0, len(rows)) if rows == list(range(len(rows))) else rows

@@ -24,13 +24,7 @@ from scipy.linalg import lapack
 
 from robotnik_pin.core.formulation import BlockData, BlockRates, Formulation, FormulationData
 from robotnik_pin.core.kinematics import BlockKinematics
-from robotnik_pin.core.pinocchio_formulation import BLOCK, _factor_all, _grid_rows
-from robotnik_pin.core.points import (
-    contact_point_kinematics,
-    empty_point_kinematics,
-    fill_point_kinematics,
-    points_table,
-)
+from robotnik_pin.core.pinocchio_formulation import BLOCK, _factor_all, _grid_rows, _PinocchioTable
 from robotnik_pin.core.solvers import singular_rows
 from robotnik_pin.core.statics import (
     FORCE_NAMES,
@@ -43,7 +37,7 @@ from robotnik_pin.exceptions import GroundReachError, SingularJacobianError
 from robotnik_pin.motion.modes import PATH_PLAN, ChassisPlan, MotionGrid, MotionSample
 from robotnik_pin.robot.model import RobotModel
 from robotnik_pin.terrain.planes import Terrain
-from robotnik_pin.util.rotations import AngleUnwrapper, cross, matrix_from_angles, omega_from_rates
+from robotnik_pin.util.rotations import cross, matrix_from_angles, omega_from_rates
 
 __all__ = ["FORCE_COLUMNS", "SpringFormulation", "ground_targets"]
 
@@ -438,38 +432,36 @@ class _SpringBlock(BlockData):
         self.history: list[tuple[np.ndarray, Any]] = []
 
 
-class _SpringTable:
-    """The table of a springs run: the 17 points of q (``fill_point_kinematics`` per
-    configuration, the contacts vectorised per chunk), the angles unwrapped across chunks; the
-    forces (:meth:`columns`; the buffer holds ``block − 1`` rows past the chunk)."""
+class _SpringTable(_PinocchioTable):
+    """The table of a springs run: the Pinocchio table of q (the frames of the chassis and the
+    wheels kept per configuration, the 17 points per chunk), and the forces (:meth:`columns`;
+    the buffers hold ``block − 1`` rows past the chunk)."""
 
     column_names = FORCE_COLUMNS
 
     def __init__(self, form: SpringFormulation, times: np.ndarray, rows: int,
                  block: int = 1) -> None:
+        super().__init__(form, times, rows, block)  # type: ignore[arg-type]
         self.form = form
-        self.dt = float(times[1] - times[0]) if times.size > 1 else None
-        self.unwrappers: dict[str, AngleUnwrapper] = {}
-        self.extra = block - 1  # rows a block keeps past the chunk: the next chunk's first
+        self.nq, self.nv = form.robot.nq, form.robot.nv
+        self.J = np.zeros((*self.J.shape[:3], self.nv))  # Jacobians of q's tangent only
         self.F = np.zeros((rows + self.extra, len(FORCE_COLUMNS)))
 
     def keep(self, row: int, block: BlockData, i: int, count: int) -> None:
-        """The forces of the solved configurations, from the state their solve left."""
+        """The frames and forces of the solved configurations (a block's, or the single
+        kinematics' at (q, v) and the state its solve left)."""
         if isinstance(block, _SpringBlock):
-            self.F[row:row + count] = block.forces[i:i + count]
+            bk, dst, src = block.kin, slice(row, row + count), slice(i, i + count)
+            self.H[dst], self.J[dst], self.A0[dst] = bk.H[src, :5], bk.J[src, :5], bk.A0[src, :5]
+            self.F[dst] = block.forces[src]
             return
+        super().keep(row, block, i, count)
         for j in range(count):
             self.F[row + j] = self.form.forces_of(block.datas[i + j].extra["state"])
 
     def __call__(self, n: int, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-        robot = self.form.robot
-        nq, nv = robot.nq, robot.nv
-        pk = empty_point_kinematics((n,))
-        for k in range(n):
-            fill_point_kinematics(robot, self.form.terrain, q[k, :nq], v[k, :nv], a[k, :nv], pk,
-                                  k, contacts=False)
-        contact_point_kinematics(robot, self.form.terrain, pk)
-        return points_table(pk, self.dt, unwrappers=self.unwrappers, contact_orientations=True)
+        nq, nv = self.nq, self.nv
+        return super().__call__(n, q[:, :nq], v[:, :nv], a[:, :nv])
 
     def columns(self, n: int, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
         """(n, len(FORCE_COLUMNS)) the forces and torques of the chunk's configurations."""
