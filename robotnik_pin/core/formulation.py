@@ -28,6 +28,7 @@ simulate loop (:func:`robotnik_pin.core.trajectory.simulate_to`) drives any form
 
 from __future__ import annotations
 
+import dataclasses
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -36,13 +37,13 @@ from typing import TYPE_CHECKING, Any, Protocol, cast
 import numpy as np
 from scipy.linalg import lapack
 
-from robotnik_pin.motion.modes import MotionSample
+from robotnik_pin.motion.modes import MotionGrid, MotionSample
 
 if TYPE_CHECKING:
     from robotnik_pin.motion.modes import MotionGrid
 
-__all__ = ["SUSPICIOUS_PIVOTS", "BlockData", "BlockRates", "Formulation", "FormulationData",
-           "TableBuilder"]
+__all__ = ["GRID_FIELDS", "SUSPICIOUS_PIVOTS", "BlockData", "BlockRates", "Formulation",
+           "FormulationData", "TableBuilder", "factor_all", "grid_rows"]
 
 #: LU pivots spread by more than this factor: :meth:`Formulation.factor` estimates the condition.
 SUSPICIOUS_PIVOTS = 1e8
@@ -392,3 +393,38 @@ class Formulation(ABC):
         (:func:`~robotnik_pin.core.solvers.ground_reach`); ``{}`` when the formulation cannot tell."""
         del sample
         return {}
+
+
+#: The fields of a MotionGrid, in order.
+GRID_FIELDS = tuple(f.name for f in dataclasses.fields(MotionGrid))
+
+
+def grid_rows(grid: MotionGrid, rows: slice | np.ndarray) -> MotionGrid:
+    """The rows ``rows`` of a motion grid (views for a slice)."""
+    return MotionGrid(*(getattr(grid, f)[rows] for f in GRID_FIELDS))
+
+
+def factor_all(jac: np.ndarray, check: Sequence[bool]) -> tuple[list[Any], np.ndarray]:
+    """getrf of each matrix of ``jac`` (k, n, n); the reciprocal condition (getcon) where
+    ``check`` or where the pivots spread by more than SUSPICIOUS_PIVOTS, else 1; 0 and None at an
+    exact zero pivot."""
+    k = jac.shape[0]
+    factors: list[Any] = [None] * k
+    rcond = np.ones(k)
+    lus = np.zeros_like(jac)
+    for i, J in enumerate(jac):
+        lu, piv, info = lapack.dgetrf(J)
+        if info != 0:
+            rcond[i] = 0.0
+            continue
+        lus[i] = lu
+        factors[i] = (lu, piv)
+    pivots = np.abs(np.diagonal(lus, axis1=1, axis2=2))
+    need = np.asarray(check, dtype=bool) | ~(pivots.min(axis=1) * SUSPICIOUS_PIVOTS
+                                             > pivots.max(axis=1))
+    if need.any():
+        norms = np.abs(jac).sum(axis=1).max(axis=1)  # 1-norms
+        for i in np.flatnonzero(need).tolist():
+            if factors[i] is not None:
+                rcond[i] = float(lapack.dgecon(factors[i][0], float(norms[i]), "1")[0])
+    return factors, rcond

@@ -10,7 +10,6 @@ update per configuration serves every row.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -22,11 +21,13 @@ from scipy.linalg import lapack
 from robotnik_pin.core.block_rows import StandardBlockRows
 from robotnik_pin.core.constraints import ConstraintSet
 from robotnik_pin.core.formulation import (
-    SUSPICIOUS_PIVOTS,
+    GRID_FIELDS,
     BlockData,
     BlockRates,
     Formulation,
     FormulationData,
+    factor_all,
+    grid_rows,
 )
 from robotnik_pin.core.kinematics import BlockKinematics, Kinematics
 from robotnik_pin.core.points import (
@@ -43,7 +44,7 @@ from robotnik_pin.robot.model import RobotModel
 from robotnik_pin.terrain.planes import Terrain
 from robotnik_pin.util.rotations import AngleUnwrapper
 
-__all__ = ["PinocchioFormulation", "initial_guess"]
+__all__ = ["FrameTable", "PinocchioFormulation", "initial_guess"]
 
 _ARG1 = pin.ArgumentPosition.ARG1
 #: Largest block of the batched rows (:attr:`PinocchioFormulation.max_block`).
@@ -122,9 +123,9 @@ class PinocchioFormulation(Formulation):
         """:func:`initial_guess` of the robot, the sample and the plan."""
         return initial_guess(self.robot, sample, self.plan)
 
-    def table_builder(self, times: np.ndarray, rows: int, block: int) -> _PinocchioTable:
+    def table_builder(self, times: np.ndarray, rows: int, block: int) -> FrameTable:
         """The table from the frames of the chassis and the wheels kept per configuration."""
-        return _PinocchioTable(self, times, rows, block)
+        return FrameTable(self, times, rows, block)
 
     def update(self, data: FormulationData, q: np.ndarray, sample: MotionSample) -> None:
         """Joint Jacobians and frame placements at q (:meth:`Kinematics.update`)."""
@@ -202,7 +203,7 @@ class PinocchioFormulation(Formulation):
         their samples (a block of one, or unbatched rows)."""
         if self.block_rows is None or m == 1:
             return super().grid_inputs(grid, start, m)
-        return _grid_rows(grid, slice(start, start + m))
+        return grid_rows(grid, slice(start, start + m))
 
     def block_sample(self, inputs: Any, i: int) -> MotionSample:
         """Configuration ``i``'s sample (a row of a block's grid, or of a list of samples)."""
@@ -296,7 +297,7 @@ class PinocchioFormulation(Formulation):
         H, J = self._frames(block, sel)
         geo = x["geo"] if len(sel) == len(x["rows"]) else None
         # (LU, pivots) as Formulation.factor's: the default solve_block solves with them
-        return _factor_all(self.block_rows.jacobian(H, J, geo), check)
+        return factor_all(self.block_rows.jacobian(H, J, geo), check)
 
     def jacobian_block(self, block: BlockData, j: int) -> np.ndarray:
         """The dense Φ_q (14 × nv) of active configuration ``j``."""
@@ -321,12 +322,12 @@ class PinocchioFormulation(Formulation):
             return BlockRates(empty, empty, np.zeros(0), np.zeros(0))
         kin, br = block.kin, self.block_rows
         grid = inputs if isinstance(inputs, MotionGrid) else _grid_of(inputs)
-        g = grid if n == grid.t.size else _grid_rows(grid, slice(0, n))
+        g = grid if n == grid.t.size else grid_rows(grid, slice(0, n))
         Q = np.array([p.q for p in result.positions[:n]])
         H, J = kin.H[:n], kin.J[:n]
         geo = br.geometry(H)
         jac = br.jacobian(H, J, geo)
-        factors, rcond = _factor_all(jac, [False] * n)
+        factors, rcond = factor_all(jac, [False] * n)
         out = np.any((Q[:, 7:] < self._lower) | (Q[:, 7:] > self._upper), axis=1)
         for i in np.flatnonzero(out | ~(rcond >= 1.0 / _COND_LIMIT)).tolist():
             if out[i]:
@@ -362,9 +363,6 @@ class _Block(BlockData):
         self.kin = kin
 
 
-_GRID_FIELDS = tuple(f.name for f in dataclasses.fields(MotionGrid))
-
-
 class _Targets:
     """The rows ``rows`` of a grid's position targets, what Φ and the row scales read (the
     Newton iterations' active configurations; fewer copies than a whole grid's rows)."""
@@ -377,51 +375,21 @@ class _Targets:
         self.wheel_angles = grid.wheel_angles[rows]
 
 
-def _grid_rows(grid: MotionGrid, rows: slice | np.ndarray) -> MotionGrid:
-    """The rows ``rows`` of a motion grid (views for a slice)."""
-    return MotionGrid(*(getattr(grid, f)[rows] for f in _GRID_FIELDS))
-
-
 def _grid_of(samples: Sequence[MotionSample]) -> MotionGrid:
     """Samples stacked as a grid (row i = samples[i])."""
     return MotionGrid(*(np.array([getattr(s, f) for s in samples],
-                                 dtype=object if f == "mode" else None) for f in _GRID_FIELDS))
-
-
-def _factor_all(jac: np.ndarray, check: Sequence[bool]) -> tuple[list[Any], np.ndarray]:
-    """getrf of each matrix of ``jac`` (k, n, n); the reciprocal condition (getcon) where
-    ``check`` or where the pivots spread by more than SUSPICIOUS_PIVOTS, else 1; 0 and None at an
-    exact zero pivot."""
-    k = jac.shape[0]
-    factors: list[Any] = [None] * k
-    rcond = np.ones(k)
-    lus = np.zeros_like(jac)
-    for i, J in enumerate(jac):
-        lu, piv, info = lapack.dgetrf(J)
-        if info != 0:
-            rcond[i] = 0.0
-            continue
-        lus[i] = lu
-        factors[i] = (lu, piv)
-    pivots = np.abs(np.diagonal(lus, axis1=1, axis2=2))
-    need = np.asarray(check, dtype=bool) | ~(pivots.min(axis=1) * SUSPICIOUS_PIVOTS
-                                             > pivots.max(axis=1))
-    if need.any():
-        norms = np.abs(jac).sum(axis=1).max(axis=1)  # 1-norms
-        for i in np.flatnonzero(need).tolist():
-            if factors[i] is not None:
-                rcond[i] = float(lapack.dgecon(factors[i][0], float(norms[i]), "1")[0])
-    return factors, rcond
+                                 dtype=object if f == "mode" else None) for f in GRID_FIELDS))
 
 
 #: The points (0-based) of the frames the table keeps: the chassis (1) and the wheels (6–9).
 _KEPT_POINTS = [0, 5, 6, 7, 8]
 
 
-class _PinocchioTable:
-    """The table of a Pinocchio run: per configuration, the placements H (5, 4, 4), Jacobians J
-    (5, 6, nv) and drift accelerations A0 (5, 6) of the frames of the chassis and the wheels at
-    (q, v) of the kinematics (the constraints' own frames); per chunk, their points' velocities
+class FrameTable:
+    """The table of a Pinocchio run (and of a springs run, ``spring_formulation``): per
+    configuration, the placements H (5, 4, 4), Jacobians J (5, 6, nv) and drift accelerations
+    A0 (5, 6) of the frames of the chassis and the wheels at (q, v) of the kinematics (the
+    constraints' own frames); per chunk, their points' velocities
     J·v and accelerations J·a + A0, the rocker CMs 2–5 by rigid-body transport from the chassis
     (:func:`~robotnik_pin.core.points.rocker_point_kinematics`), the contact points 10–17 and the
     paper's table (angles unwrapped across chunks). The buffers hold ``block − 1`` rows past the

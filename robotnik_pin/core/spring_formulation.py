@@ -22,9 +22,16 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg import lapack
 
-from robotnik_pin.core.formulation import BlockData, BlockRates, Formulation, FormulationData
+from robotnik_pin.core.formulation import (
+    BlockData,
+    BlockRates,
+    Formulation,
+    FormulationData,
+    factor_all,
+    grid_rows,
+)
 from robotnik_pin.core.kinematics import BlockKinematics
-from robotnik_pin.core.pinocchio_formulation import BLOCK, _factor_all, _grid_rows, _PinocchioTable
+from robotnik_pin.core.pinocchio_formulation import BLOCK, FrameTable
 from robotnik_pin.core.solvers import singular_rows
 from robotnik_pin.core.statics import (
     FORCE_NAMES,
@@ -258,7 +265,7 @@ class SpringFormulation(Formulation):
         """The grid's rows of the block (batched), or their samples (a block of one)."""
         if self.max_block == 1 or m == 1:
             return super().grid_inputs(grid, start, m)
-        return _grid_rows(grid, slice(start, start + m))
+        return grid_rows(grid, slice(start, start + m))
 
     def block_sample(self, inputs: Any, i: int) -> MotionSample:
         """Configuration ``i``'s sample (a row of a block's grid, or of a list of samples)."""
@@ -297,7 +304,7 @@ class SpringFormulation(Formulation):
         block.kin.update(Q[:, :self.robot.nq], rows)
         block.active = active
         targets = self._grid_targets(inputs)
-        sub = targets if len(rows) == targets.t.size else _grid_rows(targets, active)
+        sub = targets if len(rows) == targets.t.size else grid_rows(targets, active)
         st, H, J = self._block_state(block, Q, rows, sub)
         if block.extra.get("inputs") is not inputs:  # a new solve: its states from here on
             block.history = []
@@ -329,7 +336,7 @@ class SpringFormulation(Formulation):
         """LU of each selected Φ_x (batched rows), the condition where asked or suspicious."""
         if not isinstance(block, _SpringBlock):
             return super().factor_block(block, rows, check)
-        return _factor_all(self._block_jacobian(block)[rows], check)
+        return factor_all(self._block_jacobian(block)[rows], check)
 
     def jacobian_block(self, block: BlockData, j: int) -> np.ndarray:
         """The dense Φ_x (21 × 21) of active configuration ``j``."""
@@ -351,14 +358,14 @@ class SpringFormulation(Formulation):
             return BlockRates(empty, empty, np.zeros(0), np.zeros(0))
         c, kin = self.closure, block.kin
         targets = self._grid_targets(inputs)
-        g = targets if n == targets.t.size else _grid_rows(targets, slice(0, n))
+        g = targets if n == targets.t.size else grid_rows(targets, slice(0, n))
         Q = np.array([p.q for p in result.positions[:n]])
         rows = list(range(n))
         st = _converged_state(block.history, n)  # each configuration's last Newton state
         H, J = kin.H[:n], kin.J[:n]  # (the kinematics rows hold the same iterates)
         H5, J5 = H[:, :5], J[:, :5]
         jac = c.block_jacobian(st, H5, J5)
-        factors, rcond = _factor_all(jac, [False] * n)
+        factors, rcond = factor_all(jac, [False] * n)
         nq = self.robot.nq
         joints = Q[:, 7:nq]
         out = (np.any((joints < self._lower) | (joints > self._upper), axis=1)
@@ -432,7 +439,7 @@ class _SpringBlock(BlockData):
         self.history: list[tuple[np.ndarray, Any]] = []
 
 
-class _SpringTable(_PinocchioTable):
+class _SpringTable(FrameTable):
     """The table of a springs run: the Pinocchio table of q (the frames of the chassis and the
     wheels kept per configuration, the 17 points per chunk), and the forces (:meth:`columns`;
     the buffers hold ``block − 1`` rows past the chunk)."""
