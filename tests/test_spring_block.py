@@ -124,3 +124,15 @@ def test_runs_in_blocks_equal_runs_one_at_a_time(robot, monkeypatch, name, path)
     np.testing.assert_allclose(blocks.a, single.a, rtol=0, atol=1e-7)
     np.testing.assert_allclose(blocks.extra, single.extra, rtol=0, atol=1e-7)
     np.testing.assert_allclose(blocks.table, single.table, rtol=0, atol=1e-7)
+
+
+@pytest.mark.parametrize("chunk", [7, 64])
+def test_chunked_springs_runs_give_the_same_bits(robot, chunk):
+    """Chunks of 7 and 64 rows (blocks straddle the chunk boundaries: their last rows' frames
+    and forces carry over to the next chunk) give the bits of one chunk for the whole run."""
+    motion = _motion(robot, "bump")
+    times = time_grid(3.0, 0.01)
+    whole = simulate(robot, motion, times, chunk_size=10_000)
+    part = simulate(robot, motion, times, chunk_size=chunk)
+    for name in ("q", "v", "a", "table", "extra"):
+        assert np.array_equal(getattr(part, name), getattr(whole, name)), name
