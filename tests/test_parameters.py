@@ -9,7 +9,12 @@ from pathlib import Path
 import pytest
 
 from robotnik_pin.exceptions import ParameterError
-from robotnik_pin.robot.parameters import default_parameters, load_parameters, parameter_ranges
+from robotnik_pin.robot.parameters import (
+    default_parameters,
+    load_parameters,
+    parameter_choices,
+    parameter_ranges,
+)
 
 
 def _toml(tmp_path, text):
@@ -118,11 +123,51 @@ def _documented_ranges():
     return out
 
 
+def _documented_choices():
+    """``{"slip.model": ("ideal", "icr", "power")}`` from the comments of the TOML."""
+    out, section = {}, None
+    for line in _SHIPPED.read_text().splitlines():
+        head = re.match(r"\[(\w+)\]", line)
+        if head:
+            section = head.group(1)
+            continue
+        m = re.match(r'(\w+) = "\w+" +#.*one of ([\w |]+)', line)
+        if m:
+            out[f"{section}.{m.group(1)}"] = tuple(w.strip() for w in m.group(2).split("|"))
+    return out
+
+
 def test_every_value_of_the_toml_documents_its_range():
     documented = _documented_ranges()
-    assert set(documented) == {f"{s}.{k}" for s, t in default_parameters().to_dict().items()
-                               for k in t}
-    assert len(documented) == 19
+    words = _documented_choices()
+    assert set(documented) | set(words) == {
+        f"{s}.{k}" for s, t in default_parameters().to_dict().items() for k in t}
+    assert len(documented) == 25 and len(words) == 2
+    assert words == parameter_choices()
+
+
+def test_the_drive_and_slip_sections_may_be_left_out(tmp_path):
+    """Files written before the drive and slip sections stay valid, with rear drive and ideal
+    rolling; a word outside its choices and a slip value outside its range name the key."""
+    d = default_parameters().to_dict()
+    for sec in ("drive", "slip"):
+        del d[sec]
+    text = "\n".join(f"[{sec}]\n" + "\n".join(f"{k} = {v!r}" for k, v in t.items())
+                     for sec, t in d.items())
+    p = load_parameters(_toml(tmp_path, text))
+    assert p == default_parameters()
+    assert (p.drive_configuration, p.slip_model, p.slip_chi) == ("rear", "ideal", 1.0)
+    awd = default_parameters().with_overrides({"drive": {"configuration": "awd"},
+                                               "slip": {"model": "icr", "chi": 3.1}})
+    assert (awd.drive_configuration, awd.slip_model, awd.slip_chi) == ("awd", "icr", 3.1)
+    for table, key, words in (({"drive": {"configuration": "front"}}, "drive.configuration",
+                               "must be one of rear, awd, got 'front'"),
+                              ({"slip": {"model": 3}}, "slip.model", "must be one of ideal"),
+                              ({"slip": {"chi": 0.5}}, "slip.chi", "outside the range"),
+                              ({"slip": {"tread": 1.0}}, "slip.tread", "unknown key")):
+        with pytest.raises(ParameterError, match=words) as err:
+            default_parameters().with_overrides(table)
+        assert err.value.key == key
 
 
 @pytest.mark.parametrize("key", sorted(_documented_ranges()))
@@ -131,7 +176,9 @@ def test_values_outside_the_documented_range_are_refused(key, tmp_path):
     sec, name = key.split(".")
     below = low if open_low else (low - 1e-9 * max(1.0, abs(low)))
     above = high if open_high else high * (1 + 1e-9)
-    for bad in (below, above, -1e300, 1e300, 1e-300 if low > 0 else -1e-300):
+    # a tiny value just past a bound at zero (ranges that span zero contain ±1e-300)
+    tiny = (1e-300,) if low > 0 else (-1e-300,) if low == 0 else ()
+    for bad in (below, above, -1e300, 1e300, *tiny):
         with pytest.raises(ParameterError) as err:
             default_parameters().with_overrides({sec: {name: bad}})
         assert err.value.key == key

@@ -40,6 +40,7 @@ from robotnik_pin.core.constraints import (
 )
 from robotnik_pin.core.kinematics import Kinematics
 from robotnik_pin.motion.modes import CHASSIS_COORDINATES, ChassisPlan, MotionSample
+from robotnik_pin.motion.slip import SlipMap
 from robotnik_pin.robot.model import RobotModel
 from robotnik_pin.terrain.planes import Terrain
 from robotnik_pin.util.rotations import cross
@@ -156,10 +157,14 @@ class PlanarRollingConstraint(_InPlaceConstraint):
     name = "rolling_planar"
     row_names = ("rolling_speed", "rolling_lateral", "rolling_yaw")
 
-    def __init__(self, robot: RobotModel) -> None:
+    def __init__(self, robot: RobotModel, slip: SlipMap | None = None) -> None:
         self.R = robot.wheel_radius
         self.a = robot.params.track
         self.h = robot.params.cm_height
+        #: The slip map of the rows (docs/slip.md; default: the parameters' ``[slip]``).
+        self.slip = SlipMap.from_parameters(robot.params) if slip is None else slip
+        self._kR, self._kL = self.slip.speed_coefficients
+        self._kY = float(self.slip.yaw_coefficient(0.0)[0])  # constant but for ``power``
         self.driver = DriverConstraint(robot)
         self.chassis = ChassisConstraint(robot)
         self._zero = _zero_sample()
@@ -195,11 +200,21 @@ class PlanarRollingConstraint(_InPlaceConstraint):
         """Zero (no position residual)."""
         out[:] = 0.0
 
+    def _yaw_coefficient(self, s: MotionSample) -> tuple[float, float]:
+        """k_Y and k̇_Y of the slip map at the sample's wheel-rate difference Δω = θ̇₆ − θ̇₈
+        (constant but for the ``power`` model, whose χ follows Δω(t))."""
+        if self.slip.model != "power":
+            return self._kY, 0.0
+        r, acc = s.wheel_rates, s.wheel_accelerations
+        k, kd, _ = self.slip.yaw_coefficient(float(r[0] - r[1]), float(acc[0] - acc[1]))
+        return float(k), float(kd)
+
     def calc_jacobian(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
-        """A(q): rows uᵀ·J_P − (R/2)(D₆ + D₈), nᵀ·J_P, Y₁ − (R/a)(D₆ − D₈).
+        """A(q, t): rows uᵀ·J_P − (k_R D₆ + k_L D₈), nᵀ·J_P + x_ICR·Y₁, Y₁ − k_Y (D₆ − D₈).
 
         J_P = J_lin,1 + h·[c]×·J_ω,1 maps v to v_P; D_w = θ row of E⁻¹(e_w)·J_ω,w; Y₁ = φ row of
-        E⁻¹(e₁)·J_ω,1.
+        E⁻¹(e₁)·J_ω,1; k_R, k_L, k_Y and x_ICR those of the slip map (docs/slip.md; ideal rolling:
+        R/2, R/2, R/a, 0).
         """
         D = self._D
         self.driver.calc_jacobian(k, s, D)
@@ -207,10 +222,10 @@ class PlanarRollingConstraint(_InPlaceConstraint):
         u, n, c = self._frames(k)
         Jang = k.J1[3:]
         JP = C[:3] + self.h * cross(c[None, :], Jang.T).T  # [c]×·J_ω column by column
-        R, a = self.R, self.a
-        out[0] = u @ JP - (0.5 * R) * (D[0] + D[1])
-        out[1] = n @ JP
-        out[2] = C[3] - (R / a) * (D[0] - D[1])
+        kY, _ = self._yaw_coefficient(s)
+        out[0] = u @ JP - (self._kR * D[0] + self._kL * D[1])
+        out[1] = n @ JP + self.slip.x_icr * C[3]
+        out[2] = C[3] - kY * (D[0] - D[1])
 
     def calc_phi_t(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
         """Zero: b(t) = 0 (the wheels' rates enter through the driver rows)."""
@@ -232,11 +247,18 @@ class PlanarRollingConstraint(_InPlaceConstraint):
         vP = k.p1d - self.h * wc
         aP0 = k.p1dd0 - self.h * (cross(k.alpha1_0, c) + cross(w1, wc))
         phid = float(self._chassis_rows(k, s)[3] @ k.v)  # φ̇₁ = Y₁·v
-        R, a = self.R, self.a
         th6, th8 = -g2[0], -g2[1]  # θ̈_w at a = 0
-        out[0] = -(phid * float(n @ vP) + float(u @ aP0) - 0.5 * R * (th6 + th8))
-        out[1] = -(-phid * float(u @ vP) + float(n @ aP0))
-        out[2] = -(-g6[3] - (R / a) * (th6 - th8))
+        phidd = -g6[3]  # φ̈₁ at a = 0
+        kY, kYd = self._yaw_coefficient(s)
+        if kYd:  # the power model: k_Y(t) through Δω(t), −k̇_Y·(D₆ − D₈)·v
+            D = self._D
+            self.driver.calc_jacobian(k, s, D)
+            spin = float((D[0] - D[1]) @ k.v)
+        else:
+            spin = 0.0
+        out[0] = -(phid * float(n @ vP) + float(u @ aP0) - (self._kR * th6 + self._kL * th8))
+        out[1] = -(-phid * float(u @ vP) + float(n @ aP0) + self.slip.x_icr * phidd)
+        out[2] = -(phidd - kY * (th6 - th8) - kYd * spin)
 
 
 class TerrainRollingConstraint(_InPlaceConstraint):

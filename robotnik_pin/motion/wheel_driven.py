@@ -39,6 +39,7 @@ from robotnik_pin.motion.modes import (
     WheelInputs,
     lag_response_grid,
 )
+from robotnik_pin.motion.slip import SlipMap
 from robotnik_pin.robot.parameters import RobotParameters
 from robotnik_pin.terrain.planes import FlatTerrain, Terrain
 from robotnik_pin.util.validation import REAL_TYPES, check_number
@@ -112,6 +113,12 @@ class WheelDrivenMotion:
         if reference not in ("chassis", "ground"):
             raise InputError(f"must be 'chassis' (encoder angles) or 'ground' (the paper's "
                              f"θ_w), got {reference!r}", name="reference")
+        #: The slip map of the rolling rows (docs/slip.md).
+        self.slip = SlipMap.from_parameters(params)
+        if self.slip.model != "ideal" and (closure != "paper" or not flat):
+            raise ModeError(f"the slip model {self.slip.model!r} is built for the paper's "
+                            "closure on flat ground (the springs and terrain roll ideally)",
+                            mode=WHEEL_DRIVEN_MODE)
         if closure == "springs" and reference != "chassis":
             raise ModeError("the springs closure of the wheel-driven mode reads encoder angles "
                             "(reference = 'chassis')", mode=WHEEL_DRIVEN_MODE)
@@ -133,8 +140,8 @@ class WheelDrivenMotion:
         bps = np.sort(np.asarray(inputs.breakpoints(), dtype=float).reshape(-1))
         self._breaks = bps[bps > self.t0]
         self._history = self._accelerations(d0[None, None])[0, 0]
-        R = params.wheel_radius
-        self._s_offset = R * (d0[0, 0] + d0[0, 1]) / 2
+        kR, kL = self.slip.speed_coefficients
+        self._s_offset = kR * d0[0, 0] + kL * d0[0, 1]
         self._dtheta0 = float(d0[0, 0] - d0[0, 1])  # the heading of the felt accelerations
 
     @staticmethod
@@ -143,12 +150,12 @@ class WheelDrivenMotion:
         return WHEEL_PLAN if reference == "chassis" else WHEEL_PLAN_GROUND
 
     def _accelerations(self, D: np.ndarray) -> np.ndarray:
-        """(a_lat, a_lon) = (v·φ̇_w, v̇) from derivatives D (..., 5, 2) (m/s²)."""
-        R, a = self.params.wheel_radius, self.params.track
-        v = R * (D[..., 1, 0] + D[..., 1, 1]) / 2
-        yaw_rate = R * (D[..., 1, 0] - D[..., 1, 1]) / a
-        acc = R * (D[..., 2, 0] + D[..., 2, 1]) / 2
-        return np.stack([v * yaw_rate, acc], axis=-1)
+        """(a_lat, a_lon) of P in its heading's frame from derivatives D (..., 5, 2) (m/s²):
+        with the slip map's body velocity (v_x, v_y = −x_ICR φ̇, φ̇), a_lon = v̇_x − φ̇ v_y and
+        a_lat = v̇_y + φ̇ v_x (ideal rolling: v̇ and v·φ̇)."""
+        vx, vxd, yaw, yawd, _ = self.slip.body_rates(D)
+        x = self.slip.x_icr
+        return np.stack([yaw * vx - x * yawd, vxd + x * yaw * yaw], axis=-1)
 
     def response(self, times: np.ndarray) -> np.ndarray:
         """Filtered (a_lat, a_lon) and their first two time derivatives, (n, 3, 2)."""
@@ -180,7 +187,7 @@ class WheelDrivenMotion:
             raise InputError(f"{times.min():.9g} s is before the start of the motion, "
                              f"t0 = {self.t0:.9g} s", name="t")
         p = self.params
-        R, a, h = p.wheel_radius, p.track, p.cm_height
+        h = p.cm_height
         n = times.size
         D = np.asarray(self.inputs.derivatives_at(times), dtype=float).reshape(n, 5, 2)
         bad = ~np.all(np.isfinite(D[:, :3]), axis=(1, 2))
@@ -188,9 +195,10 @@ class WheelDrivenMotion:
             k = int(np.argmax(bad))
             raise InputError(f"wheel inputs are not finite at t = {times[k]:.6g} s: {D[k, 0]}",
                              name="theta6/theta8")
-        sd = R * (D[:, :, 0] + D[:, :, 1]) / 2
+        kR, kL = self.slip.speed_coefficients
+        sd = kR * D[:, :, 0] + kL * D[:, :, 1]  # the distance of P's forward motion
         sd[:, 0] -= self._s_offset
-        yaw_rate = R * (D[:, 1, 0] - D[:, 1, 1]) / a
+        _, _, yaw_rate, yaw_acc, _ = self.slip.body_rates(D)
         speed = sd[:, 1]
         with np.errstate(divide="ignore", invalid="ignore"):
             curvature = np.where(np.abs(speed) > 1e-12, yaw_rate / speed, 0.0)
@@ -214,8 +222,17 @@ class WheelDrivenMotion:
             acceleration=np.stack([nan, nan, zdd], axis=1),
             euler=np.stack([nan, th, ps], axis=1), euler_rate=np.stack([nan, thd, psd], axis=1),
             euler_acceleration=np.stack([nan, thdd, psdd], axis=1), felt_acceleration=f,
-            heading=np.stack([self.start[2] + R * (D[:, 0, 0] - D[:, 0, 1] - self._dtheta0) / a,
-                              yaw_rate, R * (D[:, 2, 0] - D[:, 2, 1]) / a], axis=1))
+            heading=np.stack([self._heading(D[:, 0, 0] - D[:, 0, 1]), yaw_rate, yaw_acc],
+                             axis=1))
+
+    def _heading(self, dtheta: np.ndarray) -> np.ndarray:
+        """φ_w = φ₀ + k_Y·(Δθ − Δθ₀) with a constant k_Y (ideal, icr); NaN for the ``power``
+        model, whose χ(Δω(t)) makes the angle an integral (no closure that the power model
+        rides reads it: the paper's closure takes the felt accelerations' magnitudes)."""
+        if self.slip.model == "power":
+            return np.full(dtheta.shape, np.nan)
+        k = float(self.slip.yaw_coefficient(0.0)[0])
+        return self.start[2] + k * (dtheta - self._dtheta0)
 
     def sample(self, t: float) -> MotionSample:
         """The closure at one time (see :meth:`sample_grid`)."""

@@ -28,6 +28,7 @@ __all__ = [
     "RobotParameters",
     "default_parameters",
     "load_parameters",
+    "parameter_choices",
     "parameter_ranges",
 ]
 
@@ -59,8 +60,9 @@ class Range:
         return above and below
 
     def __str__(self) -> str:
-        return (f"{'(' if self.open_low else '['}{self.low:g}, {self.high:g}"
-                f"{')' if self.open_high else ']'} {self.unit}")
+        text = (f"{'(' if self.open_low else '['}{self.low:g}, {self.high:g}"
+                f"{')' if self.open_high else ']'}")
+        return f"{text} {self.unit}" if self.unit else text
 
 
 _LENGTH_BODY = Range(0.01, 10.0, "m")
@@ -97,7 +99,33 @@ _SCHEMA: dict[str, dict[str, tuple[str, Range]]] = {
         "pitch_gain": ("pitch_gain", _GAIN),
         "response_time": ("response_time", Range(1.0e-3, 10.0, "s")),
     },
+    "slip": {
+        "chi": ("slip_chi", Range(1.0, 20.0, "")),
+        "chi_asymmetry": ("slip_chi_asymmetry", Range(-1.0, 1.0, "", True, True)),
+        "x_icr": ("slip_x_icr", Range(-2.0, 2.0, "m")),
+        "efficiency": ("slip_efficiency", Range(0.0, 1.0, "", True, False)),
+        "power_gain": ("slip_power_gain", Range(0.0, 100.0, "")),
+        "power_exponent": ("slip_power_exponent", Range(0.0, 1.0, "", True, False)),
+    },
 }
+
+#: The keys whose value is one of a few words: section -> key -> (attribute, the words).
+_CHOICES: dict[str, dict[str, tuple[str, tuple[str, ...]]]] = {
+    "drive": {"configuration": ("drive_configuration", ("rear", "awd"))},
+    "slip": {"model": ("slip_model", ("ideal", "icr", "power"))},
+}
+#: Sections a file may leave out, key by key (their defaults: rear drive, ideal rolling), so that
+#: parameter files written before them stay valid.
+_OPTIONAL_SECTIONS = frozenset({"drive", "slip"})
+#: Every section, in the file's order.
+_SECTIONS = ("wheel", "chassis", "rocker", "driving", "drive", "slip")
+
+
+def parameter_choices() -> dict[str, tuple[str, ...]]:
+    """The allowed words of every word-valued parameter, by dotted key
+    (``"slip.model"`` → ``("ideal", "icr", "power")``)."""
+    return {f"{sec}.{key}": words for sec, keys in _CHOICES.items()
+            for key, (_, words) in keys.items()}
 
 
 def parameter_ranges() -> dict[str, Range]:
@@ -132,6 +160,16 @@ class RobotParameters:
         response_time: τ, duration of the load-transfer response (s): roll and pitch follow the
             lateral and longitudinal accelerations through a smooth kernel over the last τ seconds
             (docs/kinematics.md). Defaults to 0.25 s when the dataclass is built directly.
+        drive_configuration: ``"rear"`` (wheels 6 and 8 driven, the paper's) or ``"awd"`` (all
+            four, each side's pair at one rate) (docs/slip.md).
+        slip_model: The wheel-driven mode's slip model: ``"ideal"`` rolling, ``"icr"`` or
+            ``"power"`` (docs/slip.md).
+        slip_chi: χ ≥ 1, the expansion of the treads' instantaneous centres of rotation.
+        slip_chi_asymmetry: ε, its left/right asymmetry.
+        slip_x_icr: x_ICR (m), the chassis ICR's longitudinal offset, ahead of P.
+        slip_efficiency: η, the treads' longitudinal efficiency.
+        slip_power_gain, slip_power_exponent: c and p of the ``power`` expansion
+            χ = 1 + c·[(Δω² + δ²)^(p/2) − δ^p].
     """
 
     wheel_radius: float
@@ -153,14 +191,29 @@ class RobotParameters:
     roll_gain: float
     pitch_gain: float
     response_time: float = 0.25
+    drive_configuration: str = "rear"
+    slip_model: str = "ideal"
+    slip_chi: float = 1.0
+    slip_chi_asymmetry: float = 0.0
+    slip_x_icr: float = 0.0
+    slip_efficiency: float = 1.0
+    slip_power_gain: float = 0.0
+    slip_power_exponent: float = 0.5
 
     def __post_init__(self) -> None:
-        """Validate every value (a number in its range) and the geometry as a whole."""
+        """Validate every value (a number in its range, or one of its words) and the geometry
+        as a whole."""
         kinds = {attr: (f"{sec}.{key}", rng) for sec, keys in _SCHEMA.items()
                  for key, (attr, rng) in keys.items()}
+        words = {attr: (f"{sec}.{key}", options) for sec, keys in _CHOICES.items()
+                 for key, (attr, options) in keys.items()}
         for f in fields(self):
-            dotted, rng = kinds[f.name]
-            _check_value(getattr(self, f.name), dotted, rng, None)
+            if f.name in words:
+                dotted, options = words[f.name]
+                _check_word(getattr(self, f.name), dotted, options, None)
+            else:
+                dotted, rng = kinds[f.name]
+                _check_value(getattr(self, f.name), dotted, rng, None)
         _check_geometry(self)
 
     @property
@@ -181,16 +234,27 @@ class RobotParameters:
         except ParameterError as exc:
             raise ParameterError(exc.detail, key=exc.key, source=source) from None
 
-    def to_dict(self) -> dict[str, dict[str, float]]:
-        """Nested dictionary in the layout of the TOML file."""
-        return {sec: {key: getattr(self, attr) for key, (attr, _) in keys.items()}
-                for sec, keys in _SCHEMA.items()}
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        """Nested dictionary in the layout of the TOML file (numbers and words)."""
+        return {sec: {**{key: getattr(self, attr)
+                         for key, (attr, _) in _CHOICES.get(sec, {}).items()},
+                      **{key: getattr(self, attr)
+                         for key, (attr, _) in _SCHEMA.get(sec, {}).items()}}
+                for sec in _SECTIONS}
 
 
 def _check_value(value: Any, dotted: str, rng: Range, source: Any) -> float:
     """``value`` as a float inside ``rng`` (:func:`~robotnik_pin.util.validation.check_number`), or a
     ParameterError naming the dotted key and the file."""
     return check_number(value, lambda m: ParameterError(m, key=dotted, source=source), within=rng)
+
+
+def _check_word(value: Any, dotted: str, options: tuple[str, ...], source: Any) -> str:
+    """``value`` if it is one of ``options``, or a ParameterError naming the dotted key."""
+    if not isinstance(value, str) or value not in options:
+        raise ParameterError(f"must be one of {', '.join(options)}, got {value!r}", key=dotted,
+                             source=source)
+    return value
 
 
 def _check_geometry(p: RobotParameters) -> None:
@@ -249,28 +313,32 @@ def _check_geometry(p: RobotParameters) -> None:
             f"2R + {c:g} m = {2 * p.wheel_radius + c:.4g} m", key="chassis.wheelbase")
 
 
-def _flatten(data: Mapping[str, Any], source: Any, *, partial: bool) -> dict[str, float]:
+def _flatten(data: Mapping[str, Any], source: Any, *, partial: bool) -> dict[str, Any]:
     if not isinstance(data, Mapping):
         raise ParameterError("expected a table of sections", source=source)
-    out: dict[str, float] = {}
+    out: dict[str, Any] = {}
     for sec in data:
-        if sec not in _SCHEMA:
+        if sec not in _SECTIONS:
             raise ParameterError(
-                f"unknown section (known: {', '.join(_SCHEMA)})", key=str(sec), source=source
+                f"unknown section (known: {', '.join(_SECTIONS)})", key=str(sec), source=source
             )
         if not isinstance(data[sec], Mapping):
             raise ParameterError("expected a table", key=str(sec), source=source)
+        known = (*_CHOICES.get(sec, {}), *_SCHEMA.get(sec, {}))
         for key in data[sec]:
-            if key not in _SCHEMA[sec]:
+            if key not in known:
                 raise ParameterError(
-                    f"unknown key (known: {', '.join(_SCHEMA[sec])})", key=f"{sec}.{key}",
+                    f"unknown key (known: {', '.join(known)})", key=f"{sec}.{key}",
                     source=source,
                 )
-    for sec, keys in _SCHEMA.items():
-        for key, (attr, rng) in keys.items():
-            table = data.get(sec, {})
+    for sec in _SECTIONS:
+        table = data.get(sec, {})
+        for key, (attr, options) in _CHOICES.get(sec, {}).items():
+            if key in table:
+                out[attr] = _check_word(table[key], f"{sec}.{key}", options, source)
+        for key, (attr, rng) in _SCHEMA.get(sec, {}).items():
             if key not in table:
-                if partial:
+                if partial or sec in _OPTIONAL_SECTIONS:
                     continue
                 raise ParameterError("missing", key=f"{sec}.{key}", source=source)
             out[attr] = _check_value(table[key], f"{sec}.{key}", rng, source)

@@ -1,0 +1,171 @@
+"""Skid-steer slip maps in the wheel-driven mode (issue 11, docs/slip.md): the icr model at its
+ideal values against ideal rolling, constant rates against the circles derived here by hand
+(the treads' and the chassis' instantaneous centres), the power model's expansion, the rates
+against finite differences of the positions, the inverse map, and the refused combinations."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from test_cases import _fd_check
+
+import robotnik_pin as rp
+from robotnik_pin.cli import main
+from robotnik_pin.exceptions import ModeError
+from robotnik_pin.motion.slip import POWER_DELTA, SlipMap
+from robotnik_pin.motion.wheel_driven import WheelDrivenMotion
+from robotnik_pin.robot.model import robot_from_parameters
+from robotnik_pin.util.rotations import angles_from_matrix
+
+ICR = {"model": "icr", "chi": 3.0, "chi_asymmetry": 0.1, "x_icr": 0.2, "efficiency": 0.9}
+POWER = {"model": "power", "power_gain": 1.3, "power_exponent": 0.35, "chi_asymmetry": -0.05,
+         "x_icr": -0.1, "efficiency": 0.95}
+
+
+def _robot(slip: dict) -> rp.RobotModel:
+    return robot_from_parameters(rp.default_parameters().with_overrides({"slip": slip}))
+
+
+def _ground_point_and_yaw(robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """P = p₁ − h·R₁·e_z (N, 3) and the unwrapped chassis yaw, from the quaternions."""
+    P, yaw = np.empty((q.shape[0], 3)), np.empty(q.shape[0])
+    for i, row in enumerate(q):
+        Rm = pin.Quaternion(row[6], row[3], row[4], row[5]).toRotationMatrix()
+        P[i] = row[:3] - robot.params.cm_height * Rm[:, 2]
+        yaw[i] = angles_from_matrix(Rm, "zyx")[0]
+    return P, np.unwrap(yaw)
+
+
+def _varying_inputs() -> rp.FunctionInputs:
+    """θ₆ (right) and θ₈ (left) with rates 4 + sin t and 3 + 0.5 cos 2t (rad/s)."""
+    return rp.FunctionInputs(
+        angles=lambda t: np.stack([4 * t - np.cos(t), 3 * t + 0.25 * np.sin(2 * t)], axis=-1),
+        rates=lambda t: np.stack([4 + np.sin(t), 3 + 0.5 * np.cos(2 * t)], axis=-1),
+        accelerations=lambda t: np.stack([np.cos(t), -np.sin(2 * t)], axis=-1))
+
+
+def test_icr_at_its_ideal_values_is_ideal_rolling():
+    """χ = 1, ε = 0, x_ICR = 0, η = 1: the icr model's run equals ideal rolling's (1e-12)."""
+    ideal = rp.load_robot()
+    icr = _robot({"model": "icr", "chi": 1.0})
+    times = rp.time_grid(6.0, 0.02)
+    runs = [rp.simulate(r, WheelDrivenMotion(r.params, _varying_inputs(), start=(0.5, 1.0, 0.2)),
+                        times) for r in (ideal, icr)]
+    for name in ("q", "v", "a", "table"):
+        np.testing.assert_allclose(getattr(runs[1], name), getattr(runs[0], name), rtol=0,
+                                   atol=1e-12, err_msg=name)
+    assert runs[1].residual.max() <= 1e-10
+
+
+@pytest.mark.parametrize("slip", [ICR, POWER], ids=["icr", "power"])
+def test_constant_rates_drive_the_icr_circle(slip):
+    """Constant ω_R = 3, ω_L = 1 rad/s: P circles the chassis' ICR. By hand (docs/slip.md): the
+    treads' speeds give v_x = ηR((1 + ε)ω_R + (1 − ε)ω_L)/2, φ̇ = ηR(ω_R − ω_L)/(χa),
+    v_y = −x_ICR φ̇; the ICR lies at body coordinates (x_ICR, y_ICR = v_x/φ̇), fixed in the world
+    at P₀ + R(φ₀)(x_ICR, y_ICR), and P(t) = C + R(φ(t))(−x_ICR, −y_ICR). For the power model
+    χ = 1 + c((Δω² + δ²)^(p/2) − δ^p) at Δω = 2 rad/s. Positions to 1e-9 m, yaw to 1e-9 rad
+    after 10 s; the steady roll ψ = K_bal·a_lat with a_lat = φ̇·v_x (x_ICR φ̈ = 0)."""
+    robot = _robot(slip)
+    p = robot.params
+    wR, wL, x0, y0, yaw0 = 3.0, 1.0, 1.0, -2.0, 0.4
+    motion = WheelDrivenMotion(p, rp.PolynomialInputs([0.0, wR], [0.0, wL]), start=(x0, y0, yaw0))
+    tr = rp.simulate(robot, motion, rp.time_grid(10.0, 0.01))
+    R, a = p.wheel_radius, p.track
+    eta, eps, x = slip["efficiency"], slip["chi_asymmetry"], slip["x_icr"]
+    if slip["model"] == "icr":
+        chi = slip["chi"]
+    else:
+        c, e = slip["power_gain"], slip["power_exponent"]
+        chi = 1 + c * (((wR - wL) ** 2 + POWER_DELTA ** 2) ** (e / 2) - POWER_DELTA ** e)
+    vx = eta * R * ((1 + eps) * wR + (1 - eps) * wL) / 2
+    yaw_rate = eta * R * (wR - wL) / (chi * a)
+    y_icr = vx / yaw_rate
+    rot = lambda f: np.array([[math.cos(f), -math.sin(f)], [math.sin(f), math.cos(f)]])  # noqa: E731
+    centre = np.array([x0, y0]) + rot(yaw0) @ np.array([x, y_icr])
+    yaw = yaw0 + yaw_rate * tr.t
+    expected = np.array([centre + rot(f) @ np.array([-x, -y_icr]) for f in yaw])
+    P, got_yaw = _ground_point_and_yaw(robot, tr.q)
+    np.testing.assert_allclose(got_yaw, yaw, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(P[:, :2], expected, rtol=0, atol=1e-9)
+    assert abs(math.hypot(x, y_icr) - np.linalg.norm(P[-1, :2] - centre)) < 1e-9
+    np.testing.assert_allclose(tr.column("psi_1"), p.roll_gain * yaw_rate * vx, atol=1e-12)
+    assert tr.residual.max() <= 1e-10
+
+
+@pytest.mark.parametrize("slip", [ICR, POWER], ids=["icr", "power"])
+def test_slipping_rates_match_finite_differences(slip):
+    """Varying wheel rates (the power model's χ follows Δω(t): its rows depend on t): the
+    velocities and accelerations of all 17 points against central differences of the positions
+    (truncation bounds of tests/test_cases.py)."""
+    robot = _robot(slip)
+    motion = WheelDrivenMotion(robot.params, _varying_inputs())
+    tr = rp.simulate(robot, motion, rp.time_grid(4.0, 0.01), name=f"slip_{slip['model']}")
+    _fd_check(tr)
+
+
+@pytest.mark.parametrize("slip", [ICR, POWER], ids=["icr", "power"])
+def test_the_inverse_map_returns_the_rates(slip):
+    """inverse(body_velocity(ω_R, ω_L)) = (ω_R, ω_L) (1e-12 rad/s) over turns both ways, tight
+    and wide, and straight runs."""
+    m = SlipMap.from_parameters(rp.default_parameters().with_overrides({"slip": slip}))
+    rng = np.random.default_rng(3)
+    wR = rng.uniform(-8, 8, 200)
+    wL = np.concatenate([wR[:20], rng.uniform(-8, 8, 180)])  # 20 straight runs
+    vx, vy, yaw = m.body_velocity(wR, wL)
+    np.testing.assert_allclose(vy, -slip["x_icr"] * yaw, rtol=0, atol=1e-15)
+    back = m.inverse(vx, yaw)
+    np.testing.assert_allclose(back[0], wR, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(back[1], wL, rtol=0, atol=1e-12)
+
+
+def test_the_power_expansion_and_its_derivatives():
+    """χ(0) = 1 exactly; far from 0, χ = 1 + c(|Δω|^p − δ^p) up to c·p·δ²|Δω|^(p−2)/2 (the
+    regularisation's tail), even in Δω; its two derivatives equal central differences (1e-7)."""
+    m = SlipMap.from_parameters(rp.default_parameters().with_overrides({"slip": POWER}))
+    chi, d1, _ = m.expansion(np.array([0.0, 0.5, -2.0, 6.0, 2.0]))
+    assert chi[0] == 1.0 and d1[0] == 0.0
+    assert chi[2] == chi[4] and d1[2] == -d1[4]
+    c, p, d = POWER["power_gain"], POWER["power_exponent"], POWER_DELTA
+    for i, dw in ((1, 0.5), (3, 6.0)):
+        tail = c * p * d * d * dw ** (p - 2) / 2
+        assert abs(chi[i] - (1 + c * (dw ** p - d ** p))) <= 1.01 * tail
+    h = 1e-5
+    dw = np.array([0.3, -1.1, 4.0])
+    up, dn = m.expansion(dw + h), m.expansion(dw - h)
+    np.testing.assert_allclose(m.expansion(dw)[1], (up[0] - dn[0]) / (2 * h), rtol=1e-7)
+    np.testing.assert_allclose(m.expansion(dw)[2], (up[1] - dn[1]) / (2 * h), rtol=1e-7)
+
+
+def test_the_slip_models_are_refused_off_the_papers_flat_closure():
+    p = _robot(ICR).params
+    inputs = rp.PolynomialInputs([0.0, 1.0], [0.0, 1.0])
+    with pytest.raises(ModeError, match="flat ground"):
+        WheelDrivenMotion(p, inputs, terrain=rp.PlaneTerrain.sloping(0.1))
+    with pytest.raises(ModeError, match="flat ground"):
+        WheelDrivenMotion(p, inputs, suspension="springs")
+
+
+def test_drive_reads_the_slip_model_from_the_parameters(tmp_path):
+    """robotnik-pin drive LOG.csv --parameters FILE with [slip] model = "icr": the final yaw is
+    the closed form ηR(θ₆ − θ₈)/(χa) of the wheel log."""
+    t = np.linspace(0.0, 4.0, 41)
+    log = tmp_path / "log.csv"
+    log.write_text("t,omega_6,omega_8\n" + "\n".join(f"{x:.6f},3.0,1.0" for x in t) + "\n")
+    d = rp.default_parameters().to_dict()
+    d["slip"].update(ICR)
+    params = tmp_path / "slip.toml"
+    params.write_text("\n".join(f"[{s}]\n" + "\n".join(f"{k} = {v!r}" for k, v in tab.items())
+                                for s, tab in d.items()) + "\n")
+    out = tmp_path / "out"
+    assert main(["drive", str(log), "--out", str(out), "--parameters", str(params),
+                 "--dt", "0.01"]) == 0
+    csv = next(out.glob("*.csv"))
+    import pandas as pd
+
+    df = pd.read_csv(csv, comment="#")
+    p = rp.default_parameters()
+    expected = ICR["efficiency"] * p.wheel_radius * (3.0 - 1.0) * 4.0 / (ICR["chi"] * p.track)
+    assert df["phi_1"].iloc[-1] == pytest.approx(expected, abs=1e-9)
