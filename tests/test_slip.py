@@ -169,3 +169,49 @@ def test_drive_reads_the_slip_model_from_the_parameters(tmp_path):
     p = rp.default_parameters()
     expected = ICR["efficiency"] * p.wheel_radius * (3.0 - 1.0) * 4.0 / (ICR["chi"] * p.track)
     assert df["phi_1"].iloc[-1] == pytest.approx(expected, abs=1e-9)
+
+
+@pytest.mark.parametrize("slip", [{"model": "ideal"}, ICR], ids=["ideal", "icr"])
+def test_the_slip_columns_on_a_circle(slip):
+    """Constant rates, steady circle. By hand: the tyre's material point at the contact A moves
+    with the chassis' planar motion plus the tread, so its lateral slip velocity is
+    v_y + φ̇·(A − P)·u = φ̇·((A − P)·u − x_ICR) (u the heading, P the ground point under the CM)
+    and its longitudinal slip
+    velocity the chassis' forward speed at the wheel's side, v_x − φ̇·y_w (y_w = ∓a/2), minus
+    the tread's R·ω_w. The roll and pitch gains are 0 here: a rolled chassis cambers the wheels,
+    and the rows roll the wheels' Z-X-Y spin θ̇_w, which differs from the axle spin ω·a by
+    φ̇·sin(camber) (a slip ratio of ~1e-6 on this circle with the shipped gains; docs/slip.md).
+    Ideal rolling: no longitudinal slip (1e-12); icr: the ratio (R ω_w − (v_x − φ̇ y_w))/max(…)
+    (1e-12)."""
+    robot = robot_from_parameters(rp.default_parameters().with_overrides(
+        {"slip": slip, "driving": {"roll_gain": 0.0, "pitch_gain": 0.0}}))
+    p = robot.params
+    wR, wL = 3.0, 1.0
+    motion = WheelDrivenMotion(p, rp.PolynomialInputs([0.0, wR], [0.0, wL]))
+    tr = rp.simulate(robot, motion, rp.time_grid(3.0, 0.05))
+    names = [f"slip_{w}" for w in (6, 7, 8, 9)] + [f"vlat_{w}" for w in (6, 7, 8, 9)]
+    assert list(tr.extra_names) == names
+    cols = {n: tr.column(n) for n in names}
+    P, yaw = _ground_point_and_yaw(robot, tr.q)
+    yaw_rate = float(np.mean(np.diff(yaw) / np.diff(tr.t)))
+    u = np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)], axis=1)
+    for j, w in enumerate((6, 7, 8, 9)):
+        A = np.stack([tr.column(f"{c}_{10 + j}") for c in ("x", "y", "z")], axis=1)
+        x_icr = slip.get("x_icr", 0.0)  # P itself moves sideways at v_y = −x_ICR φ̇
+        np.testing.assert_allclose(cols[f"vlat_{w}"],
+                                   yaw_rate * (np.sum((A - P) * u, axis=1) - x_icr),
+                                   rtol=0, atol=1e-12)
+    assert np.all(cols["vlat_6"] < 0) and np.all(cols["vlat_7"] > 0)  # rear out, front in
+    R, a = p.wheel_radius, p.track
+    if slip["model"] == "ideal":
+        for w in (6, 7, 8, 9):
+            np.testing.assert_allclose(cols[f"slip_{w}"], 0.0, rtol=0, atol=1e-12)
+        return
+    eta, eps = ICR["efficiency"], ICR["chi_asymmetry"]
+    vx = eta * R * ((1 + eps) * wR + (1 - eps) * wL) / 2
+    for w, omega, y in ((6, wR, -a / 2), (8, wL, a / 2)):
+        ground = vx - yaw_rate * y
+        ratio = (R * omega - ground) / max(R * omega, ground)
+        np.testing.assert_allclose(cols[f"slip_{w}"], ratio, rtol=0, atol=1e-12)
+    assert np.all(cols["slip_6"] > 0.05)  # the outer tread spins faster than the ground moves
+

@@ -295,7 +295,10 @@ def _case_and_drive(tmp_path, case: str, reference: str):
 def _worst(table, driven) -> tuple[float, float]:
     pos = [c for c in table.columns if c.split("_")[0] in ("x", "y", "z")]
     ang = [c for c in table.columns if c.split("_")[0] in ("phi", "theta", "psi")]
-    assert list(driven.columns) == list(table.columns) and len(driven) == len(table)
+    from robotnik_pin.core.points import SLIP_COLUMNS
+
+    # the case's columns, then the wheel-driven run's slip columns (docs/slip.md)
+    assert list(driven.columns) == [*table.columns, *SLIP_COLUMNS] and len(driven) == len(table)
     return (float((driven[pos] - table[pos]).abs().to_numpy().max()),
             float((driven[ang] - table[ang]).abs().to_numpy().max()))
 

@@ -31,10 +31,13 @@ from robotnik_pin.core.formulation import (
 )
 from robotnik_pin.core.kinematics import BlockKinematics, Kinematics
 from robotnik_pin.core.points import (
+    SLIP_COLUMNS,
+    PointKinematics,
     contact_point_kinematics,
     points_from_frames,
     points_table,
     rocker_point_kinematics,
+    wheel_slip,
 )
 from robotnik_pin.core.solvers import ground_reach, singular_rows
 from robotnik_pin.core.wheel_rows import constraint_sets
@@ -396,8 +399,14 @@ class FrameTable:
     chunk (:class:`~robotnik_pin.core.formulation.TableBuilder`)."""
 
     def __init__(self, form: PinocchioFormulation, times: np.ndarray, rows: int,
-                 block: int) -> None:
+                 block: int, *, slip_columns: bool | None = None) -> None:
+        """``slip_columns``: add the wheels' slip (:data:`~robotnik_pin.core.points.SLIP_COLUMNS`;
+        default: for a wheel-driven plan)."""
         self.kin = form.kinematics
+        if slip_columns if slip_columns is not None else form.plan.planar is not None:
+            self.column_names = SLIP_COLUMNS
+            self.columns = self._slip_columns
+        self._pk: PointKinematics | None = None
         self.frames = [0, *range(self.kin.wheel_rows.start, self.kin.wheel_rows.stop)]
         self.all = len(self.kin.frames) == len(self.frames)  # no rocker frames in between
         self.robot, self.terrain = form.robot, form.terrain
@@ -429,4 +438,11 @@ class FrameTable:
         if self.extra:  # the rows a block kept past the chunk: the next chunk's first
             for X in (self.H, self.J, self.A0):
                 X[:self.extra] = X[n:n + self.extra]
+        self._pk = pk
         return points_table(pk, self.dt, unwrappers=self.unwrappers, contact_orientations=True)
+
+    def _slip_columns(self, n: int, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """(n, 8) the wheels' slip of the chunk just tabled (:func:`wheel_slip`)."""
+        del n, q, v, a
+        assert self._pk is not None
+        return wheel_slip(self._pk)

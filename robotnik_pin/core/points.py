@@ -27,6 +27,7 @@ __all__ = [
     "COORDINATES",
     "NUM_FRAMES",
     "NUM_POINTS",
+    "SLIP_COLUMNS",
     "PointKinematics",
     "contact_point_kinematics",
     "empty_point_kinematics",
@@ -39,6 +40,7 @@ __all__ = [
     "points_table",
     "rocker_point_kinematics",
     "significant_points",
+    "wheel_slip",
 ]
 
 NUM_POINTS = 17
@@ -453,3 +455,37 @@ def point_placements(robot: RobotModel, q: np.ndarray, terrain: Terrain | None =
     pk = point_kinematics(robot, terrain if terrain is not None else FlatTerrain(), q, zero, zero)
     return {i + 1: pin.SE3(pk.rotation[i].copy(), pk.position[i].copy())
             for i in range(NUM_POINTS)}
+
+
+#: The slip columns of a wheel-driven run (docs/slip.md, "New table columns"): per wheel 6..9 its
+#: longitudinal slip ratio, then its lateral slip velocity (m/s).
+SLIP_COLUMNS = (*(f"slip_{w}" for w in (6, 7, 8, 9)), *(f"vlat_{w}" for w in (6, 7, 8, 9)))
+#: The speed below which the slip ratio's denominator stops shrinking (m/s).
+SLIP_SPEED_FLOOR = 1e-3
+
+
+def wheel_slip(pk: PointKinematics) -> np.ndarray:
+    """The :data:`SLIP_COLUMNS` (..., 8) of point kinematics whose points 6–13 are filled.
+
+    At each tyre's contact A (points 10–13) the tyre's material point moves at
+    v_mat = v_B + ω_w × (A − B) (B, ω_w of the wheel, points 6–9). With u the wheel's heading,
+    the horizontal unit of a × ẑ (a the wheel's axis), and l = ẑ × u to its left: the centre's
+    ground speed is v = u·v_B, the tread's circumferential speed R·ω = v − u·v_mat, the slip
+    ratio (R·ω − v)/max(|R·ω|, |v|, :data:`SLIP_SPEED_FLOOR`) (0 when rolling, > 0 spinning,
+    < 0 skidding) and the lateral slip velocity l·v_mat.
+    """
+    B, vB = pk.position[..., 5:9, :], pk.velocity[..., 5:9, :]
+    w, A = pk.omega[..., 5:9, :], pk.position[..., 9:13, :]
+    a = pk.rotation[..., 5:9, :, 1]
+    u = np.zeros(a.shape)
+    u[..., 0], u[..., 1] = a[..., 1], -a[..., 0]
+    u /= np.linalg.norm(u, axis=-1, keepdims=True)
+    left = np.zeros(a.shape)
+    left[..., 0], left[..., 1] = -u[..., 1], u[..., 0]
+    vmat = vB + cross(w, A - B)
+    slide = np.einsum("...i,...i->...", vmat, u)
+    v = np.einsum("...i,...i->...", vB, u)
+    tread = v - slide
+    ratio = -slide / np.maximum(np.maximum(np.abs(tread), np.abs(v)), SLIP_SPEED_FLOOR)
+    return np.concatenate([ratio, np.einsum("...i,...i->...", vmat, left)], axis=-1)
+

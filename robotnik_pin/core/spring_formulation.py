@@ -448,7 +448,7 @@ class _SpringTable(FrameTable):
 
     def __init__(self, form: SpringFormulation, times: np.ndarray, rows: int,
                  block: int = 1) -> None:
-        super().__init__(form, times, rows, block)  # type: ignore[arg-type]
+        super().__init__(form, times, rows, block, slip_columns=False)  # type: ignore[arg-type]
         self.form = form
         self.nq, self.nv = form.robot.nq, form.robot.nv
         self.J = np.zeros((*self.J.shape[:3], self.nv))  # Jacobians of q's tangent only
