@@ -116,7 +116,7 @@ def test_runs_in_blocks_equal_runs_one_at_a_time(robot, monkeypatch, name, path)
     monkeypatch.setattr(SpringFormulation, "create_block_data",
                         lambda self, m: super(SpringFormulation, self).create_block_data(m))
     monkeypatch.setattr(SpringFormulation, "grid_inputs",
-                        lambda self, g, s, m: super(SpringFormulation, self).grid_inputs(g, s, m))
+                        lambda self, g, s, m: self.inputs_of([g.row(s + i) for i in range(m)]))
     single = simulate(robot, motion, times)
     assert sizes and max(sizes) == 0  # one configuration at a time
     np.testing.assert_allclose(blocks.q, single.q, rtol=0, atol=1e-9)

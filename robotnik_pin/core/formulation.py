@@ -173,9 +173,18 @@ class Formulation(ABC):
         blocks of up to ``block``."""
 
     def grid_inputs(self, grid: MotionGrid, start: int, m: int) -> Any:
-        """The inputs of the block of grid rows ``start`` … ``start + m − 1`` (default: their
-        samples, :meth:`inputs_of`)."""
-        return self.inputs_of([grid.row(start + i) for i in range(m)])
+        """The inputs of the block of grid rows ``start`` … ``start + m − 1``: the grid's rows
+        (views) where the formulation's block methods are batched (:attr:`batched_blocks`) and
+        m > 1, else their samples (:meth:`inputs_of`)."""
+        if not self.batched_blocks or m == 1:
+            return self.inputs_of([grid.row(start + i) for i in range(m)])
+        return grid_rows(grid, slice(start, start + m))
+
+    @property
+    def batched_blocks(self) -> bool:
+        """The block methods read a grid of the block's rows (:meth:`grid_inputs`); False by
+        default (they loop over the single-configuration methods, one sample each)."""
+        return False
 
     @abstractmethod
     def update(self, data: FormulationData, q: np.ndarray, sample: MotionSample) -> None:
@@ -274,7 +283,10 @@ class Formulation(ABC):
         return list(samples)
 
     def block_sample(self, inputs: Any, i: int) -> MotionSample:
-        """The sample of configuration ``i`` of a block's inputs (for diagnoses and errors)."""
+        """The sample of configuration ``i`` of a block's inputs (a row of a block's grid, or of
+        a list of samples; for diagnoses and errors)."""
+        if isinstance(inputs, MotionGrid):
+            return inputs.row(i)
         return cast(MotionSample, inputs[i])
 
     def prepare_block(self, Q: np.ndarray, inputs: Any) -> np.ndarray:

@@ -201,18 +201,10 @@ class PinocchioFormulation(Formulation):
             self._block_kinematics = BlockKinematics(self.robot, max(m, self.max_block))
         return _Block(self._block_kinematics)
 
-    def grid_inputs(self, grid: MotionGrid, start: int, m: int) -> Any:
-        """Rows ``start`` … ``start + m − 1`` of the grid: a grid of the block (batched), or
-        their samples (a block of one, or unbatched rows)."""
-        if self.block_rows is None or m == 1:
-            return super().grid_inputs(grid, start, m)
-        return grid_rows(grid, slice(start, start + m))
-
-    def block_sample(self, inputs: Any, i: int) -> MotionSample:
-        """Configuration ``i``'s sample (a row of a block's grid, or of a list of samples)."""
-        if isinstance(inputs, MotionGrid):
-            return inputs.row(i)
-        return super().block_sample(inputs, i)
+    @property
+    def batched_blocks(self) -> bool:
+        """With the standard rows on a plane (:mod:`~robotnik_pin.core.block_rows`)."""
+        return self.block_rows is not None
 
     def prepare_block(self, Q: np.ndarray, inputs: Any) -> np.ndarray:
         """With the standard rows the mode prescribes the chassis' whole pose (p*, e*): the

@@ -261,17 +261,10 @@ class SpringFormulation(Formulation):
                                                      self._frames)
         return _SpringBlock(self._block_kinematics)
 
-    def grid_inputs(self, grid: MotionGrid, start: int, m: int) -> Any:
-        """The grid's rows of the block (batched), or their samples (a block of one)."""
-        if self.max_block == 1 or m == 1:
-            return super().grid_inputs(grid, start, m)
-        return grid_rows(grid, slice(start, start + m))
-
-    def block_sample(self, inputs: Any, i: int) -> MotionSample:
-        """Configuration ``i``'s sample (a row of a block's grid, or of a list of samples)."""
-        if isinstance(inputs, MotionGrid):
-            return inputs.row(i)
-        return super().block_sample(inputs, i)
+    @property
+    def batched_blocks(self) -> bool:
+        """On a path-driven plan (the closure's block rows)."""
+        return self.max_block > 1
 
     def _grid_targets(self, grid: MotionGrid) -> MotionGrid:
         """:func:`ground_targets_grid` of a block's grid, once per grid."""
