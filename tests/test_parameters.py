@@ -108,33 +108,33 @@ _SHIPPED = Path(__file__).resolve().parents[1] / "robotnik_pin" / "data" / "robo
 _BOUND = {"pi/2": math.pi / 2, "pi": math.pi}
 
 
-def _documented_ranges():
-    """``{"wheel.radius": (low, high, open_low, open_high)}`` from the comments of the TOML."""
+def _documented(pattern: str):
+    """``{"section.key": match}`` of the shipped TOML's lines that match ``pattern``."""
     out, section = {}, None
     for line in _SHIPPED.read_text().splitlines():
         head = re.match(r"\[(\w+)\]", line)
         if head:
             section = head.group(1)
             continue
-        m = re.match(r"(\w+) = [^#]+#.*range ([\[(])([^,]+), ([^\])]+)([\])])", line)
+        m = re.match(pattern, line)
         if m:
-            low, high = (_BOUND.get(x.strip(), None) or float(x) for x in (m.group(3), m.group(4)))
-            out[f"{section}.{m.group(1)}"] = (low, high, m.group(2) == "(", m.group(5) == ")")
+            out[f"{section}.{m.group(1)}"] = m
+    return out
+
+
+def _documented_ranges():
+    """``{"wheel.radius": (low, high, open_low, open_high)}`` from the comments of the TOML."""
+    out = {}
+    for key, m in _documented(r"(\w+) = [^#]+#.*range ([\[(])([^,]+), ([^\])]+)([\])])").items():
+        low, high = (_BOUND.get(x.strip(), None) or float(x) for x in (m.group(3), m.group(4)))
+        out[key] = (low, high, m.group(2) == "(", m.group(5) == ")")
     return out
 
 
 def _documented_choices():
     """``{"slip.model": ("ideal", "icr", "power")}`` from the comments of the TOML."""
-    out, section = {}, None
-    for line in _SHIPPED.read_text().splitlines():
-        head = re.match(r"\[(\w+)\]", line)
-        if head:
-            section = head.group(1)
-            continue
-        m = re.match(r'(\w+) = "\w+" +#.*one of ([\w |]+)', line)
-        if m:
-            out[f"{section}.{m.group(1)}"] = tuple(w.strip() for w in m.group(2).split("|"))
-    return out
+    return {key: tuple(w.strip() for w in m.group(2).split("|"))
+            for key, m in _documented(r'(\w+) = "\w+" +#.*one of ([\w |]+)').items()}
 
 
 def test_every_value_of_the_toml_documents_its_range():
