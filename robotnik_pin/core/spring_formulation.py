@@ -130,9 +130,9 @@ class SpringFormulation(Formulation):
         #: Path-driven plans go in blocks of up to BLOCK configurations (batched: the closure's
         #: block rows); the wheel-driven mode integrates one configuration at a time.
         self.max_block = BLOCK if self.closure.block_rows is not None else 1
+        #: Blocks grow while Newton takes up to three iterations: the closure's per-block calls
+        #: cost more than the few extra iterations of a longer predictor reach.
         self.block_growth_iterations = 3
-
-
         self._frames = spring_frames(robot)
         self._block_kinematics: BlockKinematics | None = None
         self._cached_targets: tuple[MotionSample, MotionSample] | None = None
@@ -276,7 +276,7 @@ class SpringFormulation(Formulation):
         return targets
 
     def _block_state(self, block: _SpringBlock, Q: np.ndarray, rows: list[int],
-                     targets: MotionGrid) -> Any:
+                     targets: MotionGrid) -> tuple[Any, np.ndarray, np.ndarray]:
         """The closure's batched state of configurations ``rows`` at Q (their frames read from
         the block's kinematics), the rim angles kept per row as the next warm start."""
         kin = block.kin

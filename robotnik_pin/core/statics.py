@@ -136,7 +136,7 @@ class Frames:
 
     def __init__(self, q: np.ndarray, H: np.ndarray, J: np.ndarray) -> None:
         """From the placements H (k, 13, 4, 4) and Jacobians J (k, 13, 6, nv) of the frames
-        :data:`SPRING_FRAMES` orders: the chassis, the wheels 6..9, the pivots, the rocker CMs."""
+        :func:`spring_frames` orders: the chassis, the wheels 6..9, the pivots, the rocker CMs."""
         self.q = q
         self.p1, self.a, self.J1 = H[:, 0, :3, 3], H[:, 0, :3, 1], J[:, 0]
         self.B, self.JB = H[:, 1:5, :3, 3], J[:, 1:5, :3]
