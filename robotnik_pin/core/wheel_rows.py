@@ -370,7 +370,8 @@ _GROUP_TEXT = {
     "chassis": "chassis coordinate = the mode's target (holonomic)",
     "driver": "rear wheel's Z-X-Y spin angle θ_w = θ_w(t), the paper's DOF (holonomic)",
     "encoder": "rear wheel's angle relative to the chassis ρ_w = θ_w(t), an encoder (holonomic)",
-    "rolling_planar": "rolling of the rear wheels, A(q)·v = 0 (velocity level)",
+    "rolling_planar": "rolling of the rear wheels through the parameters' slip map (ideal, icr, "
+                      "power; docs/slip.md), A(q, t)·v = 0 (velocity level)",
 }
 
 
