@@ -15,7 +15,7 @@ from test_cases import _fd_check
 import robotnik_pin as rp
 from robotnik_pin.cli import main
 from robotnik_pin.exceptions import ModeError
-from robotnik_pin.motion.slip import POWER_DELTA, SlipMap
+from robotnik_pin.motion.slip import POWER_DELTA, SlipMap, odometry
 from robotnik_pin.motion.wheel_driven import WheelDrivenMotion
 from robotnik_pin.robot.model import robot_from_parameters
 from robotnik_pin.util.rotations import angles_from_matrix
@@ -215,3 +215,46 @@ def test_the_slip_columns_on_a_circle(slip):
         np.testing.assert_allclose(cols[f"slip_{w}"], ratio, rtol=0, atol=1e-12)
     assert np.all(cols["slip_6"] > 0.05)  # the outer tread spins faster than the ground moves
 
+
+
+@pytest.mark.parametrize("slip", [ICR, POWER], ids=["icr", "power"])
+def test_odometry_is_the_wheel_driven_modes_ground_point(slip):
+    """Planar odometry through the map (RK4 on the poses) and the wheel-driven mode (RKMK4 of
+    the rolling rows on the robot's configuration) integrate the same motion of P: equal to
+    1e-8 m and rad over 6 s of varying rates, with the roll and pitch gains at 0 (the rows roll
+    the wheels' spin relative to the ground, θ̇_w = ρ̇_w + the chassis' pitch rate; with the
+    shipped gains the encoder odometry misses that pitch rate: 0.25 mm here, as for case D in
+    docs/wheel-driven.md, the yaw unchanged, the two sides' pitch terms cancelling). At constant
+    rates the odometry is the closed-form circle (1e-10)."""
+    start = (0.5, 1.0, 0.2)
+    times = rp.time_grid(6.0, 0.01)
+    level = robot_from_parameters(rp.default_parameters().with_overrides(
+        {"slip": slip, "driving": {"roll_gain": 0.0, "pitch_gain": 0.0}}))
+    m = SlipMap.from_parameters(level.params)
+    odo = odometry(m, _varying_inputs(), times, start)
+    for robot, tol_p, tol_yaw in ((level, 1e-8, 1e-8), (_robot(slip), 5e-4, 1e-9)):
+        tr = rp.simulate(robot, WheelDrivenMotion(robot.params, _varying_inputs(), start=start),
+                         times)
+        P, yaw = _ground_point_and_yaw(robot, tr.q)
+        np.testing.assert_allclose(odo[:, :2], P[:, :2], rtol=0, atol=tol_p)
+        np.testing.assert_allclose(odo[:, 2], yaw, rtol=0, atol=tol_yaw)
+    wR, wL = 3.0, 1.0
+    vx, vy, w = (float(c) for c in m.body_velocity(wR, wL))
+    circle = odometry(m, rp.PolynomialInputs([0.0, wR], [0.0, wL]), times, (0.0, 0.0, 0.0))
+    f = w * times
+    # P(t) = C + R(φ)(−x_ICR, −y_ICR), C = (x_ICR, y_ICR), with y_ICR = v_x/φ̇, x_ICR = −v_y/φ̇
+    xi, yi = -vy / w, vx / w
+    want = np.stack([xi - xi * np.cos(f) + yi * np.sin(f), yi - xi * np.sin(f) - yi * np.cos(f),
+                     f], axis=1)
+    np.testing.assert_allclose(circle, want, rtol=0, atol=1e-10)
+
+
+def test_odometry_refuses_bad_times():
+    m = SlipMap.from_parameters(rp.default_parameters())
+    inputs = rp.PolynomialInputs([0.0, 1.0], [0.0, 1.0])
+    for times, key in (([0.0, 0.0, 1.0], "times"), ([0.0, float("nan")], "times"), ([], "times")):
+        with pytest.raises(rp.InputError, match="strictly increasing") as err:
+            odometry(m, inputs, times)
+        assert err.value.name == key
+    with pytest.raises(rp.InputError, match="positive integer"):
+        odometry(m, inputs, [0.0, 1.0], substeps=0)

@@ -22,9 +22,11 @@ from typing import Any
 
 import numpy as np
 
+from robotnik_pin.exceptions import InputError
+from robotnik_pin.motion.modes import WheelInputs
 from robotnik_pin.robot.parameters import RobotParameters
 
-__all__ = ["POWER_DELTA", "SLIP_MODELS", "SlipMap"]
+__all__ = ["POWER_DELTA", "SLIP_MODELS", "SlipMap", "odometry"]
 
 #: The slip models (``[slip] model``).
 SLIP_MODELS = ("ideal", "icr", "power")
@@ -137,3 +139,58 @@ class SlipMap:
         kR, kL = self.speed_coefficients
         wL = (vx - kR * dw) / (kR + kL)
         return wL + dw, wL
+
+
+def odometry(slip: SlipMap, inputs: WheelInputs, times: Any,
+             start: tuple[float, float, float] = (0.0, 0.0, 0.0), *,
+             substeps: int = 4) -> np.ndarray:
+    """Planar odometry of P through a slip map: the poses (x, y, φ) (n, 3) at ``times``.
+
+    The side rates are the inputs' (θ̇₆ for the right side, θ̇₈ for the left); the body velocity
+    (v_x, v_y, φ̇) of the map is integrated in the world, ẋ = v_x cos φ − v_y sin φ,
+    ẏ = v_x sin φ + v_y cos φ, by classic RK4 with ``substeps`` steps per interval of ``times``
+    (the rates at every stage in one vectorised call of the inputs). It is what a robot's
+    odometry computes from its encoders, and what the wheel-driven mode's rolling rows impose on
+    P (tests/test_slip.py checks the two against each other).
+
+    Raises:
+        InputError: ``times`` not strictly increasing and finite, or ``substeps`` < 1.
+    """
+    t = np.asarray(times, dtype=float).reshape(-1)
+    if t.size == 0 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0.0):
+        raise InputError("must be finite and strictly increasing", name="times")
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+        raise InputError(f"must be a positive integer, got {substeps!r}", name="substeps")
+    # every stage time: per substep τ, τ + h/2, τ + h
+    edges = (t[:-1, None] + np.diff(t)[:, None] * (np.arange(substeps + 1) / substeps)[None])
+    h = np.diff(edges, axis=1).reshape(-1)
+    lo = edges[:, :-1].reshape(-1)
+    stage = np.stack([lo, lo + 0.5 * h, lo + h], axis=1)
+    D = np.asarray(inputs.derivatives_at(stage.reshape(-1)), dtype=float)
+    vx, vy, yaw = slip.body_velocity(D[:, 1, 0], D[:, 1, 1])
+    vx, vy, yaw = (a.reshape(-1, 3).tolist() for a in (vx, vy, yaw))
+    x, y, f = (float(c) for c in start)
+    out = np.empty((t.size, 3))
+    out[0] = x, y, f
+    cos, sin = np.cos, np.sin
+
+    def rate(f: float, j: int, i: int) -> tuple[float, float, float]:
+        c, s = float(cos(f)), float(sin(f))
+        u, w = vx[j][i], vy[j][i]
+        return u * c - w * s, u * s + w * c, yaw[j][i]
+
+    hs = h.tolist()
+    for k in range(t.size - 1):
+        for m in range(substeps):
+            j = k * substeps + m
+            dt = hs[j]
+            k1 = rate(f, j, 0)
+            k2 = rate(f + 0.5 * dt * k1[2], j, 1)
+            k3 = rate(f + 0.5 * dt * k2[2], j, 1)
+            k4 = rate(f + dt * k3[2], j, 2)
+            x += dt / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+            y += dt / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+            f += dt / 6.0 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
+        out[k + 1] = x, y, f
+    return out
+
