@@ -258,3 +258,83 @@ def test_odometry_refuses_bad_times():
         assert err.value.name == key
     with pytest.raises(rp.InputError, match="positive integer"):
         odometry(m, inputs, [0.0, 1.0], substeps=0)
+
+
+# --------------------------------------------------------------------------------------------------
+# Calibration from logs (motion.calibration)
+# --------------------------------------------------------------------------------------------------
+
+def _simulated_log(robot, rates, seconds: float, noise: float, seed: int, name: str):
+    """A log whose truth is the wheel-driven mode's ground point P (the full model, RKMK4, roll
+    and pitch gains 0), sampled every 0.05 s, with pose noise of ``noise`` m (yaw noise/ℓ)."""
+    from robotnik_pin.motion.calibration import OdometryLog
+
+    t = rp.time_grid(seconds, 0.05)
+    tr = rp.simulate(robot, WheelDrivenMotion(robot.params, rates), t)
+    P, yaw = _ground_point_and_yaw(robot, tr.q)
+    rng = np.random.default_rng(seed)
+    truth = np.column_stack([P[:, :2], yaw])
+    truth[1:, :2] += rng.normal(0.0, noise, (t.size - 1, 2))
+    truth[1:, 2] += rng.normal(0.0, noise / (robot.params.track / 2), t.size - 1)
+    omega = rates.derivatives_at(t)[:, 1]
+    return OdometryLog(t, omega, truth, name=name)
+
+
+def _turning_rates(k: float, phase: float) -> rp.FunctionInputs:
+    """Rates 3 + sin(kt + phase) (right) and 3 − sin(kt + phase) + 0.8 cos(0.7 t) (left)."""
+    return rp.FunctionInputs(
+        angles=lambda t: np.stack([3 * t - np.cos(k * t + phase) / k,
+                                   3 * t + np.cos(k * t + phase) / k + np.sin(0.7 * t) / 0.875],
+                                  axis=-1),
+        rates=lambda t: np.stack([3 + np.sin(k * t + phase),
+                                  3 - np.sin(k * t + phase) + 0.8 * np.cos(0.7 * t)], axis=-1),
+        accelerations=lambda t: np.stack([k * np.cos(k * t + phase),
+                                          -k * np.cos(k * t + phase) - 0.56 * np.sin(0.7 * t)],
+                                         axis=-1))
+
+
+def test_calibration_recovers_the_icr_parameters_from_logs_of_the_full_model():
+    """Two logs of the wheel-driven mode (the full robot, RKMK4; the truth its ground point with
+    1 mm of noise): the icr fit through the planar odometry recovers χ, ε, x_ICR, η within 4σ of
+    their reported uncertainties; each log's held-out final error (a fit on the other log) is
+    ≤ 1 % of its distance, where ideal rolling's odometry is off by far more."""
+    from robotnik_pin.motion.calibration import calibrate
+
+    true = {"model": "icr", "chi": 3.0, "chi_asymmetry": 0.1, "x_icr": 0.2, "efficiency": 0.9}
+    robot = robot_from_parameters(rp.default_parameters().with_overrides(
+        {"slip": true, "driving": {"roll_gain": 0.0, "pitch_gain": 0.0}}))
+    logs = [_simulated_log(robot, _turning_rates(0.9, 0.0), 12.0, 1e-3, 1, "a"),
+            _simulated_log(robot, _turning_rates(0.4, 1.0), 12.0, 1e-3, 2, "b")]
+    fit = calibrate(logs, rp.default_parameters(), "icr")
+    for name, value, sigma in zip(fit.names, fit.values, fit.sigma, strict=True):
+        assert abs(value - true[name]) <= 4 * sigma, (name, value, sigma)
+        assert sigma < 0.05 * max(abs(true[name]), 0.2), (name, sigma)
+    assert fit.parameters.slip_model == "icr" and fit.parameters.slip_chi == fit.values[0]
+    assert np.all(fit.held_out <= 1.0) and np.all(fit.rms_position < 3e-3)
+    ideal = SlipMap.from_parameters(rp.default_parameters())
+    log = logs[0]
+    est = odometry(ideal, log.inputs(), log.t, tuple(log.truth[0]))
+    assert 100 * np.hypot(*(est[-1, :2] - log.truth[-1, :2])) / log.distance > 20.0
+
+
+def test_calibration_of_noise_free_synthetic_logs_is_exact_and_names_what_it_cannot_fit():
+    """synthetic_log runs a map forward: its own parameters come back to 1e-6 (power model);
+    straight runs only (ω_R = ω_L) cannot identify χ: a CalibrationError naming slip.chi."""
+    from robotnik_pin.motion.calibration import CalibrationError, calibrate, synthetic_log
+
+    true = {"model": "power", "power_gain": 1.3, "power_exponent": 0.35, "chi_asymmetry": -0.05,
+            "x_icr": -0.1, "efficiency": 0.95}
+    p = rp.default_parameters().with_overrides({"slip": true})
+    t = rp.time_grid(10.0, 0.05)
+    rates = np.column_stack([3 + np.sin(0.9 * t), 3 - np.sin(0.9 * t) + 0.8 * np.cos(0.3 * t)])
+    fit = calibrate([synthetic_log(p, t, rates)], rp.default_parameters(), "power")
+    np.testing.assert_allclose(fit.values, [true[n] for n in fit.names], rtol=0, atol=1e-6)
+    assert fit.held_out.size == 0  # one log: no held-out error
+    straight = synthetic_log(p, t, np.column_stack([2 + np.sin(t), 2 + np.sin(t)]))
+    with pytest.raises(CalibrationError, match="do not identify chi") as err:
+        calibrate([straight], rp.default_parameters(), "icr")
+    assert err.value.name == "slip.chi"
+    with pytest.raises(CalibrationError, match="at least 20 samples"):
+        synthetic_log(p, t[:10], rates[:10])
+    with pytest.raises(CalibrationError, match="must be one of icr, power"):
+        calibrate([straight], rp.default_parameters(), "ideal")

@@ -1,0 +1,231 @@
+"""Calibration of a slip map from odometry logs (docs/slip.md, "Calibration").
+
+A log holds the side wheel rates (ω_R of wheel 6, ω_L of wheel 8, rad/s relative to the chassis)
+and the ground truth pose (x, y, φ) of P at the same times. :func:`calibrate` fits the map's
+parameters by least squares on the pose (``scipy.optimize.least_squares``): the odometry of every
+log through the map (:func:`~robotnik_pin.motion.slip.odometry`, from the log's first true pose)
+against its truth, the yaw weighted by ℓ = a/2. It reports the values with their 1σ
+uncertainties (s²(JᵀJ)⁻¹), the residuals per log and, with two logs or more, each log's held-out
+error (its final position error, as a percentage of its distance, through a fit on the others).
+A parameter that the logs cannot identify (e.g. χ from straight runs only) is a
+:class:`CalibrationError` naming it, never a silent fit. :func:`synthetic_log` runs a map forward
+with noise, for tests and examples.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from robotnik_pin.exceptions import InputError
+from robotnik_pin.motion.slip import SlipMap, odometry
+from robotnik_pin.motion.wheel_inputs import SplineInputs
+from robotnik_pin.robot.parameters import RobotParameters
+from robotnik_pin.util.rotations import wrap_to_pi
+
+__all__ = ["FITTED", "Calibration", "CalibrationError", "OdometryLog", "calibrate",
+           "synthetic_log"]
+
+#: The ``[slip]`` keys each model fits, with their bounds and starting values.
+FITTED: dict[str, tuple[tuple[str, float, float, float], ...]] = {
+    "icr": (("chi", 1.0, 20.0, 1.5), ("chi_asymmetry", -0.95, 0.95, 0.0),
+            ("x_icr", -2.0, 2.0, 0.0), ("efficiency", 0.05, 1.0, 0.95)),
+    "power": (("power_gain", 0.0, 100.0, 0.5), ("power_exponent", 0.01, 1.0, 0.5),
+              ("chi_asymmetry", -0.95, 0.95, 0.0), ("x_icr", -2.0, 2.0, 0.0),
+              ("efficiency", 0.05, 1.0, 0.95)),
+}
+#: A parameter whose scaled Jacobian column falls below this fraction of the largest singular
+#: value is not identified by the logs.
+IDENTIFIABLE = 1e-6
+
+
+class CalibrationError(InputError):
+    """The logs cannot calibrate the model: a parameter they do not identify, too few samples,
+    or a fit that does not converge."""
+
+
+@dataclass(frozen=True)
+class OdometryLog:
+    """One log: times t (n,), side rates (n, 2) (ω_R, ω_L, rad/s), true poses (n, 3) of P
+    (x, y in m, φ in rad)."""
+
+    t: np.ndarray
+    rates: np.ndarray
+    truth: np.ndarray
+    name: str = "log"
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.t, dtype=float)
+        rates = np.asarray(self.rates, dtype=float)
+        truth = np.asarray(self.truth, dtype=float)
+        if t.ndim != 1 or t.size < 20:
+            raise CalibrationError(f"{self.name}: at least 20 samples are needed, got {t.size}",
+                                   name="t")
+        if rates.shape != (t.size, 2) or truth.shape != (t.size, 3):
+            raise CalibrationError(f"{self.name}: rates must be (n, 2) and truth (n, 3) for n = "
+                                   f"{t.size}, got {rates.shape} and {truth.shape}", name="rates")
+        for key, x in (("t", t), ("rates", rates), ("truth", truth)):
+            if not np.all(np.isfinite(x)):
+                raise CalibrationError(f"{self.name}: not finite", name=key)
+        if np.any(np.diff(t) <= 0.0):
+            raise CalibrationError(f"{self.name}: t is not strictly increasing", name="t")
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "rates", rates)
+        object.__setattr__(self, "truth", truth)
+
+    def inputs(self) -> SplineInputs:
+        """The rates as wheel inputs (cubic splines, integrated from 0)."""
+        return SplineInputs.from_rates(self.t, self.rates)
+
+    @property
+    def distance(self) -> float:
+        """The length of the true path (m)."""
+        return float(np.sum(np.linalg.norm(np.diff(self.truth[:, :2], axis=0), axis=1)))
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """A fitted slip map.
+
+    Attributes:
+        model: ``"icr"`` or ``"power"``.
+        names: The fitted ``[slip]`` keys; values, sigma: their values and 1σ uncertainties.
+        parameters: The robot's parameters with the fitted ``[slip]`` table.
+        rms_position, rms_yaw: Per log, the RMS position (m) and yaw (rad) residuals.
+        final_error: Per log, the final position error as a percentage of its distance.
+        held_out: Per log, its final position error (%) through a fit on the other logs (empty
+            with one log).
+        iterations: Function evaluations of the fit.
+    """
+
+    model: str
+    names: tuple[str, ...]
+    values: np.ndarray
+    sigma: np.ndarray
+    parameters: RobotParameters
+    rms_position: np.ndarray
+    rms_yaw: np.ndarray
+    final_error: np.ndarray
+    held_out: np.ndarray
+    iterations: int
+
+
+def _with(params: RobotParameters, model: str, names: Sequence[str],
+          values: np.ndarray) -> RobotParameters:
+    return params.with_overrides({"slip": {"model": model,
+                                           **{n: float(v) for n, v in zip(names, values,
+                                                                          strict=True)}}})
+
+
+def _map(params: RobotParameters, model: str, names: Sequence[str], values: np.ndarray) -> SlipMap:
+    base = SlipMap.from_parameters(params.with_overrides({"slip": {"model": model}}))
+    key = {"chi": "chi", "chi_asymmetry": "asymmetry", "x_icr": "x_icr",
+           "efficiency": "efficiency", "power_gain": "power_gain",
+           "power_exponent": "power_exponent"}
+    changes: dict[str, Any] = {key[n]: float(v) for n, v in zip(names, values, strict=True)}
+    return dataclasses.replace(base, **changes)
+
+
+def _residuals(m: SlipMap, logs: Sequence[OdometryLog], inputs: Sequence[SplineInputs],
+               arm: float) -> np.ndarray:
+    parts = []
+    for log, inp in zip(logs, inputs, strict=True):
+        est = odometry(m, inp, log.t, tuple(log.truth[0]))
+        d = log.truth[1:] - est[1:]
+        parts += [d[:, 0], d[:, 1], arm * wrap_to_pi(d[:, 2])]
+    return np.concatenate(parts)
+
+
+def _fit(logs: Sequence[OdometryLog], params: RobotParameters, model: str
+         ) -> tuple[np.ndarray, Any]:
+    spec = FITTED[model]
+    names = [s[0] for s in spec]
+    inputs = [log.inputs() for log in logs]
+    arm = 0.5 * params.track
+    fit = least_squares(lambda x: _residuals(_map(params, model, names, x), logs, inputs, arm),
+                        np.array([s[3] for s in spec]),
+                        bounds=(np.array([s[1] for s in spec]), np.array([s[2] for s in spec])),
+                        x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
+    if fit.status <= 0:
+        raise CalibrationError(f"the {model} fit did not converge: {fit.message} (cost "
+                               f"{fit.cost:.3g})", name="model")
+    return fit.x, fit
+
+
+def calibrate(logs: Sequence[OdometryLog], params: RobotParameters, model: str = "icr"
+              ) -> Calibration:
+    """Fit the ``model``'s ``[slip]`` parameters (:data:`FITTED`) to the logs (module docstring).
+
+    Raises:
+        CalibrationError: an unknown model, no logs, a parameter the logs do not identify
+            (named), a fit that does not converge.
+    """
+    if model not in FITTED:
+        raise CalibrationError(f"must be one of {', '.join(FITTED)}, got {model!r}",
+                               name="model")
+    if not logs:
+        raise CalibrationError("no logs", name="logs")
+    names = tuple(s[0] for s in FITTED[model])
+    x, fit = _fit(logs, params, model)
+    J = np.asarray(fit.jac)
+    norms = np.linalg.norm(J, axis=0)
+    scale = norms.max()
+    for name, n in zip(names, norms, strict=True):
+        if not n > IDENTIFIABLE * scale:
+            raise CalibrationError(f"the logs do not identify {name} (its residual sensitivity "
+                                   f"is {n:.3g}, {n / scale:.1e} of the largest): add runs "
+                                   "that move it (turns for chi and x_icr, straight runs for "
+                                   "efficiency)", name=f"slip.{name}")
+    Js = J / norms
+    _, sv, vt = np.linalg.svd(Js, full_matrices=False)
+    if not sv[-1] > IDENTIFIABLE * sv[0]:
+        worst = names[int(np.argmax(np.abs(vt[-1])))]
+        raise CalibrationError(f"the logs do not identify {worst} apart from the others "
+                               f"(singular values {sv[0]:.3g} … {sv[-1]:.3g})",
+                               name=f"slip.{worst}")
+    m_res = J.shape[0]
+    dof = max(m_res - len(names), 1)
+    s2 = 2.0 * float(fit.cost) / dof
+    cov = s2 * np.linalg.inv(J.T @ J)
+    fitted = _with(params, model, names, x)
+    slip = SlipMap.from_parameters(fitted)
+    rms_p, rms_y, final = [], [], []
+    for log in logs:
+        est = odometry(slip, log.inputs(), log.t, tuple(log.truth[0]))
+        d = log.truth - est
+        rms_p.append(math.sqrt(float(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2))))
+        rms_y.append(math.sqrt(float(np.mean(wrap_to_pi(d[:, 2]) ** 2))))
+        final.append(100.0 * float(np.hypot(*d[-1, :2])) / max(log.distance, 1e-12))
+    held = []
+    if len(logs) > 1:
+        for i, log in enumerate(logs):
+            others = [g for j, g in enumerate(logs) if j != i]
+            xi, _ = _fit(others, params, model)
+            est = odometry(_map(params, model, names, xi), log.inputs(), log.t,
+                           tuple(log.truth[0]))
+            held.append(100.0 * float(np.hypot(*(log.truth[-1, :2] - est[-1, :2])))
+                        / max(log.distance, 1e-12))
+    return Calibration(model=model, names=names, values=x, sigma=np.sqrt(np.diag(cov)),
+                       parameters=fitted, rms_position=np.array(rms_p), rms_yaw=np.array(rms_y),
+                       final_error=np.array(final), held_out=np.array(held),
+                       iterations=int(fit.nfev))
+
+
+def synthetic_log(params: RobotParameters, t: np.ndarray, rates: np.ndarray, *,
+                  start: tuple[float, float, float] = (0.0, 0.0, 0.0), pose_noise: float = 0.0,
+                  yaw_noise: float = 0.0, seed: int = 0, name: str = "synthetic") -> OdometryLog:
+    """A log of the parameters' slip map run forward (:func:`odometry` of the rates' splines)
+    with Gaussian noise of standard deviations ``pose_noise`` (m) and ``yaw_noise`` (rad) on the
+    poses after the first."""
+    rates = np.asarray(rates, dtype=float)
+    truth = odometry(SlipMap.from_parameters(params), SplineInputs.from_rates(t, rates), t, start)
+    rng = np.random.default_rng(seed)
+    truth[1:, :2] += rng.normal(0.0, pose_noise, (truth.shape[0] - 1, 2)) if pose_noise else 0.0
+    truth[1:, 2] += rng.normal(0.0, yaw_noise, truth.shape[0] - 1) if yaw_noise else 0.0
+    return OdometryLog(np.asarray(t, dtype=float), rates, truth, name=name)
