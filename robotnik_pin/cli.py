@@ -276,6 +276,56 @@ def _cmd_drive(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from robotnik_pin.motion.calibration import (
+        CalibrationError,
+        calibrate,
+        load_odometry_log,
+        write_parameters,
+    )
+    from robotnik_pin.robot.parameters import default_parameters, load_parameters
+
+    params = (load_parameters(args.parameters) if args.parameters is not None
+              else default_parameters())
+    if args.configuration is not None:
+        params = params.with_overrides({"drive": {"configuration": args.configuration}})
+    logs = [load_odometry_log(path, params.drive_configuration) for path in args.logs]
+    models = [args.model] if args.model is not None else ["icr", "power"]
+    fits = []
+    for model in models:
+        try:
+            fits.append(calibrate(logs, params, model))
+        except CalibrationError as exc:
+            if len(models) == 1:
+                raise
+            print(f"{model}: no fit ({exc})")
+    if not fits:
+        raise CalibrationError("no model could be fitted to these logs", name="--model")
+    for fit in fits:
+        held = (f"held-out final error {', '.join(f'{e:.3g}' for e in fit.held_out)} % "
+                f"(mean {fit.held_out.mean():.3g} %)" if fit.held_out.size
+                else "held-out error: needs two logs or more")
+        print(f"{fit.model}: {held}")
+        for name, value, sigma in zip(fit.names, fit.values, fit.sigma, strict=True):
+            print(f"  slip.{name:15s} = {value:.6g} ± {sigma:.2g} (1σ)")
+        for log, rp_, ry, fe in zip(logs, fit.rms_position, fit.rms_yaw, fit.final_error,
+                                     strict=True):
+            print(f"  {log.name}: RMS position {rp_:.3g} m, RMS yaw {ry:.3g} rad, final "
+                  f"error {fe:.3g} % of {log.distance:.3g} m")
+
+    def score(f):  # the held-out error chooses; with one log, the fit's own final error
+        return float(f.held_out.mean() if f.held_out.size else f.final_error.mean())
+
+    best = min(fits, key=score)
+    if len(models) > 1:
+        print(f"chosen: {best.model} (the lower {'held-out' if best.held_out.size else 'final'} "
+              "error)" if len(fits) > 1 else f"chosen: {best.model} (the only fit)")
+    if args.out is not None:
+        write_parameters(args.out, best.parameters)
+        print(f"wrote {args.out}")
+    return 0
+
+
 def _case_or_scenario(text: str) -> str:
     """A case letter (any case) or a scenario file name (.toml)."""
     if text.upper() in ("A", "B", "C", "D"):
@@ -549,6 +599,21 @@ def build_parser() -> argparse.ArgumentParser:
                           "rides on its springs, the rear tyres rolling on the surface")
     _run_options(pd_)
     pd_.set_defaults(func=_cmd_drive)
+
+    pk = sub.add_parser("calibrate", help="fit a skid-steer slip model to odometry logs "
+                                           "(CSV) and write a parameter file")
+    pk.add_argument("logs", type=Path, nargs="+", metavar="LOG.csv",
+                    help="t, omega_6, omega_8 [, omega_7, omega_9] (rad/s), x_1, y_1 (m), "
+                         "phi_1 (rad); docs/slip.md")
+    pk.add_argument("--model", choices=["icr", "power"], default=None,
+                    help="the model to fit (default: both, chosen by held-out error)")
+    pk.add_argument("--configuration", choices=["rear", "awd"], default=None,
+                    help="the logs' drive configuration (default: the parameters')")
+    pk.add_argument("--parameters", type=Path, default=None,
+                    help="robot parameter file (TOML) to start from; default: the shipped one")
+    pk.add_argument("--out", type=Path, default=None, metavar="FILE.toml",
+                    help="write the fitted parameters here (a file --parameters accepts)")
+    pk.set_defaults(func=_cmd_calibrate)
 
     pv = sub.add_parser("view", help="solve a case or a scenario and play it in a live meshcat "
                                      "viewer")

@@ -338,3 +338,61 @@ def test_calibration_of_noise_free_synthetic_logs_is_exact_and_names_what_it_can
         synthetic_log(p, t[:10], rates[:10])
     with pytest.raises(CalibrationError, match="must be one of icr, power"):
         calibrate([straight], rp.default_parameters(), "ideal")
+
+
+def _write_logs(tmp_path, params, n=2):
+    from robotnik_pin.motion.calibration import synthetic_log, write_odometry_log
+
+    t = rp.time_grid(10.0, 0.05)
+    paths = []
+    for i in range(n):
+        k = 0.5 + 0.4 * i
+        rates = np.column_stack([3 + np.sin(k * t), 3 - np.sin(k * t) + 0.8 * np.cos(0.3 * t)])
+        log = synthetic_log(params, t, rates, pose_noise=5e-4, yaw_noise=1e-3, seed=i)
+        paths.append(write_odometry_log(tmp_path / f"log{i}.csv", log))
+    return paths
+
+
+def test_calibrate_command_writes_a_parameter_file_that_loads(tmp_path, capsys):
+    """robotnik-pin calibrate LOG LOG --out FILE: prints each fitted value ± 1σ, the residuals
+    per log and the held-out errors, tries both families (here the power law, which cannot
+    express a constant χ but as p → 0, runs out of evaluations on icr logs: reported, not
+    fatal) and chooses the icr fit; the file is a parameter file --parameters accepts, with the
+    fitted slip (χ within 0.05 of the truth)."""
+    from robotnik_pin.robot.parameters import load_parameters
+
+    true = rp.default_parameters().with_overrides({"slip": ICR})
+    logs = _write_logs(tmp_path, true)
+    out = tmp_path / "fitted.toml"
+    assert main(["calibrate", *map(str, logs), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "icr: held-out final error" in text
+    assert "power: held-out" in text or "power: no fit" in text
+    assert "slip.chi" in text and "± " in text and "chosen: icr" in text
+    fitted = load_parameters(out)
+    assert fitted.slip_model == "icr" and abs(fitted.slip_chi - ICR["chi"]) < 0.05
+    assert main(["drive", str(tmp_path / "wheels.csv")]) == 2  # (no such file: typed error)
+
+
+@pytest.mark.parametrize(("edit", "words"), [
+    (lambda lines: [lines[0].replace(",phi_1", "")] + [",".join(r.split(",")[:-1])
+                                                       for r in lines[1:]], "missing column"),
+    (lambda lines: [*lines[:5], lines[3], *lines[6:]], "not strictly increasing"),
+    (lambda lines: [*lines[:7], lines[7].replace(lines[7].split(",")[2], "nan", 1), *lines[8:]],
+     "NaN"),
+    (lambda lines: lines[:12], "at least 20"),
+    (lambda lines: [lines[0] + ",speed"] + [r + ",1" for r in lines[1:]], "unknown column"),
+])
+def test_calibrate_refuses_bad_logs(tmp_path, capsys, edit, words):
+    logs = _write_logs(tmp_path, rp.default_parameters().with_overrides({"slip": ICR}), n=1)
+    lines = logs[0].read_text().splitlines()
+    logs[0].write_text("\n".join(edit(lines)) + "\n")
+    assert main(["calibrate", str(logs[0]), "--model", "icr"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("robotnik-pin: error:") and words in err and "log0.csv" in err
+
+
+def test_an_awd_log_needs_all_four_wheels(tmp_path, capsys):
+    logs = _write_logs(tmp_path, rp.default_parameters().with_overrides({"slip": ICR}), n=1)
+    assert main(["calibrate", str(logs[0]), "--configuration", "awd"]) == 2
+    assert "omega_7" in capsys.readouterr().err

@@ -14,23 +14,33 @@ with noise, for tests and examples.
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from scipy.optimize import least_squares
 
-from robotnik_pin.exceptions import InputError
+from robotnik_pin.exceptions import InputError, WheelInputError
 from robotnik_pin.motion.slip import SlipMap, odometry
-from robotnik_pin.motion.wheel_inputs import SplineInputs
+from robotnik_pin.motion.wheel_inputs import (  # the wheel log's reader, for the odometry log
+    SplineInputs,
+    _fast_numbers,
+    _numbers,
+    _parse,
+    _read_lines,
+)
 from robotnik_pin.robot.parameters import RobotParameters
+from robotnik_pin.util.io import atomic_write_text
 from robotnik_pin.util.rotations import wrap_to_pi
 
-__all__ = ["FITTED", "Calibration", "CalibrationError", "OdometryLog", "calibrate",
-           "synthetic_log"]
+__all__ = ["FITTED", "ODOMETRY_COLUMNS", "Calibration", "CalibrationError", "OdometryLog",
+           "calibrate", "load_odometry_log", "synthetic_log", "write_odometry_log",
+           "write_parameters"]
 
 #: The ``[slip]`` keys each model fits, with their bounds and starting values.
 FITTED: dict[str, tuple[tuple[str, float, float, float], ...]] = {
@@ -229,3 +239,88 @@ def synthetic_log(params: RobotParameters, t: np.ndarray, rates: np.ndarray, *,
     truth[1:, :2] += rng.normal(0.0, pose_noise, (truth.shape[0] - 1, 2)) if pose_noise else 0.0
     truth[1:, 2] += rng.normal(0.0, yaw_noise, truth.shape[0] - 1) if yaw_noise else 0.0
     return OdometryLog(np.asarray(t, dtype=float), rates, truth, name=name)
+
+
+#: The columns of an odometry log file (docs/slip.md, "Calibration"): t (s); the wheels' spin
+#: rates relative to the chassis (rad/s; omega_7 and omega_9 only in an awd log); the chassis
+#: CM's true position (m) and yaw (rad), world frame, x forward, y left.
+ODOMETRY_COLUMNS = ("t", "omega_6", "omega_7", "omega_8", "omega_9", "x_1", "y_1", "phi_1")
+_REQUIRED = ("t", "omega_6", "omega_8", "x_1", "y_1", "phi_1")
+#: Fewest samples of a log.
+MIN_LOG_SAMPLES = 20
+
+
+def load_odometry_log(path: str | Path, configuration: str = "rear") -> OdometryLog:
+    """Read an odometry log (:data:`ODOMETRY_COLUMNS`, any order; ``#`` lines and blank lines
+    skipped, a UTF-8 BOM accepted) as an :class:`OdometryLog`.
+
+    The side rates are ω_R = ω₆ and ω_L = ω₈ for a ``rear`` log, the means of each side's pair
+    for an ``awd`` one. On flat ground the CM's x, y are those of P (the chassis' roll moves
+    them by h·sin ψ, under a millimetre at the shipped gains).
+
+    Raises:
+        WheelInputError: naming the file, the column and the line: a missing, unknown or duplicate
+            column (omega_7 and omega_9 required by awd), an empty, non-numeric or non-finite cell,
+            t not strictly increasing, fewer than :data:`MIN_LOG_SAMPLES` samples.
+    """
+    path = Path(path)
+    lines = _read_lines(path)
+    header_row = lines[0][0]
+    names = [n.strip() for n in next(csv.reader([lines[0][1]]))]
+    accepted = f"accepted: {', '.join(ODOMETRY_COLUMNS)}"
+    for k, name in enumerate(names):
+        if name in names[:k]:
+            raise WheelInputError(f"column {name!r} appears twice in the header", path=path,
+                                  column=name, row=header_row)
+        if name not in ODOMETRY_COLUMNS:
+            raise WheelInputError(f"unknown column {name!r}; {accepted}", path=path, column=name,
+                                  row=header_row)
+    wanted = [*_REQUIRED, *(("omega_7", "omega_9") if configuration == "awd" else ())]
+    missing = [n for n in wanted if n not in names]
+    if missing:
+        why = " (an awd log has all four wheels)" if configuration == "awd" else ""
+        raise WheelInputError(f"missing column(s): {', '.join(missing)}{why}; {accepted}",
+                              path=path, column=missing[0], row=header_row)
+    rows = [row for row, _ in lines[1:]]
+    if len(rows) < MIN_LOG_SAMPLES:
+        raise WheelInputError(f"{len(rows)} sample(s): at least {MIN_LOG_SAMPLES} are needed",
+                              path=path, row=rows[-1] if rows else header_row)
+    index = [names.index(n) for n in wanted]
+    values = _fast_numbers(lines)
+    if values is not None and values.shape[1] == len(names):
+        values = values[:, index]
+    else:
+        values = _numbers(path, rows, _parse(path, lines).iloc[1:], wanted, index)
+    col = {n: values[:, i] for i, n in enumerate(wanted)}
+    t = col["t"]
+    bad = np.flatnonzero(~(np.diff(t) > 0.0))
+    if bad.size:
+        k = int(bad[0]) + 1
+        raise WheelInputError(f"t is not strictly increasing: t = {float(t[k])!r} s here, after "
+                              f"t = {float(t[k - 1])!r} s on line {rows[k - 1]}", path=path,
+                              column="t", row=rows[k])
+    if configuration == "awd":
+        rates = np.column_stack([(col["omega_6"] + col["omega_7"]) / 2,
+                                 (col["omega_8"] + col["omega_9"]) / 2])
+    else:
+        rates = np.column_stack([col["omega_6"], col["omega_8"]])
+    truth = np.column_stack([col["x_1"], col["y_1"], col["phi_1"]])
+    return OdometryLog(t, rates, truth, name=path.name)
+
+
+def write_odometry_log(path: str | Path, log: OdometryLog) -> Path:
+    """Write a ``rear`` odometry log (t, omega_6, omega_8, x_1, y_1, phi_1) atomically, at full
+    precision (``%.17g``: :func:`load_odometry_log` reads back the same floats)."""
+    body = "\n".join(",".join(f"{v:.17g}" for v in row) for row in np.column_stack(
+        [log.t, log.rates, log.truth]))
+    return atomic_write_text(path, "t,omega_6,omega_8,x_1,y_1,phi_1\n" + body + "\n")
+
+
+def write_parameters(path: str | Path, params: RobotParameters) -> Path:
+    """Write a parameter file (every table of the shipped one) that ``--parameters`` accepts,
+    atomically."""
+    import tomli_w
+
+    return atomic_write_text(path, "# robotnik_pin parameters (robotnik-pin calibrate)\n"
+                             + tomli_w.dumps(params.to_dict()))
+
