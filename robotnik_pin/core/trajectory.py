@@ -761,7 +761,7 @@ def _solve_loop(form: Formulation, motion: Motion, rec: TrajectoryRecorder, tabl
     predictor = _Predictor(form, largest)
     # blocks double while Newton's worst configuration takes at most `grow` iterations, halve
     # where it takes two more
-    grow = int(getattr(form, "block_growth_iterations", 1))
+    grow = form.block_growth_iterations
     blocks: dict[int, BlockData] = {}  # the buffers of each block size, made when first needed
     stage = form.create_data()  # the integrator's stages: the step's data stays untouched
     size = 1  # the next block's size (and its predictor's lag)

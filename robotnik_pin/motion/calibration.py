@@ -15,7 +15,6 @@ with noise, for tests and examples.
 from __future__ import annotations
 
 import csv
-import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -128,18 +127,10 @@ class Calibration:
 
 def _with(params: RobotParameters, model: str, names: Sequence[str],
           values: np.ndarray) -> RobotParameters:
+    """The parameters with the model and the fitted ``[slip]`` values (their ranges checked)."""
     return params.with_overrides({"slip": {"model": model,
                                            **{n: float(v) for n, v in zip(names, values,
                                                                           strict=True)}}})
-
-
-def _map(params: RobotParameters, model: str, names: Sequence[str], values: np.ndarray) -> SlipMap:
-    base = SlipMap.from_parameters(params.with_overrides({"slip": {"model": model}}))
-    key = {"chi": "chi", "chi_asymmetry": "asymmetry", "x_icr": "x_icr",
-           "efficiency": "efficiency", "power_gain": "power_gain",
-           "power_exponent": "power_exponent"}
-    changes: dict[str, Any] = {key[n]: float(v) for n, v in zip(names, values, strict=True)}
-    return dataclasses.replace(base, **changes)
 
 
 def _residuals(m: SlipMap, logs: Sequence[OdometryLog], inputs: Sequence[SplineInputs],
@@ -158,7 +149,12 @@ def _fit(logs: Sequence[OdometryLog], params: RobotParameters, model: str
     names = [s[0] for s in spec]
     inputs = [log.inputs() for log in logs]
     arm = 0.5 * params.track
-    fit = least_squares(lambda x: _residuals(_map(params, model, names, x), logs, inputs, arm),
+
+    def cost(x: np.ndarray) -> np.ndarray:
+        return _residuals(SlipMap.from_parameters(_with(params, model, names, x)), logs, inputs,
+                          arm)
+
+    fit = least_squares(cost,
                         np.array([s[3] for s in spec]),
                         bounds=(np.array([s[1] for s in spec]), np.array([s[2] for s in spec])),
                         x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
@@ -217,8 +213,8 @@ def calibrate(logs: Sequence[OdometryLog], params: RobotParameters, model: str =
         for i, log in enumerate(logs):
             others = [g for j, g in enumerate(logs) if j != i]
             xi, _ = _fit(others, params, model)
-            est = odometry(_map(params, model, names, xi), log.inputs(), log.t,
-                           tuple(log.truth[0]))
+            held_map = SlipMap.from_parameters(_with(params, model, names, xi))
+            est = odometry(held_map, log.inputs(), log.t, tuple(log.truth[0]))
             held.append(100.0 * float(np.hypot(*(log.truth[-1, :2] - est[-1, :2])))
                         / max(log.distance, 1e-12))
     return Calibration(model=model, names=names, values=x, sigma=np.sqrt(np.diag(cov)),
