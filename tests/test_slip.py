@@ -218,6 +218,61 @@ def test_the_slip_columns_on_a_circle(slip):
 
 
 @pytest.mark.parametrize("slip", [ICR, POWER], ids=["icr", "power"])
+def test_free_front_wheels_roll_and_awd_pairs_turn_together(slip):
+    """Constant rates ω_R = 3, ω_L = 1 rad/s, gains 0. By hand (docs/slip.md, "Drive
+    configurations"): the chassis' motion is the map's in both configurations (the same poses,
+    1e-12); a ``rear`` drive's free front wheels roll at their own ground speed, so their slip
+    ratio is 0 (1e-12) and they spin at ρ̇ = (v_x − φ̇·y_w)/R, y_w = ∓a/2; an ``awd`` drive's
+    pairs turn together, ρ₇ = ρ₆ and ρ₉ = ρ₈ (1e-12), and slip alike."""
+    wR, wL = 3.0, 1.0
+    runs = {}
+    for conf in ("rear", "awd"):
+        robot = robot_from_parameters(rp.default_parameters().with_overrides(
+            {"slip": slip, "drive": {"configuration": conf},
+             "driving": {"roll_gain": 0.0, "pitch_gain": 0.0}}))
+        motion = WheelDrivenMotion(robot.params, rp.PolynomialInputs([0.0, wR], [0.0, wL]))
+        runs[conf] = rp.simulate(robot, motion, rp.time_grid(3.0, 0.05))
+        assert runs[conf].residual.max() <= 1e-10
+    rear, awd = runs["rear"], runs["awd"]
+    np.testing.assert_allclose(awd.q[:, :7], rear.q[:, :7], rtol=0, atol=1e-12)
+    p = robot.params
+    R, a = p.wheel_radius, p.track
+    eta, eps = slip["efficiency"], slip["chi_asymmetry"]
+    m = SlipMap.from_parameters(p)
+    chi = float(m.expansion(wR - wL)[0])
+    vx = eta * R * ((1 + eps) * wR + (1 - eps) * wL) / 2
+    yaw_rate = eta * R * (wR - wL) / (chi * a)
+    for front, rear_w, y in ((7, 6, -a / 2), (9, 8, a / 2)):
+        np.testing.assert_allclose(rear.column(f"slip_{front}"), 0.0, rtol=0, atol=1e-12)
+        assert np.all(np.abs(rear.column(f"slip_{rear_w}")) > 0.2)
+        np.testing.assert_allclose(awd.column(f"slip_{front}"), awd.column(f"slip_{rear_w}"),
+                                   rtol=0, atol=1e-12)
+        np.testing.assert_allclose(awd.column(f"dtheta_{front}"), awd.column(f"dtheta_{rear_w}"),
+                                   rtol=0, atol=1e-12)
+        # ρ = q_rocker + q_wheel; its rate: the wheel's v entries
+        c = robot.corner(front)
+        spin = rear.v[:, c.rocker_v] + rear.v[:, c.wheel_v]
+        np.testing.assert_allclose(spin, (vx - yaw_rate * y) / R, rtol=0, atol=1e-12)
+        ca, cb = robot.corner(front), robot.corner(rear_w)
+        rho = lambda q, cc: q[:, cc.rocker_q] + q[:, cc.wheel_q]  # noqa: E731
+        np.testing.assert_allclose(rho(awd.q, ca), rho(awd.q, cb), rtol=0, atol=1e-12)
+
+
+def test_the_power_maps_heading_is_the_integrated_yaw():
+    """The power model's yaw φ_w(t) (quadrature of its φ̇) against the chassis yaw that the
+    rolling rows integrate (RKMK4) over a run of varying rates: equal to 1e-9 rad."""
+    robot = _robot(POWER)
+    motion = WheelDrivenMotion(robot.params, _varying_inputs(), start=(0.0, 0.0, 0.3))
+    tr = rp.simulate(robot, motion, rp.time_grid(8.0, 0.01))
+    _, yaw = _ground_point_and_yaw(robot, tr.q)
+    heading = motion.sample_grid(tr.t).heading[:, 0]
+    np.testing.assert_allclose(heading, yaw, rtol=0, atol=1e-9)
+    # the same yaw asked at other times, one at a time and out of order
+    for t in (7.9, 0.37, 5.0):
+        assert abs(motion.sample(t).heading[0] - np.interp(t, tr.t, heading)) < 1e-6
+
+
+@pytest.mark.parametrize("slip", [ICR, POWER], ids=["icr", "power"])
 def test_odometry_is_the_wheel_driven_modes_ground_point(slip):
     """Planar odometry through the map (RK4 on the poses) and the wheel-driven mode (RKMK4 of
     the rolling rows on the robot's configuration) integrate the same motion of P: equal to

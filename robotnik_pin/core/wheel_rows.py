@@ -2,6 +2,8 @@
 
 - :class:`EncoderDriverConstraint` — the rear wheels' rotations relative to the chassis,
   ρ_w = q_rocker + q_wheel, follow the encoder angles θ_w(t) (rows 'encoder_6', 'encoder_8').
+- :class:`FreeFrontConstraint` — the free front wheels of a ``rear`` drive under a slip map roll
+  at their own ground speed (rows 'free_7', 'free_9'; docs/slip.md, "Drive configurations").
 - :class:`ChassisRows` — the chassis rows of the coordinates a plan prescribes (a subset of
   :class:`~robotnik_pin.core.constraints.ChassisConstraint`).
 - :class:`PlanarRollingConstraint` — three velocity-level rows A(q)·v = b(t) that give x, y and φ
@@ -37,6 +39,8 @@ from robotnik_pin.core.constraints import (
     DriverConstraint,
     RollingConstraint,
     _InPlaceConstraint,
+    _LinearConstraint,
+    _spin_selector,
 )
 from robotnik_pin.core.kinematics import Kinematics
 from robotnik_pin.motion.modes import CHASSIS_COORDINATES, ChassisPlan, MotionSample
@@ -48,6 +52,7 @@ from robotnik_pin.util.rotations import cross
 __all__ = [
     "ChassisRows",
     "EncoderDriverConstraint",
+    "FreeFrontConstraint",
     "PlanarRollingConstraint",
     "TerrainRollingConstraint",
     "constraint_sets",
@@ -93,6 +98,67 @@ class EncoderDriverConstraint(Constraint):
     def gamma(self, k: Kinematics, s: MotionSample) -> np.ndarray:
         """θ̈_w(t) (the rows are linear in q)."""
         return np.asarray(s.wheel_accelerations, dtype=float)
+
+
+class FreeFrontConstraint(_LinearConstraint):
+    """The free front wheels of a ``rear`` drive roll at their own ground speed (docs/slip.md).
+
+    Under a slip map the driven rear treads slip, and a free front wheel, which nothing drives,
+    rolls without longitudinal slip: its centre moves forward at v_x − φ̇·y_w (y₇ = −a/2,
+    y₉ = +a/2) and R·ρ̇_w equals that speed. Integrated from the start (ρ_w⁰ = ρ_rear⁰), with
+    s(t) = ∫v_x dt the distance of P's forward motion and φ_w(t) the map's yaw, both from the
+    sample:
+
+        free_7 = ρ7 − ρ6 − δ₇(t),  R·δ₇ = s − R(θ6 − θ6⁰) + (a/2)(φ_w − φ⁰)
+        free_9 = ρ9 − ρ8 − δ₉(t),  R·δ₉ = s − R(θ8 − θ8⁰) − (a/2)(φ_w − φ⁰)
+
+    Linear in q: the selector of :class:`~robotnik_pin.core.constraints.RollingConstraint`,
+    Φ_t = −δ̇, γ = δ̈. With ideal rolling δ ≡ 0: the rows are ``rolling_7``, ``rolling_9``.
+
+    Args:
+        robot: The robot model (R, a).
+        origin: (θ₆⁰, θ₈⁰, φ⁰), the start's rear angles (rad) and yaw (rad).
+    """
+
+    name = "free_front"
+
+    def __init__(self, robot: RobotModel, origin: tuple[float, float, float]) -> None:
+        rows = np.array([_spin_selector(robot, 7) - _spin_selector(robot, 6),
+                         _spin_selector(robot, 9) - _spin_selector(robot, 8)])
+        super().__init__(robot, rows, ("free_7", "free_9"))
+        self.R = robot.wheel_radius
+        self.half = 0.5 * robot.params.track
+        self.origin = tuple(float(v) for v in origin)
+
+    def offsets(self, s: MotionSample) -> np.ndarray:
+        """(2, 3): δ₇, δ₉ (rad) and their first two time derivatives at the sample."""
+        t6, t8, f0 = self.origin
+        sd = np.asarray(s.s_derivs, dtype=float)[:3]
+        th = np.array([s.wheel_angles, s.wheel_rates, s.wheel_accelerations], dtype=float)
+        head = np.asarray(s.heading, dtype=float)[:3] - np.array([f0, 0.0, 0.0])
+        rear = th - np.array([[t6, t8], [0.0, 0.0], [0.0, 0.0]])
+        out = np.empty((2, 3))
+        out[0] = (sd - self.R * rear[:, 0] + self.half * head) / self.R
+        out[1] = (sd - self.R * rear[:, 1] - self.half * head) / self.R
+        return out
+
+    def calc_residual(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """ρ7 − ρ6 − δ₇, ρ9 − ρ8 − δ₉ (rad)."""
+        np.matmul(self._qsel, k.q, out=out)
+        out -= self.offsets(s)[:, 0]
+
+    def calc_scale(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """|C|·|q_joints| + |δ| (rad)."""
+        super().calc_scale(k, s, out)
+        out += np.abs(self.offsets(s)[:, 0])
+
+    def calc_phi_t(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """−δ̇ (rad/s)."""
+        out[:] = -self.offsets(s)[:, 1]
+
+    def calc_gamma(self, k: Kinematics, s: MotionSample, out: np.ndarray) -> None:
+        """δ̈ (rad/s²; the rows are linear in q)."""
+        out[:] = self.offsets(s)[:, 2]
 
 
 class ChassisRows(Constraint):
@@ -346,15 +412,18 @@ def constraint_sets(robot: RobotModel, terrain: Terrain,
                     plan: ChassisPlan) -> tuple[ConstraintSet, ConstraintSet]:
     """The position set and the velocity set of a driving mode's plan.
 
-    Both hold the contact rows (4), the front wheels' rolling with the rear ones (2) and the drivers
-    (2: the paper's θ_w, or the encoder angles). The position set adds all six chassis rows
+    Both hold the contact rows (4), the front wheels' rolling with the rear ones (2; for a plan's
+    free front wheels :class:`FreeFrontConstraint`) and the drivers (2: the paper's θ_w, or the
+    encoder angles). The position set adds all six chassis rows
     (prescribed targets, or for a rolling plan x, y, φ held at the integrated values); the velocity
     set, which also serves the acceleration problem, the prescribed chassis rows plus, for a
     rolling plan, the three velocity-level rolling rows. For the path-driven plan both are one set.
     """
     drivers: Constraint = (DriverConstraint(robot) if plan.drivers == "ground"
                            else EncoderDriverConstraint(robot))
-    contact, rolling = ContactConstraint(robot, terrain), RollingConstraint(robot)
+    contact = ContactConstraint(robot, terrain)
+    rolling: Constraint = (RollingConstraint(robot) if plan.free_front is None
+                           else FreeFrontConstraint(robot, plan.free_front))
     position = ConstraintSet([contact, rolling, ChassisConstraint(robot), drivers])
     if plan.planar is None:
         return position, position
@@ -367,6 +436,8 @@ def constraint_sets(robot: RobotModel, terrain: Terrain,
 _GROUP_TEXT = {
     "contact": "tyre on the ground: gap of the lowest rim point (holonomic)",
     "rolling": "front wheel turns with the rear wheel of its side, ρ7 = ρ6, ρ9 = ρ8 (holonomic)",
+    "free_front": "free front wheel of a rear drive rolls at its own ground speed under the slip "
+                  "map, ρ7 − ρ6 = δ7(t), ρ9 − ρ8 = δ9(t) (holonomic; docs/slip.md)",
     "chassis": "chassis coordinate = the mode's target (holonomic)",
     "driver": "rear wheel's Z-X-Y spin angle θ_w = θ_w(t), the paper's DOF (holonomic)",
     "encoder": "rear wheel's angle relative to the chassis ρ_w = θ_w(t), an encoder (holonomic)",

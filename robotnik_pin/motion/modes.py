@@ -177,12 +177,19 @@ class ChassisPlan:
         suspension: ``"paper"``: what the plan does not prescribe comes from rows of the
             kinematics; ``"springs"``: z, θ and ψ of the chassis (and the rockers) come from the
             quasi-static equilibrium on the contacts and the springs (docs/suspension.md).
+        free_front: ``None``: the front wheels turn with the rear wheel of their side (rows
+            ``rolling_7``, ``rolling_9``: ideal rolling, or the ``awd`` drive's pairs);
+            ``(θ₆⁰, θ₈⁰, φ⁰)``, the start's rear angles and yaw: the free front wheels of a
+            ``rear`` drive under a slip map roll at their own ground speed (rows ``free_7``,
+            ``free_9``, :class:`~robotnik_pin.core.wheel_rows.FreeFrontConstraint`;
+            docs/slip.md, "Drive configurations").
     """
 
     prescribed: tuple[str, ...]
     planar: str | None
     drivers: str
     suspension: str = "paper"
+    free_front: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         unknown = [c for c in self.prescribed if c not in CHASSIS_COORDINATES]
@@ -208,6 +215,9 @@ class ChassisPlan:
                             f"{', '.join(self.prescribed) or 'nothing'}")
         if self.planar is None and free:
             raise ModeError(f"nothing decides {', '.join(free)}: prescribe them or use rolling")
+        if self.free_front is not None and (self.planar is None or self.suspension != "paper"):
+            raise ModeError("free front wheels are for the wheel-driven mode with the paper's "
+                            "closure (a rear drive under a slip map)")
 
 
 #: The path-driven modes of the paper: the whole chassis pose from the path, the paper's DOF.

@@ -22,6 +22,7 @@ the solved state in both cases; the closure uses the rates of the given angles.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Sequence
 
@@ -68,6 +69,9 @@ def _start_error(i: int) -> Callable[[str], InputError]:
 
 #: Times per call of the lag quadrature (memory: ~τ/Δt·8 nodes per time).
 _RESPONSE_BLOCK = 128
+#: The largest knot step (s) of the ``power`` map's yaw quadrature.
+_YAW_STEP = 0.05
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(8)
 
 
 class WheelDrivenMotion:
@@ -143,6 +147,15 @@ class WheelDrivenMotion:
         kR, kL = self.slip.speed_coefficients
         self._s_offset = kR * d0[0, 0] + kL * d0[0, 1]
         self._dtheta0 = float(d0[0, 0] - d0[0, 1])  # the heading of the felt accelerations
+        # the power map's yaw: its integral at knots t0 < k_1 < … (extended on demand)
+        self._yaw_knots = np.array([self.t0])
+        self._yaw_cumulative = np.array([0.0])
+        #: The drive configuration (``[drive] configuration``): under a slip map the free front
+        #: wheels of a rear drive roll at their own ground speed (docs/slip.md).
+        self.configuration = params.drive_configuration
+        if self.configuration == "rear" and self.slip.model != "ideal":
+            self.plan = dataclasses.replace(
+                self.plan, free_front=(float(d0[0, 0]), float(d0[0, 1]), float(self.start[2])))
 
     @staticmethod
     def plan_for(reference: str) -> ChassisPlan:
@@ -222,17 +235,56 @@ class WheelDrivenMotion:
             acceleration=np.stack([nan, nan, zdd], axis=1),
             euler=np.stack([nan, th, ps], axis=1), euler_rate=np.stack([nan, thd, psd], axis=1),
             euler_acceleration=np.stack([nan, thdd, psdd], axis=1), felt_acceleration=f,
-            heading=np.stack([self._heading(D[:, 0, 0] - D[:, 0, 1]), yaw_rate, yaw_acc],
-                             axis=1))
+            heading=np.stack([self._heading(D[:, 0, 0] - D[:, 0, 1], times), yaw_rate,
+                              yaw_acc], axis=1))
 
-    def _heading(self, dtheta: np.ndarray) -> np.ndarray:
-        """φ_w = φ₀ + k_Y·(Δθ − Δθ₀) with a constant k_Y (ideal, icr); NaN for the ``power``
-        model, whose χ(Δω(t)) makes the angle an integral (no closure that the power model
-        rides reads it: the paper's closure takes the felt accelerations' magnitudes)."""
+    def _heading(self, dtheta: np.ndarray, times: np.ndarray) -> np.ndarray:
+        """The map's yaw φ_w(t) = φ₀ + ∫ φ̇ dt: k_Y·(Δθ − Δθ₀) with a constant k_Y (ideal, icr);
+        for the ``power`` model, whose χ(Δω(t)) makes the angle an integral, by Gauss–Legendre
+        quadrature (:meth:`_power_yaw`)."""
         if self.slip.model == "power":
-            return np.full(dtheta.shape, np.nan)
+            return self.start[2] + self._power_yaw(times)
         k = float(self.slip.yaw_coefficient(0.0)[0])
         return self.start[2] + k * (dtheta - self._dtheta0)
+
+    def _yaw_rate(self, t: np.ndarray) -> np.ndarray:
+        """The map's φ̇ at the times t (any shape)."""
+        D = np.asarray(self.inputs.derivatives_at(t.reshape(-1)), dtype=float)
+        return self.slip.body_velocity(D[:, 1, 0], D[:, 1, 1])[2].reshape(t.shape)
+
+    def _quadrature(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """∫ φ̇ dt over [lo_i, hi_i] (8-point Gauss–Legendre: exact to rounding on the knot
+        intervals of a wheel log, where φ̇ is smooth)."""
+        half = 0.5 * (hi - lo)
+        t = (0.5 * (hi + lo))[:, None] + half[:, None] * _GL_NODES[None]
+        return half * (self._yaw_rate(t) @ _GL_WEIGHTS)
+
+    def _power_yaw(self, times: np.ndarray) -> np.ndarray:
+        """∫_{t0}^{t} φ̇ dt of the ``power`` map: the integral at knots (the inputs' breakpoints
+        and a grid of :data:`_YAW_STEP`, so that the work per time stays bounded whatever the
+        length of the run; extended as later times come), plus the last piece. The knots do
+        not depend on which times are asked, so the yaw at a time does not either."""
+        times = np.asarray(times, dtype=float)
+        if times.size == 0:
+            return np.zeros(0)
+        self._extend_yaw_knots(float(times.max()))
+        knots = self._yaw_knots
+        j = np.clip(np.searchsorted(knots, times, side="right") - 1, 0, knots.size - 1)
+        return self._yaw_cumulative[j] + self._quadrature(knots[j], np.maximum(times, knots[j]))
+
+    def _extend_yaw_knots(self, t_max: float) -> None:
+        """Knots (and the integral there) up to at least t_max, in blocks of 256 steps."""
+        end = getattr(self.inputs, "t_end", math.inf)
+        bps = np.asarray(self.inputs.breakpoints(), dtype=float).reshape(-1)
+        while self._yaw_knots[-1] < t_max and self._yaw_knots[-1] < end:
+            lo = float(self._yaw_knots[-1])
+            hi = min(lo + 256 * _YAW_STEP, end)
+            new = np.union1d(lo + _YAW_STEP * np.arange(1, 257), bps[(bps > lo) & (bps < hi)])
+            new = np.append(new[new < hi], hi)
+            pieces = self._quadrature(np.concatenate([[lo], new[:-1]]), new)
+            self._yaw_knots = np.concatenate([self._yaw_knots, new])
+            self._yaw_cumulative = np.concatenate(
+                [self._yaw_cumulative, self._yaw_cumulative[-1] + np.cumsum(pieces)])
 
     def sample(self, t: float) -> MotionSample:
         """The closure at one time (see :meth:`sample_grid`)."""
