@@ -239,10 +239,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_drive(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from robotnik_pin.core.trajectory import simulate_to
+    from robotnik_pin.motion.calibration import is_odometry_log, load_drive_log
     from robotnik_pin.motion.wheel_driven import WheelDrivenMotion
     from robotnik_pin.motion.wheel_inputs import load_wheel_log
+    from robotnik_pin.util.rotations import matrix_from_angles
     from robotnik_pin.util.validation import uniform_times
+    from robotnik_pin.views.odometry import OdometryErrorSink
     from robotnik_pin.views.outputs import run_to_files
 
     _check_parquet(args)
@@ -253,9 +258,25 @@ def _cmd_drive(args: argparse.Namespace) -> int:
         from robotnik_pin.terrain.loading import load_terrain
 
         terrain = as_terrain(load_terrain(args.terrain))
-    inputs = load_wheel_log(args.input)
-    motion = WheelDrivenMotion(robot.params, inputs, terrain, start=tuple(args.start),
+    truth = None
+    if is_odometry_log(args.input):  # rates of the drive configuration's wheels, maybe truth
+        log = load_drive_log(args.input, robot.params.drive_configuration)
+        inputs, truth = log.inputs, log.truth
+    else:
+        inputs = load_wheel_log(args.input)
+    start = tuple(args.start) if args.start is not None else (
+        (0.0, 0.0, 0.0) if truth is None else (float(truth[0, 0]), float(truth[0, 1]),
+                                               float(truth[0, 2])))
+    motion = WheelDrivenMotion(robot.params, inputs, terrain, start=start,
                                reference=args.reference)
+    if truth is not None and args.start is None and motion.suspension == "paper":
+        # the log's truth is the CM; the start is P under it: P = p₁ − h·R₁e_z at the start's
+        # roll and pitch
+        s0 = motion.sample(motion.t0)
+        c = matrix_from_angles(np.array([start[2], s0.euler[1], s0.euler[2]]), "zyx")[:, 2]
+        h = robot.params.cm_height
+        motion = WheelDrivenMotion(robot.params, inputs, terrain, reference=args.reference,
+                                   start=(start[0] - h * c[0], start[1] - h * c[1], start[2]))
     duration = inputs.t_end - inputs.t_start
     if args.dt > duration:
         raise InputError(f"{args.dt:g} s is longer than the wheel log's duration, {duration:g} s "
@@ -265,14 +286,31 @@ def _cmd_drive(args: argparse.Namespace) -> int:
                           max_configurations=args.max_configurations)
     stem = args.input.stem
     names = _output_names(stem, path_png=True, parquet=args.parquet)
+    sinks: list[OdometryErrorSink] = []
+    more = None
+    if truth is not None:
+        names += [f"{stem}_odometry.csv", f"{stem}_odometry.png"]
+
+        def more(stage):
+            sinks.append(OdometryErrorSink(
+                log.t, truth, stage(f"{stem}_odometry.csv"),
+                figure=stage(f"{stem}_odometry.png"),
+                title=f"Odometry of {args.input.name} ({motion.slip.model} slip model) "
+                      "against the log's truth"))
+            return sinks
+
     with (_output_folder(args.out, names),
           progress_bar(f"drive {args.input.name}", args.quiet) as progress):
         result = run_to_files(simulate_to, robot, motion, times, args.out, stem,
                               title=f"Wheel-driven: {args.input.name}", path_png=True,
-                              parquet=args.parquet, name=f"drive_{stem}", progress=progress)
+                              parquet=args.parquet, name=f"drive_{stem}", progress=progress,
+                              more_sinks=more)
     closure = "" if motion.suspension == "paper" else f", on the springs over {args.terrain}"
-    _print_result(f"drive {args.input.name} ({args.reference}-referenced wheel angles"
+    _print_result(f"drive {args.input.name} ({args.reference}-referenced wheel angles, "
+                  f"{robot.params.drive_configuration} drive, {motion.slip.model} slip"
                   f"{closure})", motion.mode, result.summary, result.paths)
+    for sink in sinks:
+        print("\n".join(sink.summary().lines()))
     return 0
 
 
@@ -577,11 +615,14 @@ def build_parser() -> argparse.ArgumentParser:
     _run_options(pu)
     pu.set_defaults(func=_cmd_run)
 
-    pd_ = sub.add_parser("drive", help="drive from the rear wheels' angles or rates (CSV) and "
-                                       "write CSV + PNG + the path seen from above")
+    pd_ = sub.add_parser("drive", help="drive from the wheels' angles or rates (CSV) and "
+                                       "write CSV + PNG + the path seen from above; on an "
+                                       "odometry log with ground truth also the pose errors")
     pd_.add_argument("input", type=Path,
-                     help="wheel log: t with theta_6, theta_8 (rad) or omega_6, omega_8 (rad/s); "
-                          "docs/wheel-driven.md")
+                     help="wheel log: t with theta_6, theta_8 (rad) or omega_6, omega_8 (rad/s), "
+                          "docs/wheel-driven.md; or an odometry log: t, omega_6..9 (rad/s; "
+                          "7 and 9 for awd) and optionally the truth x_1, y_1, phi_1, "
+                          "docs/slip.md")
     pd_.add_argument("--out", type=Path, default=Path("out"), help="output directory")
     pd_.add_argument("--dt", type=_positive, default=0.01, help="time step, s (default 0.01)")
     pd_.add_argument("--parameters", type=Path, default=None,
@@ -589,9 +630,10 @@ def build_parser() -> argparse.ArgumentParser:
     pd_.add_argument("--reference", choices=["chassis", "ground"], default="chassis",
                      help="the angles are relative to the chassis (encoders, default) or the "
                           "paper's ground-referenced spin angles θ_w")
-    pd_.add_argument("--start", type=float, nargs=3, default=(0.0, 0.0, 0.0),
+    pd_.add_argument("--start", type=float, nargs=3, default=None,
                      metavar=("X", "Y", "YAW"),
-                     help="start pose of the ground point under the CM: m, m, rad")
+                     help="start pose of the ground point under the CM: m, m, rad (default "
+                          "0 0 0, or the first true pose of an odometry log)")
     pd_.add_argument("--parquet", action="store_true",
                      help="also write DIR/<name>.parquet (needs the 'parquet' extra)")
     pd_.add_argument("--terrain", type=Path, default=None, metavar="TERRAIN.toml",

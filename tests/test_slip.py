@@ -451,3 +451,120 @@ def test_an_awd_log_needs_all_four_wheels(tmp_path, capsys):
     logs = _write_logs(tmp_path, rp.default_parameters().with_overrides({"slip": ICR}), n=1)
     assert main(["calibrate", str(logs[0]), "--configuration", "awd"]) == 2
     assert "omega_7" in capsys.readouterr().err
+
+
+def _circle_log(path, slip: dict, *, rates=(3.0, 1.0), seconds=12.0, step=0.013,
+                start=(1.0, -2.0, 0.4), awd=False, truth=True):
+    """A log of constant side rates whose truth is the hand-derived ICR circle of the chassis
+    (docs/slip.md; gains 0, so that the CM is above P), written with numpy (not our writer).
+    Returns the times and the true poses."""
+    p = rp.default_parameters()
+    R, a = p.wheel_radius, p.track
+    wR, wL = rates
+    eta, eps = slip.get("efficiency", 1.0), slip.get("chi_asymmetry", 0.0)
+    chi, x = slip.get("chi", 1.0), slip.get("x_icr", 0.0)
+    vx = eta * R * ((1 + eps) * wR + (1 - eps) * wL) / 2
+    yaw_rate = eta * R * (wR - wL) / (chi * a)
+    t = np.arange(0.0, seconds + 1e-12, step)
+    x0, y0, f0 = start
+    y_icr = vx / yaw_rate
+    rot = lambda f: np.array([[math.cos(f), -math.sin(f)], [math.sin(f), math.cos(f)]])  # noqa: E731
+    centre = np.array([x0, y0]) + rot(f0) @ np.array([x, y_icr])
+    yaw = f0 + yaw_rate * t
+    xy = np.array([centre + rot(f) @ np.array([-x, -y_icr]) for f in yaw])
+    cols = [t, np.full_like(t, wR)] + ([np.full_like(t, wR)] if awd else []) + \
+        [np.full_like(t, wL)] + ([np.full_like(t, wL)] if awd else [])
+    names = ["t", "omega_6"] + (["omega_7"] if awd else []) + ["omega_8"] + \
+        (["omega_9"] if awd else [])
+    if truth:
+        cols += [xy[:, 0], xy[:, 1], np.angle(np.exp(1j * yaw))]  # the truth's yaw wrapped
+        names += ["x_1", "y_1", "phi_1"]
+    np.savetxt(path, np.column_stack(cols), delimiter=",", header=",".join(names), comments="",
+               fmt="%.17g")
+    return t, np.column_stack([xy, yaw])
+
+
+def _parameter_file(path, slip: dict, configuration: str = "rear"):
+    from robotnik_pin.motion.calibration import write_parameters
+
+    return write_parameters(path, rp.default_parameters().with_overrides(
+        {"slip": slip, "drive": {"configuration": configuration},
+         "driving": {"roll_gain": 0.0, "pitch_gain": 0.0}}))
+
+
+@pytest.mark.parametrize("awd", [False, True], ids=["rear", "awd"])
+def test_drive_an_odometry_log_against_its_truth(tmp_path, capsys, awd):
+    """robotnik-pin drive LOG --parameters FITTED on a log whose truth is the hand-derived icr
+    circle (its samples every 13 ms, off the 10 ms grid): with the log's own parameters the pose
+    error stays below 1e-6 m and 1e-9 rad (the Hermite interpolation of the solved positions is
+    O(Δt⁴)); with ideal rolling it is the distance between the two hand-derived circles' points,
+    to 1e-6 m, and the yaw error (k_ideal − k_icr)·Δω·t grows past π, continuous (1e-8 rad).
+    The odometry table and figure are written beside the run's; the summary is printed."""
+    log = tmp_path / "circle.csv"
+    t, truth = _circle_log(log, ICR, awd=awd)
+    conf = "awd" if awd else "rear"
+    fitted = _parameter_file(tmp_path / "fitted.toml", ICR, conf)
+    assert main(["drive", str(log), "--parameters", str(fitted), "--out", str(tmp_path / "a"),
+                 "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert f"{conf} drive, icr slip" in out and "final position error" in out
+    names = sorted(p.name for p in (tmp_path / "a").iterdir())
+    assert names == ["circle.csv", "circle.png", "circle_odometry.csv", "circle_odometry.png",
+                     "circle_path.png"]
+    table = np.genfromtxt(tmp_path / "a" / "circle_odometry.csv", delimiter=",", names=True)
+    assert table.dtype.names == ("t", "x_true", "y_true", "phi_true", "x_est", "y_est",
+                                 "phi_est", "position_error", "yaw_error", "distance")
+    n = table.size
+    assert n == np.count_nonzero(t <= 11.99 + 1e-9) and n > 900  # the grid ends at 11.99 s
+    np.testing.assert_allclose(table["t"], t[:n], rtol=0, atol=0)
+    assert table["position_error"].max() < 1e-6 and np.abs(table["yaw_error"]).max() < 1e-9
+    # ideal rolling: the ideal circle's point against the icr one, both by hand
+    ideal = _parameter_file(tmp_path / "ideal.toml", {"model": "ideal"}, conf)
+    assert main(["drive", str(log), "--parameters", str(ideal), "--out", str(tmp_path / "b"),
+                 "--quiet"]) == 0
+    got = np.genfromtxt(tmp_path / "b" / "circle_odometry.csv", delimiter=",", names=True)
+    other = tmp_path / "ideal_log.csv"
+    _, ideal_truth = _circle_log(other, {})
+    np.testing.assert_allclose(got["position_error"],
+                               np.hypot(*(truth[:n, :2] - ideal_truth[:n, :2]).T),
+                               rtol=0, atol=1e-6)
+    np.testing.assert_allclose(got["yaw_error"], truth[:n, 2] - ideal_truth[:n, 2], rtol=0,
+                               atol=1e-8)
+    assert got["yaw_error"].min() < -math.pi  # past half a turn, where a wrapped one jumps
+    steps = np.hypot(np.diff(truth[:n, 0]), np.diff(truth[:n, 1]))
+    np.testing.assert_allclose(got["distance"], np.concatenate([[0], np.cumsum(steps)]),
+                               rtol=1e-12, atol=1e-12)
+    out = capsys.readouterr().out
+    final = float(got["position_error"][-1])
+    assert f"final position error {final:.4g} m = {100 * final / got['distance'][-1]:.3g} %" in out
+
+
+def test_drive_reads_an_odometry_log_without_truth_and_refuses_half_a_truth(tmp_path, capsys):
+    """An awd log of the four rates without truth drives as the rates say (no odometry files);
+    a log with x_1 but not y_1, phi_1 is refused naming the column and the file; an awd drive of
+    a log without omega_7 and omega_9 names what is missing."""
+    from robotnik_pin.exceptions import WheelInputError
+
+    log = tmp_path / "rates.csv"
+    _circle_log(log, ICR, awd=True, truth=False)
+    fitted = _parameter_file(tmp_path / "fitted.toml", ICR, "awd")
+    assert main(["drive", str(log), "--parameters", str(fitted), "--out", str(tmp_path / "a"),
+                 "--quiet"]) == 0
+    assert sorted(p.name for p in (tmp_path / "a").iterdir()) == [
+        "rates.csv", "rates.png", "rates_path.png"]
+    assert "odometry against" not in capsys.readouterr().out
+    half = tmp_path / "half.csv"
+    lines = log.read_text().splitlines()
+    half.write_text("\n".join([lines[0] + ",x_1"] + [ln + ",0" for ln in lines[1:]]) + "\n")
+    from robotnik_pin.motion.calibration import load_drive_log
+
+    with pytest.raises(WheelInputError, match="missing column.*y_1, phi_1.*together") as err:
+        load_drive_log(half, "awd")
+    assert err.value.column == "y_1" and "half.csv" in str(err.value)
+    rear = tmp_path / "rear.csv"
+    _circle_log(rear, ICR)
+    with pytest.raises(WheelInputError, match="omega_7, omega_9.*all four wheels"):
+        load_drive_log(rear, "awd")
+    assert main(["drive", str(half), "--parameters", str(fitted), "--out", str(tmp_path / "c"),
+                 "--quiet"]) != 0
+    assert not (tmp_path / "c").exists()

@@ -37,9 +37,9 @@ from robotnik_pin.robot.parameters import RobotParameters
 from robotnik_pin.util.io import atomic_write_text
 from robotnik_pin.util.rotations import wrap_to_pi
 
-__all__ = ["FITTED", "ODOMETRY_COLUMNS", "Calibration", "CalibrationError", "OdometryLog",
-           "calibrate", "load_odometry_log", "synthetic_log", "write_odometry_log",
-           "write_parameters"]
+__all__ = ["FITTED", "ODOMETRY_COLUMNS", "Calibration", "CalibrationError", "DriveLog",
+           "OdometryLog", "calibrate", "is_odometry_log", "load_drive_log", "load_odometry_log",
+           "synthetic_log", "write_odometry_log", "write_parameters"]
 
 #: The ``[slip]`` keys each model fits, with their bounds and starting values.
 FITTED: dict[str, tuple[tuple[str, float, float, float], ...]] = {
@@ -260,6 +260,65 @@ def load_odometry_log(path: str | Path, configuration: str = "rear") -> Odometry
             t not strictly increasing, fewer than :data:`MIN_LOG_SAMPLES` samples.
     """
     path = Path(path)
+    t, rates, truth = _read_log(path, configuration, truth=True, fewest=MIN_LOG_SAMPLES)
+    assert truth is not None
+    return OdometryLog(t, rates, truth, name=path.name)
+
+
+@dataclass(frozen=True)
+class DriveLog:
+    """A log for ``robotnik-pin drive``: the side rates as wheel inputs and, where the log has
+    them, the true poses of the chassis CM.
+
+    Attributes:
+        inputs: The side rates ω_R, ω_L as wheel inputs (cubic splines, integrated from 0).
+        t: The log's times (s); truth: (n, 3) the CM's true x, y (m) and yaw (rad), or None.
+    """
+
+    inputs: SplineInputs
+    t: np.ndarray
+    truth: np.ndarray | None
+
+
+#: The columns that make a CSV an odometry log rather than a wheel log of the rear wheels.
+_ODOMETRY_ONLY = ("omega_7", "omega_9", "x_1", "y_1", "phi_1")
+
+
+def is_odometry_log(path: str | Path) -> bool:
+    """The file's header names an odometry log's own column (a front wheel's rate or the
+    ground truth); False if the file cannot be read (the wheel log's reader then says why)."""
+    try:
+        with open(path, encoding="utf-8-sig") as fh:
+            for line in fh:
+                if line.strip() and not line.lstrip().startswith("#"):
+                    names = {n.strip() for n in next(csv.reader([line]))}
+                    return bool(names & set(_ODOMETRY_ONLY))
+    except (OSError, UnicodeDecodeError, StopIteration):
+        return False
+    return False
+
+
+def load_drive_log(path: str | Path, configuration: str = "rear") -> DriveLog:
+    """Read an odometry log for ``drive``: as :func:`load_odometry_log`, with the ground truth
+    optional (``x_1``, ``y_1`` and ``phi_1`` together, or none of them) and at least 4 samples
+    (a spline); the rates checked against :data:`~robotnik_pin.motion.wheel_inputs.MAX_WHEEL_RATE`.
+
+    Raises:
+        WheelInputError: as :func:`load_odometry_log`, naming the file, the column and the line;
+            a truth column without the others; a rate beyond the limit.
+    """
+    path = Path(path)
+    t, rates, truth = _read_log(path, configuration, truth=None, fewest=4)
+    try:
+        inputs = SplineInputs.from_rates(t, rates)
+    except InputError as exc:
+        raise WheelInputError(f"{exc}", path=path) from None
+    return DriveLog(inputs, t, truth)
+
+
+def _read_log(path: Path, configuration: str, *, truth: bool | None, fewest: int
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """t, the side rates and the truth (``truth``: required, or ``None``: optional) of a log."""
     lines = _read_lines(path)
     header_row = lines[0][0]
     names = [n.strip() for n in next(csv.reader([lines[0][1]]))]
@@ -271,15 +330,21 @@ def load_odometry_log(path: str | Path, configuration: str = "rear") -> Odometry
         if name not in ODOMETRY_COLUMNS:
             raise WheelInputError(f"unknown column {name!r}; {accepted}", path=path, column=name,
                                   row=header_row)
-    wanted = [*_REQUIRED, *(("omega_7", "omega_9") if configuration == "awd" else ())]
+    pose = ("x_1", "y_1", "phi_1")
+    has_truth = truth is True or any(n in names for n in pose)
+    wanted = [*(_REQUIRED if has_truth else ("t", "omega_6", "omega_8")),
+              *(("omega_7", "omega_9") if configuration == "awd" else ())]
     missing = [n for n in wanted if n not in names]
     if missing:
-        why = " (an awd log has all four wheels)" if configuration == "awd" else ""
+        why = (" (an awd log has all four wheels)" if configuration == "awd"
+               and set(missing) & {"omega_7", "omega_9"} else
+               " (the ground truth is x_1, y_1 and phi_1 together)" if truth is None
+               and set(missing) & set(pose) else "")
         raise WheelInputError(f"missing column(s): {', '.join(missing)}{why}; {accepted}",
                               path=path, column=missing[0], row=header_row)
     rows = [row for row, _ in lines[1:]]
-    if len(rows) < MIN_LOG_SAMPLES:
-        raise WheelInputError(f"{len(rows)} sample(s): at least {MIN_LOG_SAMPLES} are needed",
+    if len(rows) < fewest:
+        raise WheelInputError(f"{len(rows)} sample(s): at least {fewest} are needed",
                               path=path, row=rows[-1] if rows else header_row)
     index = [names.index(n) for n in wanted]
     values = _fast_numbers(lines)
@@ -300,8 +365,8 @@ def load_odometry_log(path: str | Path, configuration: str = "rear") -> Odometry
                                  (col["omega_8"] + col["omega_9"]) / 2])
     else:
         rates = np.column_stack([col["omega_6"], col["omega_8"]])
-    truth = np.column_stack([col["x_1"], col["y_1"], col["phi_1"]])
-    return OdometryLog(t, rates, truth, name=path.name)
+    poses = np.column_stack([col[n] for n in pose]) if has_truth else None
+    return t, rates, poses
 
 
 def write_odometry_log(path: str | Path, log: OdometryLog) -> Path:

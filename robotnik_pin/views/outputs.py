@@ -238,6 +238,7 @@ def run_to_files(
     chunk_size: int = DEFAULT_CHUNK_SIZE,
     plot_points: int = DEFAULT_PLOT_POINTS,
     extra: Mapping[str, str | bytes] | None = None,
+    more_sinks: Callable[[Callable[[str], Path]], Sequence[TrajectorySink]] | None = None,
 ) -> RunResult:
     """Solve a run and write ``out/<stem>.csv``, ``.png`` (and ``_path.png``, ``.parquet``).
 
@@ -266,6 +267,10 @@ def run_to_files(
         chunk_size: Configurations per chunk (the files do not depend on it).
         plot_points: Configurations of the decimated copy the figures are drawn from.
         extra: More files of the group, ``{file name: content}`` (e.g. a JSON summary).
+        more_sinks: ``more_sinks(stage)`` gives further sinks of the run, whose files are
+            ``stage(file name)`` in the group (e.g. the odometry errors of a log with ground
+            truth); after the solve each one's ``finish()``, where it has one, stages its last
+            files (its figures).
 
     Returns:
         The files, the solver summary and the decimated trajectory.
@@ -287,10 +292,15 @@ def run_to_files(
         path_file = group.path(f"{stem}_path.png") if draw_path else None
         if parquet:
             sinks.append(ParquetSink(group.path(f"{stem}.parquet")))
+        added = list(more_sinks(group.path)) if more_sinks is not None else []
         t0 = time.perf_counter()
-        solver(robot, motion, times, sinks, name=name or stem, progress=progress,
+        solver(robot, motion, times, [*sinks, *added], name=name or stem, progress=progress,
                chunk_size=chunk_size)
         seconds = time.perf_counter() - t0
+        for sink in added:
+            finish = getattr(sink, "finish", None)
+            if finish is not None:
+                finish()
         traj = decimated.trajectory()
         save_figure(case_figure(traj, title, panel), png)
         if path_file is not None:
