@@ -558,12 +558,12 @@ def test_drive_reads_an_odometry_log_without_truth_and_refuses_half_a_truth(tmp_
     half.write_text("\n".join([lines[0] + ",x_1"] + [ln + ",0" for ln in lines[1:]]) + "\n")
     from robotnik_pin.motion.calibration import load_drive_log
 
-    with pytest.raises(WheelInputError, match="missing column.*y_1, phi_1.*together") as err:
+    with pytest.raises(WheelInputError, match=r"missing column.*y_1, phi_1.*together") as err:
         load_drive_log(half, "awd")
     assert err.value.column == "y_1" and "half.csv" in str(err.value)
     rear = tmp_path / "rear.csv"
     _circle_log(rear, ICR)
-    with pytest.raises(WheelInputError, match="omega_7, omega_9.*all four wheels"):
+    with pytest.raises(WheelInputError, match=r"omega_7, omega_9.*all four wheels"):
         load_drive_log(rear, "awd")
     assert main(["drive", str(half), "--parameters", str(fitted), "--out", str(tmp_path / "c"),
                  "--quiet"]) != 0
