@@ -243,6 +243,7 @@ def _cmd_drive(args: argparse.Namespace) -> int:
 
     from robotnik_pin.core.trajectory import simulate_to
     from robotnik_pin.motion.calibration import is_odometry_log, load_drive_log
+    from robotnik_pin.motion.modes import WheelInputs
     from robotnik_pin.motion.wheel_driven import WheelDrivenMotion
     from robotnik_pin.motion.wheel_inputs import load_wheel_log
     from robotnik_pin.util.rotations import matrix_from_angles
@@ -259,14 +260,31 @@ def _cmd_drive(args: argparse.Namespace) -> int:
 
         terrain = as_terrain(load_terrain(args.terrain))
     truth = None
-    if is_odometry_log(args.input):  # rates of the drive configuration's wheels, maybe truth
+    plan = None
+    start = (0.0, 0.0, 0.0)
+    inputs: WheelInputs
+    if args.input.suffix.lower() == ".toml":  # a scenario's path: the inverse of the slip map
+        from robotnik_pin.motion.scenario import load_scenario
+        from robotnik_pin.motion.slip import SlipPathInputs
+
+        sc = load_scenario(args.input)
+        if args.terrain is not None:
+            raise InputError("a scenario names its own terrain", name="--terrain")
+        params = sc.parameters(robot.params)
+        sc.motion(params)  # the scenario's own checks for these parameters
+        robot = sc.robot(robot.params)
+        terrain = sc.terrain
+        inputs = SlipPathInputs(params, sc.path, sc.profile)
+        start, plan = inputs.start, sc.plan_view()
+    elif is_odometry_log(args.input):  # rates of the drive configuration's wheels, maybe truth
         log = load_drive_log(args.input, robot.params.drive_configuration)
         inputs, truth = log.inputs, log.truth
+        if truth is not None:
+            start = (float(truth[0, 0]), float(truth[0, 1]), float(truth[0, 2]))
     else:
         inputs = load_wheel_log(args.input)
-    start = tuple(args.start) if args.start is not None else (
-        (0.0, 0.0, 0.0) if truth is None else (float(truth[0, 0]), float(truth[0, 1]),
-                                               float(truth[0, 2])))
+    if args.start is not None:
+        start = tuple(args.start)
     motion = WheelDrivenMotion(robot.params, inputs, terrain, start=start,
                                reference=args.reference)
     if truth is not None and args.start is None and motion.suspension == "paper":
@@ -286,6 +304,10 @@ def _cmd_drive(args: argparse.Namespace) -> int:
                           max_configurations=args.max_configurations)
     stem = args.input.stem
     names = _output_names(stem, path_png=True, parquet=args.parquet)
+    extra = None
+    if plan is not None:  # the wheel commands, a wheel log that drive reads back
+        names.append(f"{stem}_wheels.csv")
+        extra = {f"{stem}_wheels.csv": _wheel_commands(inputs, times)}
     sinks: list[OdometryErrorSink] = []
     more = None
     if truth is not None:
@@ -303,8 +325,8 @@ def _cmd_drive(args: argparse.Namespace) -> int:
           progress_bar(f"drive {args.input.name}", args.quiet) as progress):
         result = run_to_files(simulate_to, robot, motion, times, args.out, stem,
                               title=f"Wheel-driven: {args.input.name}", path_png=True,
-                              parquet=args.parquet, name=f"drive_{stem}", progress=progress,
-                              more_sinks=more)
+                              path=plan, parquet=args.parquet, name=f"drive_{stem}",
+                              progress=progress, more_sinks=more, extra=extra)
     closure = "" if motion.suspension == "paper" else f", on the springs over {args.terrain}"
     _print_result(f"drive {args.input.name} ({args.reference}-referenced wheel angles, "
                   f"{robot.params.drive_configuration} drive, {motion.slip.model} slip"
@@ -312,6 +334,17 @@ def _cmd_drive(args: argparse.Namespace) -> int:
     for sink in sinks:
         print("\n".join(sink.summary().lines()))
     return 0
+
+
+def _wheel_commands(inputs, times) -> str:
+    """The wheel angles at the run's times as a wheel log that ``drive`` reads back (t, theta_6,
+    theta_8; relative to the chassis, 17 digits)."""
+    import numpy as np
+
+    D = np.asarray(inputs.derivatives_at(times), dtype=float)
+    rows = np.column_stack([times, D[:, 0, 0], D[:, 0, 1]])
+    return "t,theta_6,theta_8\n" + "".join(",".join(f"{v:.17g}" for v in r) + "\n"
+                                          for r in rows.tolist())
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
@@ -622,7 +655,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="wheel log: t with theta_6, theta_8 (rad) or omega_6, omega_8 (rad/s), "
                           "docs/wheel-driven.md; or an odometry log: t, omega_6..9 (rad/s; "
                           "7 and 9 for awd) and optionally the truth x_1, y_1, phi_1, "
-                          "docs/slip.md")
+                          "docs/slip.md; or a scenario (TOML): its path followed through the "
+                          "parameters' slip map, the wheel commands written as <stem>_wheels.csv")
     pd_.add_argument("--out", type=Path, default=Path("out"), help="output directory")
     pd_.add_argument("--dt", type=_positive, default=0.01, help="time step, s (default 0.01)")
     pd_.add_argument("--parameters", type=Path, default=None,

@@ -568,3 +568,126 @@ def test_drive_reads_an_odometry_log_without_truth_and_refuses_half_a_truth(tmp_
     assert main(["drive", str(half), "--parameters", str(fitted), "--out", str(tmp_path / "c"),
                  "--quiet"]) != 0
     assert not (tmp_path / "c").exists()
+
+
+def _slip_path():
+    """A line, a clothoid and an arc, with traction on the clothoid (κ and s̈ jump at joints)."""
+    from robotnik_pin.motion.paths import CompositePath
+    from robotnik_pin.motion.profiles import SpeedProfile, SpeedSegment
+
+    path = CompositePath.chain([{"kind": "line", "length": 1.0},
+                                {"kind": "clothoid", "length": 2.0, "curvature_end": 0.6},
+                                {"kind": "arc", "length": 2.0, "curvature": 0.6}],
+                               start=(0.5, 1.0), heading=0.3)
+    profile = SpeedProfile([SpeedSegment(1.0), SpeedSegment(2.0, 0.2), SpeedSegment(2.0)],
+                           speed=0.6)
+    return path, profile
+
+
+@pytest.mark.parametrize("slip", [ICR, POWER], ids=["icr", "power"])
+def test_slip_path_inputs_derivatives_match_finite_differences(slip):
+    """SlipPathInputs' derivatives 1..4 against central differences of the orders below
+    (Richardson of h = 1e-4 and 2e-4 s, away from the joints: O(h⁴) truncation; 1e-7 of the
+    largest, the power law's χ being steep near Δω = 0), and the
+    inverse map: the map's body velocity at the rates is (ṡ, κṡ)."""
+    from robotnik_pin.motion.slip import SlipPathInputs
+
+    path, profile = _slip_path()
+    p = rp.default_parameters().with_overrides({"slip": slip})
+    inp = SlipPathInputs(p, path, profile)
+    bps = inp.breakpoints()
+    t = np.linspace(0.05, profile.end_time - 0.05, 97)
+    t = t[np.min(np.abs(t[:, None] - bps[None]), axis=1) > 0.01]
+    D = inp.derivatives_at(t)
+
+    def central(h):
+        return (inp.derivatives_at(t + h) - inp.derivatives_at(t - h)) / (2 * h)
+
+    fd = (4 * central(1e-4) - central(2e-4)) / 3  # Richardson: O(h⁴) truncation
+    for j in range(1, 5):
+        np.testing.assert_allclose(D[:, j], fd[:, j - 1], rtol=0,
+                                   atol=1e-7 * max(1.0, np.abs(D[:, j]).max()), err_msg=str(j))
+    s_d, h_d = inp.path_derivatives(t)
+    vx, _, yaw = SlipMap.from_parameters(p).body_velocity(D[:, 1, 0], D[:, 1, 1])
+    np.testing.assert_allclose(vx, s_d[1], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(yaw, h_d[1], rtol=0, atol=1e-12)
+
+
+def test_slip_path_inputs_of_ideal_rolling_are_the_path_inputs_and_an_arc_by_hand():
+    """ideal: SlipPathInputs = PathInputs (1e-12). icr on an arc of radius ρ at speed v, by
+    hand: (1 + ε)ω_R + (1 − ε)ω_L = 2v/(ηR) and ω_R − ω_L = χa·v/(ρηR) (1e-12)."""
+    from robotnik_pin.motion.paths import Arc
+    from robotnik_pin.motion.profiles import PathInputs, SpeedProfile, SpeedSegment
+    from robotnik_pin.motion.slip import SlipPathInputs
+
+    path, profile = _slip_path()
+    t = np.linspace(0.0, profile.end_time, 301)
+    p = rp.default_parameters()
+    np.testing.assert_allclose(SlipPathInputs(p, path, profile).derivatives_at(t),
+                               PathInputs(p, path, profile).derivatives_at(t), rtol=0, atol=1e-12)
+    rho, v = 1.5, 0.7
+    arc, prof = Arc(length=3.0, curvature=1 / rho), SpeedProfile([SpeedSegment(3.0)], speed=v)
+    pi = rp.default_parameters().with_overrides({"slip": ICR})
+    R, a = pi.wheel_radius, pi.track
+    eta, eps, chi = ICR["efficiency"], ICR["chi_asymmetry"], ICR["chi"]
+    d = chi * a * v / (rho * eta * R)
+    wL = (2 * v / (eta * R) - (1 + eps) * d) / 2
+    D = SlipPathInputs(pi, arc, prof).derivatives_at(np.linspace(0, 4.0, 9))
+    np.testing.assert_allclose(D[:, 1, 0], wL + d, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(D[:, 1, 1], wL, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("slip", [ICR, POWER], ids=["icr", "power"])
+def test_the_slipping_robot_follows_the_path_with_the_models_rates(slip):
+    """The inverse use: the wheel-driven mode (the full robot, RKMK4) on the slipping robot fed
+    SlipPathInputs from its start keeps Q = P + x_ICR·u on a clothoid at G(s(t)) and its yaw on
+    the path's heading (1e-9 m, 1e-9 rad; gains 0 so that the encoders see the wheels' spin);
+    fed the ideal differential drive's PathInputs it ends far off (> 0.3 m)."""
+    from robotnik_pin.motion.paths import Clothoid
+    from robotnik_pin.motion.profiles import PathInputs, SpeedProfile, SpeedSegment
+    from robotnik_pin.motion.slip import SlipPathInputs
+
+    path = Clothoid(length=5.0, curvature_start=0.1, curvature_end=0.6, start=(0.5, 1.0),
+                    heading=0.3)
+    profile = SpeedProfile([SpeedSegment(5.0)], speed=0.8)
+    p = rp.default_parameters().with_overrides(
+        {"slip": slip, "driving": {"roll_gain": 0.0, "pitch_gain": 0.0}})
+    robot = robot_from_parameters(p)
+    ends = {}
+    for name, inputs in (("model", SlipPathInputs(p, path, profile)),
+                         ("ideal", PathInputs(p, path, profile))):
+        start = inputs.start if name == "model" else (0.5, 1.0, 0.3)
+        tr = rp.simulate(robot, WheelDrivenMotion(p, inputs, start=start),
+                         rp.time_grid(6.0, 0.01))
+        P, yaw = _ground_point_and_yaw(robot, tr.q)
+        Q = P[:, :2] + slip["x_icr"] * np.column_stack([np.cos(yaw), np.sin(yaw)])
+        G = path.evaluate(0.8 * tr.t)
+        ends[name] = float(np.hypot(*(Q[-1] - np.asarray(G.position)[-1])))
+        if name == "model":
+            np.testing.assert_allclose(Q, np.asarray(G.position), rtol=0, atol=1e-9)
+            np.testing.assert_allclose(yaw, np.asarray(G.heading), rtol=0, atol=1e-9)
+    assert ends["ideal"] > 0.3
+
+
+def test_drive_a_scenario_through_the_slip_model(tmp_path, capsys):
+    """robotnik-pin drive SCENARIO.toml --parameters FILE: the scenario's path followed through
+    the map's inverse; the run's files and the wheel commands (t, theta_6, theta_8), which drive
+    reads back as a wheel log and which, on the scenario's straight first section, are
+    θ₆ = θ₈ = s/(ηR) by hand (1e-12)."""
+    from robotnik_pin.motion.scenario import example_scenarios
+
+    scenario = example_scenarios()["s-curve"]
+    params = _parameter_file(tmp_path / "icr.toml", ICR)
+    assert main(["drive", str(scenario), "--parameters", str(params), "--out",
+                 str(tmp_path / "a"), "--quiet"]) == 0
+    assert "icr slip" in capsys.readouterr().out
+    names = sorted(p.name for p in (tmp_path / "a").iterdir())
+    assert names == ["s-curve.csv", "s-curve.png", "s-curve_path.png", "s-curve_wheels.csv"]
+    w = np.genfromtxt(tmp_path / "a" / "s-curve_wheels.csv", delimiter=",", names=True)
+    line = w["t"] <= 2.0 / 0.5  # the first section: 2 m at 0.5 m/s
+    R = rp.default_parameters().wheel_radius
+    np.testing.assert_allclose(w["theta_6"][line], 0.5 * w["t"][line] / (0.9 * R), rtol=0,
+                               atol=1e-12)
+    np.testing.assert_allclose(w["theta_8"][line], w["theta_6"][line], rtol=0, atol=1e-12)
+    assert main(["drive", str(tmp_path / "a" / "s-curve_wheels.csv"), "--parameters",
+                 str(params), "--out", str(tmp_path / "b"), "--quiet"]) == 0

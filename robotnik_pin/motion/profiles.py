@@ -266,6 +266,16 @@ class PathInputs(WheelInputs):
         """End time (s)."""
         return self.profile.end_time
 
+    @property
+    def t_start(self) -> float:
+        """The first time the inputs accept (s; the profile's start, as a wheel log's)."""
+        return self.profile.t0
+
+    @property
+    def t_end(self) -> float:
+        """The last time the inputs accept (s; the profile's end, as a wheel log's)."""
+        return self.profile.end_time
+
     def breakpoints(self) -> np.ndarray:
         """Times (s) of the profile's joints and of G crossing the path's joints, sorted."""
         return self._breaks
@@ -276,6 +286,21 @@ class PathInputs(WheelInputs):
 
     def derivatives_at(self, times: np.ndarray) -> np.ndarray:
         """Derivatives 0..4 of (θ6, θ8) at many times, (n, 5, 2).
+
+        Raises:
+            InputError: a time outside the profile.
+        """
+        s_d, h_d = self.path_derivatives(times)
+        h_d *= 0.5 * self.params.track
+        out = np.empty((s_d.shape[1], 5, 2))
+        inv_r = 1.0 / self.params.wheel_radius
+        out[:, :, 0] = ((s_d + h_d) * inv_r).T
+        out[:, :, 1] = ((s_d - h_d) * inv_r).T
+        return out
+
+    def path_derivatives(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(5, n) each: the arc length s(t) of G and the heading change h(s(t)) − h₀ (rad),
+        with their time derivatives 1..4 (module docstring).
 
         Raises:
             InputError: a time outside the profile.
@@ -294,14 +319,10 @@ class PathInputs(WheelInputs):
         h_d[2] = dk * v * v + kappa * acc
         h_d[3] = 3.0 * dk * v * acc
         h_d[4] = 3.0 * dk * acc * acc
-        h_d *= 0.5 * self.params.track
         s_d = np.zeros((5, s.size))
         s_d[0], s_d[1], s_d[2] = s, v, acc
-        out = np.empty((s.size, 5, 2))
-        inv_r = 1.0 / self.params.wheel_radius
-        out[:, :, 0] = ((s_d + h_d) * inv_r).T
-        out[:, :, 1] = ((s_d - h_d) * inv_r).T
-        return out
+        return s_d, h_d
+
 
 def drive(params: RobotParameters, path: Section | CompositePath, profile: SpeedProfile, *,
           mode: str | None = None, terrain: Terrain | None = None,

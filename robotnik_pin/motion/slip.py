@@ -17,6 +17,8 @@ with k_R = ηR(1 + ε)/2, k_L = ηR(1 − ε)/2 and k_Y = ηR/(χ·a):
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,9 +26,12 @@ import numpy as np
 
 from robotnik_pin.exceptions import InputError
 from robotnik_pin.motion.modes import WheelInputs
+from robotnik_pin.motion.paths import CompositePath, Section
+from robotnik_pin.motion.profiles import PathInputs, SpeedProfile
 from robotnik_pin.robot.parameters import RobotParameters
 
-__all__ = ["POWER_DELTA", "SLIP_MODELS", "SlipMap", "odometry"]
+__all__ = ["POWER_DELTA", "SLIP_MODELS", "KnotIntegral", "SlipMap", "SlipPathInputs",
+           "odometry"]
 
 #: The slip models (``[slip] model``).
 SLIP_MODELS = ("ideal", "icr", "power")
@@ -83,6 +88,24 @@ class SlipMap:
         d1 = c * p * dw * s ** (0.5 * p - 1.0)
         dd = c * p * (s ** (0.5 * p - 1.0) + (p - 2.0) * dw * dw * s ** (0.5 * p - 2.0))
         return chi, d1, dd
+
+    def yaw_function(self, dw: Any) -> np.ndarray:
+        """g(Δω) = k_Y(Δω)·Δω = ηRΔω/(χ(Δω)a), the yaw rate at the difference Δω, and its
+        first three derivatives in Δω: (4, …) (g′ = k₀(r + Δω r′), g″ = k₀(2r′ + Δω r″),
+        g‴ = k₀(3r″ + Δω r‴) with r = 1/χ, k₀ = ηR/a)."""
+        dw = np.asarray(dw, dtype=float)
+        chi, c1, c2 = self.expansion(dw)
+        c3 = np.zeros(dw.shape)
+        if self.model == "power":  # χ‴ of c·S^q, S = Δω² + δ², q = p/2
+            q, S = 0.5 * self.power_exponent, dw * dw + POWER_DELTA ** 2
+            c3 = self.power_gain * (12.0 * q * (q - 1.0) * dw * S ** (q - 2.0)
+                                    + 8.0 * q * (q - 1.0) * (q - 2.0) * dw ** 3 * S ** (q - 3.0))
+        r = 1.0 / chi
+        r1 = -c1 * r * r
+        r2 = 2.0 * c1 * c1 * r ** 3 - c2 * r * r
+        r3 = -6.0 * c1 ** 3 * r ** 4 + 6.0 * c1 * c2 * r ** 3 - c3 * r * r
+        k0 = self.efficiency * self.radius / self.track
+        return k0 * np.stack([dw * r, r + dw * r1, 2.0 * r1 + dw * r2, 3.0 * r2 + dw * r3])
 
     def yaw_coefficient(self, dw: Any, dwd: Any = 0.0,
                         dwdd: Any = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -194,3 +217,146 @@ def odometry(slip: SlipMap, inputs: WheelInputs, times: Any,
         out[k + 1] = x, y, f
     return out
 
+
+
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(8)
+
+
+class KnotIntegral:
+    """F(t) = ∫_{t0}^{t} f(τ) dτ of a function that is smooth between breakpoints, at any times.
+
+    The integral is kept at knots t0 < k₁ < … (the breakpoints and a grid of ``step``, extended
+    in blocks of 256 steps as later times come), and the last piece up to t is added by 8-point
+    Gauss–Legendre quadrature, as is each knot interval: exact to rounding for the polynomial
+    pieces of the inputs, and bounded work per time whatever the length of the run. The knots
+    do not depend on which times are asked, so neither does F(t).
+
+    Args:
+        f: f(t) for an array of times (any shape), vectorised.
+        t0: The lower limit (s); end: the last time f accepts (s; ``inf`` for none).
+        breakpoints: Times where f is not smooth (s).
+        step: The largest knot interval (s).
+    """
+
+    def __init__(self, f: Callable[[np.ndarray], np.ndarray], t0: float, end: float,
+                 breakpoints: Any = (), step: float = 0.05) -> None:
+        self.f, self.t0, self.end, self.step = f, float(t0), float(end), float(step)
+        self.breakpoints = np.sort(np.asarray(breakpoints, dtype=float).reshape(-1))
+        self.knots = np.array([self.t0])
+        self.values = np.array([0.0])
+
+    def _pieces(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        half = 0.5 * (hi - lo)
+        t = (0.5 * (hi + lo))[:, None] + half[:, None] * _GL_NODES[None]
+        return half * (np.asarray(self.f(t), dtype=float) @ _GL_WEIGHTS)
+
+    def _extend(self, t_max: float) -> None:
+        bps = self.breakpoints
+        while self.knots[-1] < t_max and self.knots[-1] < self.end:
+            lo = float(self.knots[-1])
+            hi = min(lo + 256 * self.step, self.end)
+            new = np.union1d(lo + self.step * np.arange(1, 257), bps[(bps > lo) & (bps < hi)])
+            new = np.append(new[new < hi], hi)
+            pieces = self._pieces(np.concatenate([[lo], new[:-1]]), new)
+            self.knots = np.concatenate([self.knots, new])
+            self.values = np.concatenate([self.values, self.values[-1] + np.cumsum(pieces)])
+
+    def __call__(self, times: Any) -> np.ndarray:
+        """F at the times (≥ t0), of their shape."""
+        times = np.asarray(times, dtype=float)
+        flat = times.reshape(-1)
+        if flat.size == 0:
+            return np.zeros(times.shape)
+        self._extend(float(flat.max()))
+        j = np.clip(np.searchsorted(self.knots, flat, side="right") - 1, 0, self.knots.size - 1)
+        lo = self.knots[j]
+        return (self.values[j] + self._pieces(lo, np.maximum(flat, lo))).reshape(times.shape)
+
+
+class SlipPathInputs(PathInputs):
+    """The inverse use of a slip map: the wheel angles (θ₆, θ₈, relative to the chassis) that
+    make the slipping robot follow a path with a speed profile (docs/slip.md, "Inverse use").
+
+    The chassis point Q = P + x_ICR·u, at the longitudinal coordinate of the chassis' ICR, has
+    no lateral velocity under the map (v_y + φ̇·x_ICR = 0): it moves like the axle of a
+    unicycle. Q follows the path with the profile's arc length s(t) and the chassis' yaw is the
+    path's heading h(s), so the map must give v_x = ṡ and φ̇ = ḣ = κṡ. Its inverse:
+
+        Δω = g⁻¹(φ̇)  (g(Δω) = k_Y(Δω)·Δω; constant χ: Δω = φ̇/k_Y),
+        ω_L = (v_x − k_R·Δω)/(k_R + k_L),  ω_R = ω_L + Δω,
+
+    integrated from 0: Δθ = ∫Δω dt (constant χ: (h − h₀)/k_Y exactly; ``power``:
+    :class:`KnotIntegral`), θ₈ = (s − k_R·Δθ)/(k_R + k_L), θ₆ = θ₈ + Δθ. The derivatives of Δω
+    follow from φ̇ = g(Δω): Δω̇ = φ̈/g′, Δω̈ = (φ⃛ − g″Δω̇²)/g′,
+    Δω⃛ = (φ⁗ − 3g″Δω̇Δω̈ − g‴Δω̇³)/g′. With ideal rolling these are :class:`PathInputs`.
+
+    Drive them with :class:`~robotnik_pin.motion.wheel_driven.WheelDrivenMotion` from
+    :attr:`start` (P behind the path's start by x_ICR).
+
+    Args:
+        params: Robot parameters, with the ``[slip]`` map (R, a).
+        path: The path of Q; profile: the speed profile along it.
+    """
+
+    def __init__(self, params: RobotParameters, path: Section | CompositePath,
+                 profile: SpeedProfile) -> None:
+        super().__init__(params, path, profile)
+        self.slip = SlipMap.from_parameters(params)
+        kR, kL = self.slip.speed_coefficients
+        self._kR, self._kLR = kR, kR + kL
+        self._kY = float(self.slip.yaw_coefficient(0.0)[0])
+        self._angle = (KnotIntegral(self._difference_of, profile.t0, profile.end_time,
+                                    self.breakpoints())
+                       if self.slip.model == "power" else None)
+
+    @property
+    def start(self) -> tuple[float, float, float]:
+        """The start pose (x, y, φ) of P for the wheel-driven mode: Q at the path's start,
+        P = Q − x_ICR·(cos h₀, sin h₀), the yaw h₀."""
+        p0 = self.path.evaluate(0.0)
+        h0 = float(p0.heading)
+        x, y = (float(c) for c in np.asarray(p0.position, dtype=float))
+        return (x - self.slip.x_icr * math.cos(h0), y - self.slip.x_icr * math.sin(h0), h0)
+
+    def _difference_of(self, t: np.ndarray) -> np.ndarray:
+        """Δω at times of any shape (the integrand of Δθ)."""
+        return self._difference(t.reshape(-1))[0].reshape(t.shape)
+
+    def _difference(self, times: np.ndarray) -> np.ndarray:
+        """(4, n): Δω and its first three time derivatives along the path."""
+        _, h_d = self.path_derivatives(times)
+        if self.slip.model != "power":
+            return h_d[1:] / self._kY
+        yaw = h_d[1]
+        dw = yaw / (self.slip.efficiency * self.slip.radius / self.slip.track)  # from χ = 1
+        for _ in range(60):  # Newton on g(Δω) = φ̇, g increasing for p ≤ 1 (SlipMap.inverse)
+            g = self.slip.yaw_function(dw)
+            step = (g[0] - yaw) / g[1]
+            dw = dw - step
+            if np.all(np.abs(step) <= 1e-14 * np.maximum(1.0, np.abs(dw))):
+                break
+        g = self.slip.yaw_function(dw)
+        d1 = h_d[2] / g[1]
+        d2 = (h_d[3] - g[2] * d1 * d1) / g[1]
+        d3 = (h_d[4] - 3.0 * g[2] * d1 * d2 - g[3] * d1 ** 3) / g[1]
+        return np.stack([dw, d1, d2, d3])
+
+    def derivatives_at(self, times: np.ndarray) -> np.ndarray:
+        """Derivatives 0..4 of (θ₆, θ₈) at many times, (n, 5, 2) (class docstring).
+
+        Raises:
+            InputError: a time outside the profile.
+        """
+        times = np.asarray(times, dtype=float).reshape(-1)
+        s_d, h_d = self.path_derivatives(times)
+        dth = np.empty_like(s_d)
+        if self._angle is None:
+            dth[:] = h_d / self._kY
+        else:
+            dth[0] = self._angle(times)
+            dth[1:] = self._difference(times)
+        left = (s_d - self._kR * dth) / self._kLR
+        out = np.empty((times.size, 5, 2))
+        out[:, :, 0] = (left + dth).T
+        out[:, :, 1] = left.T
+        return out

@@ -40,7 +40,7 @@ from robotnik_pin.motion.modes import (
     WheelInputs,
     lag_response_grid,
 )
-from robotnik_pin.motion.slip import SlipMap
+from robotnik_pin.motion.slip import KnotIntegral, SlipMap
 from robotnik_pin.robot.parameters import RobotParameters
 from robotnik_pin.terrain.planes import FlatTerrain, Terrain
 from robotnik_pin.util.validation import REAL_TYPES, check_number
@@ -71,7 +71,6 @@ def _start_error(i: int) -> Callable[[str], InputError]:
 _RESPONSE_BLOCK = 128
 #: The largest knot step (s) of the ``power`` map's yaw quadrature.
 _YAW_STEP = 0.05
-_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(8)
 
 
 class WheelDrivenMotion:
@@ -147,9 +146,11 @@ class WheelDrivenMotion:
         kR, kL = self.slip.speed_coefficients
         self._s_offset = kR * d0[0, 0] + kL * d0[0, 1]
         self._dtheta0 = float(d0[0, 0] - d0[0, 1])  # the heading of the felt accelerations
-        # the power map's yaw: its integral at knots t0 < k_1 < … (extended on demand)
-        self._yaw_knots = np.array([self.t0])
-        self._yaw_cumulative = np.array([0.0])
+        #: The power map's yaw ∫φ̇ dt (its χ(Δω(t)) makes the angle an integral).
+        self._power_yaw = (KnotIntegral(self._yaw_rate, self.t0,
+                                        float(getattr(inputs, "t_end", math.inf)),
+                                        inputs.breakpoints(), _YAW_STEP)
+                           if self.slip.model == "power" else None)
         #: The drive configuration (``[drive] configuration``): under a slip map the free front
         #: wheels of a rear drive roll at their own ground speed (docs/slip.md).
         self.configuration = params.drive_configuration
@@ -241,8 +242,8 @@ class WheelDrivenMotion:
     def _heading(self, dtheta: np.ndarray, times: np.ndarray) -> np.ndarray:
         """The map's yaw φ_w(t) = φ₀ + ∫ φ̇ dt: k_Y·(Δθ − Δθ₀) with a constant k_Y (ideal, icr);
         for the ``power`` model, whose χ(Δω(t)) makes the angle an integral, by Gauss–Legendre
-        quadrature (:meth:`_power_yaw`)."""
-        if self.slip.model == "power":
+        quadrature on knots (:class:`~robotnik_pin.motion.slip.KnotIntegral`)."""
+        if self._power_yaw is not None:
             return self.start[2] + self._power_yaw(times)
         k = float(self.slip.yaw_coefficient(0.0)[0])
         return self.start[2] + k * (dtheta - self._dtheta0)
@@ -251,40 +252,6 @@ class WheelDrivenMotion:
         """The map's φ̇ at the times t (any shape)."""
         D = np.asarray(self.inputs.derivatives_at(t.reshape(-1)), dtype=float)
         return self.slip.body_velocity(D[:, 1, 0], D[:, 1, 1])[2].reshape(t.shape)
-
-    def _quadrature(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        """∫ φ̇ dt over [lo_i, hi_i] (8-point Gauss–Legendre: exact to rounding on the knot
-        intervals of a wheel log, where φ̇ is smooth)."""
-        half = 0.5 * (hi - lo)
-        t = (0.5 * (hi + lo))[:, None] + half[:, None] * _GL_NODES[None]
-        return half * (self._yaw_rate(t) @ _GL_WEIGHTS)
-
-    def _power_yaw(self, times: np.ndarray) -> np.ndarray:
-        """∫_{t0}^{t} φ̇ dt of the ``power`` map: the integral at knots (the inputs' breakpoints
-        and a grid of :data:`_YAW_STEP`, so that the work per time stays bounded whatever the
-        length of the run; extended as later times come), plus the last piece. The knots do
-        not depend on which times are asked, so the yaw at a time does not either."""
-        times = np.asarray(times, dtype=float)
-        if times.size == 0:
-            return np.zeros(0)
-        self._extend_yaw_knots(float(times.max()))
-        knots = self._yaw_knots
-        j = np.clip(np.searchsorted(knots, times, side="right") - 1, 0, knots.size - 1)
-        return self._yaw_cumulative[j] + self._quadrature(knots[j], np.maximum(times, knots[j]))
-
-    def _extend_yaw_knots(self, t_max: float) -> None:
-        """Knots (and the integral there) up to at least t_max, in blocks of 256 steps."""
-        end = getattr(self.inputs, "t_end", math.inf)
-        bps = np.asarray(self.inputs.breakpoints(), dtype=float).reshape(-1)
-        while self._yaw_knots[-1] < t_max and self._yaw_knots[-1] < end:
-            lo = float(self._yaw_knots[-1])
-            hi = min(lo + 256 * _YAW_STEP, end)
-            new = np.union1d(lo + _YAW_STEP * np.arange(1, 257), bps[(bps > lo) & (bps < hi)])
-            new = np.append(new[new < hi], hi)
-            pieces = self._quadrature(np.concatenate([[lo], new[:-1]]), new)
-            self._yaw_knots = np.concatenate([self._yaw_knots, new])
-            self._yaw_cumulative = np.concatenate(
-                [self._yaw_cumulative, self._yaw_cumulative[-1] + np.cumsum(pieces)])
 
     def sample(self, t: float) -> MotionSample:
         """The closure at one time (see :meth:`sample_grid`)."""
