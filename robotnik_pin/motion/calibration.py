@@ -25,7 +25,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from robotnik_pin.exceptions import InputError, WheelInputError
-from robotnik_pin.motion.slip import SlipMap, odometry
+from robotnik_pin.motion.slip import SlipMap, odometry, odometry_of_stages, odometry_stages
 from robotnik_pin.motion.wheel_inputs import (  # the wheel log's reader, for the odometry log
     SplineInputs,
     _fast_numbers,
@@ -133,11 +133,11 @@ def _with(params: RobotParameters, model: str, names: Sequence[str],
                                                                           strict=True)}}})
 
 
-def _residuals(m: SlipMap, logs: Sequence[OdometryLog], inputs: Sequence[SplineInputs],
+def _residuals(m: SlipMap, logs: Sequence[OdometryLog], stages: Sequence[Any],
                arm: float) -> np.ndarray:
     parts = []
-    for log, inp in zip(logs, inputs, strict=True):
-        est = odometry(m, inp, log.t, tuple(log.truth[0]))
+    for log, st in zip(logs, stages, strict=True):
+        est = odometry_of_stages(m, st, tuple(log.truth[0]))
         d = log.truth[1:] - est[1:]
         parts += [d[:, 0], d[:, 1], arm * wrap_to_pi(d[:, 2])]
     return np.concatenate(parts)
@@ -147,11 +147,11 @@ def _fit(logs: Sequence[OdometryLog], params: RobotParameters, model: str
          ) -> tuple[np.ndarray, Any]:
     spec = FITTED[model]
     names = [s[0] for s in spec]
-    inputs = [log.inputs() for log in logs]
+    stages = [odometry_stages(log.inputs(), log.t) for log in logs]  # the map's work only, after
     arm = 0.5 * params.track
 
     def cost(x: np.ndarray) -> np.ndarray:
-        return _residuals(SlipMap.from_parameters(_with(params, model, names, x)), logs, inputs,
+        return _residuals(SlipMap.from_parameters(_with(params, model, names, x)), logs, stages,
                           arm)
 
     fit = least_squares(cost,

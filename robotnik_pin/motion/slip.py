@@ -31,7 +31,7 @@ from robotnik_pin.motion.profiles import PathInputs, SpeedProfile
 from robotnik_pin.robot.parameters import RobotParameters
 
 __all__ = ["POWER_DELTA", "SLIP_MODELS", "KnotIntegral", "SlipMap", "SlipPathInputs",
-           "odometry"]
+           "odometry", "odometry_of_stages", "odometry_stages"]
 
 #: The slip models (``[slip] model``).
 SLIP_MODELS = ("ideal", "icr", "power")
@@ -179,6 +179,18 @@ def odometry(slip: SlipMap, inputs: WheelInputs, times: Any,
     Raises:
         InputError: ``times`` not strictly increasing and finite, or ``substeps`` < 1.
     """
+    return odometry_of_stages(slip, odometry_stages(inputs, times, substeps=substeps), start)
+
+
+def odometry_stages(inputs: WheelInputs, times: Any, *, substeps: int = 4
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """The side rates at every RK4 stage of :func:`odometry` (they do not depend on the map:
+    a calibration evaluates them once per log): the substeps' lengths h (m,), ω_R and ω_L at
+    each substep's start, middle and end (m, 3), and ``substeps``.
+
+    Raises:
+        InputError: ``times`` not strictly increasing and finite, or ``substeps`` < 1.
+    """
     t = np.asarray(times, dtype=float).reshape(-1)
     if t.size == 0 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0.0):
         raise InputError("must be finite and strictly increasing", name="times")
@@ -190,32 +202,31 @@ def odometry(slip: SlipMap, inputs: WheelInputs, times: Any,
     lo = edges[:, :-1].reshape(-1)
     stage = np.stack([lo, lo + 0.5 * h, lo + h], axis=1)
     D = np.asarray(inputs.derivatives_at(stage.reshape(-1)), dtype=float)
-    vx, vy, yaw = slip.body_velocity(D[:, 1, 0], D[:, 1, 1])
-    vx, vy, yaw = (a.reshape(-1, 3).tolist() for a in (vx, vy, yaw))
-    x, y, f = (float(c) for c in start)
-    out = np.empty((t.size, 3))
-    out[0] = x, y, f
-    cos, sin = np.cos, np.sin
+    return h, D[:, 1, 0].reshape(-1, 3), D[:, 1, 1].reshape(-1, 3), substeps
 
-    def rate(f: float, j: int, i: int) -> tuple[float, float, float]:
-        c, s = float(cos(f)), float(sin(f))
-        u, w = vx[j][i], vy[j][i]
-        return u * c - w * s, u * s + w * c, yaw[j][i]
 
-    hs = h.tolist()
-    for k in range(t.size - 1):
-        for m in range(substeps):
-            j = k * substeps + m
-            dt = hs[j]
-            k1 = rate(f, j, 0)
-            k2 = rate(f + 0.5 * dt * k1[2], j, 1)
-            k3 = rate(f + 0.5 * dt * k2[2], j, 1)
-            k4 = rate(f + dt * k3[2], j, 2)
-            x += dt / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
-            y += dt / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
-            f += dt / 6.0 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
-        out[k + 1] = x, y, f
-    return out
+def odometry_of_stages(slip: SlipMap, stages: tuple[np.ndarray, np.ndarray, np.ndarray, int],
+                       start: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
+    """:func:`odometry` from the rates at the stages (:func:`odometry_stages`)."""
+    h, wR, wL, substeps = stages
+    vx, vy, yaw = slip.body_velocity(wR, wL)
+    # φ̇ does not depend on the pose, so RK4's yaw stages are known from the rates alone:
+    # k1 = φ̇(τ), k2 = k3 = φ̇(τ + h/2), k4 = φ̇(τ + h); the yaw at each substep's start is the
+    # running sum of its increments, and the position stages take the yaw at their stage
+    # (φ, φ + h/2·k1, φ + h/2·k2, φ + h·k3): the loop of classic RK4, vectorised.
+    x0, y0, f0 = (float(c) for c in start)
+    dyaw = h / 6.0 * (yaw[:, 0] + 2.0 * yaw[:, 1] + 2.0 * yaw[:, 1] + yaw[:, 2])
+    f = np.cumsum(np.concatenate([[f0], dyaw]))[:-1]
+    angles = np.stack([f, f + 0.5 * h * yaw[:, 0], f + 0.5 * h * yaw[:, 1], f + h * yaw[:, 1]],
+                      axis=1)
+    cols = [0, 1, 1, 2]  # the stage times of k1 … k4
+    c, sn = np.cos(angles), np.sin(angles)
+    kx = vx[:, cols] * c - vy[:, cols] * sn
+    ky = vx[:, cols] * sn + vy[:, cols] * c
+    weights = np.array([1.0, 2.0, 2.0, 1.0])
+    steps = np.column_stack([h / 6.0 * (kx @ weights), h / 6.0 * (ky @ weights), dyaw])
+    poses = np.cumsum(np.vstack([[x0, y0, f0], steps]), axis=0)
+    return np.ascontiguousarray(poses[::substeps])
 
 
 

@@ -45,7 +45,7 @@ KEPT = frozenset({"README.md"})
 
 #: The report's notebooks, in the order of the index.
 NOTEBOOKS = ("robot", "case_A", "case_B", "case_C", "case_D", "wheel_driven", "terrain",
-             "paper_formulation")
+             "slip", "paper_formulation")
 
 
 class ReportError(RobotnikError):
@@ -139,6 +139,7 @@ def _to_html(nb, title: str) -> str:
 _PAGE_TITLES = {"robot": "The robot", "case_A": "Case A", "case_B": "Case B", "case_C": "Case C",
                 "case_D": "Case D", "wheel_driven": "The wheel-driven mode",
                 "terrain": "The terrain and the sprung rockers",
+                "slip": "Skid-steer slip: calibration, odometry, path following",
                 "paper_formulation": "The paper's formulation"}
 
 
