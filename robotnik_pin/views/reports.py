@@ -139,7 +139,7 @@ def _to_html(nb, title: str) -> str:
 _PAGE_TITLES = {"robot": "The robot", "case_A": "Case A", "case_B": "Case B", "case_C": "Case C",
                 "case_D": "Case D", "wheel_driven": "The wheel-driven mode",
                 "terrain": "The terrain and the sprung rockers",
-                "slip": "Skid-steer slip: calibration, odometry, path following",
+                "slip": "The skid-steer slip: calibration, odometry, path following",
                 "paper_formulation": "The paper's formulation"}
 
 
