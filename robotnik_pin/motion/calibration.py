@@ -143,11 +143,13 @@ def _residuals(m: SlipMap, logs: Sequence[OdometryLog], stages: Sequence[Any],
     return np.concatenate(parts)
 
 
-def _fit(logs: Sequence[OdometryLog], params: RobotParameters, model: str
-         ) -> tuple[np.ndarray, Any]:
+def _fit(logs: Sequence[OdometryLog], stages: Sequence[Any], params: RobotParameters,
+         model: str) -> tuple[np.ndarray, Any]:
+    """Least squares of the model's parameters on the logs, from their rates at the odometry's
+    stages (:func:`~robotnik_pin.motion.slip.odometry_stages`: each evaluation is the map's
+    work only)."""
     spec = FITTED[model]
     names = [s[0] for s in spec]
-    stages = [odometry_stages(log.inputs(), log.t) for log in logs]  # the map's work only, after
     arm = 0.5 * params.track
 
     def cost(x: np.ndarray) -> np.ndarray:
@@ -178,7 +180,8 @@ def calibrate(logs: Sequence[OdometryLog], params: RobotParameters, model: str =
     if not logs:
         raise CalibrationError("no logs", name="logs")
     names = tuple(s[0] for s in FITTED[model])
-    x, fit = _fit(logs, params, model)
+    stages = [odometry_stages(log.inputs(), log.t) for log in logs]  # once per log
+    x, fit = _fit(logs, stages, params, model)
     J = np.asarray(fit.jac)
     norms = np.linalg.norm(J, axis=0)
     scale = norms.max()
@@ -202,8 +205,8 @@ def calibrate(logs: Sequence[OdometryLog], params: RobotParameters, model: str =
     fitted = _with(params, model, names, x)
     slip = SlipMap.from_parameters(fitted)
     rms_p, rms_y, final = [], [], []
-    for log in logs:
-        est = odometry(slip, log.inputs(), log.t, tuple(log.truth[0]))
+    for log, st in zip(logs, stages, strict=True):
+        est = odometry_of_stages(slip, st, tuple(log.truth[0]))
         d = log.truth - est
         rms_p.append(math.sqrt(float(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2))))
         rms_y.append(math.sqrt(float(np.mean(wrap_to_pi(d[:, 2]) ** 2))))
@@ -211,10 +214,10 @@ def calibrate(logs: Sequence[OdometryLog], params: RobotParameters, model: str =
     held = []
     if len(logs) > 1:
         for i, log in enumerate(logs):
-            others = [g for j, g in enumerate(logs) if j != i]
-            xi, _ = _fit(others, params, model)
+            rest = [j for j in range(len(logs)) if j != i]
+            xi, _ = _fit([logs[j] for j in rest], [stages[j] for j in rest], params, model)
             held_map = SlipMap.from_parameters(_with(params, model, names, xi))
-            est = odometry(held_map, log.inputs(), log.t, tuple(log.truth[0]))
+            est = odometry_of_stages(held_map, stages[i], tuple(log.truth[0]))
             held.append(100.0 * float(np.hypot(*(log.truth[-1, :2] - est[-1, :2])))
                         / max(log.distance, 1e-12))
     return Calibration(model=model, names=names, values=x, sigma=np.sqrt(np.diag(cov)),

@@ -266,7 +266,8 @@ class KnotIntegral:
         while self.knots[-1] < t_max and self.knots[-1] < self.end:
             lo = float(self.knots[-1])
             hi = min(lo + 256 * self.step, self.end)
-            new = np.union1d(lo + self.step * np.arange(1, 257), bps[(bps > lo) & (bps < hi)])
+            inner = bps[np.searchsorted(bps, lo, side="right"):np.searchsorted(bps, hi, "left")]
+            new = np.union1d(lo + self.step * np.arange(1, 257), inner)
             new = np.append(new[new < hi], hi)
             pieces = self._pieces(np.concatenate([[lo], new[:-1]]), new)
             self.knots = np.concatenate([self.knots, new])

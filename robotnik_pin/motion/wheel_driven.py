@@ -151,10 +151,9 @@ class WheelDrivenMotion:
                                         float(getattr(inputs, "t_end", math.inf)),
                                         inputs.breakpoints(), _YAW_STEP)
                            if self.slip.model == "power" else None)
-        #: The drive configuration (``[drive] configuration``): under a slip map the free front
-        #: wheels of a rear drive roll at their own ground speed (docs/slip.md).
-        self.configuration = params.drive_configuration
-        if self.configuration == "rear" and self.slip.model != "ideal":
+        # Under a slip map the free front wheels of a rear drive roll at their own ground speed
+        # (docs/slip.md, "Drive configurations").
+        if params.drive_configuration == "rear" and self.slip.model != "ideal":
             self.plan = dataclasses.replace(
                 self.plan, free_front=(float(d0[0, 0]), float(d0[0, 1]), float(self.start[2])))
 
