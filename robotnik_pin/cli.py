@@ -338,13 +338,11 @@ def _cmd_drive(args: argparse.Namespace) -> int:
 
 def _wheel_commands(inputs, times) -> str:
     """The wheel angles at the run's times as a wheel log that ``drive`` reads back (t, theta_6,
-    theta_8; relative to the chassis, 17 digits)."""
-    import numpy as np
+    theta_8; relative to the chassis, :func:`~robotnik_pin.motion.wheel_inputs.wheel_log_text`)."""
+    from robotnik_pin.motion.wheel_inputs import wheel_log_text
 
-    D = np.asarray(inputs.derivatives_at(times), dtype=float)
-    rows = np.column_stack([times, D[:, 0, 0], D[:, 0, 1]])
-    return "t,theta_6,theta_8\n" + "".join(",".join(f"{v:.17g}" for v in r) + "\n"
-                                          for r in rows.tolist())
+    D = inputs.derivatives_at(times)
+    return wheel_log_text(times, D[:, 0])
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:

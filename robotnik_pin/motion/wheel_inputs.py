@@ -30,7 +30,7 @@ from scipy.interpolate import CubicSpline, PPoly
 
 from robotnik_pin.exceptions import InputError, OutputError, WheelInputError
 from robotnik_pin.motion.modes import WheelInputs
-from robotnik_pin.util.io import atomic_write_with
+from robotnik_pin.util.io import atomic_write_text
 from robotnik_pin.util.validation import REAL_TYPES, check_number
 
 if TYPE_CHECKING:
@@ -43,6 +43,7 @@ __all__ = [
     "FunctionInputs",
     "SplineInputs",
     "load_wheel_log",
+    "wheel_log_text",
     "write_wheel_log",
 ]
 
@@ -718,6 +719,20 @@ def load_wheel_log(path: str | Path, *, breaks: Sequence[float] = ()) -> SplineI
     return out
 
 
+def wheel_log_text(t: Any, theta: Any) -> str:
+    """The text of an angle log ``t,theta_6,theta_8`` (s, rad, rad) at full precision
+    (``%.17g``: :func:`load_wheel_log` reads back the very same floats), the data checked as
+    :meth:`SplineInputs.from_angles` checks them (:func:`write_wheel_log` writes it).
+
+    Raises:
+        InputError: invalid data (as :meth:`SplineInputs.from_angles`).
+    """
+    SplineInputs.from_angles(t, theta)
+    rows = np.column_stack([np.asarray(t, dtype=float), np.asarray(theta, dtype=float)])
+    return "t,theta_6,theta_8\n" + "".join(f"{a:.17g},{b:.17g},{c:.17g}\n"
+                                          for a, b, c in rows.tolist())
+
+
 def write_wheel_log(path: str | Path, t: Any, theta: Any) -> Path:
     """Write an angle log ``t,theta_6,theta_8`` (s, rad, rad), atomically, at full precision.
 
@@ -737,16 +752,10 @@ def write_wheel_log(path: str | Path, t: Any, theta: Any) -> Path:
         InputError: invalid data (as :meth:`SplineInputs.from_angles`).
         OutputError: the file cannot be written (nothing is left behind).
     """
-    import pandas as pd  # imported when a log is read or written: it costs ~60 MB
-
-    SplineInputs.from_angles(t, theta)
-    tt = np.asarray(t, dtype=float)
-    vv = np.asarray(theta, dtype=float)
-    frame = pd.DataFrame({"t": tt, "theta_6": vv[:, 0], "theta_8": vv[:, 1]})
+    text = wheel_log_text(t, theta)
     target = Path(path)
     try:
-        atomic_write_with(target, lambda tmp: frame.to_csv(tmp, index=False,
-                                                           float_format="%.17g"))
+        atomic_write_text(target, text)
     except OSError as exc:
         raise OutputError(f"cannot write the wheel log ({exc.strerror or exc})",
                           path=target) from None
