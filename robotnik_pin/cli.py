@@ -203,14 +203,18 @@ def _cmd_case(args: argparse.Namespace) -> int:
         solver = cast(StreamSolver, simulate_paper_to)  # path-driven motions only: a case's
     plan = _plan(spec.motion) if spec.name == "D" else None
     names = _output_names(stem, path_png=plan is not None, parquet=args.parquet)
+    sinks: list = []
+    more = _forces_sinks(args, robot, motion.terrain, stem, f"{spec.title} [{label}]", names,
+                         sinks)
     with (_output_folder(args.out, names),
           progress_bar(f"case {spec.name} ({label})", args.quiet) as progress):
         result = run_to_files(solver, robot, motion, times, args.out, stem,
                               title=spec.title, panel=spec.name.lower(), path=plan,
-                              parquet=args.parquet, progress=progress)
+                              parquet=args.parquet, progress=progress, more_sinks=more)
     _print_result(f"{spec.title} [{label}]" if args.suspension == "springs" else
                   f"{spec.title} [{args.formulation} formulation]", spec.mode, result.summary,
                   result.paths)
+    _print_sinks(sinks)
     return 0
 
 
@@ -227,14 +231,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
     motion = sc.motion(sc.parameters(base))  # every check of the scenario for these parameters
     times = sc.times(max_configurations=args.max_configurations)  # the size limit
     names = _output_names(sc.name, path_png=True, parquet=args.parquet)
+    sinks: list = []
+    more = _forces_sinks(args, robot, motion.terrain, sc.name, f"scenario {sc.name}", names,
+                         sinks)
     with (_output_folder(args.out, names),
           progress_bar(sc.name, args.quiet) as progress):
         result = run_to_files(simulate_to, robot, motion, times, args.out, sc.name,
                               title=f"Scenario {sc.name}", path=sc.plan_view(),
                               parquet=args.parquet, name=f"scenario_{sc.name}",
-                              progress=progress)
+                              progress=progress, more_sinks=more)
     _print_result(f"scenario {sc.name}", ", ".join(dict.fromkeys(sc.modes)), result.summary,
                   result.paths)
+    _print_sinks(sinks)
     return 0
 
 
@@ -308,8 +316,10 @@ def _cmd_drive(args: argparse.Namespace) -> int:
     if plan is not None:  # the wheel commands, a wheel log that drive reads back
         names.append(f"{stem}_wheels.csv")
         extra = {f"{stem}_wheels.csv": _wheel_commands(inputs, times)}
-    sinks: list[OdometryErrorSink] = []
-    more = None
+    sinks: list = []
+    forces = _forces_sinks(args, robot, motion.terrain, stem, f"drive {args.input.name}", names,
+                           sinks)
+    more = forces
     if truth is not None:
         names += [f"{stem}_odometry.csv", f"{stem}_odometry.png"]
 
@@ -319,7 +329,7 @@ def _cmd_drive(args: argparse.Namespace) -> int:
                 figure=stage(f"{stem}_odometry.png"),
                 title=f"Odometry of {args.input.name} ({motion.slip.model} slip model) "
                       "against the log's truth"))
-            return sinks
+            return forces(stage) if forces is not None else sinks
 
     with (_output_folder(args.out, names),
           progress_bar(f"drive {args.input.name}", args.quiet) as progress):
@@ -331,9 +341,38 @@ def _cmd_drive(args: argparse.Namespace) -> int:
     _print_result(f"drive {args.input.name} ({args.reference}-referenced wheel angles, "
                   f"{robot.params.drive_configuration} drive, {motion.slip.model} slip"
                   f"{closure})", motion.mode, result.summary, result.paths)
-    for sink in sinks:
-        print("\n".join(sink.summary().lines()))
+    _print_sinks(sinks)
     return 0
+
+
+def _forces_sinks(args: argparse.Namespace, robot, terrain, stem: str, title: str,
+                  names: list[str], sinks: list):
+    """With ``--forces``: the forces' files joined to ``names`` and the ``more_sinks`` factory
+    that appends a :class:`~robotnik_pin.views.forces.ForcesSink` to ``sinks``; else None."""
+    if not args.forces:
+        return None
+    from robotnik_pin.views.forces import ForcesSink
+
+    names += [f"{stem}_forces.csv", f"{stem}_forces.png"]
+    if args.parquet:
+        names.append(f"{stem}_forces.parquet")
+
+    def more(stage):
+        sinks.append(ForcesSink(
+            robot, terrain, path=stage(f"{stem}_forces.csv"),
+            parquet=stage(f"{stem}_forces.parquet") if args.parquet else None,
+            figure=stage(f"{stem}_forces.png"), title=f"Forces: {title}"))
+        return sinks
+
+    return more
+
+
+def _print_sinks(sinks: list) -> None:
+    """The summaries of the extra sinks of a run (odometry errors, forces)."""
+    for sink in sinks:
+        lines = sink.summary_lines() if hasattr(sink, "summary_lines") else \
+            sink.summary().lines()
+        print("\n".join(lines))
 
 
 def _wheel_commands(inputs, times) -> str:
@@ -582,6 +621,12 @@ def _cmd_modes(args: argparse.Namespace) -> int:
 
 def _run_options(p: argparse.ArgumentParser) -> None:
     from robotnik_pin.util.limits import DEFAULT_MAX_CONFIGURATIONS
+
+    p.add_argument("--forces", action="store_true",
+                   help="also the forces along the run (docs/dynamics.md): DIR/<stem>_forces.csv "
+                        "(and .parquet with --parquet) and _forces.png: contact forces, driving, "
+                        "spring and pivot torques, power; prints where the run is not feasible "
+                        "(lift-off, beyond μλ, beyond the motors' limit)")
 
     p.add_argument("--max-configurations", type=_max_configurations, default=None, metavar="N",
                    help="size limit of the run, in configurations (default "

@@ -142,21 +142,24 @@ def test_every_value_of_the_toml_documents_its_range():
     words = _documented_choices()
     assert set(documented) | set(words) == {
         f"{s}.{k}" for s, t in default_parameters().to_dict().items() for k in t}
-    assert len(documented) == 25 and len(words) == 2
+    assert len(documented) == 28 and len(words) == 2
     assert words == parameter_choices()
 
 
 def test_the_drive_and_slip_sections_may_be_left_out(tmp_path):
-    """Files written before the drive and slip sections stay valid, with rear drive and ideal
-    rolling; a word outside its choices and a slip value outside its range name the key."""
+    """Files written before the drive, slip, friction and motor sections stay valid, with rear
+    drive, ideal rolling, μ = 0.8 and 60 N·m motors; a word outside its choices and a slip value
+    outside its range name the key."""
     d = default_parameters().to_dict()
-    for sec in ("drive", "slip"):
+    for sec in ("drive", "slip", "friction", "motor"):
         del d[sec]
     text = "\n".join(f"[{sec}]\n" + "\n".join(f"{k} = {v!r}" for k, v in t.items())
                      for sec, t in d.items())
     p = load_parameters(_toml(tmp_path, text))
     assert p == default_parameters()
     assert (p.drive_configuration, p.slip_model, p.slip_chi) == ("rear", "ideal", 1.0)
+    assert (p.friction_coefficient, p.friction_slip_velocity, p.motor_torque_limit) == (
+        0.8, 0.02, 60.0)
     awd = default_parameters().with_overrides({"drive": {"configuration": "awd"},
                                                "slip": {"model": "icr", "chi": 3.1}})
     assert (awd.drive_configuration, awd.slip_model, awd.slip_chi) == ("awd", "icr", 3.1)

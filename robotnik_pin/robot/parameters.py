@@ -107,6 +107,13 @@ _SCHEMA: dict[str, dict[str, tuple[str, Range]]] = {
         "power_gain": ("slip_power_gain", Range(0.0, 100.0, "")),
         "power_exponent": ("slip_power_exponent", Range(0.0, 1.0, "", True, False)),
     },
+    "friction": {
+        "coefficient": ("friction_coefficient", Range(0.0, 5.0, "", True, False)),
+        "slip_velocity": ("friction_slip_velocity", Range(1.0e-6, 1.0, "m/s")),
+    },
+    "motor": {
+        "torque_limit": ("motor_torque_limit", Range(0.0, 1.0e5, "N*m", True, False)),
+    },
 }
 
 #: The keys whose value is one of a few words: section -> key -> (attribute, the words).
@@ -116,9 +123,9 @@ _CHOICES: dict[str, dict[str, tuple[str, tuple[str, ...]]]] = {
 }
 #: Sections a file may leave out, key by key (their defaults: rear drive, ideal rolling), so that
 #: parameter files written before them stay valid.
-_OPTIONAL_SECTIONS = frozenset({"drive", "slip"})
+_OPTIONAL_SECTIONS = frozenset({"drive", "slip", "friction", "motor"})
 #: Every section, in the file's order.
-_SECTIONS = ("wheel", "chassis", "rocker", "driving", "drive", "slip")
+_SECTIONS = ("wheel", "chassis", "rocker", "driving", "drive", "slip", "friction", "motor")
 
 
 def parameter_choices() -> dict[str, tuple[str, ...]]:
@@ -170,6 +177,11 @@ class RobotParameters:
         slip_efficiency: η, the treads' longitudinal efficiency.
         slip_power_gain, slip_power_exponent: c and p of the ``power`` expansion
             χ = 1 + c·[(Δω² + δ²)^(p/2) − δ^p].
+        friction_coefficient: μ, the tyres' Coulomb friction on the ground (docs/dynamics.md).
+        friction_slip_velocity: v_ε (m/s), the regularisation of the friction law
+            f = −μλ·s/√(|s|² + v_ε²) at small slip velocities s.
+        motor_torque_limit: The largest torque a wheel's motor gives about its axle (N·m); the
+            URDF's wheel joints' ``effort``.
     """
 
     wheel_radius: float
@@ -199,6 +211,9 @@ class RobotParameters:
     slip_efficiency: float = 1.0
     slip_power_gain: float = 0.0
     slip_power_exponent: float = 0.5
+    friction_coefficient: float = 0.8
+    friction_slip_velocity: float = 0.02
+    motor_torque_limit: float = 60.0
 
     def __post_init__(self) -> None:
         """Validate every value (a number in its range, or one of its words) and the geometry

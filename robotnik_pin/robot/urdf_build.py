@@ -216,7 +216,7 @@ def build_urdf(p: RobotParameters) -> str:
         ET.SubElement(joint, "origin", xyz=_vec(-bc, 0, 0), rpy=_vec(0, p.rocker_rest_angle, 0))
         ET.SubElement(joint, "axis", xyz="0 1 0")
         ET.SubElement(joint, "limit", lower=_f(-WHEEL_ANGLE_LIMIT), upper=_f(WHEEL_ANGLE_LIMIT),
-                      effort="60", velocity="100")
+                      effort=_f(p.motor_torque_limit), velocity="100")
 
     ET.indent(robot, space="  ")
     return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"

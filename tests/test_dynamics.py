@@ -1,0 +1,376 @@
+"""Forces along a trajectory (docs/dynamics.md) against closed forms derived here by hand, the
+URDF as yourdfpy reads it, finite differences (virtual work) and the springs closure's
+equilibrium (the other formulation of the same statics)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+import yourdfpy
+
+import robotnik_pin as rp
+from robotnik_pin.core.dynamics import ContactDynamics, forces
+from robotnik_pin.core.statics import SpringClosure, static_sample
+from robotnik_pin.exceptions import InputError
+from robotnik_pin.motion.wheel_driven import WheelDrivenMotion
+from robotnik_pin.robot.model import robot_from_parameters
+from robotnik_pin.terrain.planes import PlaneTerrain
+
+REPO_URDF = Path(__file__).resolve().parents[1] / "urdf" / "robotnik.urdf"
+G = 9.81
+WHEEL_LINKS = ("wheel_rr", "wheel_fr", "wheel_rl", "wheel_fl")   # wheels 6, 7, 8, 9
+ROCKER_LINKS = ("rocker_rr", "rocker_fr", "rocker_rl", "rocker_fl")  # rockers 2, 3, 4, 5
+
+
+@pytest.fixture(scope="module")
+def urdf():
+    return yourdfpy.URDF.load(str(REPO_URDF), load_meshes=False)
+
+
+def _bodies(urdf, q):
+    """Every link's mass and CM in the world at the Pinocchio configuration q (yourdfpy's
+    kinematics, the base placed by q's free-flyer)."""
+    robot = rp.load_robot()
+    m = robot.model
+    urdf.update_cfg({j: q[m.joints[m.getJointId(j)].idx_q] for j in urdf.actuated_joint_names})
+    base = pin.XYZQUATToSE3(q[:7]).homogeneous
+    out = {}
+    for name, link in urdf.link_map.items():
+        if link.inertial is None or link.inertial.mass == 0.0:
+            continue
+        T = base @ urdf.get_transform(name, "base_link")
+        cm = (T @ link.inertial.origin)[:3, 3]
+        out[name] = (float(link.inertial.mass), cm)
+    return out
+
+
+def _spin_inertia(urdf) -> float:
+    """The wheel's moment of inertia about its axle (its link's y axis), from the URDF."""
+    link = urdf.link_map["wheel_rr"]
+    R = link.inertial.origin[:3, :3]
+    return float((R @ link.inertial.inertia @ R.T)[1, 1])
+
+
+def _level_state(robot, speed=0.0, accel=0.0):
+    q = robot.rest_configuration()
+    v = np.zeros(robot.nv)
+    a = np.zeros(robot.nv)
+    R = robot.params.wheel_radius
+    v[0], a[0] = speed, accel
+    for c in robot.corners:
+        v[c.wheel_v], a[c.wheel_v] = speed / R, accel / R
+    return q, v, a
+
+
+def _one(robot, q, v, a, terrain=None, t=0.0):
+    return ContactDynamics(robot, terrain).evaluate(np.array([t]), q[None], v[None], a[None])
+
+
+def test_rnea_is_crba_times_a_plus_nonlinear_effects(robot, solved_cases):
+    """The generalised forces the split balances: pin.rnea = M(q)·a + h(q, v) on a solved case."""
+    _, tr = solved_cases["C"]
+    m, d = robot.model, robot.model.createData()
+    for k in (0, 250, 999):
+        q, v, a = tr.q[k], tr.v[k], tr.a[k]
+        M = pin.crba(m, d, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        h = pin.nonLinearEffects(m, d, q, v)
+        tau = pin.rnea(m, d, q, v, a)
+        assert np.max(np.abs(tau - (M @ a + h))) <= 1e-10 * max(1.0, np.max(np.abs(tau)))
+    got = forces(tr, robot).generalized
+    for k in (0, 250, 999):
+        assert np.array_equal(got[k], pin.rnea(m, d, tr.q[k], tr.v[k], tr.a[k]))
+
+
+def test_at_rest_on_flat_ground(robot, urdf):
+    """Σλ = M g; the front/rear split from the moment balance about the CM; left = right; each
+    spring torque = the moment of the wheel's load and the corner's weights about the pivot."""
+    q, v, a = _level_state(robot)
+    ft = _one(robot, q, v, a)
+    bodies = _bodies(urdf, q)
+    M = sum(mass for mass, _ in bodies.values())
+    xG = sum(mass * cm[0] for mass, cm in bodies.values()) / M
+    contacts = np.array([bodies[w][1] for w in WHEEL_LINKS])  # the wheel CMs are on the axles
+    x_rear, x_front = contacts[0, 0], contacts[1, 0]
+    front = M * G * (xG - x_rear) / (x_front - x_rear)
+    lam = ft.normal[0]
+    W = M * G
+    assert abs(lam.sum() - W) <= 1e-9 * W
+    assert abs(lam[1] + lam[3] - front) <= 1e-9 * W
+    assert abs(lam[0] - lam[2]) <= 1e-9 * W and abs(lam[1] - lam[3]) <= 1e-9 * W
+    assert np.max(np.abs(ft.longitudinal)) <= 1e-9 * W and np.max(np.abs(ft.lateral)) <= 1e-9 * W
+    assert np.max(np.abs(ft.torque)) <= 1e-9
+    # the pivots C: the rocker joints' origins (yourdfpy)
+    base = pin.XYZQUATToSE3(q[:7]).homogeneous
+    for i, (rocker, wheel) in enumerate(zip(ROCKER_LINKS, WHEEL_LINKS, strict=True)):
+        joint = next(j for j in urdf.robot.joints if j.child == rocker)
+        C = (base @ urdf.get_transform(joint.parent, "base_link") @ joint.origin)[:3, 3]
+        A_x = bodies[wheel][1][0]  # the contact is under the axle on level ground
+        hand = (A_x - C[0]) * lam[i] - G * sum(bodies[b][0] * (bodies[b][1][0] - C[0])
+                                               for b in (rocker, wheel))
+        assert abs(ft.spring_torque[0, i] - hand) <= 1e-9 * W * 0.46, i
+    assert ft.feasible.all() and not ft.events()
+
+
+@pytest.mark.parametrize("drive", ["rear", "awd"])
+def test_straight_traction(robot, urdf, drive):
+    """Στ = M α R + Σ_all I_w α/R; rear: τ₆ = τ₈ and the free wheels' ground force −I α/R²;
+    awd: the same friction use F/λ on the four wheels."""
+    r = robot_from_parameters(robot.params.with_overrides({"drive": {"configuration": drive}}))
+    alpha, R = 1.5, r.params.wheel_radius
+    q, v, a = _level_state(r, speed=1.0, accel=alpha)
+    ft = _one(r, q, v, a)
+    M = sum(mass for mass, _ in _bodies(urdf, q).values())
+    Iw = _spin_inertia(urdf)
+    total = M * alpha * R + 4 * Iw * alpha / R
+    tau = ft.torque[0]
+    assert abs(tau.sum() - total) <= 1e-9 * total
+    F, lam = ft.longitudinal[0], ft.normal[0]
+    if drive == "rear":
+        assert abs(tau[0] - tau[2]) <= 1e-9 * total and tau[1] == tau[3] == 0.0
+        assert np.allclose(F[[1, 3]], -Iw * alpha / R ** 2, rtol=1e-9, atol=0)
+    else:
+        use = F / lam
+        assert np.ptp(use) <= 1e-9 * np.abs(use).max()
+        assert np.allclose(tau, R * F + Iw * alpha / R, rtol=1e-9, atol=0)
+    assert abs(F.sum() - M * alpha) <= 1e-9 * M * alpha
+
+
+def _slope_state(robot, beta, speed):
+    """The rest geometry on the plane z = tan β·x, the chassis pitched nose up by β (REP-103:
+    θ = −β), moving up the slope at constant speed."""
+    h = robot.params.cm_height
+    Rm = pin.utils.rotate("y", -beta)
+    n = np.array([-math.sin(beta), 0.0, math.cos(beta)])
+    q = robot.rest_configuration()
+    q[:3] = h * n
+    q[3:7] = pin.Quaternion(Rm).coeffs()
+    v = np.zeros(robot.nv)
+    v[0] = speed
+    for c in robot.corners:
+        v[c.wheel_v] = speed / robot.params.wheel_radius
+    return q, v, np.zeros(robot.nv)
+
+
+@pytest.mark.parametrize("drive", ["rear", "awd"])
+def test_uphill_at_constant_speed(robot, urdf, drive):
+    """Στ = M g sin β R on a plane of slope β at constant speed."""
+    r = robot_from_parameters(robot.params.with_overrides({"drive": {"configuration": drive}}))
+    beta = math.radians(12.0)
+    q, v, a = _slope_state(r, beta, 0.8)
+    ft = _one(r, q, v, a, terrain=PlaneTerrain.sloping(beta))
+    M = sum(mass for mass, _ in _bodies(urdf, q).values())
+    want = M * G * math.sin(beta) * r.params.wheel_radius
+    assert abs(ft.torque[0].sum() - want) <= 1e-9 * want
+    # along the plane's normal (the chassis' z): the loads and the closure's force carry the
+    # weight (the rigid rest geometry on a slope is not the springs' equilibrium there)
+    assert abs(ft.normal[0].sum() + ft.closure[0, 0] - M * G * math.cos(beta)) <= 1e-9 * M * G
+    assert ft.feasible.all()
+
+
+def test_a_slope_beyond_the_friction_is_flagged(robot):
+    """Rear drive standing on 30° in the springs' equilibrium there: the rear wheels hold the
+    robot alone, F₆ + F₈ = M g sin β, more than μ(λ₆ + λ₈)."""
+    beta = math.radians(30.0)
+    terrain = PlaneTerrain.sloping(beta)
+    eq = SpringClosure(robot, terrain).solve(static_sample())
+    cd = ContactDynamics(robot, terrain)
+    t = np.array([1.0, 1.1, 1.2])
+    z = np.zeros((3, robot.nv))
+    ft = cd.evaluate(t, np.tile(eq.q, (3, 1)), z, z)
+    mu = robot.params.friction_coefficient
+    lam = ft.normal[0]
+    assert (ft.longitudinal[0, [0, 2]].sum() / (lam[0] + lam[2])) > mu  # the hand criterion
+    events = ft.events()
+    assert {(e.check, e.wheel) for e in events} == {("friction", 6), ("friction", 8)}
+    for e in events:
+        assert (e.t_start, e.t_end, e.samples) == (1.0, 1.2, 3)
+        assert e.worst > 1.0
+    assert not ft.feasible.any()
+    assert np.all(ft.friction_use[:, [0, 2]] > 1.0) and np.all(ft.friction_use[:, [1, 3]] < 1.0)
+
+
+def test_motor_limit_and_lift_off_are_flagged(robot, urdf):
+    """A motor limit below the need; front rockers held far beyond their springs' neutral angle
+    (what a kinematic closure may impose): the spring lifts the wheel, λ = (τ_s + weights'
+    moment)/(A − C)_x < 0 by hand."""
+    weak = robot_from_parameters(robot.params.with_overrides({"motor": {"torque_limit": 1.0}}))
+    q, v, a = _level_state(weak, speed=1.0, accel=1.5)
+    ft = _one(weak, q, v, a, t=2.5)
+    assert {(e.check, e.wheel) for e in ft.events()} == {("motor", 6), ("motor", 8)}
+    assert all(e.limit == 1.0 and e.t_start == 2.5 for e in ft.events())
+    q, v, a = _level_state(robot)
+    for c in robot.corners:
+        if c.corner.wheel in (7, 9):
+            q[c.rocker_q] = -0.25
+    ft = _one(robot, q, v, a)
+    checks = {(e.check, e.wheel) for e in ft.events()}
+    assert {("lift_off", 7), ("lift_off", 9)} <= checks
+    bodies = _bodies(urdf, q)
+    base = pin.XYZQUATToSE3(q[:7]).homogeneous
+    k = robot.params.rocker_spring_stiffness
+    neutral = ContactDynamics(robot).neutral
+    for i in (1, 3):
+        rocker, wheel = ROCKER_LINKS[i], WHEEL_LINKS[i]
+        joint = next(j for j in urdf.robot.joints if j.child == rocker)
+        C = (base @ urdf.get_transform(joint.parent, "base_link") @ joint.origin)[:3, 3]
+        B = bodies[wheel][1]
+        A_x = B[0]  # level axle: the lowest rim point is under it
+        tau_s = -k * (q[robot.corners[i].rocker_q] - neutral[i])
+        weights = G * sum(bodies[b][0] * (bodies[b][1][0] - C[0]) for b in (rocker, wheel))
+        hand = (tau_s + weights) / (A_x - C[0])
+        assert hand < 0
+        assert abs(ft.normal[0, i] - hand) <= 1e-9 * ContactDynamics(robot).weight
+
+
+def _circle(robot, w_right, w_left, duration=3.0):
+    motion = WheelDrivenMotion(robot.params, rp.PolynomialInputs([0.0, w_right], [0.0, w_left]))
+    return rp.simulate(robot, motion, rp.time_grid(duration, 0.01))
+
+
+@pytest.mark.parametrize("drive", ["rear", "awd"])
+def test_constant_speed_circle(robot, urdf, drive):
+    """Ideal rolling on a circle (the roll settled): the horizontal contact forces sum to
+    Σ_b m_b φ̇² (c − G_b) towards the centre c, and their moment about the vertical through c
+    vanishes (the angular momentum about it is constant)."""
+    r = robot_from_parameters(robot.params.with_overrides({"drive": {"configuration": drive}}))
+    p = r.params
+    wR, wL = 9.0, 6.0
+    tr = _circle(r, wR, wL)
+    ft = forces(tr, r)
+    R, a_track = p.wheel_radius, p.track
+    vx, yaw_rate = R * (wR + wL) / 2, R * (wR - wL) / a_track
+    rho = vx / yaw_rate  # the ground point P's circle (docs/slip.md), centre to the left
+    cd = ContactDynamics(r)
+    for k in (150, 220, 299):
+        q = tr.q[k]
+        yaw = float(tr.table[k, 0, 0, 3])
+        R1 = pin.XYZQUATToSE3(q[:7]).rotation
+        P = q[:3] - p.cm_height * R1[:, 2]  # the ground point under the CM
+        centre = np.array([P[0] - rho * math.sin(yaw), P[1] + rho * math.cos(yaw)])
+        bodies = _bodies(urdf, q)
+        want = sum(mass * yaw_rate ** 2 * (centre - cm[:2]) for mass, cm in bodies.values())
+        f_world, A_pts = _world_forces(cd, ft, tr, k)
+        # the closure wrench (the paper's roll law): its force along the chassis' z at p₁, its
+        # moments about the chassis' x and y
+        wf = ft.closure[k, 0] * R1[:, 2]
+        wm = R1 @ np.array([ft.closure[k, 1], ft.closure[k, 2], 0.0])
+        total = f_world.sum(axis=0) + wf
+        W = cd.weight
+        assert np.max(np.abs(total[:2] - want)) <= 1e-8 * W, (k, total, want)
+        arms = np.vstack([A_pts, q[:3]])
+        fs = np.vstack([f_world, wf])
+        moment = sum((arms[i, 0] - centre[0]) * fs[i, 1] - (arms[i, 1] - centre[1]) * fs[i, 0]
+                     for i in range(5)) + wm[2]
+        assert abs(moment) <= 1e-8 * W * p.wheelbase
+    # the skid turn: the outer (right, faster) wheels push, the inner ones brake
+    F = ft.longitudinal[-1]
+    assert F[0] > 0 > F[2]
+    if drive == "awd":
+        assert F[1] > 0 > F[3]
+
+
+def _world_forces(cd, ft, tr, k):
+    """The split's contact forces of instant k in the world, λn + Ft + Ll, and their points A."""
+    m, d = cd.model, cd.data
+    q = tr.q[k, :cd.nq]
+    pin.framesForwardKinematics(m, d, q)
+    H = np.array([d.oMf[f].homogeneous for f in cd.wheel_frames])
+    B, axis = H[:, :3, 3], H[:, :3, 1]
+    geo = cd.terrain.disc_contact(B, axis, cd.radius)
+    n = geo.normal
+    t = np.cross(axis, n)
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    lv = np.cross(n, t)
+    f = (ft.normal[k][:, None] * n + ft.longitudinal[k][:, None] * t
+         + ft.lateral[k][:, None] * lv)
+    return f, geo.point
+
+
+def test_virtual_work_against_finite_differences(robot, solved_cases, rng):
+    """Σ f_i·δA_i + τ_w·δθ_w + τ_s·δα + w·δ(z, roll, pitch) = rnea·δq for random δq, δA_i by
+    central differences of the wheels' material points that touch the ground (no Jacobian of the
+    code under test); the closure wrench acts on the free-flyer's body z, x and y rows."""
+    _, tr = solved_cases["C"]
+    ft = forces(tr, robot)
+    cd = ContactDynamics(robot)
+    m, d = robot.model, robot.model.createData()
+    for k in (10, 500):
+        q = tr.q[k]
+        f, A = _world_forces(cd, ft, tr, k)
+        pin.framesForwardKinematics(m, d, q)
+        local = [d.oMf[fr].actInv(A[i]) for i, fr in enumerate(cd.wheel_frames)]
+        tau = pin.rnea(m, d, q, tr.v[k], tr.a[k])
+        for _ in range(3):
+            dq = rng.normal(size=robot.nv)
+            eps = 1e-6
+            moved = []
+            for s in (eps, -eps):
+                qs = pin.integrate(m, q, s * dq)
+                pin.framesForwardKinematics(m, d, qs)
+                moved.append(np.array([d.oMf[fr].act(local[i])
+                                       for i, fr in enumerate(cd.wheel_frames)]))
+            dA = (moved[0] - moved[1]) / (2 * eps)
+            work = float(np.sum(f * dA))
+            for i, c in enumerate(robot.corners):
+                work += ft.torque[k, i] * dq[c.wheel_v] + ft.spring_torque[k, i] * dq[c.rocker_v]
+            work += float(ft.closure[k] @ dq[[2, 3, 4]])
+            want = float(tau @ dq)
+            assert abs(work - want) <= 1e-7 * cd.weight * np.abs(dq).max(), (k, work, want)
+
+
+@pytest.mark.parametrize("slope", [0.15, -0.3])
+def test_the_springs_equilibrium_is_reproduced(robot, slope):
+    """Standing up or down a slope, the springs closure's equilibrium (its own Newton on q and
+    the forces) is what the split finds at its q: the normal loads, the rear wheels' forces
+    (equal shares of equal loads in both), no lateral force, and no closure wrench."""
+    terrain = PlaneTerrain.sloping(slope)
+    eq = SpringClosure(robot, terrain).solve(static_sample())
+    z = np.zeros(robot.nv)
+    ft = _one(robot, eq.q, z, z, terrain=terrain)
+    W = ContactDynamics(robot).weight
+    assert np.max(np.abs(ft.normal[0] - eq.normal)) <= 1e-8 * W
+    assert np.max(np.abs(ft.longitudinal[0] - eq.longitudinal)) <= 1e-8 * W
+    assert np.max(np.abs(ft.lateral[0] - eq.lateral)) <= 1e-8 * W
+    assert np.max(np.abs(ft.torque[0, [0, 2]] - eq.motor_torque)) <= 1e-8 * W * 0.11
+    assert np.max(np.abs(ft.closure)) <= 1e-8 * W
+
+
+def test_chunks_and_the_cli_give_the_same_table(robot, solved_cases, tmp_path):
+    """forces() does not depend on its chunk; ``case C --forces`` writes the same table, the
+    figure and the summary, atomically beside the run."""
+    from robotnik_pin.cli import main
+
+    _, tr = solved_cases["C"]
+    a = forces(tr, robot)
+    b = forces(tr, robot, chunk=37)
+    for name in ("normal", "longitudinal", "lateral", "torque", "closure", "flags"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert a.events() == b.events()
+    assert main(["case", "C", "--forces", "--duration", "2", "--out", str(tmp_path),
+                 "--quiet"]) == 0
+    import pandas as pd
+
+    df = pd.read_csv(tmp_path / "case_C_forces.csv")
+    n = df.shape[0]
+    assert n == 201
+    want = a.to_frame().iloc[:n]
+    assert list(df.columns) == list(want.columns)
+    num = [c for c in df.columns if c != "feasible"]
+    assert np.allclose(df[num].to_numpy(), want[num].to_numpy(), rtol=1e-12, atol=1e-12)
+    assert (tmp_path / "case_C_forces.png").stat().st_size > 10_000
+
+
+def test_bad_states_are_refused(robot):
+    cd = ContactDynamics(robot)
+    q, v, a = _level_state(robot)
+    q2 = q.copy()
+    q2[0] = np.nan
+    with pytest.raises(InputError, match=r"q is not finite at t = 0\.5 s"):
+        cd.evaluate(np.array([0.5]), q2[None], v[None], a[None])
+    with pytest.raises(InputError, match=r"v must be \(1, ≥ 14\)"):
+        cd.evaluate(np.array([0.0]), q[None], v[None, :5], a[None])
