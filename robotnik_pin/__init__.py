@@ -13,6 +13,7 @@ Quick start::
 """
 
 from robotnik_pin.core.constraints import ConstraintSet, standard_constraints
+from robotnik_pin.core.dynamics import ContactDynamics, ForceTable, forces
 from robotnik_pin.core.spring_formulation import SpringFormulation
 from robotnik_pin.core.statics import Equilibrium, LiftOffError, SpringClosure, static_sample
 from robotnik_pin.core.trajectory import Trajectory, simulate, time_grid
@@ -63,11 +64,13 @@ __all__ = [
     "Clothoid",
     "CompositePath",
     "ConstraintSet",
+    "ContactDynamics",
     "ConvergenceError",
     "CosineBump",
     "DrivingMode",
     "Equilibrium",
     "FlatTerrain",
+    "ForceTable",
     "FunctionInputs",
     "GroundReachError",
     "Heightmap",
@@ -112,6 +115,7 @@ __all__ = [
     "default_parameters",
     "drive",
     "equation_breakdown",
+    "forces",
     "load_parameters",
     "load_robot",
     "load_robot_wrapper",

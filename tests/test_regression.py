@@ -8,6 +8,9 @@ the manifest, each with its own commit and columns (``scripts/pin_regression.py`
 Each run here goes through the same command line, so the solver, the table, the chunked CSV writer
 and the output staging are all under test. Tolerance: 1e-9 absolute on every column (SI units, rad).
 A change that moves any of them must regenerate these files and say why in its commit.
+The runs whose forces are pinned (``forces_generated_by`` in the manifest: ``<name>_forces.npy.xz``,
+the ``--forces`` table of docs/dynamics.md) run with ``--forces`` and are compared too (1e-9 in
+N, N·m, W).
 """
 
 from __future__ import annotations
@@ -36,13 +39,33 @@ def _golden(name: str) -> np.ndarray:
     return np.load(io.BytesIO(lzma.decompress((HERE / f"{name}.npy.xz").read_bytes())))
 
 
+def _forces_pinned(name: str) -> bool:
+    return "forces_generated_by" in MANIFEST.get("runs", {}).get(name, {})
+
+
 def test_every_shipped_run_is_pinned():
-    assert sorted(RUNS) == sorted(p.name.removesuffix(".npy.xz") for p in HERE.glob("*.npy.xz"))
+    tables = [p.name.removesuffix(".npy.xz") for p in HERE.glob("*.npy.xz")]
+    assert sorted(RUNS) == sorted(t for t in tables if not t.endswith("_forces"))
+    assert sorted(t.removesuffix("_forces") for t in tables if t.endswith("_forces")) == sorted(
+        n for n in RUNS if _forces_pinned(n))
+    assert {"case_A", "case_C", "case_D", "case-e"} <= {n for n in RUNS if _forces_pinned(n)}
 
 
 @pytest.mark.parametrize("name", sorted(RUNS))
 def test_csv_matches_the_pinned_run(name, tmp_path):
-    assert main([*RUNS[name], "--out", str(tmp_path)]) == 0
+    forces = _forces_pinned(name)
+    assert main([*RUNS[name], "--out", str(tmp_path), *(["--forces"] if forces else [])]) == 0
+    if forces:
+        from robotnik_pin.core.dynamics import FORCE_TABLE_COLUMNS
+
+        table = pd.read_csv(tmp_path / f"{name}_forces.csv")
+        assert list(table.columns) == list(FORCE_TABLE_COLUMNS)
+        new, old = table.to_numpy(), _golden(f"{name}_forces")
+        assert new.shape == old.shape
+        err = np.abs(new - old).max(axis=0)
+        worst = int(np.argmax(err))
+        assert err[worst] <= TOL, (f"{name}: forces column {table.columns[worst]} differs by "
+                                   f"{err[worst]:.3e} > {TOL:g} from the pinned run")
     frame = pd.read_csv(tmp_path / f"{name}.csv")
     columns = MANIFEST["columns"] + MANIFEST.get("runs", {}).get(name, {}).get("extra_columns", [])
     assert list(frame.columns) == columns

@@ -8,7 +8,7 @@ docs/dynamics.md derives every step. At each instant (q, v, a) of a trajectory:
    motor torques τ_w, the springs and dampers τ_s = −k(α − α⁰) − cα̇ on the rockers, and the
    closure wrench w (a force along the chassis' z axis and moments about its x and y axes: what
    a kinematic closure such as the paper's height, roll and pitch law needs beyond the springs)
-   (14 rows; 18 unknowns for a ``rear`` drive, 20 for ``awd``);
+   (14 rows; 17 unknowns for a ``rear`` drive, 19 for ``awd``);
 3. the split: the x that satisfies (B) and whose tangential forces are closest to the friction
    law (μλ̂·d from the slip velocities, regularised Coulomb), one equality-constrained least
    squares per instant, the weights at the solution's own loads λ̂ (a fixed point).

@@ -35,6 +35,8 @@ from robotnik_pin.util.validation import REAL_TYPES, check_number, uniform_times
 if TYPE_CHECKING:
     import pandas as pd
 
+    from robotnik_pin.terrain.planes import Terrain
+
 __all__ = [
     "DEFAULT_CHUNK_SIZE",
     "DEFAULT_PLOT_POINTS",
@@ -190,6 +192,19 @@ class Trajectory:
         if self.extra is not None:
             out[:, width:] = self.extra
         return out
+
+    def forces(self, robot: RobotModel, terrain: Terrain | None = None) -> pd.DataFrame:
+        """The forces along this trajectory as a DataFrame (docs/dynamics.md): contact forces in
+        the surface's frame, driving and spring torques, the closure wrench, power, friction use
+        and feasibility per instant (:func:`robotnik_pin.core.dynamics.forces`, whose
+        :class:`~robotnik_pin.core.dynamics.ForceTable` also lists the infeasible intervals).
+
+        Args:
+            robot: The robot it was solved for; terrain: its ground (default flat).
+        """
+        from robotnik_pin.core.dynamics import forces
+
+        return forces(self, robot, terrain).to_frame()
 
     def solver_summary(self) -> dict[str, float]:
         """Max residuals and mean/max Newton iterations."""
