@@ -195,19 +195,21 @@ def test_response_quadrature_against_adaptive_quadrature(robot):
     motion = _mixed_motion(p)
     prof, path, tau = motion.inputs.profile, motion.path, p.response_time
     k = _kernels(tau)
-    hist = (prof.speeds[0] ** 2 * path.sections[0].curvature_start, prof.accelerations[0])
+    hist = (prof.speeds[0] ** 2 * path.sections[0].curvature_start, prof.accelerations[0],
+            prof.speeds[0] * path.sections[0].curvature_start)
 
     def f(u, j):
         if u < prof.t0:
             return hist[j]
         s, v, acc = prof.evaluate(u)
-        return float(v * v * motion._curvature(np.array([s]))[0]) if j == 0 else float(acc)
+        kappa = float(motion._curvature(np.array([s]))[0])
+        return (v * v * kappa, float(acc), v * kappa)[j]  # a_lat, s̈, the yaw rate
 
     bps = motion.inputs.breakpoints()
     for t in [0.1, 0.3, *list(bps + 0.07), *list(bps + tau - 0.01), prof.end_time]:
         got = motion.response(t)
         pts = sorted({t - b for b in [*bps, prof.t0] if 0 < t - b < tau})
-        for j in range(2):
+        for j in range(3):
             for order in range(3):
                 def g(sig, j=j, order=order, t=t):
                     return f(t - sig, j) * k[order](sig)

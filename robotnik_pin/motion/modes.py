@@ -39,7 +39,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import cast
 
 import numpy as np
@@ -328,6 +328,9 @@ class MotionSample:
             rad/s, rad/s²): the path's heading, or the wheel-driven mode's yaw of the rear
             wheels' differential drive (a function of time, where the chassis' own yaw is
             integrated).
+        felt_yaw_rate: (3,) the yaw rate lag-filtered like the accelerations, and its first two
+            time derivatives (rad/s, …): the springs closure's friction law reads the treads'
+            slip from it (docs/dynamics.md §4).
     """
 
     t: float
@@ -346,6 +349,7 @@ class MotionSample:
     euler_acceleration: np.ndarray
     felt_acceleration: np.ndarray
     heading: np.ndarray
+    felt_yaw_rate: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     @property
     def s(self) -> float:
@@ -378,6 +382,7 @@ class MotionGrid:
         euler, euler_rate, euler_acceleration: (n, 3) target Z-Y-X angles and derivatives.
         felt_acceleration: (n, 3, 2) the filtered accelerations and derivatives (MotionSample).
         heading: (n, 3) (φ, φ̇, φ̈) of the felt accelerations' heading.
+        felt_yaw_rate: (n, 3) the filtered yaw rate and its derivatives (MotionSample).
     """
 
     t: np.ndarray
@@ -396,6 +401,7 @@ class MotionGrid:
     euler_acceleration: np.ndarray
     felt_acceleration: np.ndarray
     heading: np.ndarray
+    felt_yaw_rate: np.ndarray | None = None
 
     @property
     def valid(self) -> int:
@@ -411,7 +417,9 @@ class MotionGrid:
             wheel_accelerations=self.wheel_accelerations[k], position=self.position[k],
             velocity=self.velocity[k], acceleration=self.acceleration[k], euler=self.euler[k],
             euler_rate=self.euler_rate[k], euler_acceleration=self.euler_acceleration[k],
-            felt_acceleration=self.felt_acceleration[k], heading=self.heading[k])
+            felt_acceleration=self.felt_acceleration[k], heading=self.heading[k],
+            felt_yaw_rate=(np.zeros(3) if self.felt_yaw_rate is None
+                           else self.felt_yaw_rate[k]))
 
 
 def _math_map(fn, x: np.ndarray) -> np.ndarray:
@@ -422,7 +430,8 @@ def _math_map(fn, x: np.ndarray) -> np.ndarray:
 def lag_response_grid(times: np.ndarray, t0: float, tau: float, breaks: np.ndarray,
                       history: np.ndarray,
                       accelerations: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
-    """The load-transfer response (module docstring) of two accelerations at many times.
+    """The load-transfer response (module docstring) of a few signals at many times (the
+    accelerations; the springs closure's friction law also reads the filtered yaw rate).
 
     f_f(t) = ∫₀^τ f(t − σ)·k(σ) dσ and its first two time derivatives (∫ f·k', ∫ f·k''), with
     the kernel k(σ) = (30/τ)·x²(1 − x)², x = σ/τ; before ``t0`` the history is ``history`` (the
@@ -436,15 +445,16 @@ def lag_response_grid(times: np.ndarray, t0: float, tau: float, breaks: np.ndarr
         t0: Start of the motion (s).
         tau: Kernel width τ (s).
         breaks: Sorted times after t0 where f may jump or stops being one polynomial (s).
-        history: (2,) the accelerations held before t0.
-        accelerations: f: times (m, p) → (m, p, 2), the two accelerations (m/s²).
+        history: (w,) the signals held before t0.
+        accelerations: f: times (m, p) → (m, p, w), the signals (m/s², rad/s).
 
     Returns:
-        (n, 3, 2): [:, j] the j-th time derivative of the filtered accelerations.
+        (n, 3, w): [:, j] the j-th time derivative of the filtered signals.
     """
     hist = history
     br = breaks
-    out = np.zeros((times.size, 3, 2))
+    width = int(np.asarray(hist).size)
+    out = np.zeros((times.size, 3, width))
     steady = times <= t0
     out[steady, 0] = hist
     moving = np.nonzero(~steady)[0]
@@ -475,7 +485,7 @@ def lag_response_grid(times: np.ndarray, t0: float, tau: float, breaks: np.ndarr
         ], axis=1) * w[:, None, :]
         f = accelerations(u)
         ref = f[:, -1]
-        o = np.zeros((m, 3, 2))
+        o = np.zeros((m, 3, width))
         o[:, 0] = ref
         o += kern @ (f[:, :-1] - ref[:, None, :])
         x_h = (t - t0) / tau
@@ -572,7 +582,7 @@ class PathMotion:
         self._sec_len = np.array([sec.length for sec in path.sections])
         v0 = R * (d0[1, 0] + d0[1, 1]) / 2
         acc0 = R * (d0[2, 0] + d0[2, 1]) / 2
-        self._history = np.array([v0 * v0 * float(p0.curvature), acc0])
+        self._history = np.array([v0 * v0 * float(p0.curvature), acc0, v0 * float(p0.curvature)])
 
     def _curvature(self, s: np.ndarray) -> np.ndarray:
         """κ(s) (1/m), vectorised; every section's curvature is linear in its arc length."""
@@ -586,12 +596,13 @@ class PathMotion:
         """The filtered lateral and longitudinal accelerations and their rates at ``t``.
 
         Returns:
-            (3, 2): rows (value, first, second time derivative); columns a_lat,f = (ṡ²κ)_f (m/s²)
-            and s̈_f (m/s²). Roll ψ* = K_bal·[0, 0], pitch θ* = −K_pitch·[0, 1], likewise the rates.
+            (3, 3): rows (value, first, second time derivative); columns a_lat,f = (ṡ²κ)_f (m/s²),
+            s̈_f (m/s²) and the yaw rate (ṡκ)_f (rad/s). Roll ψ* = K_bal·[0, 0], pitch
+            θ* = −K_pitch·[0, 1], likewise the rates.
         """
         tau = self._tau
         hist = self._history
-        out = np.zeros((3, 2))
+        out = np.zeros((3, 3))
         if t <= self.t0:  # the whole window lies in the steady history
             out[0] = hist
             return out
@@ -617,7 +628,8 @@ class PathMotion:
         s = R * (D[:, 0, 0] + D[:, 0, 1]) / 2 - self._s_offset
         v = R * (D[:, 1, 0] + D[:, 1, 1]) / 2
         acc = R * (D[:, 2, 0] + D[:, 2, 1]) / 2
-        f = np.stack([v * v * self._curvature(s), acc], axis=1)
+        kap = self._curvature(s)
+        f = np.stack([v * v * kap, acc, v * kap], axis=1)
         ref = f[-1]
         out[0] = ref
         out += kern @ (f[:-1] - ref)
@@ -701,8 +713,8 @@ class PathMotion:
             t=float(t), mode=code, section=sec, s_derivs=np.array(sd), curvature=kappa,
             wheel_angles=D[0].copy(), wheel_rates=D[1].copy(), wheel_accelerations=D[2].copy(),
             position=G + h * c, velocity=Gd + h * cd, acceleration=Gdd + h * cdd,
-            euler=e, euler_rate=ed, euler_acceleration=edd, felt_acceleration=f,
-            heading=np.array([e[0], ed[0], edd[0]]),
+            euler=e, euler_rate=ed, euler_acceleration=edd, felt_acceleration=f[:, :2].copy(),
+            heading=np.array([e[0], ed[0], edd[0]]), felt_yaw_rate=f[:, 2].copy(),
         )
 
     def _response_grid(self, times: np.ndarray) -> np.ndarray:
@@ -715,7 +727,8 @@ class PathMotion:
             s = R * (D[..., 0, 0] + D[..., 0, 1]) / 2 - self._s_offset
             v = R * (D[..., 1, 0] + D[..., 1, 1]) / 2
             acc = R * (D[..., 2, 0] + D[..., 2, 1]) / 2
-            return np.stack([v * v * self._curvature(s), acc], axis=-1)
+            kap = self._curvature(s)
+            return np.stack([v * v * kap, acc, v * kap], axis=-1)
 
         return lag_response_grid(times, self.t0, self._tau, self._breaks, self._history,
                                  accelerations)
@@ -809,8 +822,10 @@ class PathMotion:
             t=times, mode=codes, section=sec, s_derivs=sd, curvature=kappa,
             wheel_angles=D[:, 0], wheel_rates=D[:, 1], wheel_accelerations=D[:, 2],
             position=G + h * c, velocity=Gd + h * cd, acceleration=Gdd + h * cdd,
-            euler=e, euler_rate=ed, euler_acceleration=edd, felt_acceleration=f,
-            heading=np.stack([e[:, 0], ed[:, 0], edd[:, 0]], axis=1))
+            euler=e, euler_rate=ed, euler_acceleration=edd,
+            felt_acceleration=f[:, :, :2].copy(),
+            heading=np.stack([e[:, 0], ed[:, 0], edd[:, 0]], axis=1),
+            felt_yaw_rate=f[:, :, 2].copy())
 
     def with_suspension(self, suspension: str) -> PathMotion:
         """The same path, inputs and terrain with another closure (``"paper"`` or

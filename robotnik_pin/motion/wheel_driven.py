@@ -165,13 +165,14 @@ class WheelDrivenMotion:
     def _accelerations(self, D: np.ndarray) -> np.ndarray:
         """(a_lat, a_lon) of P in its heading's frame from derivatives D (..., 5, 2) (m/s²):
         with the slip map's body velocity (v_x, v_y = −x_ICR φ̇, φ̇), a_lon = v̇_x − φ̇ v_y and
-        a_lat = v̇_y + φ̇ v_x (ideal rolling: v̇ and v·φ̇)."""
+        a_lat = v̇_y + φ̇ v_x (ideal rolling: v̇ and v·φ̇); then the yaw rate φ̇ (rad/s), which
+        the springs closure's friction law reads filtered."""
         vx, vxd, yaw, yawd, _ = self.slip.body_rates(D)
         x = self.slip.x_icr
-        return np.stack([yaw * vx - x * yawd, vxd + x * yaw * yaw], axis=-1)
+        return np.stack([yaw * vx - x * yawd, vxd + x * yaw * yaw, yaw], axis=-1)
 
     def response(self, times: np.ndarray) -> np.ndarray:
-        """Filtered (a_lat, a_lon) and their first two time derivatives, (n, 3, 2)."""
+        """Filtered (a_lat, a_lon, φ̇) and their first two time derivatives, (n, 3, 3)."""
         def accelerations(u: np.ndarray) -> np.ndarray:
             D = np.asarray(self.inputs.derivatives_at(u.reshape(-1)), dtype=float)
             return self._accelerations(D.reshape(*u.shape, 5, 2))
@@ -183,7 +184,7 @@ class WheelDrivenMotion:
         return np.concatenate([
             lag_response_grid(times[i:i + _RESPONSE_BLOCK], self.t0, self._tau, self._breaks,
                               self._history, accelerations)
-            for i in range(0, times.size, _RESPONSE_BLOCK)]) if times.size else np.zeros((0, 3, 2))
+            for i in range(0, times.size, _RESPONSE_BLOCK)]) if times.size else np.zeros((0, 3, 3))
 
     def sample_grid(self, times: np.ndarray) -> MotionGrid:
         """The closure at many times (n rows; x, y and φ are NaN: the solver integrates them).
@@ -234,9 +235,11 @@ class WheelDrivenMotion:
             position=np.stack([nan, nan, z], axis=1), velocity=np.stack([nan, nan, zd], axis=1),
             acceleration=np.stack([nan, nan, zdd], axis=1),
             euler=np.stack([nan, th, ps], axis=1), euler_rate=np.stack([nan, thd, psd], axis=1),
-            euler_acceleration=np.stack([nan, thdd, psdd], axis=1), felt_acceleration=f,
+            euler_acceleration=np.stack([nan, thdd, psdd], axis=1),
+            felt_acceleration=f[:, :, :2].copy(),
             heading=np.stack([self._heading(D[:, 0, 0] - D[:, 0, 1], times), yaw_rate,
-                              yaw_acc], axis=1))
+                              yaw_acc], axis=1),
+            felt_yaw_rate=f[:, :, 2].copy())
 
     def _heading(self, dtheta: np.ndarray, times: np.ndarray) -> np.ndarray:
         """The map's yaw φ_w(t) = φ₀ + ∫ φ̇ dt: k_Y·(Δθ − Δθ₀) with a constant k_Y (ideal, icr);
