@@ -374,3 +374,65 @@ def test_bad_states_are_refused(robot):
         cd.evaluate(np.array([0.5]), q2[None], v[None], a[None])
     with pytest.raises(InputError, match=r"v must be \(1, ≥ 14\)"):
         cd.evaluate(np.array([0.0]), q[None], v[None, :5], a[None])
+
+
+# -- the lean of a skid turn: the friction law in the springs' equilibrium (§4) -------------
+
+
+def _awd_icr(robot, **rocker):
+    overrides = {"drive": {"configuration": "awd"}, "slip": {"model": "icr", "chi": 3.0}}
+    if rocker:
+        overrides["rocker"] = rocker
+    return robot_from_parameters(robot.params.with_overrides(overrides))
+
+
+def _case_c_springs(r, duration=2.0):
+    motion = rp.case_motion("C", r.params).motion.with_suspension("springs")
+    return rp.simulate(r, motion, rp.time_grid(duration, 0.05))
+
+
+def test_the_law_is_the_default_for_awd_with_icr(robot):
+    from robotnik_pin.core.statics import tangential_rule
+
+    assert tangential_rule(robot.params) == "distribution"
+    assert tangential_rule(_awd_icr(robot).params) == "law"
+    rear_icr = robot.params.with_overrides({"slip": {"model": "icr", "chi": 3.0}})
+    assert tangential_rule(rear_icr) == "distribution"
+    forced = robot.params.with_overrides({"friction": {"tangential": "law"}})
+    assert tangential_rule(forced) == "law"
+    assert SpringClosure(_awd_icr(robot), PlaneTerrain()).tangential == "law"
+
+
+def test_a_skid_turn_leans_into_the_turn(robot):
+    """Case C (a right turn, φ̇ < 0) driven by all four wheels on the springs: the inner (right)
+    treads brake and the outer ones push, by the slip map's longitudinal slip; the trailing arms
+    turn that into roll to the right, into the turn (ψ > 0 lifts the left side), where the
+    paper's gain law leans outwards; the lateral drag pulls the rear contacts inwards and the
+    front ones outwards. Every contact within its friction cone."""
+    r = _awd_icr(robot)
+    tr = _case_c_springs(r)
+    yaw_rate = tr.table[-1, 1, 0, 3]
+    assert yaw_rate < 0
+    roll = tr.table[-1, 0, 0, 5]
+    assert math.radians(1.0) < roll < math.radians(6.0)
+    paper = rp.simulate(r, rp.case_motion("C", r.params).motion, rp.time_grid(2.0, 0.05))
+    assert paper.table[-1, 0, 0, 5] < 0  # the gain law: outwards
+    fx = tr.extra[-1, 4:8]
+    fy = tr.extra[-1, 8:12]
+    fz = tr.extra[-1, :4]
+    assert fx[0] < 0 and fx[1] < 0 and fx[2] > 0 and fx[3] > 0  # 6, 7 inner; 8, 9 outer
+    assert fy[0] < 0 and fy[2] < 0 and fy[1] > 0 and fy[3] > 0  # rear towards the centre
+    use = np.hypot(fx, fy) / (r.params.friction_coefficient * fz)
+    assert np.all(use < 1.0)
+    assert tr.residual.max() <= 1e-10
+
+
+def test_rigid_springs_take_the_lean_away(robot):
+    """The lean is the springs' compliance: ψ → 0 as k → ∞, as 1/k."""
+    rolls = {}
+    for k in (1.0e4, 1.0e5):
+        tr = _case_c_springs(_awd_icr(robot, spring_stiffness=k), duration=1.0)
+        rolls[k] = tr.table[-1, 0, 0, 5]
+    soft = _case_c_springs(_awd_icr(robot), duration=1.0).table[-1, 0, 0, 5]
+    assert abs(rolls[1.0e5]) < 2e-3 * abs(soft)
+    assert abs(rolls[1.0e4] / rolls[1.0e5] - 10.0) < 0.5

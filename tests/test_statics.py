@@ -13,6 +13,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import math
 from pathlib import Path
 
@@ -58,10 +60,29 @@ TERRAINS = {
 }
 
 
+#: The tangential rules (docs/dynamics.md §4): the terrain issue's distribution, and the
+#: friction law with a rear and an all-wheel drive.
+RULES = {"distribution": ("distribution", "rear"), "law-rear": ("law", "rear"),
+         "law-awd": ("law", "awd")}
+
+
+def _rule_closure(robot, terrain, rule):
+    tangential, drive = RULES[rule]
+    if drive != robot.params.drive_configuration:
+        from robotnik_pin.robot.model import robot_from_parameters
+
+        robot = robot_from_parameters(robot.params.with_overrides(
+            {"drive": {"configuration": drive}}))
+    return SpringClosure(robot, terrain, tangential=tangential)
+
+
+@pytest.mark.parametrize("rule", list(RULES))
 @pytest.mark.parametrize("name", list(TERRAINS))
-def test_jacobian_against_finite_differences(robot, rng, name):
-    closure = SpringClosure(robot, TERRAINS[name])
+def test_jacobian_against_finite_differences(robot, rng, name, rule):
+    closure = _rule_closure(robot, TERRAINS[name], rule)
     sample = static_sample(0.3, 0.05, 0.2, acceleration=(0.7, -0.4), wheel_angles=(1.0, -2.0))
+    # a turning yaw rate, for the friction law's lateral drag
+    sample = dataclasses.replace(sample, felt_yaw_rate=np.array([0.4, 0.3, -0.5]))
     h = 1e-6
     for _ in range(4):
         q, f = _perturbed(robot, closure, rng, sample)
@@ -478,16 +499,22 @@ def _motion_state(robot, closure, motion, t, rng):
     return q, f
 
 
+@pytest.mark.parametrize("rule", list(RULES))
 @pytest.mark.parametrize("name", list(TERRAINS))
-def test_phi_t_and_gamma_against_finite_differences(robot, rng, name):
+def test_phi_t_and_gamma_against_finite_differences(robot, rng, name, rule):
     """Along x(τ) = x ⊕ (ẋτ + ½ẍτ²) at t + τ on case C (felt accelerations and the heading
-    turning): dΦ/dτ = Φ_x·ẋ + Φ_t and d²Φ/dτ² = Φ_x·ẍ − γ (central differences, h = 1e-4 s:
-    truncation ~h²·Φ⁽⁴⁾/12)."""
+    turning) and on case D where the filtered yaw rate changes fastest (t = 6.5 and 10.9 s: the
+    friction law's lateral forces move in time): dΦ/dτ = Φ_x·ẋ + Φ_t and
+    d²Φ/dτ² = Φ_x·ẍ − γ (central differences, h = 1e-4 s: truncation ~h²·Φ⁽⁴⁾/12)."""
     from robotnik_pin.paper.cases import case_motion
 
-    motion = case_motion("C", robot.params).motion
-    closure = SpringClosure(robot, TERRAINS[name])
-    t = 3.3
+    closure = _rule_closure(robot, TERRAINS[name], rule)
+    for case, t in (("C", 3.3), ("D", 6.5), ("D", 10.9)):
+        _phi_t_and_gamma_case(robot, closure, case_motion(case, robot.params).motion, t, rng,
+                              name)
+
+
+def _phi_t_and_gamma_case(robot, closure, motion, t, rng, name):
     for _ in range(3):
         q, f = _motion_state(robot, closure, motion, t, rng)
         xd, xdd = rng.normal(0, 0.5, closure.nv), rng.normal(0, 0.5, closure.nv)

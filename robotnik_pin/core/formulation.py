@@ -414,7 +414,7 @@ GRID_FIELDS = tuple(f.name for f in dataclasses.fields(MotionGrid))
 def grid_rows(grid: MotionGrid, rows: slice | np.ndarray) -> MotionGrid:
     """The rows ``rows`` of a motion grid (views for a slice)."""
     parts = (getattr(grid, f) for f in GRID_FIELDS)
-    return MotionGrid(*(None if v is None else v[rows] for v in parts))
+    return MotionGrid(*(None if v is None else v[rows] for v in parts))  # type: ignore[arg-type]
 
 
 def factor_all(jac: np.ndarray, check: Sequence[bool]) -> tuple[list[Any], np.ndarray]:

@@ -42,14 +42,17 @@ from robotnik_pin.util.rotations import cross
 __all__ = [
     "EQUILIBRIUM_ROWS",
     "FORCE_NAMES",
+    "TANGENTIAL_RULES",
     "Equilibrium",
     "FrameRates",
     "Frames",
     "LiftOffError",
     "SpringClosure",
     "rest_loads",
+    "slip_geometry",
     "spring_frames",
     "static_sample",
+    "tangential_rule",
 ]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -65,6 +68,47 @@ _DRIVEN = (0, 2)  # wheels 6 and 8 in the corner order 6, 7, 8, 9
 _PICKED = [4, 5, 6, 7, 9, 12, 13]
 #: Equilibrium rows (fractions of W and W·ℓ) are solved to this (round-off ~1e-15).
 FORCE_TOL = 1e-12
+#: The closure's rules for the tangential forces (docs/dynamics.md §4).
+TANGENTIAL_RULES = ("distribution", "law")
+
+
+def slip_geometry(robot: RobotModel) -> np.ndarray:
+    """g_i (4, 2) of wheels 6..9 (m): the tread slip s_i = φ̇·g_i of the parameters' slip map
+    (docs/dynamics.md §4). Along the wheel's heading s_t = (v_x − φ̇ y_i) − (v_x − φ̇ y_side) =
+    φ̇ (y_side − y_i) on a driven wheel (the treads' ICRs y_R = −χ(1 − ε)a/2, y_L = χ(1 + ε)a/2;
+    ideal: y = ∓a/2, no slip), 0 on a free wheel, which rolls at its own ground speed; sideways
+    s_l = v_y + φ̇ x_i = φ̇ (x_i − x_ICR), x_i the contact's nominal position ahead of P.
+
+    Raises:
+        ParameterError: the ``power`` map, whose χ changes with the wheels' rates.
+    """
+    p = robot.params
+    if p.slip_model == "power":
+        raise ParameterError("the springs closure's friction law needs a constant expansion: "
+                             "slip model ideal or icr", key="friction.tangential")
+    chi, eps, x_icr = ((1.0, 0.0, 0.0) if p.slip_model == "ideal"
+                       else (p.slip_chi, p.slip_chi_asymmetry, p.slip_x_icr))
+    half = p.track / 2
+    y_side = np.array([-chi * (1 - eps) * half, chi * (1 + eps) * half])
+    awd = p.drive_configuration == "awd"
+    g = np.zeros((4, 2))
+    for i, c in enumerate(robot.corners):
+        x, y = c.corner.axle[0], c.corner.axle[1]
+        side = 0 if y < 0 else 1
+        driven = awd or i in _DRIVEN
+        g[i] = (y_side[side] - y if driven else 0.0, x - x_icr)
+    return g
+
+
+def tangential_rule(params: Any) -> str:
+    """The springs closure's tangential rule of a parameter set: ``friction.tangential``, where
+    ``auto`` is the friction law for an ``awd`` robot with the ``icr`` slip model and the
+    distribution rule otherwise."""
+    rule = params.friction_tangential
+    if rule == "auto":
+        return "law" if (params.drive_configuration == "awd"
+                         and params.slip_model == "icr") else "distribution"
+    return str(rule)
 
 
 class LiftOffError(SolverError):
@@ -214,7 +258,8 @@ class _State:
     kin: Any = None
 
     def __init__(self, closure: SpringClosure, fr: Frames, geo: DiscContact, f: np.ndarray,
-                 ge: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+                 ge: tuple[np.ndarray, np.ndarray, np.ndarray],
+                 fl: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> None:
         c = closure
         k = f.shape[0]
         self.fr, self.geo, self.f = fr, geo, f
@@ -252,23 +297,49 @@ class _State:
                                                 + _skew(a)[:, None] @ self.Jn)
         self.l = cross(n, t)
         self.Jl = -_skew(t) @ self.Jn + _skew(n) @ self.Jt
-        # forces (N): f_i = W(λ̂ n + F̂ t + κλ̂ l)
+        # forces (N): f_i = W(λ̂ n + F̂ t + L̂ l); the distribution rule: F̂ unknown on the rear
+        # wheels, L̂ = κλ̂; the friction law: F̂ = ρ_side λ̂ on the driven wheels, L̂ = (κ + c_l)λ̂
+        # with c_l the law's lateral coefficient (docs/dynamics.md §4)
         W = c.weight
         lam = f[:, :4]
-        F = np.zeros((k, 4))
-        F[:, _DRIVEN] = f[:, 4:6]
         kappa = f[:, 6]
-        kl = kappa[:, None] * lam
-        self.lam, self.F, self.kappa = lam, F, kappa
-        self.forces = W * (lam[..., None] * n + F[..., None] * t + kl[..., None] * self.l)
+        law = c.tangential == "law"
+        if fl is None:
+            z4 = np.zeros((k, 4, 2))
+            fl = (z4, z4, z4)
+        # the law's coefficients (k, 4) along t and l, and their time derivatives
+        self.ct: np.ndarray = fl[0][..., 0]
+        self.ct_d: np.ndarray = fl[1][..., 0]
+        self.ct_dd: np.ndarray = fl[2][..., 0]
+        self.cl: np.ndarray = fl[0][..., 1]
+        self.cl_d: np.ndarray = fl[1][..., 1]
+        self.cl_dd: np.ndarray = fl[2][..., 1]
+        F = np.zeros((k, 4))
+        rho = np.zeros((k, 4))
+        if law:
+            rho[:] = f[:, 4 + c.side]
+            rho *= c.driven_mask
+            rho += self.ct  # F = (c_t + ρ_side)λ
+            F = rho * lam
+        else:
+            F[:, _DRIVEN] = f[:, 4:6]
+        gl = kappa[:, None] + self.cl
+        lat = gl * lam
+        self.lam, self.F, self.kappa, self.rho, self.gl, self.lat = lam, F, kappa, rho, gl, lat
+        self.forces = W * (lam[..., None] * n + F[..., None] * t + lat[..., None] * self.l)
         self.Jf_q = W * (lam[..., None, None] * self.Jn + F[..., None, None] * self.Jt
-                         + kl[..., None, None] * self.Jl)
+                         + lat[..., None, None] * self.Jl)
         Jf_f = np.zeros((k, 4, 3, 7))
         for i in range(4):
-            Jf_f[:, i, :, i] = W * (n[:, i] + kappa[:, None] * self.l[:, i])
+            Jf_f[:, i, :, i] = W * (n[:, i] + rho[:, i, None] * t[:, i]
+                                    + gl[:, i, None] * self.l[:, i])
             Jf_f[:, i, :, 6] = W * lam[:, i, None] * self.l[:, i]
-        for j, i in enumerate(_DRIVEN):
-            Jf_f[:, i, :, 4 + j] = W * t[:, i]
+        if law:
+            for wheel in np.flatnonzero(c.driven_mask).tolist():
+                Jf_f[:, wheel, :, 4 + int(c.side[wheel])] = W * lam[:, wheel, None] * t[:, wheel]
+        else:
+            for j, i in enumerate(_DRIVEN):
+                Jf_f[:, i, :, 4 + j] = W * t[:, i]
         self.Jf_f = Jf_f
         # masses: each rocker's subtree (rocker + wheel) and the robot, from the bodies' CMs
         mr, mw = c.rocker_masses[:, None], c.wheel_masses[:, None]
@@ -326,19 +397,38 @@ class SpringClosure:
         drivers: ``"ground"`` (the paper's θ_w rows) or ``"encoder"`` (ρ_w = θ_w(t)).
         rolling: The wheel-driven mode: the velocity system replaces the held x, y, φ by the
             rear tyres' rolling rows (:class:`~robotnik_pin.core.wheel_rows.TerrainRollingConstraint`).
+        tangential: The tangential forces: ``"distribution"`` (the rear wheels' longitudinal
+            forces unknown, every lateral force κλ), ``"law"`` (the friction law's lateral drag
+            of a skid turn, the driven wheels' push or brake ρλ per side, docs/dynamics.md §4);
+            default the parameters' ``friction.tangential`` (``auto``: the law for an ``awd``
+            robot with the ``icr`` slip model).
 
     Raises:
-        ParameterError: the stiffness is not positive.
+        ParameterError: the stiffness is not positive, or an unknown tangential rule.
     """
 
     def __init__(self, robot: RobotModel, terrain: Terrain, *,
                  stiffness: float | None = None, drivers: str = "ground",
-                 rolling: bool = False) -> None:
+                 rolling: bool = False, tangential: str | None = None) -> None:
         k = robot.params.rocker_spring_stiffness if stiffness is None else float(stiffness)
         if not (math.isfinite(k) and k > 0.0):
             raise ParameterError(f"the springs closure needs a positive stiffness, got {k:g} "
                                  "N*m/rad", key="rocker.spring_stiffness")
         self.robot, self.terrain, self.stiffness = robot, terrain, k
+        self.tangential = tangential_rule(robot.params) if tangential is None else tangential
+        if self.tangential not in TANGENTIAL_RULES:
+            raise ParameterError(f"must be one of {', '.join(TANGENTIAL_RULES)}, got "
+                                 f"{self.tangential!r}", key="friction.tangential")
+        p = robot.params
+        self.mu, self.v_eps = p.friction_coefficient, p.friction_slip_velocity
+        #: Side of each wheel 6..9 (0 right, 1 left) and the driven ones (the law's ρ).
+        self.side = np.array([0, 0, 1, 1])
+        self.driven_mask = np.array([1.0, 1.0, 1.0, 1.0] if p.drive_configuration == "awd"
+                                    else [1.0, 0.0, 1.0, 0.0])
+        #: The slip map's tread slip per unit yaw rate, g_i (4, 2) (m): along t, y_side − y_i
+        #: on the driven wheels (the treads' ICRs at y_R, y_L; a free wheel rolls); along l,
+        #: x_i − x_ICR (the contacts' nominal positions ahead of P, rest geometry).
+        self.slip_geometry = slip_geometry(robot) if self.tangential == "law" else np.zeros((4, 2))
         self.model, self.data = robot.model, robot.data
         self.kin = Kinematics(robot, all_points=True)
         self.radius = robot.wheel_radius
@@ -428,6 +518,28 @@ class SpringClosure:
         snap = col([ud - pd * w]) * T + col([wd + pd * u]) * N
         return self.gravity - acc, -jerk, -snap
 
+    def friction_coefficients(self, yaw_rate: np.ndarray
+                              ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The friction law's coefficients c (k, 4, 2) of wheels 6..9 along t and l, and their
+        first two time derivatives, from the filtered yaw rate (k, 3) (ω̄, ω̄̇, ω̄̈)
+        (docs/dynamics.md §4): the slip map's treads slide at s_i = ω̄·g_i, and
+        c = −μ s/√(|s|² + v_ε²); with r² = ω̄²|g|² + v_ε²: ċ = c′ ω̄̇, c̈ = c″ ω̄̇² + c′ ω̄̈,
+        c′ = −μ v_ε² g/r³, c″ = 3μ v_ε² |g|² ω̄ g/r⁵. None for the distribution rule."""
+        if self.tangential != "law":
+            return None
+        yr = np.asarray(yaw_rate, dtype=float)
+        g = self.slip_geometry[None]  # (1, 4, 2)
+        g2 = np.sum(g * g, axis=-1, keepdims=True)
+        w, wd, wdd = (yr[:, i, None, None] for i in range(3))
+        e2 = self.v_eps ** 2
+        r2 = w * w * g2 + e2
+        r = np.sqrt(r2)
+        mu = self.mu
+        c0 = -mu * w * g / r
+        c1 = -mu * e2 * g / (r2 * r)
+        c2 = 3.0 * mu * e2 * g2 * w * g / (r2 * r2 * r)
+        return c0, c1 * wd, c2 * wd * wd + c1 * wdd
+
     # -- rows ------------------------------------------------------------------------------
     def _single_frames(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
         """H (1, 13, 4, 4), J (1, 13, 6, nv) of :func:`spring_frames` at the configuration of
@@ -451,7 +563,8 @@ class SpringClosure:
         H, J = self._single_frames(kin)
         g0, g1, g2 = self.effective_gravity(sample)
         st = _State(self, Frames(q[None], H, J), self.contact._geometry(kin),
-                    np.asarray(f, dtype=float)[None], (g0[None], g1[None], g2[None]))
+                    np.asarray(f, dtype=float)[None], (g0[None], g1[None], g2[None]),
+                    self.friction_coefficients(np.asarray(sample.felt_yaw_rate)[None]))
         st.kin = kin
         return st
 
@@ -526,6 +639,11 @@ class SpringClosure:
         out[:, 3:6] = self.mass * cross(s.G - s.fr.p1, s.ge_d) / (W * L)
         out[:, 6:] = _dot(s.ms[:, None] * cross(s.Gs - s.fr.C, s.ge_d[:, None]),
                           s.a[:, None]) / (W * L)
+        if self.tangential == "law":  # the law's lateral forces change with the yaw rate
+            ft = W * ((s.ct_d * s.lam)[..., None] * s.t + (s.cl_d * s.lam)[..., None] * s.l)
+            out[:, :3] += ft.sum(axis=1) / W
+            out[:, 3:6] += cross(s.A - s.fr.p1[:, None], ft).sum(axis=1) / (W * L)
+            out[:, 6:] += _dot(cross(s.A - s.fr.C, ft), s.a[:, None]) / (W * L)
         return out
 
     def _equilibrium_gamma(self, s: _State, rt: FrameRates, v: np.ndarray) -> np.ndarray:
@@ -575,17 +693,28 @@ class SpringClosure:
         # forces
         fd = v[:, nv:]
         lamd = fd[:, :4]
-        Fd = np.zeros((k, 4))
-        Fd[:, _DRIVEN] = fd[:, 4:6]
         kd = fd[:, 6][:, None]
-        lam, F, k_ = s.lam[..., None], s.F[..., None], s.kappa[:, None]
-        kl = (k_ * s.lam)[..., None]
-        kld = (kd * s.lam + k_ * lamd)[..., None]
+        if c.tangential == "law":  # F = (c_t + ρ)λ, L = (κ + c_l)λ
+            rhod = fd[:, 4 + c.side] * c.driven_mask + s.ct_d
+            Fd = rhod * s.lam + s.rho * lamd
+            Fdd0 = s.ct_dd * s.lam + 2.0 * rhod * lamd
+            gld = kd + s.cl_d
+            latd = gld * s.lam + s.gl * lamd
+            latdd0 = s.cl_dd * s.lam + 2.0 * gld * lamd
+        else:
+            Fd = np.zeros((k, 4))
+            Fd[:, _DRIVEN] = fd[:, 4:6]
+            Fdd0 = np.zeros((k, 4))
+            latd = kd * s.lam + s.kappa[:, None] * lamd
+            latdd0 = 2.0 * kd * lamd
+        lam, F = s.lam[..., None], s.F[..., None]
+        kl = s.lat[..., None]
+        kld = latd[..., None]
         lamd3, Fd3 = lamd[..., None], Fd[..., None]
         f = s.forces
         f_d = W * (lamd3 * n + lam * nd + Fd3 * t + F * td + kld * s.l + kl * ld)
-        f_dd = W * (2.0 * lamd3 * nd + lam * ndd + 2.0 * Fd3 * td + F * tdd
-                    + 2.0 * (kd * lamd)[..., None] * s.l + 2.0 * kld * ld + kl * ldd)
+        f_dd = W * (2.0 * lamd3 * nd + lam * ndd + Fdd0[..., None] * t + 2.0 * Fd3 * td
+                    + F * tdd + latdd0[..., None] * s.l + 2.0 * kld * ld + kl * ldd)
         ge, ge_d, ge_dd = (A3(x[:, None], shape4) for x in (s.ge, s.ge_d, s.ge_dd))
         p1, p1d, p1dd = (x[:, None] for x in (s.fr.p1, rt.p1d, rt.p1dd))
         M = c.mass
@@ -651,7 +780,9 @@ class SpringClosure:
         geo = self.terrain.disc_contact(fr.B.reshape(-1, 3), np.repeat(fr.a, 4, axis=0),
                                         self.radius, labels=self._labels * k,
                                         start=None if start is None else start.reshape(-1))
-        return _State(self, fr, geo, Q[:, nq:], self.effective_gravity_grid(targets))
+        yr = getattr(targets, "felt_yaw_rate", None)
+        return _State(self, fr, geo, Q[:, nq:], self.effective_gravity_grid(targets),
+                      None if yr is None else self.friction_coefficients(yr))
 
     def _picked(self) -> StandardBlockRows:
         if self.block_rows is None:
@@ -795,7 +926,7 @@ class SpringClosure:
         out = np.empty((k, 18))
         out[:, :4] = W * s.lam
         out[:, 4:8] = W * s.F
-        out[:, 8:12] = W * s.kappa[:, None] * s.lam
+        out[:, 8:12] = W * s.lat
         arm = cross(s.A[:, _DRIVEN] - s.fr.B[:, _DRIVEN], s.forces[:, _DRIVEN])
         out[:, 12:14] = -_dot(arm, s.a[:, None])
         out[:, 14:] = -self.stiffness * (s.q[:, self.rocker_q] - self.neutral)

@@ -120,6 +120,7 @@ _SCHEMA: dict[str, dict[str, tuple[str, Range]]] = {
 _CHOICES: dict[str, dict[str, tuple[str, tuple[str, ...]]]] = {
     "drive": {"configuration": ("drive_configuration", ("rear", "awd"))},
     "slip": {"model": ("slip_model", ("ideal", "icr", "power"))},
+    "friction": {"tangential": ("friction_tangential", ("auto", "law", "distribution"))},
 }
 #: Sections a file may leave out, key by key (their defaults: rear drive, ideal rolling), so that
 #: parameter files written before them stay valid.
@@ -178,6 +179,9 @@ class RobotParameters:
         slip_power_gain, slip_power_exponent: c and p of the ``power`` expansion
             χ = 1 + c·[(Δω² + δ²)^(p/2) − δ^p].
         friction_coefficient: μ, the tyres' Coulomb friction on the ground (docs/dynamics.md).
+        friction_tangential: The springs closure's tangential forces: ``"law"`` (the friction
+            law: a skid turn's lateral drag, the driven wheels' push and brake), ``"distribution"``
+            (the terrain issue's rule) or ``"auto"`` (the law for ``awd`` with ``icr``).
         friction_slip_velocity: v_ε (m/s), the regularisation of the friction law
             f = −μλ·s/√(|s|² + v_ε²) at small slip velocities s.
         motor_torque_limit: The largest torque a wheel's motor gives about its axle (N·m); the
@@ -212,6 +216,7 @@ class RobotParameters:
     slip_power_gain: float = 0.0
     slip_power_exponent: float = 0.5
     friction_coefficient: float = 0.8
+    friction_tangential: str = "auto"
     friction_slip_velocity: float = 0.02
     motor_torque_limit: float = 60.0
 
