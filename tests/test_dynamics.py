@@ -436,3 +436,41 @@ def test_rigid_springs_take_the_lean_away(robot):
     soft = _case_c_springs(_awd_icr(robot), duration=1.0).table[-1, 0, 0, 5]
     assert abs(rolls[1.0e5]) < 2e-3 * abs(soft)
     assert abs(rolls[1.0e4] / rolls[1.0e5] - 10.0) < 0.5
+
+
+def test_law_run_rates_are_the_differences_of_its_positions(robot):
+    """Case D (clothoids, speed changes: the filtered yaw rate and the lean moving) on the
+    springs with the friction law: v and a of the solve against central differences of its
+    configurations (pin.difference). Truncation dt²/6·|x⃛| (first) and dt²/12·|x⁗| (second),
+    the higher derivatives estimated from the solved accelerations by differences, × 4; plus the
+    positions' noise (Newton to 1e-12) over dt and dt²."""
+    r = _awd_icr(robot)
+    spec = rp.case_motion("D", r.params)
+    dt = 0.01
+    times = spec.times(dt)[400:700]
+    tr = rp.simulate(r, spec.motion.with_suspension("springs"), times)
+    m = r.model
+    nv = r.nv
+    d = np.array([pin.difference(m, tr.q[k - 1, :15], tr.q[k + 1, :15])
+                  for k in range(1, times.size - 1)]) / (2 * dt)
+    dd = np.array([pin.difference(m, tr.q[k, :15], tr.q[k + 1, :15])
+                   - pin.difference(m, tr.q[k - 1, :15], tr.q[k, :15])
+                   for k in range(1, times.size - 1)]) / dt ** 2
+    a = tr.a[:, :nv]
+    jerk = np.abs(np.diff(a, axis=0)).max(axis=0) / dt
+    snap = np.abs(np.diff(a, 2, axis=0)).max(axis=0) / dt ** 2
+    noise = 1e-11
+    # the joints (rockers, wheels): the suspension's own motion. (The free-flyer's rows of
+    # pin.difference, the log of the relative placement, carry a further O(dt²) Magnus term
+    # [ν, ν̇]·dt²/3 in a turn, which this bound does not hold.)
+    tol_v = 4 * dt ** 2 / 6 * jerk + noise / dt
+    tol_a = 4 * dt ** 2 / 12 * snap + 4 * noise / dt ** 2
+    # The wheels' θ̈ jumps where case D's speed profile changes section (the paper's): their
+    # second differences there are not bounded by x⁗; the rockers' (the lean) are C².
+    joints = slice(6, nv)
+    rockers = [c.rocker_v for c in r.corners]
+    ev = np.abs(d - tr.v[1:-1, :nv]).max(axis=0)[joints]
+    ea = np.abs(dd - a[1:-1]).max(axis=0)[rockers]
+    assert np.all(ev <= tol_v[joints]), (ev, tol_v[joints])
+    assert np.all(ea <= tol_a[rockers]), (ea, tol_a[rockers])
+    assert np.ptp(tr.q[:, [c.rocker_q for c in r.corners]]) > 0.05  # the lean moves

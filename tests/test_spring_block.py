@@ -50,16 +50,26 @@ def _motion(robot, name, path=None, speed=0.3):
     return drive(robot.params, path, profile, terrain=terrain)
 
 
+@pytest.mark.parametrize("rule", ["distribution", "law"])
 @pytest.mark.parametrize("name", list(TERRAINS))
-def test_block_rows_are_the_single_rows(robot, name):
+def test_block_rows_are_the_single_rows(robot, name, rule):
     """At five perturbed configurations and forces of a run (accelerating, on the bump's flank
     for the curved ground), Φ, the row scales, Φ_x, Φ_t and γ of the batched rows equal the
-    single-configuration rows to round-off (1e-12 of each row's magnitude)."""
-    motion = _motion(robot, name)
+    single-configuration rows to round-off (1e-12 of each row's magnitude); the friction law's
+    rule with an awd robot on an arc, its yaw rate growing with the speed."""
+    path = None
+    if rule == "law":
+        from robotnik_pin.robot.model import robot_from_parameters
+
+        robot = robot_from_parameters(robot.params.with_overrides(
+            {"drive": {"configuration": "awd"}, "slip": {"model": "icr", "chi": 2.5}}))
+        path = Arc(length=2.4, curvature=0.2)  # within the heightmap's bounds
+    motion = _motion(robot, name, path)
     times = np.array([1.5, 2.2, 2.9, 3.4, 4.0])
     tr = simulate(robot, motion, time_grid(4.0, 0.1))
     form = SpringFormulation(robot, motion.terrain, motion.plan)
     c = form.closure
+    assert c.tangential == rule
     rng = np.random.default_rng(7)
     rows = [round(float(t) / 0.1) for t in times]
     Q = tr.q[rows].copy()
