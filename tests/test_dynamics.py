@@ -474,3 +474,23 @@ def test_law_run_rates_are_the_differences_of_its_positions(robot):
     assert np.all(ev <= tol_v[joints]), (ev, tol_v[joints])
     assert np.all(ea <= tol_a[rockers]), (ea, tol_a[rockers])
     assert np.ptp(tr.q[:, [c.rocker_q for c in r.corners]]) > 0.05  # the lean moves
+
+
+@pytest.mark.parametrize("drive", ["rear", "awd"])
+def test_the_split_of_a_law_run_is_its_equilibrium(robot, drive):
+    """On a springs run under the friction law (case C), the split (w kept as small as the forces
+    allow, the springs' trajectory) finds the closure's own normal and longitudinal forces: they
+    differ by the dynamics the quasi-static closure neglects (the rockers' and wheels' inertia,
+    the yaw terms: below 2e-3 W here), and the closure wrench is below 1e-3 W (W·ℓ)."""
+    r = robot_from_parameters(robot.params.with_overrides(
+        {"drive": {"configuration": drive}, "slip": {"model": "icr", "chi": 3.0},
+         "friction": {"tangential": "law"}}))
+    tr = _case_c_springs(r, duration=1.0)
+    ft = forces(tr, r)
+    W = ContactDynamics(r).weight
+    assert np.max(np.abs(ft.normal - tr.extra[:, :4])) <= 2e-3 * W
+    assert np.max(np.abs(ft.longitudinal - tr.extra[:, 4:8])) <= 2e-3 * W
+    assert np.max(np.abs(ft.closure[:, 0])) <= 1e-3 * W
+    assert np.max(np.abs(ft.closure[:, 1:])) <= 1e-3 * W * r.params.wheelbase
+    kinematic = ContactDynamics(r, closure="kinematic").evaluate(tr.t, tr.q, tr.v, tr.a)
+    assert np.max(np.abs(kinematic.closure[:, 1])) > 10 * np.max(np.abs(ft.closure[:, 1]))

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
-from robotnik_pin.core.statics import rest_loads
+from robotnik_pin.core.statics import rest_loads, slip_geometry
 from robotnik_pin.exceptions import ConvergenceError, InputError
 from robotnik_pin.robot.model import RobotModel
 from robotnik_pin.terrain.planes import FlatTerrain, Terrain
@@ -40,7 +40,9 @@ if TYPE_CHECKING:
 
 __all__ = [
     "CHECKS",
+    "CLOSURES",
     "FORCE_TABLE_COLUMNS",
+    "WRENCH_WEIGHT",
     "ContactDynamics",
     "EventLog",
     "FeasibilityEvent",
@@ -48,6 +50,7 @@ __all__ = [
     "check_values",
     "forces",
     "friction_law",
+    "trajectory_closure",
 ]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -58,6 +61,13 @@ LOAD_FLOOR = 0.01
 #: The fixed point of the weights: stop when the loads move less than this (fraction of W).
 FIXED_POINT_TOL = 1e-12
 FIXED_POINT_ITERATIONS = 30
+#: How a trajectory's chassis was closed (:class:`ContactDynamics`).
+CLOSURES = ("kinematic", "springs")
+#: ρ_w, the weight of the closure wrench (in units of W, W·ℓ) against the tangential forces'
+#: distance from the friction law, for a springs trajectory: w is then what the quasi-static
+#: closure neglects, 1e-4 of the tangential forces' shift that could remove it (larger weights
+#: cost the KKT solve its last digits: the fixed point of the loads then stalls near 1e-10 W).
+WRENCH_WEIGHT = 1.0e2
 #: The columns of the forces table (docs/dynamics.md §3).
 FORCE_TABLE_COLUMNS = (
     "t",
@@ -258,9 +268,18 @@ class ContactDynamics:
         robot: The robot (its parameters give k, c, μ, v_ε, the drive configuration and the
             motor limit).
         terrain: The ground the trajectory was solved on (default flat, z = 0).
+        closure: How the trajectory's chassis height, roll and pitch were closed: ``"kinematic"``
+            (imposed, the paper's gain law: the closure wrench w is free, what the law needs)
+            or ``"springs"`` (the springs closure's equilibrium: w is kept as small as the
+            tangential forces allow, weight :data:`WRENCH_WEIGHT`) (docs/dynamics.md §2).
     """
 
-    def __init__(self, robot: RobotModel, terrain: Terrain | None = None) -> None:
+    def __init__(self, robot: RobotModel, terrain: Terrain | None = None, *,
+                 closure: str = "kinematic") -> None:
+        if closure not in CLOSURES:
+            raise InputError(f"closure must be one of {', '.join(CLOSURES)}, got {closure!r}",
+                             name="closure")
+        self.closure = closure
         self.robot = robot
         self.terrain = terrain if terrain is not None else FlatTerrain()
         p = robot.params
@@ -281,6 +300,9 @@ class ContactDynamics:
         self.mass = float(sum(i.mass for i in self.model.inertias))
         self.weight = self.mass * float(np.linalg.norm(self.model.gravity.linear))
         self.length = float(p.wheelbase)
+        #: With a constant-expansion slip map (icr), its treads' slip per unit yaw rate along
+        #: the heading (4,) (statics.slip_geometry); None: the trajectory's own (ideal, power).
+        self.tread_slip = (slip_geometry(robot)[:, 0] if p.slip_model == "icr" else None)
         loads, torques = rest_loads(robot)
         self.rest_loads = loads
         #: Neutral angles α⁰ (the rest geometry is the equilibrium on flat ground); none without
@@ -297,13 +319,16 @@ class ContactDynamics:
 
     # -- kinematics --------------------------------------------------------------------------
     def _frames(self, Q: np.ndarray, V: np.ndarray, A: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """τ_id (k, nv), the wheels' placements (k, 4, 4, 4) and Jacobians (k, 4, 6, nv)."""
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """τ_id (k, nv), the wheels' placements (k, 4, 4, 4) and Jacobians (k, 4, 6, nv), the
+        chassis' angular Jacobian (k, 3, nv) (world)."""
         m, d = self.model, self.data
         k = Q.shape[0]
         tau = np.empty((k, self.nv))
         H = np.empty((k, 4, 4, 4))
         J = np.empty((k, 4, 6, self.nv))
+        Jc = np.empty((k, 3, self.nv))
+        chassis = self.robot.chassis_frame
         for r in range(k):
             q = Q[r]
             pin.computeJointJacobians(m, d, q)
@@ -311,8 +336,9 @@ class ContactDynamics:
             for i, f in enumerate(self.wheel_frames):
                 H[r, i] = d.oMf[f].homogeneous
                 J[r, i] = pin.getFrameJacobian(m, d, f, _LWA)
+            Jc[r] = pin.getFrameJacobian(m, d, chassis, _LWA)[3:]
             tau[r] = pin.rnea(m, d, q, V[r], A[r])
-        return tau, H, J
+        return tau, H, J, Jc
 
     def evaluate(self, t: np.ndarray, Q: np.ndarray, V: np.ndarray, A: np.ndarray
                  ) -> ForceTable:
@@ -337,7 +363,7 @@ class ContactDynamics:
                 raise InputError(f"{name} is not finite at t = {t[np.argmax(bad)]:g} s",
                                  name=name)
         Q, V, A = Q[:, :self.nq], V[:, :self.nv], A[:, :self.nv]
-        tau, H, J = self._frames(Q, V, A)
+        tau, H, J, Jc = self._frames(Q, V, A)
         B = H[:, :, :3, 3]
         axis = H[:, :, :3, 1]
         geo = self.terrain.disc_contact(B.reshape(-1, 3), axis.reshape(-1, 3), self.radius,
@@ -353,6 +379,11 @@ class ContactDynamics:
         JA = J[:, :, :3] - cross(r[..., None, :], np.swapaxes(Jw, -1, -2)).swapaxes(-1, -2)
         vmat = np.einsum("kicj,kj->kic", JA, V)
         slide = np.stack([np.sum(vmat * tvec, axis=-1), np.sum(vmat * lvec, axis=-1)], axis=-1)
+        if self.tread_slip is not None:
+            # the slip map's treads: along the heading φ̇·(y_side − y_i) at the chassis' yaw
+            # rate, whatever angles the kinematic rows gave the wheels (docs/dynamics.md §2)
+            yaw_rate = np.einsum("kj,kj->k", Jc[:, 2], V)
+            slide[..., 0] = yaw_rate[:, None] * self.tread_slip[None]
         dlaw = friction_law(slide, 1.0, self.v_eps)
         # the balance's matrix (k, nv, nx): λ (4), F (4), L (4), τ_w (driven), w (3)
         nd = self.driven.size
@@ -407,6 +438,9 @@ class ContactDynamics:
         K = np.zeros((k, nx + nv, nx + nv))
         K[:, nx:, :nx] = As
         K[:, :nx, nx:] = np.swapaxes(As, 1, 2)
+        if self.closure == "springs":  # the closure wrench: as small as the forces allow
+            w = np.arange(nx - 3, nx)
+            K[:, w, w] = 2.0 * WRENCH_WEIGHT ** 2
         rhs = np.zeros((k, nx + nv, 9))
         rhs[:, nx:, 0] = tau * self.row_scale
         rhs[:, 4:8, 0] = 2.0 * self.mu * dlaw[:, :, 0]
@@ -459,10 +493,16 @@ def forces(traj: Trajectory, robot: RobotModel, terrain: Terrain | None = None, 
         terrain: The ground it was solved on (default flat).
         chunk: Instants per batched evaluation (the result does not depend on it).
     """
-    cd = ContactDynamics(robot, terrain)
+    cd = ContactDynamics(robot, terrain, closure=trajectory_closure(traj, robot))
     parts = [cd.evaluate(traj.t[s:s + chunk], traj.q[s:s + chunk], traj.v[s:s + chunk],
                          traj.a[s:s + chunk]) for s in range(0, max(traj.t.size, 1), chunk)]
     return ForceTable.concatenate(parts)
+
+
+def trajectory_closure(traj: Trajectory, robot: RobotModel) -> str:
+    """``"springs"`` for a trajectory of the springs closure (its state carries the force
+    unknowns after q), else ``"kinematic"``."""
+    return "springs" if traj.q.ndim == 2 and traj.q.shape[1] > robot.nq else "kinematic"
 
 
 def friction_law(slide: np.ndarray, mu: float, v_eps: float) -> np.ndarray:

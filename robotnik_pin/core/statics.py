@@ -77,7 +77,8 @@ def slip_geometry(robot: RobotModel) -> np.ndarray:
     (docs/dynamics.md §4). Along the wheel's heading s_t = (v_x − φ̇ y_i) − (v_x − φ̇ y_side) =
     φ̇ (y_side − y_i) on a driven wheel (the treads' ICRs y_R = −χ(1 − ε)a/2, y_L = χ(1 + ε)a/2;
     ideal: y = ∓a/2, no slip), 0 on a free wheel, which rolls at its own ground speed; sideways
-    s_l = v_y + φ̇ x_i = φ̇ (x_i − x_ICR), x_i the contact's nominal position ahead of P.
+    s_l = v_y + φ̇ x_i = φ̇ x_i, x_i the contact's nominal position ahead of P (the path-driven
+    chassis has no lateral velocity at P: the map's x_ICR does not enter).
 
     Raises:
         ParameterError: the ``power`` map, whose χ changes with the wheels' rates.
@@ -86,8 +87,7 @@ def slip_geometry(robot: RobotModel) -> np.ndarray:
     if p.slip_model == "power":
         raise ParameterError("the springs closure's friction law needs a constant expansion: "
                              "slip model ideal or icr", key="friction.tangential")
-    chi, eps, x_icr = ((1.0, 0.0, 0.0) if p.slip_model == "ideal"
-                       else (p.slip_chi, p.slip_chi_asymmetry, p.slip_x_icr))
+    chi, eps = (1.0, 0.0) if p.slip_model == "ideal" else (p.slip_chi, p.slip_chi_asymmetry)
     half = p.track / 2
     y_side = np.array([-chi * (1 - eps) * half, chi * (1 + eps) * half])
     awd = p.drive_configuration == "awd"
@@ -96,7 +96,7 @@ def slip_geometry(robot: RobotModel) -> np.ndarray:
         x, y = c.corner.axle[0], c.corner.axle[1]
         side = 0 if y < 0 else 1
         driven = awd or i in _DRIVEN
-        g[i] = (y_side[side] - y if driven else 0.0, x - x_icr)
+        g[i] = (y_side[side] - y if driven else 0.0, x)
     return g
 
 
@@ -427,7 +427,7 @@ class SpringClosure:
                                     else [1.0, 0.0, 1.0, 0.0])
         #: The slip map's tread slip per unit yaw rate, g_i (4, 2) (m): along t, y_side − y_i
         #: on the driven wheels (the treads' ICRs at y_R, y_L; a free wheel rolls); along l,
-        #: x_i − x_ICR (the contacts' nominal positions ahead of P, rest geometry).
+        #: x_i (the contacts' nominal positions ahead of P, rest geometry).
         self.slip_geometry = slip_geometry(robot) if self.tangential == "law" else np.zeros((4, 2))
         self.model, self.data = robot.model, robot.data
         self.kin = Kinematics(robot, all_points=True)

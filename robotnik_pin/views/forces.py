@@ -22,6 +22,7 @@ from robotnik_pin.core.dynamics import (
     FeasibilityEvent,
     ForceTable,
     check_values,
+    trajectory_closure,
 )
 from robotnik_pin.core.trajectory import DEFAULT_PLOT_POINTS, Trajectory
 from robotnik_pin.robot.model import RobotModel
@@ -55,6 +56,7 @@ class ForcesSink:
                  path: str | Path | None = None, parquet: str | Path | None = None,
                  figure: str | Path | None = None, title: str = "forces",
                  plot_points: int = DEFAULT_PLOT_POINTS) -> None:
+        self.robot, self.terrain = robot, terrain
         self.dynamics = ContactDynamics(robot, terrain)
         self.path = None if path is None else Path(path)
         self.parquet = None if parquet is None else Path(parquet)
@@ -81,6 +83,9 @@ class ForcesSink:
 
     def write(self, start: int, chunk: Trajectory) -> None:
         """The forces of the chunk's instants: appended, checked, decimated."""
+        closure = trajectory_closure(chunk, self.robot)
+        if closure != self.dynamics.closure:  # a springs run: its state carries the forces
+            self.dynamics = ContactDynamics(self.robot, self.terrain, closure=closure)
         ft = self.dynamics.evaluate(chunk.t, chunk.q, chunk.v, chunk.a)
         if self._fh is not None:
             self._fh.write(_rows(ft))
