@@ -197,6 +197,9 @@ def _cmd_case(args: argparse.Namespace) -> int:
         motion = motion.with_suspension("springs")
         stem, label = f"{stem}_springs", "springs closure"
     solver: StreamSolver = simulate_to
+    if args.formulation == "paper" and args.forces:
+        raise InputError("the forces need the Pinocchio model's state: drop --formulation paper "
+                         "(the two formulations agree to 1e-9)", name="--forces")
     if args.formulation == "paper":
         from robotnik_pin.paper.formulation import simulate_paper_to
 

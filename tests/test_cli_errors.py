@@ -136,6 +136,9 @@ def _cases(w: Path) -> list[tuple[list[str], list[str]]]:
          ["start[1]", "finite"]),
         # the parser's own errors are one line too
         (["case", "A", "--dt", "nan", *out], ["argument --dt", "positive finite"]),
+        # the forces need the Pinocchio model's state
+        (["case", "B", "--formulation", "paper", "--forces", *out],
+         ["--forces", "Pinocchio model's state", "--formulation paper"]),
         (["run", str(_scenario(w, "s")), "--max-configurations", "0", *out],
          ["argument --max-configurations", "positive whole number"]),
     ]
@@ -166,7 +169,7 @@ def test_every_bad_input_is_one_clean_line(work, capsys):
         if after != before:
             failures.append((argv[:2], "wrote", sorted(set(after) ^ set(before))))
     assert not failures, failures
-    assert len(cases) == 41
+    assert len(cases) == 42
 
 
 def test_the_console_script_too(work):

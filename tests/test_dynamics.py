@@ -494,3 +494,28 @@ def test_the_split_of_a_law_run_is_its_equilibrium(robot, drive):
     assert np.max(np.abs(ft.closure[:, 1:])) <= 1e-3 * W * r.params.wheelbase
     kinematic = ContactDynamics(r, closure="kinematic").evaluate(tr.t, tr.q, tr.v, tr.a)
     assert np.max(np.abs(kinematic.closure[:, 1])) > 10 * np.max(np.abs(ft.closure[:, 1]))
+
+
+def test_the_forces_need_the_pinocchio_state(robot):
+    """A trajectory of the paper's 102 variables is refused with the way out named."""
+    c = rp.case_motion("B", robot.params)
+    tr = rp.simulate_paper(robot, c.motion, rp.time_grid(0.2, 0.1))
+    with pytest.raises(InputError, match="Pinocchio formulation"):
+        forces(tr, robot)
+
+
+def test_parquet_table_is_the_csv(robot, tmp_path):
+    """--forces --parquet: the same table in both files (feasible as booleans in Parquet)."""
+    pytest.importorskip("pyarrow")
+    import pandas as pd
+
+    from robotnik_pin.cli import main
+
+    assert main(["case", "B", "--forces", "--parquet", "--duration", "1", "--out",
+                 str(tmp_path), "--quiet"]) == 0
+    a = pd.read_csv(tmp_path / "case_B_forces.csv")
+    b = pd.read_parquet(tmp_path / "case_B_forces.parquet")
+    assert list(a.columns) == list(b.columns) and b["feasible"].dtype == bool
+    num = [c for c in a.columns if c != "feasible"]
+    assert np.array_equal(a[num].to_numpy(), b[num].to_numpy())
+    assert (a["feasible"].astype(bool) == b["feasible"]).all()

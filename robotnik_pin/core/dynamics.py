@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
-from robotnik_pin.core.statics import rest_loads, slip_geometry
+from robotnik_pin.core.statics import FORCE_NAMES, rest_loads, slip_geometry
 from robotnik_pin.exceptions import ConvergenceError, InputError
 from robotnik_pin.robot.model import RobotModel
 from robotnik_pin.terrain.planes import FlatTerrain, Terrain
@@ -61,6 +61,8 @@ LOAD_FLOOR = 0.01
 #: The fixed point of the weights: stop when the loads move less than this (fraction of W).
 FIXED_POINT_TOL = 1e-12
 FIXED_POINT_ITERATIONS = 30
+#: The springs closure's force unknowns after q in its state.
+SPRING_FORCES = len(FORCE_NAMES)
 #: How a trajectory's chassis was closed (:class:`ContactDynamics`).
 CLOSURES = ("kinematic", "springs")
 #: ρ_w, the weight of the closure wrench (in units of W, W·ℓ) against the tangential forces'
@@ -500,9 +502,22 @@ def forces(traj: Trajectory, robot: RobotModel, terrain: Terrain | None = None, 
 
 
 def trajectory_closure(traj: Trajectory, robot: RobotModel) -> str:
-    """``"springs"`` for a trajectory of the springs closure (its state carries the force
-    unknowns after q), else ``"kinematic"``."""
-    return "springs" if traj.q.ndim == 2 and traj.q.shape[1] > robot.nq else "kinematic"
+    """``"springs"`` for a trajectory of the springs closure (its state carries the seven force
+    unknowns after q), ``"kinematic"`` for the Pinocchio model's.
+
+    Raises:
+        InputError: any other state, e.g. the paper formulation's 102 variables (solve with the
+            Pinocchio formulation: the two agree to 1e-9).
+    """
+    width = traj.q.shape[1] if traj.q.ndim == 2 else -1
+    if width == robot.nq:
+        return "kinematic"
+    if width == robot.nq + SPRING_FORCES:
+        return "springs"
+    raise InputError(f"the forces need the Pinocchio model's state (q of {robot.nq} or, from the "
+                     f"springs closure, {robot.nq + SPRING_FORCES} columns), got {width}: solve "
+                     "with the Pinocchio formulation (the paper's agrees with it to 1e-9)",
+                     name="trajectory")
 
 
 def friction_law(slide: np.ndarray, mu: float, v_eps: float) -> np.ndarray:
