@@ -297,7 +297,7 @@ def _cmd_drive(args: argparse.Namespace) -> int:
     if args.start is not None:
         start = tuple(args.start)
     motion = WheelDrivenMotion(robot.params, inputs, terrain, start=start,
-                               reference=args.reference)
+                               reference=args.reference, suspension=args.suspension)
     if truth is not None and args.start is None and motion.suspension == "paper":
         # the log's truth is the CM; the start is P under it: P = p₁ − h·R₁e_z at the start's
         # roll and pitch
@@ -305,7 +305,8 @@ def _cmd_drive(args: argparse.Namespace) -> int:
         c = matrix_from_angles(np.array([start[2], s0.euler[1], s0.euler[2]]), "zyx")[:, 2]
         h = robot.params.cm_height
         motion = WheelDrivenMotion(robot.params, inputs, terrain, reference=args.reference,
-                                   start=(start[0] - h * c[0], start[1] - h * c[1], start[2]))
+                                   start=(start[0] - h * c[0], start[1] - h * c[1], start[2]),
+                                   suspension=args.suspension)
     duration = inputs.t_end - inputs.t_start
     if args.dt > duration:
         raise InputError(f"{args.dt:g} s is longer than the wheel log's duration, {duration:g} s "
@@ -340,7 +341,8 @@ def _cmd_drive(args: argparse.Namespace) -> int:
                               title=f"Wheel-driven: {args.input.name}", path_png=True,
                               path=plan, parquet=args.parquet, name=f"drive_{stem}",
                               progress=progress, more_sinks=more, extra=extra)
-    closure = "" if motion.suspension == "paper" else f", on the springs over {args.terrain}"
+    closure = ("" if motion.suspension == "paper" else
+               f", on the springs over {args.terrain or 'flat ground'}")
     _print_result(f"drive {args.input.name} ({args.reference}-referenced wheel angles, "
                   f"{robot.params.drive_configuration} drive, {motion.slip.model} slip"
                   f"{closure})", motion.mode, result.summary, result.paths)
@@ -719,6 +721,11 @@ def build_parser() -> argparse.ArgumentParser:
     pd_.add_argument("--terrain", type=Path, default=None, metavar="TERRAIN.toml",
                      help="a file holding just a [terrain] table (docs/terrain.md): the robot "
                           "rides on its springs, the rear tyres rolling on the surface")
+    pd_.add_argument("--suspension", choices=["paper", "springs"], default=None,
+                     help="the closure: paper (the gain law; the default on flat ground) or "
+                          "springs (the equilibrium on the contacts and springs; the default on "
+                          "terrain; with a slip map on flat ground the friction law leans a skid "
+                          "turn, docs/dynamics.md)")
     _run_options(pd_)
     pd_.set_defaults(func=_cmd_drive)
 

@@ -519,3 +519,40 @@ def test_parquet_table_is_the_csv(robot, tmp_path):
     num = [c for c in a.columns if c != "feasible"]
     assert np.array_equal(a[num].to_numpy(), b[num].to_numpy())
     assert (a["feasible"].astype(bool) == b["feasible"]).all()
+
+
+def test_case_c_rates_driven_on_the_springs_through_the_slip_map(robot):
+    """The physics engine's experiment: all four wheels turning at case C's rates, the icr map
+    at χ = 3, the springs with the friction law on flat ground (the wheel-driven mode). The
+    chassis' ground point runs on the map's circle, radius χ(a/2)(ω_R + ω_L)/(ω_R − ω_L) by hand
+    (the lag settled; the roll moves the CM's circle by h·sin ψ: to 1e-6 m, the pitch's share is
+    (h sin θ)²/2R ~ 1e-8 m); it leans into this left turn
+    (ψ < 0: the left side down), where the paper's gain law leans it outwards; the joints' rates
+    are the differences of their positions."""
+    r = _awd_icr(robot)
+    p = r.params
+    R, a = p.wheel_radius, p.track
+    v, Rc = 0.66, 2.0
+    wR, wL = v * (1 + a / (2 * Rc)) / R, v * (1 - a / (2 * Rc)) / R
+    inputs = rp.PolynomialInputs([0.0, wR], [0.0, wL])
+    dt = 0.01
+    tr = rp.simulate(r, WheelDrivenMotion(p, inputs, suspension="springs"),
+                     rp.time_grid(3.0, dt))
+    assert tr.residual.max() <= 1e-10
+    radius = 3.0 * (a / 2) * (wR + wL) / (wR - wL)
+    k = slice(150, None)
+    yaw_rate = tr.table[k, 1, 0, 3]
+    speed = np.hypot(tr.table[k, 1, 0, 0], tr.table[k, 1, 0, 1])
+    roll = tr.table[k, 0, 0, 5]
+    # the CM at h along the chassis' z over P, R_x(ψ)e_z = (0, −sin ψ, cos ψ): ψ < 0 moves it
+    # towards the centre (left), its circle's radius is radius + h·sin ψ
+    assert np.allclose(speed / yaw_rate, radius + p.cm_height * np.sin(roll), rtol=0, atol=1e-6)
+    assert math.radians(-4.0) < roll[-1] < math.radians(-1.0)
+    paper = rp.simulate(r, WheelDrivenMotion(p, inputs), rp.time_grid(3.0, 0.05))
+    assert paper.table[-1, 0, 0, 5] > 0
+    d = np.array([pin.difference(r.model, tr.q[j - 1, :15], tr.q[j + 1, :15])
+                  for j in range(1, tr.t.size - 1)]) / (2 * dt)
+    jerk = np.abs(np.diff(tr.a[:, :r.nv], axis=0)).max(axis=0) / dt
+    tol = 4 * dt ** 2 / 6 * jerk + 1e-11 / dt
+    joints = slice(6, r.nv)
+    assert np.all(np.abs(d - tr.v[1:-1, :r.nv]).max(axis=0)[joints] <= tol[joints])

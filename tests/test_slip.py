@@ -139,13 +139,14 @@ def test_the_power_expansion_and_its_derivatives():
     np.testing.assert_allclose(m.expansion(dw)[2], (up[1] - dn[1]) / (2 * h), rtol=1e-7)
 
 
-def test_the_slip_models_are_refused_off_the_papers_flat_closure():
+def test_the_slip_models_are_refused_off_flat_ground():
+    """The maps are planar: on terrain the tyres roll on the surface (the springs on flat ground
+    take them, docs/dynamics.md §4)."""
     p = _robot(ICR).params
     inputs = rp.PolynomialInputs([0.0, 1.0], [0.0, 1.0])
     with pytest.raises(ModeError, match="flat ground"):
         WheelDrivenMotion(p, inputs, terrain=rp.PlaneTerrain.sloping(0.1))
-    with pytest.raises(ModeError, match="flat ground"):
-        WheelDrivenMotion(p, inputs, suspension="springs")
+    assert WheelDrivenMotion(p, inputs, suspension="springs").suspension == "springs"
 
 
 def test_drive_reads_the_slip_model_from_the_parameters(tmp_path):

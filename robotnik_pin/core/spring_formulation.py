@@ -118,8 +118,9 @@ class SpringFormulation(Formulation):
         self.robot, self.terrain, self.plan = robot, terrain, plan
         self.model = robot.model
         self.rolling = plan.planar is not None
+        slip = self.rolling and robot.params.slip_model != "ideal"
         self.closure = SpringClosure(robot, terrain, stiffness=stiffness, drivers=plan.drivers,
-                                     rolling=self.rolling)
+                                     rolling=self.rolling, free_front=plan.free_front, slip=slip)
         self.separate_velocity = self.rolling
         self.velocity_row_names = self.closure.velocity_row_names
         #: The closure's kinematics (the loop reads the integrated pose from it).

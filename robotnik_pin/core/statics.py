@@ -31,6 +31,8 @@ from robotnik_pin.core.solvers import ROUNDOFF, row_tolerance
 from robotnik_pin.core.wheel_rows import (
     ChassisRows,
     EncoderDriverConstraint,
+    FreeFrontConstraint,
+    PlanarRollingConstraint,
     TerrainRollingConstraint,
 )
 from robotnik_pin.exceptions import ConvergenceError, ParameterError, SolverError
@@ -72,13 +74,14 @@ FORCE_TOL = 1e-12
 TANGENTIAL_RULES = ("distribution", "law")
 
 
-def slip_geometry(robot: RobotModel) -> np.ndarray:
+def slip_geometry(robot: RobotModel, *, chassis_slip: bool = False) -> np.ndarray:
     """g_i (4, 2) of wheels 6..9 (m): the tread slip s_i = φ̇·g_i of the parameters' slip map
     (docs/dynamics.md §4). Along the wheel's heading s_t = (v_x − φ̇ y_i) − (v_x − φ̇ y_side) =
     φ̇ (y_side − y_i) on a driven wheel (the treads' ICRs y_R = −χ(1 − ε)a/2, y_L = χ(1 + ε)a/2;
     ideal: y = ∓a/2, no slip), 0 on a free wheel, which rolls at its own ground speed; sideways
-    s_l = v_y + φ̇ x_i = φ̇ x_i, x_i the contact's nominal position ahead of P (the path-driven
-    chassis has no lateral velocity at P: the map's x_ICR does not enter).
+    s_l = v_y + φ̇ x_i, x_i the contact's nominal position ahead of P: φ̇ x_i for the path-driven
+    chassis, which has no lateral velocity at P; φ̇ (x_i − x_ICR) with ``chassis_slip``, the
+    wheel-driven mode under the map (v_y = −x_ICR φ̇).
 
     Raises:
         ParameterError: the ``power`` map, whose χ changes with the wheels' rates.
@@ -87,7 +90,8 @@ def slip_geometry(robot: RobotModel) -> np.ndarray:
     if p.slip_model == "power":
         raise ParameterError("the springs closure's friction law needs a constant expansion: "
                              "slip model ideal or icr", key="friction.tangential")
-    chi, eps = (1.0, 0.0) if p.slip_model == "ideal" else (p.slip_chi, p.slip_chi_asymmetry)
+    chi, eps, x_icr = ((1.0, 0.0, 0.0) if p.slip_model == "ideal"
+                       else (p.slip_chi, p.slip_chi_asymmetry, p.slip_x_icr))
     half = p.track / 2
     y_side = np.array([-chi * (1 - eps) * half, chi * (1 + eps) * half])
     awd = p.drive_configuration == "awd"
@@ -96,7 +100,7 @@ def slip_geometry(robot: RobotModel) -> np.ndarray:
         x, y = c.corner.axle[0], c.corner.axle[1]
         side = 0 if y < 0 else 1
         driven = awd or i in _DRIVEN
-        g[i] = (y_side[side] - y if driven else 0.0, x)
+        g[i] = (y_side[side] - y if driven else 0.0, x - (x_icr if chassis_slip else 0.0))
     return g
 
 
@@ -402,6 +406,11 @@ class SpringClosure:
             of a skid turn, the driven wheels' push or brake ρλ per side, docs/dynamics.md §4);
             default the parameters' ``friction.tangential`` (``auto``: the law for an ``awd``
             robot with the ``icr`` slip model).
+        free_front: A rear drive's free front wheels under a slip map (the plan's
+            ``free_front``: rows ``free_7``, ``free_9`` instead of ρ₇ = ρ₆, ρ₉ = ρ₈).
+        slip: The wheel-driven mode's velocity rows are the parameters' slip map
+            (:class:`~robotnik_pin.core.wheel_rows.PlanarRollingConstraint`, flat ground) instead
+            of the tyres' ideal rolling on the terrain.
 
     Raises:
         ParameterError: the stiffness is not positive, or an unknown tangential rule.
@@ -409,7 +418,9 @@ class SpringClosure:
 
     def __init__(self, robot: RobotModel, terrain: Terrain, *,
                  stiffness: float | None = None, drivers: str = "ground",
-                 rolling: bool = False, tangential: str | None = None) -> None:
+                 rolling: bool = False, tangential: str | None = None,
+                 free_front: tuple[float, float, float] | None = None,
+                 slip: bool = False) -> None:
         k = robot.params.rocker_spring_stiffness if stiffness is None else float(stiffness)
         if not (math.isfinite(k) and k > 0.0):
             raise ParameterError(f"the springs closure needs a positive stiffness, got {k:g} "
@@ -428,7 +439,8 @@ class SpringClosure:
         #: The slip map's tread slip per unit yaw rate, g_i (4, 2) (m): along t, y_side − y_i
         #: on the driven wheels (the treads' ICRs at y_R, y_L; a free wheel rolls); along l,
         #: x_i (the contacts' nominal positions ahead of P, rest geometry).
-        self.slip_geometry = slip_geometry(robot) if self.tangential == "law" else np.zeros((4, 2))
+        self.slip_geometry = (slip_geometry(robot, chassis_slip=rolling and slip)
+                              if self.tangential == "law" else np.zeros((4, 2)))
         self.model, self.data = robot.model, robot.data
         self.kin = Kinematics(robot, all_points=True)
         self.radius = robot.wheel_radius
@@ -454,20 +466,24 @@ class SpringClosure:
         self.drivers = drivers
         driver: Constraint = (DriverConstraint(robot) if drivers == "ground"
                               else EncoderDriverConstraint(robot))
-        rolling_rows = RollingConstraint(robot)
+        rolling_rows: Constraint = (RollingConstraint(robot) if free_front is None
+                                    else FreeFrontConstraint(robot, free_front))
         self.kinematic = ConstraintSet([self.contact, rolling_rows,
                                         ChassisRows(robot, ("x", "y", "phi")), driver])
-        #: The velocity system's kinematic rows (the wheel-driven mode: the tyres' rolling).
-        self.kinematic_velocity = (ConstraintSet([self.contact, rolling_rows,
-                                                  TerrainRollingConstraint(robot, self.contact),
-                                                  driver]) if rolling else self.kinematic)
+        #: The velocity system's kinematic rows (the wheel-driven mode: the tyres' rolling on the
+        #: terrain, or the slip map's rows on flat ground).
+        planar: Constraint = (PlanarRollingConstraint(robot) if slip
+                              else TerrainRollingConstraint(robot, self.contact))
+        self.kinematic_velocity = (ConstraintSet([self.contact, rolling_rows, planar, driver])
+                                   if rolling else self.kinematic)
         self.row_names = (*self.kinematic.row_names, *EQUILIBRIUM_ROWS)
         # The block rows (path-driven plans): the batched rolling, chassis x, y, φ and driver rows
         # of the standard set (core.block_rows, on the frames 0–4 of :class:`Frames`' order), the
         # contact rows from the 4k tyres' geometry.
         self.block_rows = (StandardBlockRows(ConstraintSet([
-            ContactConstraint(robot, FlatTerrain()), rolling_rows, ChassisConstraint(robot),
-            DriverConstraint(robot)])) if drivers == "ground" and not rolling else None)
+            ContactConstraint(robot, FlatTerrain()), RollingConstraint(robot),
+            ChassisConstraint(robot), DriverConstraint(robot)]))
+            if drivers == "ground" and not rolling and free_front is None else None)
         self._labels = tuple(f"wheel {c.corner.wheel}" for c in robot.corners)
         self.velocity_row_names = (*self.kinematic_velocity.row_names, *EQUILIBRIUM_ROWS)
         self.nv = robot.nv + len(FORCE_NAMES)

@@ -215,9 +215,9 @@ class ChassisPlan:
                             f"{', '.join(self.prescribed) or 'nothing'}")
         if self.planar is None and free:
             raise ModeError(f"nothing decides {', '.join(free)}: prescribe them or use rolling")
-        if self.free_front is not None and (self.planar is None or self.suspension != "paper"):
-            raise ModeError("free front wheels are for the wheel-driven mode with the paper's "
-                            "closure (a rear drive under a slip map)")
+        if self.free_front is not None and self.planar is None:
+            raise ModeError("free front wheels are for the wheel-driven mode (a rear drive under "
+                            "a slip map)")
 
 
 #: The path-driven modes of the paper: the whole chassis pose from the path, the paper's DOF.

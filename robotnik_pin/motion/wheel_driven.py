@@ -118,9 +118,9 @@ class WheelDrivenMotion:
                              f"θ_w), got {reference!r}", name="reference")
         #: The slip map of the rolling rows (docs/slip.md).
         self.slip = SlipMap.from_parameters(params)
-        if self.slip.model != "ideal" and (closure != "paper" or not flat):
-            raise ModeError(f"the slip model {self.slip.model!r} is built for the paper's "
-                            "closure on flat ground (the springs and terrain roll ideally)",
+        if self.slip.model != "ideal" and not flat:
+            raise ModeError(f"the slip model {self.slip.model!r} is built for flat ground (on "
+                            "terrain the tyres roll ideally on the surface)",
                             mode=WHEEL_DRIVEN_MODE)
         if closure == "springs" and reference != "chassis":
             raise ModeError("the springs closure of the wheel-driven mode reads encoder angles "
