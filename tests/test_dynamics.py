@@ -372,7 +372,7 @@ def test_bad_states_are_refused(robot):
     q2[0] = np.nan
     with pytest.raises(InputError, match=r"q is not finite at t = 0\.5 s"):
         cd.evaluate(np.array([0.5]), q2[None], v[None], a[None])
-    with pytest.raises(InputError, match=r"v must be \(1, ≥ 14\)"):
+    with pytest.raises(InputError, match=r"v must be \(1, 14\)"):
         cd.evaluate(np.array([0.0]), q[None], v[None, :5], a[None])
 
 

@@ -142,7 +142,7 @@ def test_every_value_of_the_toml_documents_its_range():
     words = _documented_choices()
     assert set(documented) | set(words) == {
         f"{s}.{k}" for s, t in default_parameters().to_dict().items() for k in t}
-    assert len(documented) == 28 and len(words) == 2
+    assert len(documented) == 28 and len(words) == 3
     assert words == parameter_choices()
 
 

@@ -149,7 +149,7 @@ BAD = {
     "unknown section key": (_set(["section", 1, "radius"], 2.0), 1, "radius"),
     "key of another kind": (_set(["section", 0, "curvature"], 0.5), 0, "curvature"),
     "unknown robot key": (_set(["robot"], {"wheel": {"colour": 1}}), None, "robot.wheel.colour"),
-    "unknown robot table": (_set(["robot"], {"motor": {"k": 1}}), None, "robot.motor"),
+    "unknown robot table": (_set(["robot"], {"engine": {"k": 1}}), None, "robot.engine"),
     # missing keys
     "no sections": (_delete(["section"]), None, "section"),
     "missing kind": (_delete(["section", 2, "kind"]), 2, "kind"),

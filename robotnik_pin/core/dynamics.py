@@ -344,9 +344,9 @@ class ContactDynamics:
 
     def evaluate(self, t: np.ndarray, Q: np.ndarray, V: np.ndarray, A: np.ndarray
                  ) -> ForceTable:
-        """The forces at stacked instants: t (k,), Q (k, ≥ 15), V and A (k, ≥ 14) (a springs
-        closure's state carries its force unknowns after q and v: only the first nq, nv are
-        read).
+        """The forces at stacked instants: t (k,), Q (k, 15), V and A (k, 14) (or a springs
+        closure's state, which carries its seven force unknowns after q and v: only the first
+        nq, nv are read).
 
         Raises:
             InputError: non-finite or misshapen inputs (naming the instant).
@@ -358,8 +358,9 @@ class ContactDynamics:
         A = np.atleast_2d(np.asarray(A, dtype=float))
         k = t.size
         for name, X, n in (("q", Q, self.nq), ("v", V, self.nv), ("a", A, self.nv)):
-            if X.shape[0] != k or X.shape[1] < n:
-                raise InputError(f"{name} must be ({k}, ≥ {n}), got {X.shape}", name=name)
+            if X.shape[0] != k or X.shape[1] not in (n, n + SPRING_FORCES):
+                raise InputError(f"{name} must be ({k}, {n}) or, a springs closure's state, "
+                                 f"({k}, {n + SPRING_FORCES}), got {X.shape}", name=name)
             bad = ~np.isfinite(X[:, :n]).all(axis=1)
             if bad.any():
                 raise InputError(f"{name} is not finite at t = {t[np.argmax(bad)]:g} s",
