@@ -60,6 +60,9 @@ _ROCKERS = (2, 3, 4, 5)
 LOAD_FLOOR = 0.01
 #: The fixed point of the weights: stop when the loads move less than this (fraction of W).
 FIXED_POINT_TOL = 1e-12
+#: ... or, where the KKT solve's round-off stops Newton short of that, once the loads move by
+#: less than this and no longer shrink (the last digits of an ill-conditioned contact).
+FIXED_POINT_FLOOR = 1e-9
 FIXED_POINT_ITERATIONS = 30
 #: The springs closure's force unknowns after q in its state.
 SPRING_FORCES = len(FORCE_NAMES)
@@ -455,6 +458,7 @@ class ContactDynamics:
         out = np.empty((k, nx))
         active = np.arange(k)
         moved = np.zeros(k)
+        last = np.full(k, np.inf)
         for _ in range(FIXED_POINT_ITERATIONS):
             w = np.maximum(lam_hat[active], LOAD_FLOOR)
             Ka = K[active]
@@ -464,7 +468,9 @@ class ContactDynamics:
             lam = xs[:, :4]
             gap = np.maximum(lam, LOAD_FLOOR) - w
             moved[active] = np.abs(gap).max(axis=1)
-            done = moved[active] <= FIXED_POINT_TOL
+            m = moved[active]
+            done = (m <= FIXED_POINT_TOL) | ((m <= FIXED_POINT_FLOOR) & (m > 0.5 * last[active]))
+            last[active] = m
             out[active[done]] = xs[done]
             if done.all():
                 return out * self.col_scale
