@@ -54,7 +54,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 @contextlib.contextmanager
-def progress_bar(label: str, quiet: bool = False) -> Iterator[Callable[[int, int], None]]:
+def progress_bar(label: str, quiet: bool = False, unit: str = "conf"
+                 ) -> Iterator[Callable[[int, int], None]]:
     """A ``progress(k, n)`` callback that drives a tqdm bar on stderr.
 
     The bar shows only when stderr is a terminal (tqdm's ``disable=None``) and not ``quiet``; it
@@ -63,6 +64,7 @@ def progress_bar(label: str, quiet: bool = False) -> Iterator[Callable[[int, int
     Args:
         label: Text before the bar.
         quiet: Never show anything.
+        unit: What the bar counts (configurations; a sweep's runs).
     """
     from tqdm import tqdm
 
@@ -70,7 +72,7 @@ def progress_bar(label: str, quiet: bool = False) -> Iterator[Callable[[int, int
 
     def progress(k: int, n: int) -> None:
         if not bars:
-            bars.append(tqdm(total=n, desc=label, unit="conf", file=sys.stderr,
+            bars.append(tqdm(total=n, desc=label, unit=unit, file=sys.stderr,
                              disable=True if quiet else None, dynamic_ncols=True))
         bars[0].update(k - bars[0].n)
 
@@ -387,6 +389,28 @@ def _wheel_commands(inputs, times) -> str:
 
     D = inputs.derivatives_at(times)
     return wheel_log_text(times, D[:, 0])
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from robotnik_pin.views.sweep import load_sweep, run_sweep
+
+    sweep = load_sweep(args.sweep)
+    if args.out.exists() and not args.out.is_dir():
+        raise InputError(f"{args.out} is not a folder", name="--out")
+
+    def started(dashboard: str | None, total: int, done: int) -> None:
+        where = f"scheduler {args.scheduler}" if args.scheduler else "a local Dask cluster"
+        print(f"sweep {sweep.name}: {total} runs ({done} already done) on {where}"
+              + (f"; dashboard {dashboard}" if dashboard else ""), flush=True)
+
+    with progress_bar(f"sweep {sweep.name}", args.quiet, unit="run") as progress:
+        result = run_sweep(sweep, args.out, workers=args.workers, scheduler=args.scheduler,
+                           progress=progress, on_start=started)
+    rate = result.ran / result.seconds if result.seconds > 0 else 0.0
+    print(f"sweep {sweep.name}: {result.total} runs, {result.ran} run now ({rate:.3g} runs/s), "
+          f"{result.resumed} found finished, {result.failed} failed (rows with their errors)")
+    print(result.folder)
+    return 0
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
@@ -728,6 +752,20 @@ def build_parser() -> argparse.ArgumentParser:
                           "turn, docs/dynamics.md)")
     _run_options(pd_)
     pd_.set_defaults(func=_cmd_drive)
+
+    pw = sub.add_parser("sweep", help="run a sweep file (TOML): many drives over parameters, "
+                                       "scenario keys and terrains on Dask, one row of metrics "
+                                       "per run in a Parquet dataset (docs/sweeps.md)")
+    pw.add_argument("sweep", type=Path, metavar="SWEEP.toml", help="the sweep file")
+    pw.add_argument("--out", type=Path, default=Path("out"),
+                    help="folder of the datasets (the sweep's: DIR/<name>/); started again with "
+                         "the same file and folder, a sweep runs only what is missing")
+    pw.add_argument("--workers", type=_max_configurations, default=None, metavar="N",
+                    help="worker processes of the embedded LocalCluster (default: the cores)")
+    pw.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="an existing Dask scheduler (tcp://host:port) instead of a local cluster")
+    pw.add_argument("--quiet", action="store_true", help="no progress bar")
+    pw.set_defaults(func=_cmd_sweep)
 
     pk = sub.add_parser("calibrate", help="fit a skid-steer slip model to odometry logs "
                                            "(CSV) and write a parameter file")

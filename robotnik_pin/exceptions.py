@@ -234,3 +234,21 @@ class ScenarioError(InputError):
         self.section = section
         self.key = key
         self.source = source
+
+
+class SweepError(InputError):
+    """A sweep file is invalid (an unknown key, an empty axis, an axis that makes every run
+    invalid), or its results folder cannot hold the sweep.
+
+    Attributes:
+        key: The offending key of the sweep file, e.g. ``"axis.0.values"``, or ``None``.
+        source: The sweep file, if any.
+        detail: The message without its location.
+    """
+
+    def __init__(self, message: str, *, key: str | None = None, source: Any = None) -> None:
+        RobotnikError.__init__(self, _located(message, source, f"'{key}'" if key else ""))
+        self.name = key
+        self.detail = message
+        self.key = key
+        self.source = source

@@ -57,6 +57,13 @@ def work(tmp_path):
     return tmp_path
 
 
+def _sweep(tmp: Path) -> Path:
+    path = tmp / "bad_sweep.toml"
+    path.write_text('name = "b"\nbase = "case-e"\n[[axis]]\nkey = "rocker.colour"\n'
+                    'values = [1.0]\n')
+    return path
+
+
 def _wheels(tmp: Path, stem: str, text: str) -> str:
     path = tmp / f"{stem}.csv"
     path.write_text(text)
@@ -136,6 +143,9 @@ def _cases(w: Path) -> list[tuple[list[str], list[str]]]:
          ["start[1]", "finite"]),
         # the parser's own errors are one line too
         (["case", "A", "--dt", "nan", *out], ["argument --dt", "positive finite"]),
+        # a sweep file's key that names nothing
+        (["sweep", str(_sweep(w)), *out], ["bad_sweep.toml", "'axis.0.key'",
+                                          "unknown robot parameter 'rocker.colour'"]),
         # the forces need the Pinocchio model's state
         (["case", "B", "--formulation", "paper", "--forces", *out],
          ["--forces", "Pinocchio model's state", "--formulation paper"]),
@@ -169,7 +179,7 @@ def test_every_bad_input_is_one_clean_line(work, capsys):
         if after != before:
             failures.append((argv[:2], "wrote", sorted(set(after) ^ set(before))))
     assert not failures, failures
-    assert len(cases) == 42
+    assert len(cases) == 43
 
 
 def test_the_console_script_too(work):
