@@ -40,17 +40,15 @@ if TYPE_CHECKING:
 
 __all__ = [
     "CHECKS",
-    "CLOSURES",
     "FORCE_TABLE_COLUMNS",
-    "WRENCH_WEIGHT",
     "ContactDynamics",
     "EventLog",
     "FeasibilityEvent",
     "ForceTable",
+    "check_state",
     "check_values",
     "forces",
     "friction_law",
-    "trajectory_closure",
 ]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -66,13 +64,6 @@ FIXED_POINT_FLOOR = 1e-9
 FIXED_POINT_ITERATIONS = 30
 #: The springs closure's force unknowns after q in its state.
 SPRING_FORCES = len(FORCE_NAMES)
-#: How a trajectory's chassis was closed (:class:`ContactDynamics`).
-CLOSURES = ("kinematic", "springs")
-#: ρ_w, the weight of the closure wrench (in units of W, W·ℓ) against the tangential forces'
-#: distance from the friction law, for a springs trajectory: w is then what the quasi-static
-#: closure neglects, 1e-4 of the tangential forces' shift that could remove it (larger weights
-#: cost the KKT solve its last digits: the fixed point of the loads then stalls near 1e-10 W).
-WRENCH_WEIGHT = 1.0e2
 #: The columns of the forces table (docs/dynamics.md §3).
 FORCE_TABLE_COLUMNS = (
     "t",
@@ -273,18 +264,9 @@ class ContactDynamics:
         robot: The robot (its parameters give k, c, μ, v_ε, the drive configuration and the
             motor limit).
         terrain: The ground the trajectory was solved on (default flat, z = 0).
-        closure: How the trajectory's chassis height, roll and pitch were closed: ``"kinematic"``
-            (imposed, the paper's gain law: the closure wrench w is free, what the law needs)
-            or ``"springs"`` (the springs closure's equilibrium: w is kept as small as the
-            tangential forces allow, weight :data:`WRENCH_WEIGHT`) (docs/dynamics.md §2).
     """
 
-    def __init__(self, robot: RobotModel, terrain: Terrain | None = None, *,
-                 closure: str = "kinematic") -> None:
-        if closure not in CLOSURES:
-            raise InputError(f"closure must be one of {', '.join(CLOSURES)}, got {closure!r}",
-                             name="closure")
-        self.closure = closure
+    def __init__(self, robot: RobotModel, terrain: Terrain | None = None) -> None:
         self.robot = robot
         self.terrain = terrain if terrain is not None else FlatTerrain()
         p = robot.params
@@ -444,9 +426,6 @@ class ContactDynamics:
         K = np.zeros((k, nx + nv, nx + nv))
         K[:, nx:, :nx] = As
         K[:, :nx, nx:] = np.swapaxes(As, 1, 2)
-        if self.closure == "springs":  # the closure wrench: as small as the forces allow
-            w = np.arange(nx - 3, nx)
-            K[:, w, w] = 2.0 * WRENCH_WEIGHT ** 2
         rhs = np.zeros((k, nx + nv, 9))
         rhs[:, nx:, 0] = tau * self.row_scale
         rhs[:, 4:8, 0] = 2.0 * self.mu * dlaw[:, :, 0]
@@ -502,29 +481,27 @@ def forces(traj: Trajectory, robot: RobotModel, terrain: Terrain | None = None, 
         terrain: The ground it was solved on (default flat).
         chunk: Instants per batched evaluation (the result does not depend on it).
     """
-    cd = ContactDynamics(robot, terrain, closure=trajectory_closure(traj, robot))
+    check_state(traj, robot)
+    cd = ContactDynamics(robot, terrain)
     parts = [cd.evaluate(traj.t[s:s + chunk], traj.q[s:s + chunk], traj.v[s:s + chunk],
                          traj.a[s:s + chunk]) for s in range(0, max(traj.t.size, 1), chunk)]
     return ForceTable.concatenate(parts)
 
 
-def trajectory_closure(traj: Trajectory, robot: RobotModel) -> str:
-    """``"springs"`` for a trajectory of the springs closure (its state carries the seven force
-    unknowns after q), ``"kinematic"`` for the Pinocchio model's.
+def check_state(traj: Trajectory, robot: RobotModel) -> None:
+    """A trajectory's state must be the Pinocchio model's (q of 15 columns) or a springs
+    closure's (its seven force unknowns after q).
 
     Raises:
         InputError: any other state, e.g. the paper formulation's 102 variables (solve with the
             Pinocchio formulation: the two agree to 1e-9).
     """
     width = traj.q.shape[1] if traj.q.ndim == 2 else -1
-    if width == robot.nq:
-        return "kinematic"
-    if width == robot.nq + SPRING_FORCES:
-        return "springs"
-    raise InputError(f"the forces need the Pinocchio model's state (q of {robot.nq} or, from the "
-                     f"springs closure, {robot.nq + SPRING_FORCES} columns), got {width}: solve "
-                     "with the Pinocchio formulation (the paper's agrees with it to 1e-9)",
-                     name="trajectory")
+    if width not in (robot.nq, robot.nq + SPRING_FORCES):
+        raise InputError(f"the forces need the Pinocchio model's state (q of {robot.nq} or, from "
+                         f"the springs closure, {robot.nq + SPRING_FORCES} columns), got {width}: "
+                         "solve with the Pinocchio formulation (the paper's agrees with it to "
+                         "1e-9)", name="trajectory")
 
 
 def friction_law(slide: np.ndarray, mu: float, v_eps: float) -> np.ndarray:

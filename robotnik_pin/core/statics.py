@@ -320,14 +320,14 @@ class _State:
         self.cl_dd: np.ndarray = fl[2][..., 1]
         F = np.zeros((k, 4))
         rho = np.zeros((k, 4))
-        if law:
-            rho[:] = f[:, 4 + c.side]
-            rho *= c.driven_mask
-            rho += self.ct  # F = (c_t + ρ_side)λ
+        gl = kappa[:, None] + self.cl
+        if law:  # F = (c_t + δ(ν_x − ν_ψ y))λ, L = (κ + c_l + ν_ψ x)λ
+            nu_x, nu_psi = f[:, 4:5], f[:, 5:6]
+            rho[:] = c.driven_mask * (nu_x - nu_psi * c.contact_y) + self.ct
             F = rho * lam
+            gl = gl + nu_psi * c.contact_x
         else:
             F[:, _DRIVEN] = f[:, 4:6]
-        gl = kappa[:, None] + self.cl
         lat = gl * lam
         self.lam, self.F, self.kappa, self.rho, self.gl, self.lat = lam, F, kappa, rho, gl, lat
         self.forces = W * (lam[..., None] * n + F[..., None] * t + lat[..., None] * self.l)
@@ -339,8 +339,10 @@ class _State:
                                     + gl[:, i, None] * self.l[:, i])
             Jf_f[:, i, :, 6] = W * lam[:, i, None] * self.l[:, i]
         if law:
-            for wheel in np.flatnonzero(c.driven_mask).tolist():
-                Jf_f[:, wheel, :, 4 + int(c.side[wheel])] = W * lam[:, wheel, None] * t[:, wheel]
+            for i in range(4):
+                d, x, y = float(c.driven_mask[i]), float(c.contact_x[i]), float(c.contact_y[i])
+                Jf_f[:, i, :, 4] = W * d * lam[:, i, None] * t[:, i]
+                Jf_f[:, i, :, 5] = W * lam[:, i, None] * (-d * y * t[:, i] + x * self.l[:, i])
         else:
             for j, i in enumerate(_DRIVEN):
                 Jf_f[:, i, :, 4 + j] = W * t[:, i]
@@ -432,10 +434,12 @@ class SpringClosure:
                                  f"{self.tangential!r}", key="friction.tangential")
         p = robot.params
         self.mu, self.v_eps = p.friction_coefficient, p.friction_slip_velocity
-        #: Side of each wheel 6..9 (0 right, 1 left) and the driven ones (the law's ρ).
-        self.side = np.array([0, 0, 1, 1])
+        #: The driven wheels 6..9 (the law's longitudinal corrections) and the contacts' nominal
+        #: positions (x ahead of P, y to the left; the rest geometry, m).
         self.driven_mask = np.array([1.0, 1.0, 1.0, 1.0] if p.drive_configuration == "awd"
                                     else [1.0, 0.0, 1.0, 0.0])
+        self.contact_x = np.array([c.corner.axle[0] for c in robot.corners])
+        self.contact_y = np.array([c.corner.axle[1] for c in robot.corners])
         #: The slip map's tread slip per unit yaw rate, g_i (4, 2) (m): along t, y_side − y_i
         #: on the driven wheels (the treads' ICRs at y_R, y_L; a free wheel rolls); along l,
         #: x_i (the contacts' nominal positions ahead of P, rest geometry).
@@ -710,11 +714,12 @@ class SpringClosure:
         fd = v[:, nv:]
         lamd = fd[:, :4]
         kd = fd[:, 6][:, None]
-        if c.tangential == "law":  # F = (c_t + ρ)λ, L = (κ + c_l)λ
-            rhod = fd[:, 4 + c.side] * c.driven_mask + s.ct_d
+        if c.tangential == "law":  # F = (c_t + δ(ν_x − ν_ψ y))λ, L = (κ + c_l + ν_ψ x)λ
+            nxd, npd = fd[:, 4:5], fd[:, 5:6]
+            rhod = c.driven_mask * (nxd - npd * c.contact_y) + s.ct_d
             Fd = rhod * s.lam + s.rho * lamd
             Fdd0 = s.ct_dd * s.lam + 2.0 * rhod * lamd
-            gld = kd + s.cl_d
+            gld = kd + s.cl_d + npd * c.contact_x
             latd = gld * s.lam + s.gl * lamd
             latdd0 = s.cl_dd * s.lam + 2.0 * gld * lamd
         else:

@@ -21,8 +21,8 @@ from robotnik_pin.core.dynamics import (
     EventLog,
     FeasibilityEvent,
     ForceTable,
+    check_state,
     check_values,
-    trajectory_closure,
 )
 from robotnik_pin.core.trajectory import DEFAULT_PLOT_POINTS, Trajectory
 from robotnik_pin.robot.model import RobotModel
@@ -83,9 +83,7 @@ class ForcesSink:
 
     def write(self, start: int, chunk: Trajectory) -> None:
         """The forces of the chunk's instants: appended, checked, decimated."""
-        closure = trajectory_closure(chunk, self.robot)
-        if closure != self.dynamics.closure:  # a springs run: its state carries the forces
-            self.dynamics = ContactDynamics(self.robot, self.terrain, closure=closure)
+        check_state(chunk, self.robot)
         ft = self.dynamics.evaluate(chunk.t, chunk.q, chunk.v, chunk.a)
         if self._fh is not None:
             self._fh.write(_rows(ft))
