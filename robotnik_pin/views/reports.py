@@ -45,7 +45,7 @@ KEPT = frozenset({"README.md"})
 
 #: The report's notebooks, in the order of the index.
 NOTEBOOKS = ("robot", "case_A", "case_B", "case_C", "case_D", "wheel_driven", "terrain",
-             "slip", "dynamics", "paper_formulation")
+             "slip", "dynamics", "sweep", "paper_formulation")
 
 
 class ReportError(RobotnikError):
@@ -141,6 +141,7 @@ _PAGE_TITLES = {"robot": "The robot", "case_A": "Case A", "case_B": "Case B", "c
                 "terrain": "The terrain and the sprung rockers",
                 "slip": "The skid-steer slip: calibration, odometry, path following",
                 "dynamics": "The forces: motors, loads, springs and the lean of a skid turn",
+                "sweep": "The sweeps: spring stiffness × bump height on case E",
                 "paper_formulation": "The paper's formulation"}
 
 
