@@ -35,7 +35,7 @@ import sys
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import NoReturn, cast
+from typing import Any, NoReturn, cast
 
 from robotnik_pin.exceptions import InputError, OutputError, RobotnikError
 
@@ -252,14 +252,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_drive(args: argparse.Namespace) -> int:
-    import numpy as np
-
     from robotnik_pin.core.trajectory import simulate_to
-    from robotnik_pin.motion.calibration import is_odometry_log, load_drive_log
     from robotnik_pin.motion.modes import WheelInputs
-    from robotnik_pin.motion.wheel_driven import WheelDrivenMotion
-    from robotnik_pin.motion.wheel_inputs import load_wheel_log
-    from robotnik_pin.util.rotations import matrix_from_angles
+    from robotnik_pin.motion.wheel_driven import WheelDrivenMotion, log_motion
     from robotnik_pin.util.validation import uniform_times
     from robotnik_pin.views.odometry import OdometryErrorSink
     from robotnik_pin.views.outputs import run_to_files
@@ -289,26 +284,17 @@ def _cmd_drive(args: argparse.Namespace) -> int:
         terrain = sc.terrain
         inputs = SlipPathInputs(params, sc.path, sc.profile)
         start, plan = inputs.start, sc.plan_view()
-    elif is_odometry_log(args.input):  # rates of the drive configuration's wheels, maybe truth
-        log = load_drive_log(args.input, robot.params.drive_configuration)
-        inputs, truth = log.inputs, log.truth
-        if truth is not None:
-            start = (float(truth[0, 0]), float(truth[0, 1]), float(truth[0, 2]))
-    else:
-        inputs = load_wheel_log(args.input)
-    if args.start is not None:
-        start = tuple(args.start)
-    motion = WheelDrivenMotion(robot.params, inputs, terrain, start=start,
-                               reference=args.reference, suspension=args.suspension)
-    if truth is not None and args.start is None and motion.suspension == "paper":
-        # the log's truth is the CM; the start is P under it: P = p₁ − h·R₁e_z at the start's
-        # roll and pitch
-        s0 = motion.sample(motion.t0)
-        c = matrix_from_angles(np.array([start[2], s0.euler[1], s0.euler[2]]), "zyx")[:, 2]
-        h = robot.params.cm_height
-        motion = WheelDrivenMotion(robot.params, inputs, terrain, reference=args.reference,
-                                   start=(start[0] - h * c[0], start[1] - h * c[1], start[2]),
-                                   suspension=args.suspension)
+    else:  # a wheel log, or an odometry log (its truth, when it has one, gives the start)
+        motion, log = log_motion(robot.params, args.input, terrain, reference=args.reference,
+                                 suspension=args.suspension,
+                                 start=None if args.start is None else tuple(args.start))
+        inputs = cast(Any, motion.inputs)  # a log's inputs: SplineInputs (t_start, t_end)
+        truth = log.truth if log is not None else None
+    if plan is not None:
+        if args.start is not None:
+            start = tuple(args.start)
+        motion = WheelDrivenMotion(robot.params, inputs, terrain, start=start,
+                                   reference=args.reference, suspension=args.suspension)
     duration = inputs.t_end - inputs.t_start
     if args.dt > duration:
         raise InputError(f"{args.dt:g} s is longer than the wheel log's duration, {duration:g} s "

@@ -25,6 +25,8 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -290,3 +292,48 @@ def plan_for_mode(code: str, suspension: str | None = None) -> ChassisPlan:
         raise ModeError(f"the paper's closure is for flat ground (surface a); surface "
                         f"'{mode.surface}' rides on the springs", mode=mode.code)
     return PATH_PLAN if closure == "paper" else SPRING_PLAN
+
+
+def log_motion(params: RobotParameters, path: str | Path, terrain: Terrain | None = None, *,
+               start: Sequence[float] | None = None, reference: str = "chassis",
+               suspension: str | None = None) -> tuple[WheelDrivenMotion, Any]:
+    """The wheel-driven motion of a drive input file: a wheel log (the rear wheels' angles or
+    rates) or an odometry log (the drive configuration's rates, the truth optional).
+
+    The start is ``start``, else an odometry log's first true pose: the CM's, so that under the
+    paper's closure P = p₁ − h·R₁e_z is placed under it at the start's roll and pitch; else
+    (0, 0, 0).
+
+    Returns:
+        The motion, and the :class:`~robotnik_pin.motion.calibration.DriveLog` of an odometry
+        log (None for a wheel log).
+
+    Raises:
+        WheelInputError: a bad log (the file, the column and the line); InputError, ModeError:
+        from :class:`WheelDrivenMotion`.
+    """
+    from robotnik_pin.motion.calibration import is_odometry_log, load_drive_log
+    from robotnik_pin.motion.wheel_inputs import load_wheel_log
+    from robotnik_pin.util.rotations import matrix_from_angles
+
+    log = None
+    inputs: WheelInputs
+    truth = None
+    if is_odometry_log(path):
+        log = load_drive_log(path, params.drive_configuration)
+        inputs, truth = log.inputs, log.truth
+    else:
+        inputs = load_wheel_log(path)
+    s0 = (tuple(start) if start is not None else
+          (float(truth[0, 0]), float(truth[0, 1]), float(truth[0, 2])) if truth is not None
+          else (0.0, 0.0, 0.0))
+    motion = WheelDrivenMotion(params, inputs, terrain, start=s0, reference=reference,
+                               suspension=suspension)
+    if truth is not None and start is None and motion.suspension == "paper":
+        first = motion.sample(motion.t0)
+        c = matrix_from_angles(np.array([s0[2], first.euler[1], first.euler[2]]), "zyx")[:, 2]
+        h = params.cm_height
+        motion = WheelDrivenMotion(params, inputs, terrain, reference=reference,
+                                   start=(s0[0] - h * c[0], s0[1] - h * c[1], s0[2]),
+                                   suspension=suspension)
+    return motion, log
