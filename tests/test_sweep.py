@@ -253,3 +253,45 @@ def test_the_figures(tmp_path):
     assert one.axes[0].get_xlabel() == "k" and len(two.axes) == 2  # the heat map's colour bar
     image = two.axes[0].images[0].get_array()
     assert np.array_equal(np.asarray(image), [[1.0, 3.0], [2.0, 4.0]])
+
+
+def test_a_drive_base_over_logs_and_parameters(tmp_path):
+    """A sweep of odometry logs (an axis of input files) × the slip map's expansion χ: each row's
+    odometry error equals what ``robotnik-pin drive LOG --parameters FILE`` reports for the same
+    log and parameters (its streamed odometry table), and the log's own χ drives it best; the
+    tables option writes each run's table beside the dataset."""
+    from robotnik_pin.motion.calibration import synthetic_log, write_odometry_log, write_parameters
+
+    base = rp.load_robot().params.with_overrides({"slip": {"model": "icr", "chi": 2.0}})
+    t = np.linspace(0.0, 4.0, 81)
+    for i, (wr, wl) in enumerate(((7.0, 4.0), (5.0, 6.5))):
+        rates = np.column_stack([np.full(t.size, wr), np.full(t.size, wl)])
+        write_odometry_log(tmp_path / f"log{i}.csv", synthetic_log(base, t, rates))
+    body = ('base = "log0.csv"\ndt = 0.02\ntables = true\nmetrics = ["odometry_error", '
+            '"max_residual", "feasible"]\n[[axis]]\nkey = "input"\nvalues = ["log0.csv", '
+            '"log1.csv"]\n[[axis]]\nkey = "slip.chi"\nvalues = [1.0, 2.0]\n'
+            '[[axis]]\nkey = "slip.model"\nvalues = ["icr"]\n')
+    path = _write(tmp_path, "d.toml", 'name = "d"\n' + body)
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out"), "--workers", "1",
+                 "--quiet"]) == 0
+    table = read_results(tmp_path / "out" / "d")
+    assert len(table) == 4 and (table["status"] == "ok").all()
+    for _, row in table.iterrows():
+        p = base.with_overrides({"slip": {"chi": row["slip.chi"]}})
+        write_parameters(tmp_path / "p.toml", p)
+        out = tmp_path / f"drive_{row['run_id']}"
+        assert main(["drive", str(tmp_path / row["input"]), "--parameters",
+                     str(tmp_path / "p.toml"), "--dt", "0.02", "--out", str(out),
+                     "--quiet"]) == 0
+        odo = pd.read_csv(out / f"{Path(row['input']).stem}_odometry.csv")
+        assert row["odometry_error"] == pytest.approx(odo["position_error"].iloc[-1], abs=1e-12)
+    # the log's own χ drives it best, far better than ideal rolling (what is left: the chassis'
+    # roll and pitch of the gain law, which the planar map that wrote the log has not)
+    for _, group in table.groupby("input"):
+        errors = dict(zip(group["slip.chi"], group["odometry_error"], strict=True))
+        assert errors[2.0] < 0.05 * errors[1.0]
+    tables = sorted((tmp_path / "out" / "d_tables").glob("run-*.parquet"))
+    assert len(tables) == 4
+    run = pd.read_parquet(tables[0])
+    assert "x_1" in run.columns and len(run) == 201  # 0 … 4 s at dt = 0.02 s
+    assert pd.read_parquet(tmp_path / "out" / "d").shape[0] == 4  # the dataset alone

@@ -43,7 +43,9 @@ __all__ = ["METRICS", "Run", "Sweep", "SweepResult", "load_sweep", "read_results
            "run_sweep", "sweep_figure"]
 
 _TOP_KEYS = ("name", "description", "base", "parameters", "combine", "samples", "seed",
-             "metrics", "axis", "metric")
+             "metrics", "axis", "metric", "tables", "dt", "suspension")
+#: The keys of a drive base (a wheel or odometry log) besides the robot parameters.
+_DRIVE_KEYS = ("input", "dt", "suspension")
 _AXIS_KEYS = ("key", "values", "start", "stop", "num", "low", "high")
 _COMBINE = ("grid", "zip", "random")
 #: The sections of the robot parameter file: a key under one of them is a robot parameter.
@@ -60,14 +62,17 @@ class Run:
 
     Attributes:
         trajectory: The solved run; forces: its forces (docs/dynamics.md); scenario: the scenario
-            with the run's overrides; robot: the robot model; overrides: the run's axis values.
+            with the run's overrides (None for a drive input); robot: the robot model;
+            overrides: the run's axis values; truth: an odometry log's (t, true CM poses), or
+            None.
     """
 
     trajectory: Trajectory
     forces: ForceTable
-    scenario: Scenario
+    scenario: Scenario | None
     robot: RobotModel
     overrides: dict[str, Any]
+    truth: tuple[np.ndarray, np.ndarray] | None = None
 
 
 def _path_error(run: Run) -> float:
@@ -77,6 +82,8 @@ def _path_error(run: Run) -> float:
     import pinocchio as pin
 
     tr, sc = run.trajectory, run.scenario
+    if sc is None:
+        return math.nan
     motion = sc.motion(run.robot.params)
     grid = motion.sample_grid(tr.t)
     G = np.asarray(sc.path.evaluate(np.clip(grid.s_derivs[:, 0], 0.0, sc.length)).position)
@@ -86,6 +93,15 @@ def _path_error(run: Run) -> float:
         h = run.robot.params.cm_height
         P -= h * np.array([pin.XYZQUATToSE3(x[:7]).rotation[:2, 2] for x in q])
     return float(np.max(np.hypot(*(P - G.reshape(-1, 2)).T)))
+
+
+def _odometry_error(run: Run) -> float:
+    """The final position error against an odometry log's truth (m), NaN without one."""
+    if run.truth is None:
+        return math.nan
+    from robotnik_pin.views.odometry import pose_errors
+
+    return float(pose_errors(run.trajectory, *run.truth)[0].final_position)
 
 
 #: The shipped metrics, name → f(run) → float (docs/sweeps.md).
@@ -98,6 +114,7 @@ METRICS: dict[str, Callable[[Run], float]] = {
     "max_rocker_excursion": lambda r: float(np.abs(
         r.trajectory.q[:, [c.rocker_q for c in r.robot.corners]]).max()),
     "path_error": _path_error,
+    "odometry_error": lambda r: _odometry_error(r),
     "peak_wheel_torque": lambda r: float(np.abs(r.forces.torque).max()),
     "feasible": lambda r: float(r.forces.feasible.all()),
 }
@@ -137,7 +154,10 @@ class Sweep:
         name: The dataset's name; base: the scenario document (a mapping); base_source: the
             scenario file; parameters: the base robot parameters as a nested mapping (or None:
             the shipped ones); axes; combine; samples, seed (random); metrics: the shipped
-            metrics' names; user_metrics: name → ``module:function``; source: the sweep file.
+            metrics' names; user_metrics: name → ``module:function``; source: the sweep file;
+            kind: ``"scenario"`` or ``"drive"`` (the base is a wheel or odometry log, base_source
+            its file); dt, suspension: a drive base's time step and closure; tables: each run's
+            table also goes to ``<out>/<name>_tables/run-<id>.parquet``.
     """
 
     name: str
@@ -151,6 +171,10 @@ class Sweep:
     metrics: tuple[str, ...]
     user_metrics: Mapping[str, str] = field(default_factory=dict)
     source: str | None = None
+    kind: str = "scenario"
+    dt: float = 0.01
+    suspension: str | None = None
+    tables: bool = False
 
     @property
     def metric_names(self) -> tuple[str, ...]:
@@ -294,11 +318,30 @@ def load_sweep(path: str | Path, text: str | None = None) -> Sweep:
         raise SweepError("needs a base: a shipped scenario's name or a scenario file",
                          key="base", source=source)
     shipped = {p.stem: p for p in example_scenarios().values()}
-    base_path = shipped.get(base) or (path.parent / base)
+    kind = "drive" if base.lower().endswith(".csv") else "scenario"
+    base_path = shipped.get(base) if kind == "scenario" else None
+    base_path = (base_path or (path.parent / base)).resolve()
     if not base_path.is_file():
-        raise SweepError(f"no scenario {base!r} (shipped: {', '.join(sorted(shipped))}, or a "
-                         "file relative to the sweep file)", key="base", source=source)
-    base_doc = read_toml(base_path, lambda m: SweepError(m, key="base", source=source))
+        what = "drive input (a wheel or odometry log)" if kind == "drive" else "scenario"
+        raise SweepError(f"no {what} {base!r} (shipped scenarios: {', '.join(sorted(shipped))}, "
+                         "or a file relative to the sweep file)", key="base", source=source)
+    base_doc: Mapping[str, Any] = ({} if kind == "drive" else
+                                   read_toml(base_path, lambda m: SweepError(m, key="base",
+                                                                            source=source)))
+    for key in ("dt", "suspension"):
+        if key in data and kind != "drive":
+            raise SweepError(f"{key} is a drive base's (a scenario names its own: an axis key "
+                             f"{key!r})", key=key, source=source)
+    dt = _number(data.get("dt", 0.01), "dt", source)
+    if not dt > 0:
+        raise SweepError(f"must be positive, got {dt:g}", key="dt", source=source)
+    suspension = data.get("suspension")
+    if suspension not in (None, "paper", "springs"):
+        raise SweepError(f"must be paper or springs, got {suspension!r}", key="suspension",
+                         source=source)
+    tables = data.get("tables", False)
+    if not isinstance(tables, bool):
+        raise SweepError(f"must be true or false, got {tables!r}", key="tables", source=source)
     params = None
     if "parameters" in data:
         from robotnik_pin.robot.parameters import load_parameters
@@ -331,7 +374,10 @@ def load_sweep(path: str | Path, text: str | None = None) -> Sweep:
         dup = next(k for k in keys if keys.count(k) > 1)
         raise SweepError(f"the key {dup!r} has two axes", key="axis", source=source)
     for i, a in enumerate(axes):
-        _check_key(a.key, base_doc, f"axis.{i}.key", source)
+        if kind == "drive":
+            _check_drive_key(a, path.parent, f"axis.{i}", source)
+        else:
+            _check_key(a.key, base_doc, f"axis.{i}.key", source)
     if combine == "zip" and len({len(a.values or ()) for a in axes}) != 1:
         raise SweepError("zip needs axes of one length, got "
                          + ", ".join(f"{a.key}: {len(a.values or ())}" for a in axes),
@@ -364,7 +410,24 @@ def load_sweep(path: str | Path, text: str | None = None) -> Sweep:
         user[t["name"]] = t["callable"]
     return Sweep(name=name, base=base_doc, base_source=str(base_path), parameters=params,
                  axes=axes, combine=combine, samples=samples if combine == "random" else None,
-                 seed=seed, metrics=tuple(metrics), user_metrics=user, source=source)
+                 seed=seed, metrics=tuple(metrics), user_metrics=user, source=source, kind=kind,
+                 dt=dt, suspension=suspension, tables=tables)
+
+
+def _check_drive_key(a: Axis, folder: Path, where: str, source: Any) -> None:
+    """A drive base's axes: robot parameters, ``input`` (log files relative to the sweep file,
+    which must exist), ``dt``, ``suspension``."""
+    if a.key.split(".")[0] in _PARAMETER_SECTIONS:
+        _check_key(a.key, {}, f"{where}.key", source)
+        return
+    if a.key not in _DRIVE_KEYS:
+        raise SweepError(f"a drive base sweeps robot parameters and {', '.join(_DRIVE_KEYS)}, "
+                         f"got {a.key!r}", key=f"{where}.key", source=source)
+    if a.key == "input":
+        for v in a.values or ():
+            if not isinstance(v, str) or not (folder / v).is_file():
+                raise SweepError(f"no drive input {v!r} (a file relative to the sweep file)",
+                                 key=f"{where}.values", source=source)
 
 
 # -- one run -----------------------------------------------------------------------------------
@@ -385,64 +448,113 @@ def scenario_document(base: Mapping[str, Any], overrides: Mapping[str, Any]) -> 
     return doc
 
 
-def prepare(sweep_base: Mapping[str, Any], base_source: str, parameters: Mapping[str, Any] | None,
-            overrides: Mapping[str, Any]) -> tuple[Scenario, Any]:
-    """The run's scenario and parameters through the single-run API's own checks (raises their
-    typed errors)."""
+def prepare(payload: Mapping[str, Any], overrides: Mapping[str, Any]) -> tuple[Any, Any, Any]:
+    """A run's motion input and parameters through the single-run API's own checks (raises their
+    typed errors): ``(scenario, parameters, None)``, or for a drive base ``(motion, parameters,
+    the odometry log or None)``."""
     from robotnik_pin.motion.scenario import scenario_from_dict
     from robotnik_pin.robot.parameters import default_parameters
 
-    sc = scenario_from_dict(scenario_document(sweep_base, overrides), source=base_source)
-    base = default_parameters() if parameters is None else default_parameters().with_overrides(
-        parameters)
+    base = default_parameters()
+    if payload["parameters"] is not None:
+        base = base.with_overrides(payload["parameters"])
+    if payload["kind"] == "drive":
+        from robotnik_pin.motion.wheel_driven import log_motion
+
+        tables: dict[str, dict[str, Any]] = {}
+        for key, value in overrides.items():
+            sec, _, name = key.partition(".")
+            if sec in _PARAMETER_SECTIONS:
+                tables.setdefault(sec, {})[name] = value
+        p = base.with_overrides(tables) if tables else base
+        src = Path(payload["base_dir"]) / overrides["input"] if "input" in overrides else Path(
+            payload["base_source"])
+        motion, log = log_motion(p, src, suspension=overrides.get("suspension",
+                                                                   payload["suspension"]))
+        return motion, p, log
+    sc = scenario_from_dict(scenario_document(payload["base"], overrides),
+                            source=payload["base_source"])
     p = sc.parameters(base)
     sc.motion(p)  # the scenario's checks for these parameters
-    return sc, p
+    return sc, p, None
+
+
+def _solve(payload: Mapping[str, Any], overrides: Mapping[str, Any]) -> Run:
+    """The run solved on the single-run API."""
+    from robotnik_pin.core.dynamics import forces
+    from robotnik_pin.core.trajectory import run_scenario, simulate
+    from robotnik_pin.robot.model import load_robot, robot_from_parameters
+    from robotnik_pin.robot.parameters import default_parameters
+    from robotnik_pin.util.validation import uniform_times
+
+    what, p, log = prepare(payload, overrides)
+    robot = load_robot() if p == default_parameters() else robot_from_parameters(p)
+    if payload["kind"] == "drive":
+        inputs = what.inputs
+        dt = float(overrides.get("dt", payload["dt"]))
+        duration = inputs.t_end - inputs.t_start
+        times = uniform_times(inputs.t_start, duration, dt, end="floor",
+                              error=lambda m: SweepError(m, key="dt"))
+        traj = simulate(robot, what, times, name=f"run_{run_id(overrides)}")
+        truth = (log.t, log.truth) if log is not None and log.truth is not None else None
+        return Run(traj, forces(traj, robot, what.terrain), None, robot, dict(overrides), truth)
+    sc, traj = run_scenario(what, robot=robot)
+    return Run(traj, forces(traj, robot, sc.terrain), sc, robot, dict(overrides))
 
 
 def run_one(payload: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
-    """One run of a sweep (the task a worker executes): the scenario with the overrides, solved
-    by ``run_scenario``, its forces and its metrics; a typed error as a row.
+    """One run of a sweep (the task a worker executes): the scenario (or the drive input) with
+    the overrides, solved on the single-run API, its forces and its metrics; a typed error as a
+    row. With ``tables``, the run's table goes to ``<out>/<name>_tables/run-<id>.parquet``
+    (atomically; the worker must see the folder).
 
     Args:
-        payload: ``base``, ``base_source``, ``parameters``, ``metrics``, ``user_metrics`` (plain
-            data: it travels to the workers).
+        payload: ``kind``, ``base``, ``base_source``, ``base_dir``, ``parameters``, ``dt``,
+            ``suspension``, ``metrics``, ``user_metrics``, ``tables`` (plain data: it travels to
+            the workers).
         overrides: The run's axis values.
     """
-    from robotnik_pin.core.dynamics import forces
-    from robotnik_pin.core.trajectory import run_scenario
-    from robotnik_pin.robot.model import load_robot, robot_from_parameters
-    from robotnik_pin.robot.parameters import default_parameters
-
     row: dict[str, Any] = {"run_id": run_id(overrides), **overrides}
+    names = (*payload["metrics"], *payload["user_metrics"])
     t0 = time.perf_counter()
     try:
-        sc, p = prepare(payload["base"], payload["base_source"], payload["parameters"],
-                        overrides)
-        robot = load_robot() if p == default_parameters() else robot_from_parameters(p)
-        sc, traj = run_scenario(sc, robot=robot)
-        run = Run(traj, forces(traj, robot, sc.terrain), sc, robot, dict(overrides))
+        run = _solve(payload, overrides)
         fns = {m: METRICS[m] for m in payload["metrics"]}
         fns |= {n: _user_metric(s, f"metric {n}", None) for n, s in payload["user_metrics"].items()}
         for name, fn in fns.items():
             row[name] = float(fn(run))
         row |= {"status": "ok", "error_type": "", "error": ""}
+        if payload.get("tables"):
+            _write_table(Path(payload["tables"]), row["run_id"], run.trajectory)
     except RobotnikError as exc:
-        row |= {name: math.nan for name in (*payload["metrics"], *payload["user_metrics"])}
+        row |= {name: math.nan for name in names}
         row |= {"status": "error", "error_type": type(exc).__name__, "error": str(exc)}
     except Exception as exc:  # a failed run is a row, not a crashed sweep
-        row |= {name: math.nan for name in (*payload["metrics"], *payload["user_metrics"])}
+        row |= {name: math.nan for name in names}
         row |= {"status": "error", "error_type": f"internal {type(exc).__name__}",
                 "error": str(exc)}
     row["seconds"] = time.perf_counter() - t0
     return row
 
 
-def payload_of(sweep: Sweep) -> dict[str, Any]:
-    """The plain data every run needs (:func:`run_one`)."""
-    return {"base": dict(sweep.base), "base_source": sweep.base_source,
+def _write_table(folder: Path, rid: str, traj: Trajectory) -> None:
+    """The run's table (the CSV's columns) as ``folder/run-<id>.parquet``, atomically."""
+    folder.mkdir(parents=True, exist_ok=True)
+    tmp = folder / f".run-{rid}.parquet.{os.getpid()}.tmp"
+    traj.to_csv_frame().to_parquet(tmp, index=False, engine="pyarrow")
+    os.replace(tmp, folder / f"run-{rid}.parquet")
+
+
+def payload_of(sweep: Sweep, folder: Path | None = None) -> dict[str, Any]:
+    """The plain data every run needs (:func:`run_one`); ``folder``: the dataset's (for the
+    tables)."""
+    return {"kind": sweep.kind, "base": dict(sweep.base), "base_source": sweep.base_source,
+            "base_dir": str(Path(sweep.source).resolve().parent) if sweep.source else ".",
             "parameters": None if sweep.parameters is None else dict(sweep.parameters),
-            "metrics": list(sweep.metrics), "user_metrics": dict(sweep.user_metrics)}
+            "dt": sweep.dt, "suspension": sweep.suspension,
+            "metrics": list(sweep.metrics), "user_metrics": dict(sweep.user_metrics),
+            "tables": (str(folder.parent / f"{folder.name}_tables")
+                       if sweep.tables and folder is not None else None)}
 
 
 def _invalid_row(sweep: Sweep, overrides: Mapping[str, Any], exc: RobotnikError) -> dict:
@@ -564,17 +676,18 @@ def run_sweep(sweep: Sweep, out: str | Path, *, workers: int | None = None,
     os.replace(tmp, desc_path)
     done = finished_runs(folder)
     todo = [(rid, o) for rid, o in runs if rid not in done]
+    payload = payload_of(sweep, folder)
     # validation before launch: invalid runs are rows now; an axis of only invalid values stops
     valid: list[tuple[str, dict[str, Any]]] = []
     invalid: dict[str, RobotnikError] = {}
     for rid, o in todo:
         try:
-            prepare(sweep.base, sweep.base_source, sweep.parameters, o)
+            prepare(payload, o)
             valid.append((rid, o))
         except RobotnikError as exc:
             invalid[rid] = exc
     if todo and not valid:
-        culprit = _culprit(sweep)
+        culprit = _culprit(sweep, payload)
         first = next(iter(invalid.values()))
         raise SweepError(f"every run is invalid{culprit}: {first}", key="axis",
                          source=sweep.source)
@@ -596,8 +709,8 @@ def run_sweep(sweep: Sweep, out: str | Path, *, workers: int | None = None,
                 on_start(dashboard, total, count)
             from distributed import as_completed
 
-            payload = client.scatter(payload_of(sweep), broadcast=True)
-            futures = [client.submit(run_one, payload, o, key=f"robotnik-run-{rid}", pure=False)
+            shared = client.scatter(payload, broadcast=True)
+            futures = [client.submit(run_one, shared, o, key=f"robotnik-run-{rid}", pure=False)
                        for rid, o in valid]
             for fut in as_completed(futures):
                 row = fut.result()
@@ -616,7 +729,7 @@ def run_sweep(sweep: Sweep, out: str | Path, *, workers: int | None = None,
                        time.perf_counter() - t_start)
 
 
-def _culprit(sweep: Sweep) -> str:
+def _culprit(sweep: Sweep, payload: Mapping[str, Any]) -> str:
     """', made so by the axis <key>' for the first axis none of whose values gives a valid run
     with the other axes at their first values."""
     for a in sweep.axes:
@@ -624,7 +737,7 @@ def _culprit(sweep: Sweep) -> str:
         others = {b.key: (b.values[0] if b.values else b.low) for b in sweep.axes if b is not a}
         for v in values:
             try:
-                prepare(sweep.base, sweep.base_source, sweep.parameters, {**others, a.key: v})
+                prepare(payload, {**others, a.key: v})
                 break
             except RobotnikError:
                 continue
