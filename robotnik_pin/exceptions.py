@@ -189,14 +189,12 @@ class PathError(InputError):
         self.key = key
 
 
-class TerrainError(InputError):
-    """A terrain is invalid (a malformed heightmap, file or ``[terrain]`` table), or a point is
-    outside it.
+class _KeyedInputError(InputError):
+    """An input file's error located by its file and key: ``source: 'key': message``.
 
     Attributes:
-        key: The offending key of a terrain table, e.g. ``"x_max"``, or ``None``.
-        source: File the terrain came from, if any.
-        detail: The message without its location.
+        key: The offending key, or ``None``; source: the file, if any; detail: the message
+            without its location.
     """
 
     def __init__(self, message: str, *, key: str | None = None, source: Any = None) -> None:
@@ -205,6 +203,17 @@ class TerrainError(InputError):
         self.detail = message
         self.key = key
         self.source = source
+
+
+class TerrainError(_KeyedInputError):
+    """A terrain is invalid (a malformed heightmap, file or ``[terrain]`` table), or a point is
+    outside it.
+
+    Attributes:
+        key: The offending key of a terrain table, e.g. ``"x_max"``, or ``None``.
+        source: File the terrain came from, if any.
+        detail: The message without its location.
+    """
 
 
 class ScenarioError(InputError):
@@ -236,7 +245,7 @@ class ScenarioError(InputError):
         self.source = source
 
 
-class SweepError(InputError):
+class SweepError(_KeyedInputError):
     """A sweep file is invalid (an unknown key, an empty axis, an axis that makes every run
     invalid), or its results folder cannot hold the sweep.
 
@@ -245,10 +254,3 @@ class SweepError(InputError):
         source: The sweep file, if any.
         detail: The message without its location.
     """
-
-    def __init__(self, message: str, *, key: str | None = None, source: Any = None) -> None:
-        RobotnikError.__init__(self, _located(message, source, f"'{key}'" if key else ""))
-        self.name = key
-        self.detail = message
-        self.key = key
-        self.source = source
