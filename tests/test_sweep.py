@@ -253,6 +253,33 @@ def test_the_figures(tmp_path):
     assert one.axes[0].get_xlabel() == "k" and len(two.axes) == 2  # the heat map's colour bar
     image = two.axes[0].images[0].get_array()
     assert np.array_equal(np.asarray(image), [[1.0, 3.0], [2.0, 4.0]])
+    lines = sweep_figure(table, "m", ["k", "h"], kind="lines")
+    drawn = {ln.get_label(): (list(ln.get_xdata()), list(ln.get_ydata()))
+             for ln in lines.axes[0].get_lines()}
+    assert drawn == {"h = 0.1": ([1.0, 2.0], [1.0, 3.0]), "h = 0.2": ([1.0, 2.0], [2.0, 4.0])}
+
+
+def test_the_figures_show_failed_runs_and_refuse_ambiguous_points():
+    """A failed run is drawn as a failure (its error type in a grey cell, a cross on the floor of
+    a line plot), not as a blank; several runs on one point of the figure are refused."""
+    table = pd.DataFrame({"k": [1.0, 1.0, 2.0, 2.0], "h": [0.1, 0.2, 0.1, 0.2],
+                          "m": [1.0, 2.0, 3.0, np.nan], "status": ["ok", "ok", "ok", "error"],
+                          "error_type": [None, None, None, "LiftOffError"]})
+    heat = sweep_figure(table, "m", ["k", "h"]).axes[0]
+    image = np.ma.filled(np.asarray(heat.images[0].get_array(), dtype=float), np.nan)
+    assert np.isnan(image[1, 1]) and image[0, 1] == 3.0
+    labels = {t.get_text(): t.get_position() for t in heat.texts}
+    assert labels["LiftOff"] == (1, 1) and len(heat.patches) == 1
+    line = sweep_figure(table, "m", ["k", "h"], kind="lines").axes[0]
+    (cross,) = [ln for ln in line.get_lines() if ln.get_label().startswith("failed")]
+    assert cross.get_label() == "failed (LiftOffError)" and list(cross.get_xdata()) == [2.0]
+    twice = pd.concat([table, table])
+    with pytest.raises(SweepError, match="share their point"):
+        sweep_figure(twice, "m", ["k", "h"])
+    with pytest.raises(SweepError, match="no column 'speed'"):
+        sweep_figure(table, "m", ["speed"])
+    with pytest.raises(SweepError, match="'heatmap' \\(two\\)"):
+        sweep_figure(table[table["h"] == 0.1], "m", ["k"], kind="heatmap")
 
 
 def test_a_drive_base_over_logs_and_parameters(tmp_path):

@@ -747,31 +747,93 @@ def _culprit(sweep: Sweep, payload: Mapping[str, Any]) -> str:
 
 
 # -- views -------------------------------------------------------------------------------------
-def sweep_figure(table: pd.DataFrame, metric: str, axes: Sequence[str], title: str = ""):
-    """A metric against one axis (a line per value of a second axis, with ``lines`` set) or two
-    (a heat map). Failed runs are left out."""
+def _tick(value: Any) -> str:
+    """An axis value as a label: a number in ``%g``, an input file by its name, a word as is."""
+    if isinstance(value, (int, float, np.number)) and not isinstance(value, bool):
+        return f"{value:g}"
+    return Path(str(value)).name if os.sep in str(value) else str(value)
+
+
+def sweep_figure(table: pd.DataFrame, metric: str, axes: Sequence[str], title: str = "",
+                 kind: str = "auto"):
+    """A metric of a sweep's results (:func:`read_results`) against its axes.
+
+    ``kind``: ``"lines"`` (the metric against ``axes[0]``, one line per value of ``axes[1]`` if
+    given), ``"heatmap"`` (two axes: ``axes[0]`` across, ``axes[1]`` up) or ``"auto"`` (lines for
+    one axis, a heat map for two). Failed runs have no metric; they are drawn as what they are: a
+    grey cell labelled with the run's error type in a heat map, a cross on the axis' floor in a
+    line plot, so a blank never hides a failure. Each point must be one run: a table with more
+    runs per point (a third axis, repeated samples) is refused; select from it first.
+
+    Raises:
+        SweepError: ``metric`` or an axis is not a column, ``kind`` is unknown, or a point of the
+            figure holds more than one run.
+    """
     import matplotlib.pyplot as plt
 
     import robotnik_pin.views.plots  # noqa: F401  (the Agg backend)
 
+    axes = list(axes)
+    for name in [metric, *axes, "status"]:
+        if name not in table.columns:
+            raise SweepError(f"the results have no column {name!r} (they have "
+                             f"{', '.join(map(str, table.columns))})", key=name)
+    if not 1 <= len(axes) <= 2:
+        raise SweepError(f"a figure is drawn against one or two axes, not {len(axes)}")
+    if kind == "auto":
+        kind = "lines" if len(axes) == 1 else "heatmap"
+    if kind not in ("lines", "heatmap") or (kind == "heatmap" and len(axes) != 2):
+        raise SweepError(f"kind {kind!r} with {len(axes)} axes: use 'lines' (one or two axes) or "
+                         "'heatmap' (two)", key="kind")
+    repeated = table.duplicated(subset=axes, keep=False)
+    if repeated.any():
+        first = table.loc[repeated, axes].iloc[0].to_dict()
+        raise SweepError(f"{int(repeated.sum())} runs share their point on the axes "
+                         f"{', '.join(axes)} (e.g. {first}): select one run per point first")
+    failed = table[table["status"] != "ok"]
     ok = table[table["status"] == "ok"]
-    if len(axes) == 1:
+    if kind == "lines":
         fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
-        d = ok.sort_values(axes[0])
-        ax.plot(d[axes[0]], d[metric], "o-")
-        ax.set_xlabel(axes[0])
+        x = axes[0]
+        groups = ok.groupby(axes[1], sort=True) if len(axes) == 2 else [(None, ok)]
+        for value, d in groups:
+            d = d.sort_values(x)
+            label = None if value is None else f"{axes[1]} = {_tick(value)}"
+            ax.plot(d[x], d[metric], "o-", label=label)
+        if len(failed):
+            types = ", ".join(sorted(failed["error_type"].dropna().astype(str).unique())
+                              if "error_type" in failed.columns else ["error"])
+            ax.plot(failed[x], np.zeros(len(failed)), "x", color="0.35", ms=8, clip_on=False,
+                    transform=ax.get_xaxis_transform(), label=f"failed ({types})")
+        if len(axes) == 2 or len(failed):
+            ax.legend(fontsize=8)
+        ax.set_xlabel(x)
         ax.set_ylabel(metric)
         ax.grid(True, alpha=0.3)
     else:
         x, y = axes[0], axes[1]
-        grid = ok.pivot_table(index=y, columns=x, values=metric)
+        xs = np.sort(table[x].unique())
+        ys = np.sort(table[y].unique())
+        grid = ok.pivot_table(index=y, columns=x, values=metric).reindex(index=ys, columns=xs)
         fig, ax = plt.subplots(figsize=(7.5, 5), constrained_layout=True)
-        im = ax.imshow(grid.to_numpy(), origin="lower", aspect="auto", cmap="viridis")
-        ax.set_xticks(range(grid.shape[1]), [f"{v:g}" for v in grid.columns])
-        ax.set_yticks(range(grid.shape[0]), [f"{v:g}" for v in grid.index])
-        for (i, j), v in np.ndenumerate(grid.to_numpy()):
+        values = grid.to_numpy(dtype=float)
+        im = ax.imshow(values, origin="lower", aspect="auto", cmap="viridis")
+        ax.set_xticks(range(len(xs)), [_tick(v) for v in xs])
+        ax.set_yticks(range(len(ys)), [_tick(v) for v in ys])
+        for (i, j), v in np.ndenumerate(values):
             if np.isfinite(v):
-                ax.text(j, i, f"{v:.3g}", ha="center", va="center", color="white", fontsize=8)
+                r, g, b, _ = im.cmap(im.norm(v))  # dark text on a light cell, light on a dark
+                ink = "black" if 0.299 * r + 0.587 * g + 0.114 * b > 0.5 else "white"
+                ax.text(j, i, f"{v:.3g}", ha="center", va="center", color=ink, fontsize=8)
+        col = {v: j for j, v in enumerate(xs)}
+        row = {v: i for i, v in enumerate(ys)}
+        for _, run in failed.iterrows():
+            i, j = row[run[y]], col[run[x]]
+            ax.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, facecolor="0.82",
+                                       edgecolor="0.55", hatch="//", lw=0.5))
+            kind_of = run.get("error_type") if "error_type" in run.index else None
+            ax.text(j, i, str(kind_of or "failed").removesuffix("Error") or "failed",
+                    ha="center", va="center", color="0.15", fontsize=7)
         ax.set_xlabel(x)
         ax.set_ylabel(y)
         fig.colorbar(im, ax=ax, label=metric)
