@@ -8,7 +8,7 @@ Each figure is the median of ``--runs`` calls in one process, on case C (10 s at
 - ``forces``: :func:`robotnik_pin.core.dynamics.forces` on that trajectory (rnea, the frames and
   Jacobians of the wheels per instant, the contacts, the batched KKT solves at the loads' fixed
   point);
-- ``forces-springs``: the same on the case's springs run (the closure wrench weighted);
+- ``forces-springs``: the same on the case's springs run;
 - ``frames-only``: the Pinocchio part of ``forces`` (per instant: joint Jacobians, frame
   placements, five frame Jacobians, rnea), what a compiled split could not avoid.
 
