@@ -4,12 +4,13 @@ side in one run.
 The sweep: case E (the bump under the left wheels, on the springs) at dt = 0.04 s (61
 configurations per run), the spring stiffness (20 values) × the bump's height (10 values), every
 shipped metric. Each figure is the wall time of ``run_sweep`` from a fresh folder, the embedded
-``LocalCluster``'s start included (``--runs`` repeats, the median), and the scaling is the ratio
-of the two rates measured here.
+``LocalCluster``'s start included (``--runs`` repeats, the median; the two worker counts take
+turns, so a slow spell of this shared machine falls on both), and the scaling is the ratio of the
+two rates measured here.
 
 Usage::
 
-    python benchmarks/bench_sweep.py [--runs 1]
+    python benchmarks/bench_sweep.py [--runs 3]
 """
 
 from __future__ import annotations
@@ -41,20 +42,19 @@ def _sweep_file(folder: Path) -> Path:
 def main() -> None:
     """Run the benchmark and print a table."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--runs", type=int, default=1, help="sweeps per worker count (median)")
+    ap.add_argument("--runs", type=int, default=3, help="sweeps per worker count (median)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         sweep = load_sweep(_sweep_file(Path(tmp)))
         n = len(sweep.runs())
-        rates = {}
-        for workers in (1, 2):
-            walls = []
-            for r in range(args.runs):
+        walls: dict[int, list[float]] = {1: [], 2: []}
+        for r in range(args.runs):
+            for workers in walls:
                 t0 = time.perf_counter()
                 res = run_sweep(sweep, Path(tmp) / f"out-{workers}-{r}", workers=workers)
-                walls.append(time.perf_counter() - t0)
+                walls[workers].append(time.perf_counter() - t0)
                 assert res.ran == n
-            rates[workers] = n / statistics.median(walls)
+        rates = {w: n / statistics.median(times) for w, times in walls.items()}
         print(f"{n}-run sweep (case E at dt = 0.04 s), median of {args.runs}:")
         for workers, rate in rates.items():
             print(f"  {workers} worker{'s' if workers > 1 else ' '}  {rate:6.2f} runs/s")
