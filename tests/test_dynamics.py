@@ -336,7 +336,7 @@ def test_the_springs_equilibrium_is_reproduced(robot, slope):
     assert np.max(np.abs(ft.normal[0] - eq.normal)) <= 1e-8 * W
     assert np.max(np.abs(ft.longitudinal[0] - eq.longitudinal)) <= 1e-8 * W
     assert np.max(np.abs(ft.lateral[0] - eq.lateral)) <= 1e-8 * W
-    assert np.max(np.abs(ft.torque[0, [0, 2]] - eq.motor_torque)) <= 1e-8 * W * 0.11
+    assert np.max(np.abs(ft.torque[0] - eq.motor_torque)) <= 1e-8 * W * 0.11
     assert np.max(np.abs(ft.closure)) <= 1e-8 * W
 
 
@@ -494,6 +494,9 @@ def test_the_split_of_a_law_run_is_near_its_equilibrium(robot, drive, tol):
     Wl = W * r.params.wheelbase
     assert np.max(np.abs(ft.normal - tr.extra[:, :4])) <= tol * W
     assert np.max(np.abs(ft.longitudinal - tr.extra[:, 4:8])) <= tol * W
+    # the driving torques of every wheel (torque_6 … torque_9; a rear drive's free wheels none)
+    assert np.max(np.abs(ft.torque - tr.extra[:, 12:16])) <= tol * W * r.params.wheel_radius
+    assert np.all((tr.extra[:, [13, 15]] == 0.0) == (drive == "rear"))
     assert np.max(np.abs(ft.closure[:, 1:])) <= 0.04 * Wl
     paper = rp.simulate(r, rp.case_motion("C", r.params).motion, rp.time_grid(1.0, 0.05))
     assert np.max(np.abs(forces(paper, r).closure[:, 1])) > 0.15 * Wl

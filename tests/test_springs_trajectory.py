@@ -216,7 +216,7 @@ def test_case_on_the_springs_from_the_command_line(tmp_path, capsys):
                  str(tmp_path), "--quiet"]) == 0
     assert "springs closure" in capsys.readouterr().out
     frame = pd.read_csv(tmp_path / "case_C_springs.csv")
-    assert list(frame.columns[-18:]) == list(FORCE_COLUMNS) and len(frame) == 101
+    assert list(frame.columns[-len(FORCE_COLUMNS):]) == list(FORCE_COLUMNS) and len(frame) == 101
     assert not (tmp_path / "case_C.csv").exists()
     total = frame[[f"fz_{c}" for c in (10, 11, 12, 13)]].sum(axis=1)
     assert np.allclose(total, 55.8 * 9.81, rtol=1e-3)  # flat ground: Σλ ≈ m·g (the turn's
@@ -353,7 +353,7 @@ def test_drive_a_wheel_log_over_a_terrain_file(tmp_path, capsys):
                  "--out", str(tmp_path / "out"), "--quiet"]) == 0
     assert "on the springs" in capsys.readouterr().out
     frame = pd.read_csv(tmp_path / "out" / "log.csv")
-    assert list(frame.columns[-18:]) == list(FORCE_COLUMNS)
+    assert list(frame.columns[-len(FORCE_COLUMNS):]) == list(FORCE_COLUMNS)
     np.testing.assert_allclose(frame["dx_1"], 0.11 * 3.0 * math.cos(0.1), rtol=1e-9)
     (tmp_path / "bad.toml").write_text('[terrain]\nkind = "plane"\nslope = 2.0\n')
     assert main(["drive", str(tmp_path / "log.csv"), "--terrain", str(tmp_path / "bad.toml"),

@@ -214,9 +214,11 @@ def test_uphill_plane_closed_forms(robot, beta):
     assert eq.normal[[1, 3]].sum() == pytest.approx(front, rel=1e-9)
     rest = SpringClosure(robot, FlatTerrain()).solve(static_sample()).normal
     assert (eq.normal[1] - rest[1]) * beta < 0.0  # uphill unloads the front
-    # motor torques: R·F on each driven wheel (the contact straight below the axle)
-    np.testing.assert_allclose(eq.motor_torque, robot.wheel_radius * eq.longitudinal[[0, 2]],
-                               rtol=1e-10)
+    # motor torques: R·F on each driven wheel (the contact straight below the axle), none on the
+    # free front wheels
+    np.testing.assert_allclose(eq.motor_torque[[0, 2]],
+                               robot.wheel_radius * eq.longitudinal[[0, 2]], rtol=1e-10)
+    assert np.all(eq.motor_torque[[1, 3]] == 0.0)
 
 
 def _pitch_roll(q):

@@ -53,10 +53,10 @@ _WHEELS = (6, 7, 8, 9)
 _CONTACTS = (10, 11, 12, 13)
 #: The extra columns of a springs run (N, N·m): per contact point 10–13 the normal force fz,
 #: the longitudinal force fx (along the tyre's heading in the tangent plane) and the lateral
-#: force fy (to the left in the tangent plane); the driving torques of wheels 6 and 8; the
-#: spring torques on rockers 2–5.
+#: force fy (to the left in the tangent plane); the driving torques of wheels 6–9 (zero on a
+#: rear drive's free front wheels); the spring torques on rockers 2–5.
 FORCE_COLUMNS = (*(f"fz_{c}" for c in _CONTACTS), *(f"fx_{c}" for c in _CONTACTS),
-                 *(f"fy_{c}" for c in _CONTACTS), "torque_6", "torque_8",
+                 *(f"fy_{c}" for c in _CONTACTS), *(f"torque_{w}" for w in _WHEELS),
                  *(f"spring_{r}" for r in (2, 3, 4, 5)))
 
 

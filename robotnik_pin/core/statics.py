@@ -135,10 +135,11 @@ class Equilibrium:
     Attributes:
         q: The configuration (15,).
         normal: Normal forces λ of wheels 6..9 (N).
-        longitudinal: Longitudinal forces F along t (N; zero on the free wheels 7, 9).
+        longitudinal: Longitudinal forces F along t (N; zero on a rear drive's free wheels 7, 9).
         lateral: Lateral forces κλ along l (N).
         lateral_ratio: κ.
-        motor_torque: Driving torques of wheels 6 and 8 about the wheel axis (N·m).
+        motor_torque: Driving torques of wheels 6..9 about the wheel axis (N·m; zero on a rear
+            drive's free wheels 7, 9, which have no motor).
         spring_torque: Spring torques −k(α − α⁰) on rockers 2..5 (N·m).
         iterations: Newton iterations.
         residual: ‖Φ‖∞ of the scaled rows at the solution.
@@ -939,18 +940,21 @@ class SpringClosure:
                                history=history, time=sample.t)
 
     def force_columns(self, s: _State) -> np.ndarray:
-        """(k, 18) the forces of a state (N, N·m): the normal forces λ, the longitudinal forces F
-        and the lateral forces κλ of wheels 6..9, the driving torques of wheels 6 and 8 about
-        their axis, τ = −a·((A − B) × f), and the spring torques −k(α − α⁰) on rockers 2..5."""
+        """(k, 20) the forces of a state (N, N·m): the normal forces λ, the longitudinal forces F
+        and the lateral forces κλ of wheels 6..9, the driving torques of wheels 6..9 about their
+        axis, τ = −a·((A − B) × f) (zero on a free wheel: only F has a moment about the axle),
+        and the spring torques −k(α − α⁰) on rockers 2..5."""
         W = self.weight
         k = s.f.shape[0]
-        out = np.empty((k, 18))
+        out = np.empty((k, 20))
         out[:, :4] = W * s.lam
         out[:, 4:8] = W * s.F
         out[:, 8:12] = W * s.lat
-        arm = cross(s.A[:, _DRIVEN] - s.fr.B[:, _DRIVEN], s.forces[:, _DRIVEN])
-        out[:, 12:14] = -_dot(arm, s.a[:, None])
-        out[:, 14:] = -self.stiffness * (s.q[:, self.rocker_q] - self.neutral)
+        # zero on a free wheel (no motor): drops the round-off of the normal and lateral forces'
+        # moments about its axle
+        out[:, 12:16] = np.where(self.driven_mask > 0.0,
+                                 -_dot(cross(s.A - s.fr.B, s.forces), s.a[:, None]), 0.0)
+        out[:, 16:] = -self.stiffness * (s.q[:, self.rocker_q] - self.neutral)
         return out
 
     def _result(self, s: _State, iterations: int, norm: float,
@@ -967,7 +971,7 @@ class SpringClosure:
                                time=sample.t)
         return Equilibrium(q=s.q[0].copy(), normal=normal, longitudinal=cols[4:8],
                            lateral=cols[8:12], lateral_ratio=float(s.kappa[0]),
-                           motor_torque=cols[12:14], spring_torque=cols[14:],
+                           motor_torque=cols[12:16], spring_torque=cols[16:],
                            iterations=iterations, residual=norm)
 
 
