@@ -657,8 +657,9 @@ def run_sweep(sweep: Sweep, out: str | Path, *, workers: int | None = None,
     t_start = time.perf_counter()
     folder = Path(out) / sweep.name
     folder.mkdir(parents=True, exist_ok=True)
-    for stale in folder.glob(".run-*.tmp"):  # what a killed sweep left
-        stale.unlink(missing_ok=True)
+    for pattern in (".run-*.tmp", "._sweep.json.*.tmp"):  # what a killed sweep left
+        for stale in folder.glob(pattern):
+            stale.unlink(missing_ok=True)
     runs = sweep.runs()
     columns = ["run_id", *(a.key for a in sweep.axes), *sweep.metric_names, "status",
                "error_type", "error", "seconds"]
