@@ -340,6 +340,35 @@ def test_the_springs_equilibrium_is_reproduced(robot, slope):
     assert np.max(np.abs(ft.closure)) <= 1e-8 * W
 
 
+@pytest.mark.parametrize("run", ["case D", "case-e"])
+def test_the_warm_start_finds_each_instants_own_fixed_point(robot, run, rng):
+    """The batched split starts the loads' fixed point from loads interpolated inside blocks of
+    instants; each instant has one fixed point, so the batch must give what the instant alone
+    gives, started from the rest loads (a batch of one has no warm start): case D (nine sections,
+    the speed's jumps) and case E (the bump on the springs), on random instants and on every
+    block's seams, to 1e-10 W."""
+    from robotnik_pin.core.dynamics import WARM_STRIDE
+    from robotnik_pin.core.trajectory import run_scenario
+    from robotnik_pin.motion.scenario import example_scenarios
+
+    terrain = None
+    if run == "case D":
+        tr = rp.simulate(robot, rp.case_motion("D", robot.params).motion,
+                         rp.time_grid(19.89, 0.01))
+    else:
+        sc, tr = run_scenario(example_scenarios()["case-e"], robot=robot)
+        terrain = sc.terrain
+    batch = forces(tr, robot, terrain)
+    cd = ContactDynamics(robot, terrain)
+    W = cd.weight
+    seams = np.r_[WARM_STRIDE - 1, WARM_STRIDE, 5 * WARM_STRIDE - 1, tr.t.size - 1]
+    for i in np.r_[seams, rng.choice(tr.t.size, 30, replace=False)]:
+        one = cd.evaluate(tr.t[i:i + 1], tr.q[i:i + 1], tr.v[i:i + 1], tr.a[i:i + 1])
+        for name in ("normal", "longitudinal", "lateral"):
+            assert np.max(np.abs(getattr(one, name)[0] - getattr(batch, name)[i])) <= 1e-10 * W
+        assert np.max(np.abs(one.torque[0] - batch.torque[i])) <= 1e-10 * W * 0.11
+
+
 def test_chunks_and_the_cli_give_the_same_table(robot, solved_cases, tmp_path):
     """forces() does not depend on its chunk; ``case C --forces`` writes the same table, the
     figure and the summary, atomically beside the run."""

@@ -62,6 +62,10 @@ FIXED_POINT_TOL = 1e-12
 #: less than this and no longer shrink (the last digits of an ill-conditioned contact).
 FIXED_POINT_FLOOR = 1e-9
 FIXED_POINT_ITERATIONS = 30
+#: The warm start of the fixed point: the instants in blocks of this many, the fixed point
+#: solved first at each block's ends, interpolated inside (an instant's forces depend on its block
+#: at round-off, so :func:`forces` cuts its chunks at multiples of it).
+WARM_STRIDE = 16
 #: The springs closure's force unknowns after q in its state.
 SPRING_FORCES = len(FORCE_NAMES)
 #: The columns of the forces table (docs/dynamics.md §3).
@@ -417,7 +421,9 @@ class ContactDynamics:
         Hessian 2·diag(1/ŵ_i) on F_i and L_i and the gradient's constant part 2μd_i, so the KKT
         matrix K(ŵ) changes only on that diagonal. The fixed point λ(ŵ) = ŵ is found by Newton:
         ∂x/∂ŵ_j = K⁻¹ e_{F_j}·2F_j/ŵ_j² + K⁻¹ e_{L_j}·2L_j/ŵ_j² (one factorisation of K for x and
-        the eight columns), on ŵ ≥ floor.
+        the eight columns), on ŵ ≥ floor. Started from the rest loads on the first and last
+        instant of each block of :data:`WARM_STRIDE`, and from their loads interpolated on the
+        others (an instant that does not settle from there starts again from the rest loads).
         """
         k = t.size
         W = self.weight
@@ -432,11 +438,44 @@ class ContactDynamics:
         rhs[:, 8:12, 0] = 2.0 * self.mu * dlaw[:, :, 1]
         for j in range(8):
             rhs[:, 4 + j, 1 + j] = 1.0
+        rest = np.broadcast_to(self.rest_loads / W, (k, 4))
+        start_loads = rest
+        if k >= 2 * WARM_STRIDE:
+            # a warm start: the instants in blocks of WARM_STRIDE (in their order, from the
+            # first); the fixed point first on each block's first and last instant, their loads
+            # interpolated between them. An instant's start depends on its own block only.
+            first = np.arange(0, k, WARM_STRIDE)
+            ends = np.unique(np.r_[first, np.minimum(first + WARM_STRIDE - 1, k - 1)])
+            x_ends, left, _ = self._fixed_point(K[ends], rhs[ends], rest[ends])
+            if not left.size:
+                loads = np.maximum(x_ends[:, :4], LOAD_FLOOR)
+                start_loads = np.column_stack([np.interp(np.arange(k), ends, loads[:, i])
+                                               for i in range(4)])
+        out, left, moved = self._fixed_point(K, rhs, start_loads)
+        if left.size and start_loads is not rest:  # where the warm start misled: from rest
+            out[left], again, moved = self._fixed_point(K[left], rhs[left], rest[left])
+            left = left[again]
+        if left.size:
+            i = int(np.argmax(moved))
+            worst = int(left[i])
+            raise ConvergenceError(
+                f"the contact split's weights did not settle in {FIXED_POINT_ITERATIONS} "
+                f"iterations at t = {t[worst]:g} s (the loads still move by "
+                f"{moved[i] * W:.3g} N)", time=float(t[worst]))
+        return out * self.col_scale
+
+    def _fixed_point(self, K: np.ndarray, rhs: np.ndarray, start: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Newton on the weights' fixed point λ(ŵ) = ŵ of :meth:`_split` from the scaled loads
+        ``start`` (k, 4): the scaled unknowns (k, nx), the indices of the instants that did not
+        settle in :data:`FIXED_POINT_ITERATIONS` (their rows of the unknowns undefined) and how
+        far their loads still moved (scaled)."""
+        k = K.shape[0]
+        nx = self.nx
         diag = np.arange(4, 12)
-        lam_hat = np.broadcast_to(self.rest_loads / W, (k, 4)).copy()
+        lam_hat = np.array(start, dtype=float)
         out = np.empty((k, nx))
         active = np.arange(k)
-        moved = np.zeros(k)
         last = np.full(k, np.inf)
         for _ in range(FIXED_POINT_ITERATIONS):
             w = np.maximum(lam_hat[active], LOAD_FLOOR)
@@ -446,13 +485,12 @@ class ContactDynamics:
             xs = sol[:, :nx, 0]
             lam = xs[:, :4]
             gap = np.maximum(lam, LOAD_FLOOR) - w
-            moved[active] = np.abs(gap).max(axis=1)
-            m = moved[active]
+            m = np.abs(gap).max(axis=1)
             done = (m <= FIXED_POINT_TOL) | ((m <= FIXED_POINT_FLOOR) & (m > 0.5 * last[active]))
             last[active] = m
             out[active[done]] = xs[done]
             if done.all():
-                return out * self.col_scale
+                return out, active[:0], m[:0]
             # Newton on g(ŵ) = max(λ(ŵ), floor) − ŵ for the others (ŵ ≥ floor)
             keep = ~done
             F, L = xs[keep, 4:8], xs[keep, 8:12]
@@ -464,11 +502,8 @@ class ContactDynamics:
             step = np.linalg.solve(D - np.eye(4), -gap[keep][..., None])[..., 0]
             lam_hat[active[keep]] = np.maximum(lam_hat[active[keep]], LOAD_FLOOR) + step
             active = active[keep]
-        worst = int(np.argmax(moved))
-        raise ConvergenceError(
-            f"the contact split's weights did not settle in {FIXED_POINT_ITERATIONS} "
-            f"iterations at t = {t[worst]:g} s (the loads still move by "
-            f"{moved[worst] * W:.3g} N)", time=float(t[worst]))
+            m = m[keep]
+        return out, active, m
 
 
 def forces(traj: Trajectory, robot: RobotModel, terrain: Terrain | None = None, *,
@@ -479,9 +514,11 @@ def forces(traj: Trajectory, robot: RobotModel, terrain: Terrain | None = None, 
         traj: Any trajectory of the robot (Pinocchio, paper or springs formulation).
         robot: The robot it was solved for (its parameters: springs, friction, drive, motors).
         terrain: The ground it was solved on (default flat).
-        chunk: Instants per batched evaluation (the result does not depend on it).
+        chunk: Instants per batched evaluation, rounded up to a multiple of
+            :data:`WARM_STRIDE` (the result does not depend on it, to the bit).
     """
     check_state(traj, robot)
+    chunk = -(-max(int(chunk), 1) // WARM_STRIDE) * WARM_STRIDE
     cd = ContactDynamics(robot, terrain)
     parts = [cd.evaluate(traj.t[s:s + chunk], traj.q[s:s + chunk], traj.v[s:s + chunk],
                          traj.a[s:s + chunk]) for s in range(0, max(traj.t.size, 1), chunk)]
