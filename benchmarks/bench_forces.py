@@ -84,5 +84,6 @@ def _case(robot, case: str, duration: float, runs: int, dt: float) -> None:
         print(f"  {name:15s} {us:8.1f} µs   × solve {us / base:5.2f}")
     print(f"  warm start: {rows['forces-cold'] / rows['forces']:.2f}x faster than the cold one")
 
+
 if __name__ == "__main__":
     main()

@@ -439,7 +439,7 @@ class ContactDynamics:
         for j in range(8):
             rhs[:, 4 + j, 1 + j] = 1.0
         rest = np.broadcast_to(self.rest_loads / W, (k, 4))
-        start_loads = rest
+        start_loads, warm = rest, False
         if k >= 2 * WARM_STRIDE:
             # a warm start: the instants in blocks of WARM_STRIDE (in their order, from the
             # first); the fixed point first on each block's first and last instant, their loads
@@ -451,8 +451,9 @@ class ContactDynamics:
                 loads = np.maximum(x_ends[:, :4], LOAD_FLOOR)
                 start_loads = np.column_stack([np.interp(np.arange(k), ends, loads[:, i])
                                                for i in range(4)])
+                warm = True
         out, left, moved = self._fixed_point(K, rhs, start_loads)
-        if left.size and start_loads is not rest:  # where the warm start misled: from rest
+        if left.size and warm:  # where the warm start misled: from the rest loads
             out[left], again, moved = self._fixed_point(K[left], rhs[left], rest[left])
             left = left[again]
         if left.size:

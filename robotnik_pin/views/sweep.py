@@ -755,6 +755,12 @@ def _tick(value: Any) -> str:
     return Path(str(value)).name if os.sep in str(value) else str(value)
 
 
+def _error_type(run: pd.Series) -> str:
+    """A failed run's error type (``"failed"`` where the row has none)."""
+    kind = run.get("error_type")
+    return kind if isinstance(kind, str) and kind else "failed"
+
+
 def sweep_figure(table: pd.DataFrame, metric: str, axes: Sequence[str], title: str = "",
                  kind: str = "auto"):
     """A metric of a sweep's results (:func:`read_results`) against its axes.
@@ -802,8 +808,7 @@ def sweep_figure(table: pd.DataFrame, metric: str, axes: Sequence[str], title: s
             label = None if value is None else f"{axes[1]} = {_tick(value)}"
             ax.plot(d[x], d[metric], "o-", label=label)
         if len(failed):
-            types = ", ".join(sorted(failed["error_type"].dropna().astype(str).unique())
-                              if "error_type" in failed.columns else ["error"])
+            types = ", ".join(sorted({_error_type(r) for _, r in failed.iterrows()}))
             ax.plot(failed[x], np.zeros(len(failed)), "x", color="0.35", ms=8, clip_on=False,
                     transform=ax.get_xaxis_transform(), label=f"failed ({types})")
         if len(axes) == 2 or len(failed):
@@ -832,8 +837,7 @@ def sweep_figure(table: pd.DataFrame, metric: str, axes: Sequence[str], title: s
             i, j = row[run[y]], col[run[x]]
             ax.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, facecolor="0.82",
                                        edgecolor="0.55", hatch="//", lw=0.5))
-            kind_of = run.get("error_type") if "error_type" in run.index else None
-            ax.text(j, i, str(kind_of or "failed").removesuffix("Error") or "failed",
+            ax.text(j, i, _error_type(run).removesuffix("Error") or "failed",
                     ha="center", va="center", color="0.15", fontsize=7)
         ax.set_xlabel(x)
         ax.set_ylabel(y)
