@@ -206,9 +206,10 @@ def test_a_killed_sweep_resumes(tmp_path):
     finished = {p.name: p.read_bytes() for p in folder.glob("run-*.parquet")}
     assert 3 <= len(finished) < 24
     # what a kill in the middle of a write leaves (a half-written result, a half-written
-    # description): gone on the next start, never read as results
-    (folder / ".run-0123456789abcdef.parquet.99.tmp").write_bytes(b"PAR1 half")
-    (folder / "._sweep.json.99.tmp").write_text('{"half": ')
+    # description, of a process that is gone): removed on the next start, never read as results
+    dead = 2 ** 22 + 1  # above Linux's largest pid
+    (folder / f".run-0123456789abcdef.parquet.robotnik-{dead}.abcdefgh.tmp").write_bytes(b"PAR1")
+    (folder / f"._sweep.json.robotnik-{dead}.abcdefgh.tmp").write_text('{"half": ')
     assert main(["sweep", str(path), "--out", str(tmp_path / "out"), "--workers", "1",
                  "--quiet"]) == 0
     after = {p.name: p.read_bytes() for p in folder.glob("run-*.parquet")}

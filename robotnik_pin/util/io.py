@@ -193,17 +193,19 @@ def clean_stale(folder: str | Path) -> list[Path]:
 
 
 @contextlib.contextmanager
-def atomic_path(target: str | Path) -> Iterator[Path]:
+def atomic_path(target: str | Path, *, clean: bool = True) -> Iterator[Path]:
     """Yield a temporary path beside ``target``; on success it replaces ``target`` atomically.
 
     The temporary file is ``.<name>.robotnik-<pid>.XXXXXXXX.tmp`` in the target's folder (so that
     the final ``os.replace`` is a rename); stale ones of dead processes are removed first
-    (:func:`clean_stale`). On any exception the temporary file is removed and ``target`` is left
-    as it was.
+    (:func:`clean_stale`; ``clean=False`` skips that scan, for a writer of many files into one
+    folder that has cleaned it once itself). On any exception the temporary file is removed and
+    ``target`` is left as it was.
     """
     target = Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
-    clean_stale(target.parent)
+    if clean:
+        clean_stale(target.parent)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.robotnik-{os.getpid()}.", suffix=".tmp",
                                dir=target.parent)
     os.close(fd)
@@ -220,9 +222,9 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
             tmp_path.unlink()
 
 
-def atomic_write_text(target: str | Path, text: str) -> Path:
-    """Write ``text`` to ``target`` atomically."""
-    with atomic_path(target) as tmp:
+def atomic_write_text(target: str | Path, text: str, *, clean: bool = True) -> Path:
+    """Write ``text`` to ``target`` atomically (``clean``: as :func:`atomic_path`)."""
+    with atomic_path(target, clean=clean) as tmp:
         tmp.write_text(text)
     return Path(target)
 
@@ -234,9 +236,11 @@ def atomic_write_bytes(target: str | Path, data: bytes) -> Path:
     return Path(target)
 
 
-def atomic_write_with(target: str | Path, writer: Callable[[Path], None]) -> Path:
-    """Call ``writer(tmp_path)`` and move the result onto ``target`` atomically."""
-    with atomic_path(target) as tmp:
+def atomic_write_with(target: str | Path, writer: Callable[[Path], None], *,
+                      clean: bool = True) -> Path:
+    """Call ``writer(tmp_path)`` and move the result onto ``target`` atomically (``clean``: as
+    :func:`atomic_path`)."""
+    with atomic_path(target, clean=clean) as tmp:
         writer(tmp)
     return Path(target)
 

@@ -29,7 +29,13 @@ import numpy as np
 
 from robotnik_pin.exceptions import RobotnikError, SweepError
 from robotnik_pin.robot.parameters import parameter_choices, parameter_ranges
-from robotnik_pin.util.io import parse_toml, read_toml
+from robotnik_pin.util.io import (
+    atomic_write_text,
+    atomic_write_with,
+    clean_stale,
+    parse_toml,
+    read_toml,
+)
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -538,11 +544,12 @@ def run_one(payload: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[st
 
 
 def _write_table(folder: Path, rid: str, traj: Trajectory) -> None:
-    """The run's table (the CSV's columns) as ``folder/run-<id>.parquet``, atomically."""
-    folder.mkdir(parents=True, exist_ok=True)
-    tmp = folder / f".run-{rid}.parquet.{os.getpid()}.tmp"
-    traj.to_csv_frame().to_parquet(tmp, index=False, engine="pyarrow")
-    os.replace(tmp, folder / f"run-{rid}.parquet")
+    """The run's table (the CSV's columns) as ``folder/run-<id>.parquet``, atomically (the
+    folder cleaned once by :func:`run_sweep`, not on every write)."""
+    frame = traj.to_csv_frame()
+    atomic_write_with(folder / f"run-{rid}.parquet",
+                      lambda tmp: frame.to_parquet(tmp, index=False, engine="pyarrow"),
+                      clean=False)
 
 
 def payload_of(sweep: Sweep, folder: Path | None = None) -> dict[str, Any]:
@@ -567,15 +574,14 @@ def _invalid_row(sweep: Sweep, overrides: Mapping[str, Any], exc: RobotnikError)
 
 # -- the dataset -------------------------------------------------------------------------------
 def _write_row(folder: Path, row: Mapping[str, Any], columns: Sequence[str]) -> Path:
-    """``run-<id>.parquet``, atomically (a hidden temporary name, then ``os.replace``)."""
+    """``run-<id>.parquet``, atomically (:func:`~robotnik_pin.util.io.atomic_write_with`; the
+    folder cleaned once by :func:`run_sweep`, not on every write)."""
     import pandas as pd
 
-    final = folder / f"run-{row['run_id']}.parquet"
-    tmp = folder / f".run-{row['run_id']}.parquet.{os.getpid()}.tmp"
     frame = pd.DataFrame([{c: row.get(c) for c in columns}], columns=list(columns))
-    frame.to_parquet(tmp, index=False, engine="pyarrow")
-    os.replace(tmp, final)
-    return final
+    return atomic_write_with(folder / f"run-{row['run_id']}.parquet",
+                             lambda tmp: frame.to_parquet(tmp, index=False, engine="pyarrow"),
+                             clean=False)
 
 
 def finished_runs(folder: Path) -> set[str]:
@@ -657,9 +663,9 @@ def run_sweep(sweep: Sweep, out: str | Path, *, workers: int | None = None,
     t_start = time.perf_counter()
     folder = Path(out) / sweep.name
     folder.mkdir(parents=True, exist_ok=True)
-    for pattern in (".run-*.tmp", "._sweep.json.*.tmp"):  # what a killed sweep left
-        for stale in folder.glob(pattern):
-            stale.unlink(missing_ok=True)
+    clean_stale(folder)  # what a killed sweep left (only dead processes' temporary files)
+    if sweep.tables:
+        clean_stale(folder.parent / f"{folder.name}_tables")
     runs = sweep.runs()
     columns = ["run_id", *(a.key for a in sweep.axes), *sweep.metric_names, "status",
                "error_type", "error", "seconds"]
@@ -672,9 +678,7 @@ def run_sweep(sweep: Sweep, out: str | Path, *, workers: int | None = None,
     if desc_path.is_file() and json.loads(desc_path.read_text())["run_ids"] != desc["run_ids"]:
         raise SweepError(f"{folder} holds another sweep's results (its runs differ): use another "
                          "--out or name", key="name", source=sweep.source)
-    tmp = folder / f"._sweep.json.{os.getpid()}.tmp"
-    tmp.write_text(text)
-    os.replace(tmp, desc_path)
+    atomic_write_text(desc_path, text, clean=False)
     done = finished_runs(folder)
     todo = [(rid, o) for rid, o in runs if rid not in done]
     payload = payload_of(sweep, folder)
